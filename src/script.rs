@@ -1,0 +1,1 @@
+//! Stroke scripts. Work in progress.
