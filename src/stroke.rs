@@ -221,7 +221,12 @@ impl Stroke {
 
     /// The brush model's coverage in `[0, 1]` at canvas point `p` (see the module docs).
     pub fn coverage(&self, p: DVec2) -> f64 {
-        let h = self.hardness();
+        self.coverage_with(p, self.hardness())
+    }
+
+    /// Coverage with the fully opaque core at `inner_fraction` of the radius (1 = hard edge).
+    pub fn coverage_with(&self, p: DVec2, inner_fraction: f64) -> f64 {
+        let h = inner_fraction;
         let mut best: f64 = 0.0;
         for (a, b, ra, rb) in self.segments() {
             let (d, r) = segment_distance(p, a, b, ra, rb);

@@ -1,0 +1,258 @@
+//! The canvas (paper section 3): mesh points, boundary edges and colour arcs, as an immutable
+//! value.
+//!
+//! A [`Canvas`] is cheap to clone (O(1): persistent `imbl` collections and a shared cached
+//! triangulation) and [`Canvas::paint`] returns a new canvas, leaving the old one untouched.
+//!
+//! * **Points** have stable ids `0, 1, 2, ...` in creation order; a point never moves and is
+//!   never removed. The id is also the point's index in the cached triangulation.
+//! * **Boundary edges** are unordered pairs of point ids; no triangle crosses one.
+//! * **Colour arcs** per point, see [`arcs`].
+//! * **Triangles** are not part of the model (any valid constrained triangulation will do) but
+//!   one is cached per snapshot in [`Triangulation`], with every corner's colour resolved, so that
+//!   rendering, checking and exporting never triangulate.
+//!
+//! The blank canvas (5.1) is the rectangle `[0, width] x [0, height]` (y down on screen; the
+//! model itself is plain (x, y)) with points at the corners and side midpoints joined by
+//! boundary edges. The arc of a border point that faces into the canvas has the background
+//! colour; the one facing out is transparent (nothing is painted outside the canvas).
+
+pub mod arcs;
+pub mod check;
+mod composite;
+pub mod stroke_mesh;
+pub mod triangulation;
+
+use std::sync::Arc;
+
+use glam::DVec2;
+use imbl::{OrdSet, Vector};
+use spade::Triangulation as _;
+
+use crate::color::Rgba;
+use crate::stroke::{Stroke, StrokeError};
+use crate::vectorize;
+use crate::vectorize::VectorizeError;
+pub use arcs::ColorArcs;
+pub use check::CheckError;
+pub use stroke_mesh::StrokeMesh;
+pub use triangulation::Triangulation;
+use triangulation::{Cdt, to_point};
+
+/// A boundary edge: two point ids, smaller first.
+pub type Edge = (u32, u32);
+
+/// Largest canvas side, in canvas units.
+pub const MAX_CANVAS_SIZE: f64 = 1e9;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CanvasError {
+    #[error("canvas size {0}x{1} must be finite, positive and at most 1e9")]
+    Size(f64, f64),
+    #[error("background colour {0:?} must have every channel within [0, 1]")]
+    Background([f32; 4]),
+    #[error(transparent)]
+    Stroke(#[from] StrokeError),
+    #[error(transparent)]
+    Vectorize(#[from] VectorizeError),
+    #[error("the canvas would exceed {0} points")]
+    TooManyPoints(usize),
+    #[error("the triangulator rejected a point: {0}")]
+    Triangulation(String),
+}
+
+/// Counts that describe a canvas.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct Stats {
+    pub points: usize,
+    pub boundary_edges: usize,
+    pub triangles: usize,
+}
+
+/// One immutable snapshot of a painting.
+#[derive(Clone, Debug)]
+pub struct Canvas {
+    size: DVec2,
+    background: Rgba,
+    points: Vector<DVec2>,
+    edges: OrdSet<Edge>,
+    arcs: Vector<ColorArcs>,
+    tri: Arc<Triangulation>,
+}
+
+impl PartialEq for Canvas {
+    /// Two canvases are equal when their model is: points (ids included), boundary edges and
+    /// colour arcs. The cached triangulation is derived data and not compared.
+    fn eq(&self, other: &Canvas) -> bool {
+        self.size == other.size
+            && self.background == other.background
+            && self.points == other.points
+            && self.edges == other.edges
+            && self.arcs == other.arcs
+    }
+}
+
+impl Canvas {
+    /// The blank canvas of section 5.1.
+    pub fn blank(width: f64, height: f64, background: Rgba) -> Result<Canvas, CanvasError> {
+        let ok = |v: f64| v.is_finite() && v > 0.0 && v <= MAX_CANVAS_SIZE;
+        if !ok(width) || !ok(height) {
+            return Err(CanvasError::Size(width, height));
+        }
+        if !background.is_valid() {
+            return Err(CanvasError::Background(background.0));
+        }
+        let (w, h) = (width, height);
+        // Counter-clockwise in (x, y): corners and side midpoints.
+        let border = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(w * 0.5, 0.0),
+            DVec2::new(w, 0.0),
+            DVec2::new(w, h * 0.5),
+            DVec2::new(w, h),
+            DVec2::new(w * 0.5, h),
+            DVec2::new(0.0, h),
+            DVec2::new(0.0, h * 0.5),
+        ];
+        let n = border.len() as u32;
+        let mut cdt = Cdt::new();
+        for p in border {
+            cdt.insert(to_point(p)).map_err(|e| CanvasError::Triangulation(format!("{e:?}")))?;
+        }
+        let mut edges = OrdSet::new();
+        let mut arcs = Vector::new();
+        for i in 0..n {
+            let (prev, next) = ((i + n - 1) % n, (i + 1) % n);
+            cdt.add_constraint(
+                spade::handles::FixedVertexHandle::from_index(i as usize),
+                spade::handles::FixedVertexHandle::from_index(next as usize),
+            );
+            edges.insert((i.min(next), i.max(next)));
+            // The sector from `next` turning counter-clockwise reaches `prev` through the
+            // canvas interior (the border runs counter-clockwise); from `prev` it goes outside.
+            arcs.push_back(ColorArcs(vec![(Some(next), background), (Some(prev), Rgba::TRANSPARENT)]));
+        }
+        let tri = Arc::new(Triangulation::new(cdt, &arcs));
+        Ok(Canvas { size: DVec2::new(w, h), background, points: border.into_iter().collect(), edges, arcs, tri })
+    }
+
+    pub fn width(&self) -> f64 {
+        self.size.x
+    }
+
+    pub fn height(&self) -> f64 {
+        self.size.y
+    }
+
+    pub fn size(&self) -> DVec2 {
+        self.size
+    }
+
+    pub fn background(&self) -> Rgba {
+        self.background
+    }
+
+    /// Point positions, indexed by point id.
+    pub fn points(&self) -> &Vector<DVec2> {
+        &self.points
+    }
+
+    pub fn edges(&self) -> &OrdSet<Edge> {
+        &self.edges
+    }
+
+    /// Colour arcs, indexed by point id.
+    pub fn arcs(&self) -> &Vector<ColorArcs> {
+        &self.arcs
+    }
+
+    /// The cached triangulation of this snapshot.
+    pub fn triangulation(&self) -> &Triangulation {
+        &self.tri
+    }
+
+    pub fn stats(&self) -> Stats {
+        Stats {
+            points: self.points.len(),
+            boundary_edges: self.edges.len(),
+            triangles: self.tri.num_triangles(),
+        }
+    }
+
+    /// Rebuilds a canvas from its model (for loading files): the triangulation is recomputed
+    /// from the points and boundary edges, and the model is checked before it is returned.
+    pub fn from_parts(
+        size: DVec2,
+        background: Rgba,
+        points: Vec<DVec2>,
+        edges: Vec<Edge>,
+        arcs: Vec<ColorArcs>,
+    ) -> Result<Canvas, CheckError> {
+        check::check_parts(size, background, &points, &edges, &arcs)?;
+        let verts: Vec<_> = points.iter().map(|&p| to_point(p)).collect();
+        let cons: Vec<[usize; 2]> = edges.iter().map(|&(a, b)| [a as usize, b as usize]).collect();
+        let mut conflicts = 0usize;
+        let cdt = Cdt::try_bulk_load_cdt(verts, cons, |_| conflicts += 1)
+            .map_err(|e| CheckError::Triangulation(format!("{e:?}")))?;
+        if conflicts > 0 {
+            return Err(CheckError::Triangulation(format!("{conflicts} boundary edges cross others")));
+        }
+        if cdt.num_vertices() != points.len() {
+            return Err(CheckError::DuplicatePoints);
+        }
+        let arcs: Vector<ColorArcs> = arcs.into_iter().collect();
+        let tri = Arc::new(Triangulation::new(cdt, &arcs));
+        let canvas = Canvas {
+            size,
+            background,
+            points: points.into_iter().collect(),
+            edges: edges.into_iter().collect(),
+            arcs,
+            tri,
+        };
+        canvas.check()?;
+        Ok(canvas)
+    }
+
+    /// The painted colour at canvas point `p`, or `None` outside the canvas.
+    pub fn color_at(&self, p: DVec2) -> Option<Rgba> {
+        self.tri.color_at(p)
+    }
+
+    /// Validates every invariant (see [`check`]).
+    pub fn check(&self) -> Result<(), CheckError> {
+        check::check(self)
+    }
+
+    /// Composites `stroke` onto this canvas and returns the new canvas; `self` is untouched.
+    ///
+    /// A stroke wholly outside the canvas, or too thin to cover a pixel of its view, returns an
+    /// equal canvas. Invalid input is an error, and so is the (never observed) case of the
+    /// triangulator panicking on some geometry: that panic is caught here, so the document the
+    /// caller holds is never lost.
+    pub fn paint(&self, stroke: &Stroke) -> Result<Canvas, CanvasError> {
+        stroke.validate()?;
+        let contours = vectorize::vectorize(stroke, self.size)?;
+        if contours.contours.is_empty() {
+            return Ok(self.clone());
+        }
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            composite::composite(self, stroke, &contours)
+        }))
+        .unwrap_or_else(|panic| {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            Err(CanvasError::Triangulation(format!("internal failure, stroke not applied: {what}")))
+        })
+    }
+
+    /// The stroke's own triangle mesh (paper 4.2), for inspection and tests.
+    pub fn stroke_mesh(&self, stroke: &Stroke) -> Result<StrokeMesh, CanvasError> {
+        stroke.validate()?;
+        let contours = vectorize::vectorize(stroke, self.size)?;
+        Ok(StrokeMesh::new(stroke, &contours))
+    }
+}

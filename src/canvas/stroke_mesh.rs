@@ -1,0 +1,186 @@
+//! A vectorized stroke as a coverage field: its contours, the regions they bound, and its
+//! constrained triangulation (paper 4.2-4.3).
+//!
+//! Regions follow the even-odd rule over the loops of each level, which is what marching
+//! squares produces: an O is its outer loop minus its hole.
+//!
+//! * hard stroke: coverage 1 inside the outer loops, 0 outside: a sharp edge;
+//! * soft stroke: coverage 1 inside the inner loops, 0 outside the outer loops, and between
+//!   them the brush model's linear falloff. On the contours themselves the coverage is exactly
+//!   0 (outer) and 1 (inner), so the triangles that join the two contours carry the linear
+//!   gradient of Figure 4. Points of the old canvas that fall in the falloff get the brush
+//!   model's coverage at their position ("determined through bilinear interpolation" in 5.2: the
+//!   exact model is the better interpolant and costs the same).
+
+use glam::DVec2;
+use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation as _};
+
+use crate::stroke::Stroke;
+use crate::vectorize::{Contour, Contours, Level, Shape};
+
+/// One loop's segments, bucketed by rows for fast even-odd queries.
+struct LoopSet {
+    edges: Vec<(DVec2, DVec2)>,
+    y0: f64,
+    row_height: f64,
+    rows: Vec<Vec<u32>>,
+}
+
+impl LoopSet {
+    fn new<'a>(loops: impl Iterator<Item = &'a Contour>) -> LoopSet {
+        let mut edges = Vec::new();
+        for c in loops {
+            let n = c.points.len();
+            for i in 0..n {
+                edges.push((c.points[i], c.points[(i + 1) % n]));
+            }
+        }
+        let (mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY);
+        for &(a, b) in &edges {
+            y0 = y0.min(a.y.min(b.y));
+            y1 = y1.max(a.y.max(b.y));
+        }
+        let nrows = ((edges.len() as f64).sqrt().ceil() as usize).clamp(1, 4096);
+        let row_height = if y1 > y0 { (y1 - y0) / nrows as f64 } else { 1.0 };
+        let mut rows = vec![Vec::new(); nrows];
+        for (i, &(a, b)) in edges.iter().enumerate() {
+            let r0 = Self::row_of(y0, row_height, nrows, a.y.min(b.y));
+            let r1 = Self::row_of(y0, row_height, nrows, a.y.max(b.y));
+            for row in rows.iter_mut().take(r1 + 1).skip(r0) {
+                row.push(i as u32);
+            }
+        }
+        LoopSet { edges, y0, row_height, rows }
+    }
+
+    fn row_of(y0: f64, h: f64, n: usize, y: f64) -> usize {
+        (((y - y0) / h).floor().max(0.0) as usize).min(n - 1)
+    }
+
+    /// Even-odd containment (half-open crossing rule, so shared vertices count once).
+    fn contains(&self, p: DVec2) -> bool {
+        if self.edges.is_empty() {
+            return false;
+        }
+        let row = Self::row_of(self.y0, self.row_height, self.rows.len(), p.y);
+        let mut inside = false;
+        for &i in &self.rows[row] {
+            let (a, b) = self.edges[i as usize];
+            if (a.y > p.y) != (b.y > p.y) {
+                let t = (p.y - a.y) / (b.y - a.y);
+                let x = a.x + (b.x - a.x) * t;
+                if x > p.x {
+                    inside = !inside;
+                }
+            }
+        }
+        inside
+    }
+}
+
+/// The coverage field of one vectorized stroke.
+pub struct StrokeField<'a> {
+    stroke: &'a Stroke,
+    shape: Shape,
+    outer: LoopSet,
+    inner: LoopSet,
+}
+
+impl<'a> StrokeField<'a> {
+    pub fn new(stroke: &'a Stroke, contours: &Contours) -> StrokeField<'a> {
+        let of = |level| contours.contours.iter().filter(move |c| c.level == level);
+        StrokeField {
+            stroke,
+            shape: contours.shape,
+            outer: LoopSet::new(of(Level::Outer)),
+            inner: LoopSet::new(of(Level::Inner)),
+        }
+    }
+
+    pub fn is_hard(&self) -> bool {
+        matches!(self.shape, Shape::Hard)
+    }
+
+    /// Whether `p` lies inside the stroke's outer contours (it may be covered at all).
+    pub fn in_outer(&self, p: DVec2) -> bool {
+        self.outer.contains(p)
+    }
+
+    /// Coverage on the side of `probe` at a point that is not on a contour of this stroke:
+    /// `probe` and `x` lie in the same region (no contour between them).
+    pub fn coverage(&self, x: DVec2, probe: DVec2) -> f64 {
+        match self.shape {
+            Shape::Hard => f64::from(u8::from(self.outer.contains(probe))),
+            Shape::Soft { inner_fraction } => {
+                if !self.outer.contains(probe) {
+                    0.0
+                } else if self.inner.contains(probe) {
+                    1.0
+                } else {
+                    self.stroke.coverage_with(x, inner_fraction)
+                }
+            }
+        }
+    }
+
+    /// Coverage at a point on a contour of `level`, on the side of `probe`.
+    pub fn coverage_on_contour(&self, level: Level, probe: DVec2) -> f64 {
+        match (self.shape, level) {
+            (Shape::Hard, _) => f64::from(u8::from(self.outer.contains(probe))),
+            (Shape::Soft { .. }, Level::Outer) => 0.0,
+            (Shape::Soft { .. }, Level::Inner) => 1.0,
+        }
+    }
+}
+
+/// The stroke's own triangle mesh (paper 4.2): a constrained Delaunay triangulation of its
+/// contour points and segments, keeping only the triangles inside the outer contours.
+#[derive(Clone, Debug, Default)]
+pub struct StrokeMesh {
+    pub points: Vec<DVec2>,
+    /// Triangles inside the stroke, as indices into `points`, counter-clockwise.
+    pub triangles: Vec<[usize; 3]>,
+    /// Contour segments, as indices into `points`.
+    pub boundaries: Vec<[usize; 2]>,
+}
+
+impl StrokeMesh {
+    /// Triangulates the contours. Contours from the vectorizer never cross; should rounding make
+    /// two touch, the constraint is split there rather than dropped.
+    pub fn new(stroke: &Stroke, contours: &Contours) -> StrokeMesh {
+        let field = StrokeField::new(stroke, contours);
+        let mut cdt = ConstrainedDelaunayTriangulation::<Point2<f64>>::new();
+        let mut handles = Vec::new();
+        for c in &contours.contours {
+            let hs: Vec<_> = c
+                .points
+                .iter()
+                .filter_map(|p| cdt.insert(Point2::new(p.x, p.y)).ok())
+                .collect();
+            handles.push(hs);
+        }
+        for hs in &handles {
+            for i in 0..hs.len() {
+                let (a, b) = (hs[i], hs[(i + 1) % hs.len()]);
+                if a != b {
+                    cdt.add_constraint_and_split(a, b, |p| p);
+                }
+            }
+        }
+        let points: Vec<DVec2> = cdt.vertices().map(|v| DVec2::new(v.position().x, v.position().y)).collect();
+        let triangles = cdt
+            .inner_faces()
+            .filter(|f| {
+                let c = f.center();
+                field.in_outer(DVec2::new(c.x, c.y))
+            })
+            .map(|f| f.vertices().map(|v| v.fix().index()))
+            .collect();
+        let boundaries = cdt
+            .undirected_edges()
+            .filter(|e| e.is_constraint_edge())
+            .map(|e| e.vertices().map(|v| v.fix().index()))
+            .collect();
+        StrokeMesh { points, triangles, boundaries }
+    }
+}

@@ -1,0 +1,398 @@
+//! Subcommands of the `tripaint` binary. Each one is a small function over the library.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use glam::DVec2;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+use tripaint::canvas::Canvas;
+use tripaint::history::{History, SnapshotId};
+use tripaint::render::RenderTri;
+use tripaint::render::cpu::{self, RenderOptions, Wireframe};
+use tripaint::script::{Event, Script};
+use tripaint::stroke::View;
+
+#[derive(Parser)]
+#[command(name = "tripaint", version, about = "Vector painting with triangles")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Apply a stroke script and save the painting with its whole history.
+    Paint {
+        script: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Write per-stroke timings and counts as JSON.
+        #[arg(long)]
+        report: Option<PathBuf>,
+    },
+    /// Render a snapshot to PNG.
+    Render {
+        file: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+        /// View centre and zoom (screen pixels per canvas unit): CX,CY,ZOOM.
+        #[arg(long, value_parser = parse_view)]
+        view: (f64, f64, f64),
+        /// Image size in pixels: W,H.
+        #[arg(long, value_parser = parse_size)]
+        size: (u32, u32),
+        /// Draw triangles, boundary edges and points over the painting.
+        #[arg(long)]
+        wireframe: bool,
+        /// Snapshot id (default: the current one).
+        #[arg(long)]
+        at: Option<SnapshotId>,
+    },
+    /// Print counts for a snapshot.
+    Stats {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+        #[arg(long)]
+        at: Option<SnapshotId>,
+    },
+    /// Validate every invariant of a snapshot (exit 1 naming the first violation).
+    Check {
+        file: PathBuf,
+        #[arg(long)]
+        at: Option<SnapshotId>,
+        /// Check every snapshot in the file.
+        #[arg(long, conflicts_with = "at")]
+        all: bool,
+    },
+    /// Print the history tree.
+    History {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// A failed invariant, as opposed to bad input: exit status 1.
+#[derive(Debug)]
+struct Violation(String);
+
+impl std::fmt::Display for Violation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Violation {}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let line = format!("{e:#}").replace('\n', " ");
+            eprintln!("tripaint: {line}");
+            if e.downcast_ref::<Violation>().is_some() { ExitCode::from(1) } else { ExitCode::from(2) }
+        }
+    }
+}
+
+fn run(command: Command) -> Result<()> {
+    match command {
+        Command::Paint { script, output, report } => paint(&script, &output, report.as_deref()),
+        Command::Render { file, output, view, size, wireframe, at } => {
+            render(&file, &output, view, size, wireframe, at)
+        }
+        Command::Stats { file, json, at } => stats(&file, json, at),
+        Command::Check { file, at, all } => check(&file, at, all),
+        Command::History { file, json } => history(&file, json),
+    }
+}
+
+fn parse_view(s: &str) -> Result<(f64, f64, f64), String> {
+    let v: Vec<f64> = parse_list(s, 3)?;
+    if v[2] <= 0.0 {
+        return Err("zoom must be greater than 0".into());
+    }
+    Ok((v[0], v[1], v[2]))
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let v: Vec<f64> = parse_list(s, 2)?;
+    let ok = |x: f64| x >= 1.0 && x <= 65536.0 && x.fract() == 0.0;
+    if !ok(v[0]) || !ok(v[1]) {
+        return Err("width and height must be whole numbers from 1 to 65536".into());
+    }
+    Ok((v[0] as u32, v[1] as u32))
+}
+
+fn parse_list(s: &str, n: usize) -> Result<Vec<f64>, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>().map_err(|_| format!("`{p}` is not a number")))
+        .collect::<Result<_, _>>()?;
+    if v.len() != n {
+        return Err(format!("expected {n} comma-separated numbers, got {}", v.len()));
+    }
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err("numbers must be finite".into());
+    }
+    Ok(v)
+}
+
+fn progress(len: usize, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len as u64);
+    if let Ok(style) = ProgressStyle::with_template(&format!("{what} {{bar:40}} {{pos}}/{{len}} {{eta}}")) {
+        bar.set_style(style);
+    }
+    bar
+}
+
+fn load(path: &Path) -> Result<History> {
+    let bar = progress(0, "loading");
+    let history = tripaint::io::load(path, |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })?;
+    bar.finish_and_clear();
+    Ok(history)
+}
+
+fn snapshot(history: &History, at: Option<SnapshotId>) -> Result<&Canvas> {
+    Ok(history.canvas(at.unwrap_or(history.current_id()))?)
+}
+
+#[derive(Serialize)]
+struct StrokeReport {
+    index: usize,
+    ms: f64,
+    points: usize,
+    boundary_edges: usize,
+    triangles: usize,
+}
+
+#[derive(Serialize)]
+struct PaintReport {
+    strokes: Vec<StrokeReport>,
+    total_ms: f64,
+}
+
+fn paint(script_path: &Path, output: &Path, report: Option<&Path>) -> Result<()> {
+    let script = Script::load(script_path)?;
+    let spec = &script.canvas;
+    let blank = Canvas::blank(spec.width, spec.height, spec.background)?;
+    let mut history = History::new(blank);
+    let strokes_total = script.events.iter().filter(|e| matches!(e, Event::Stroke(_))).count();
+    let bar = progress(strokes_total, "painting");
+    let mut reports = Vec::new();
+    let started = Instant::now();
+    for (i, event) in script.events.into_iter().enumerate() {
+        match event {
+            Event::Stroke(stroke) => {
+                let t = Instant::now();
+                history.paint(stroke).with_context(|| format!("event {i}"))?;
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                let s = history.current().stats();
+                reports.push(StrokeReport {
+                    index: i,
+                    ms,
+                    points: s.points,
+                    boundary_edges: s.boundary_edges,
+                    triangles: s.triangles,
+                });
+                bar.inc(1);
+            }
+            Event::Undo(n) => (0..n).for_each(|_| {
+                history.undo();
+            }),
+            Event::Redo(n) => (0..n).for_each(|_| {
+                history.redo();
+            }),
+            Event::Jump(id) => history.jump(id).with_context(|| format!("event {i}"))?,
+        }
+    }
+    let total_ms = started.elapsed().as_secs_f64() * 1e3;
+    bar.finish_and_clear();
+    tripaint::io::save(&history, output)?;
+    if let Some(path) = report {
+        let json = serde_json::to_string_pretty(&PaintReport { strokes: reports, total_ms })?;
+        tripaint::io::write_atomically(path, json.as_bytes())?;
+    }
+    Ok(())
+}
+
+fn render(
+    file: &Path,
+    output: &Path,
+    (cx, cy, zoom): (f64, f64, f64),
+    (width, height): (u32, u32),
+    wireframe: bool,
+    at: Option<SnapshotId>,
+) -> Result<()> {
+    let history = load(file)?;
+    let canvas = snapshot(&history, at)?;
+    let view = View { center: DVec2::new(cx, cy), zoom, width, height };
+    let tris = canvas.triangulation().triangles();
+    let opts = RenderOptions {
+        wireframe: wireframe.then(|| wireframe_of(canvas, tris)),
+        ..RenderOptions::default()
+    };
+    let bar = progress(height as usize, "rendering");
+    let band = 64;
+    let mut image = tripaint::render::image::Image::new(width, height);
+    for y0 in (0..height).step_by(band as usize) {
+        let rows = band.min(height - y0);
+        let part = cpu::render_rows(tris, &view, &opts, y0, rows);
+        let start = (y0 * width) as usize;
+        image.pixels[start..start + part.pixels.len()].copy_from_slice(&part.pixels);
+        bar.inc(rows as u64);
+    }
+    bar.finish_and_clear();
+    image.write_png(output)?;
+    Ok(())
+}
+
+fn wireframe_of(canvas: &Canvas, tris: &[RenderTri]) -> Wireframe {
+    let mut triangle_edges = Vec::with_capacity(tris.len() * 3);
+    for t in tris {
+        for k in 0..3 {
+            let (a, b) = (t.p[k], t.p[(k + 1) % 3]);
+            // Each interior edge appears in two triangles; keep one copy.
+            if (a.x, a.y) < (b.x, b.y) || is_hull(canvas, a, b) {
+                triangle_edges.push([a, b]);
+            }
+        }
+    }
+    let points = canvas.points();
+    let boundary_edges = canvas.edges().iter().map(|&(a, b)| [points[a as usize], points[b as usize]]).collect();
+    Wireframe { triangle_edges, boundary_edges, points: points.iter().copied().collect() }
+}
+
+fn is_hull(canvas: &Canvas, a: DVec2, b: DVec2) -> bool {
+    let (w, h) = (canvas.width(), canvas.height());
+    (a.x == b.x && (a.x == 0.0 || a.x == w)) || (a.y == b.y && (a.y == 0.0 || a.y == h))
+}
+
+fn stats(file: &Path, json: bool, at: Option<SnapshotId>) -> Result<()> {
+    let history = load(file)?;
+    let id = at.unwrap_or(history.current_id());
+    let canvas = snapshot(&history, Some(id))?;
+    let s = canvas.stats();
+    let strokes = path_to_root(&history, id).len();
+    if json {
+        let v = serde_json::json!({
+            "points": s.points,
+            "boundary_edges": s.boundary_edges,
+            "triangles": s.triangles,
+            "strokes": strokes,
+            "snapshot": id,
+            "snapshots": history.len(),
+            "width": canvas.width(),
+            "height": canvas.height(),
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!("snapshot        {id} of {}", history.len());
+        println!("strokes         {strokes}");
+        println!("points          {}", s.points);
+        println!("boundary edges  {}", s.boundary_edges);
+        println!("triangles       {}", s.triangles);
+    }
+    Ok(())
+}
+
+/// The snapshots from `id` up to (not including) the blank canvas: one per stroke.
+fn path_to_root(history: &History, mut id: SnapshotId) -> Vec<SnapshotId> {
+    let mut path = Vec::new();
+    while let Ok(node) = history.node(id) {
+        match node.parent {
+            Some(p) => {
+                path.push(id);
+                id = p;
+            }
+            None => break,
+        }
+    }
+    path
+}
+
+fn check(file: &Path, at: Option<SnapshotId>, all: bool) -> Result<()> {
+    let history = load(file)?;
+    let ids: Vec<SnapshotId> =
+        if all { (0..history.len() as SnapshotId).collect() } else { vec![at.unwrap_or(history.current_id())] };
+    let bar = progress(ids.len(), "checking");
+    for &id in &ids {
+        let canvas = snapshot(&history, Some(id))?;
+        if let Err(e) = canvas.check() {
+            bar.finish_and_clear();
+            bail!(Violation(format!("snapshot {id}: {e}")));
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let what = if all { format!("all {} snapshots", ids.len()) } else { format!("snapshot {}", ids[0]) };
+    println!("ok: {what} pass every check");
+    Ok(())
+}
+
+fn history(file: &Path, json: bool) -> Result<()> {
+    let history = load(file)?;
+    let rows: Vec<serde_json::Value> = history
+        .timeline()
+        .map(|(id, node)| {
+            let s = node.canvas.stats();
+            let stroke = node.stroke.as_ref().map(|st| {
+                serde_json::json!({
+                    "brush": match st.brush.kind {
+                        tripaint::stroke::BrushKind::Hard => "hard",
+                        tripaint::stroke::BrushKind::Soft { .. } => "soft",
+                    },
+                    "radius": st.brush.radius,
+                    "color": st.brush.color.0,
+                    "zoom": st.view.zoom,
+                    "samples": st.samples.len(),
+                })
+            });
+            serde_json::json!({
+                "id": id,
+                "parent": node.parent,
+                "children": node.children,
+                "stroke": stroke,
+                "points": s.points,
+                "boundary_edges": s.boundary_edges,
+                "triangles": s.triangles,
+            })
+        })
+        .collect();
+    if json {
+        let v = serde_json::json!({ "current": history.current_id(), "branches": history.branches(), "snapshots": rows });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        for (id, node) in history.timeline() {
+            let depth = path_to_root(&history, id).len();
+            let mark = if id == history.current_id() { "*" } else { " " };
+            let what = match &node.stroke {
+                None => "blank canvas".to_string(),
+                Some(st) => format!(
+                    "{:?} r={} px zoom={:e} {} samples",
+                    st.brush.kind, st.brush.radius, st.view.zoom, st.samples.len()
+                ),
+            };
+            let s = node.canvas.stats();
+            println!(
+                "{mark}{:indent$}{id}: {what}  ({} points, {} edges, {} triangles)",
+                "",
+                s.points,
+                s.boundary_edges,
+                s.triangles,
+                indent = depth.min(40)
+            );
+        }
+    }
+    Ok(())
+}

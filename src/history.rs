@@ -1,0 +1,133 @@
+//! The history of a painting as a tree of immutable snapshots.
+//!
+//! Snapshot ids are integers in creation order; 0 is the blank canvas. Painting after an undo
+//! starts a new branch: no snapshot is ever lost. Undo moves to the parent, redo to the most
+//! recently visited child, jump to any snapshot; each is O(1), a pointer moves, because every
+//! snapshot is a complete [`Canvas`] value that shares its structure with its parent.
+
+use std::sync::Arc;
+
+use crate::canvas::{Canvas, CanvasError};
+use crate::stroke::Stroke;
+
+pub type SnapshotId = u64;
+
+/// One snapshot in the tree.
+#[derive(Clone, Debug)]
+pub struct Node {
+    pub canvas: Canvas,
+    pub parent: Option<SnapshotId>,
+    /// The stroke that made this snapshot from its parent (`None` for the root).
+    pub stroke: Option<Arc<Stroke>>,
+    pub children: Vec<SnapshotId>,
+    /// The child that redo follows.
+    pub redo_child: Option<SnapshotId>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum HistoryError {
+    #[error("no snapshot {0} (the history has {1})")]
+    NoSnapshot(SnapshotId, usize),
+    #[error(transparent)]
+    Canvas(#[from] CanvasError),
+}
+
+#[derive(Clone, Debug)]
+pub struct History {
+    nodes: Vec<Node>,
+    current: SnapshotId,
+}
+
+impl History {
+    pub fn new(blank: Canvas) -> History {
+        let root = Node { canvas: blank, parent: None, stroke: None, children: Vec::new(), redo_child: None };
+        History { nodes: vec![root], current: 0 }
+    }
+
+    pub fn current_id(&self) -> SnapshotId {
+        self.current
+    }
+
+    pub fn current(&self) -> &Canvas {
+        &self.nodes[self.current as usize].canvas
+    }
+
+    pub fn node(&self, id: SnapshotId) -> Result<&Node, HistoryError> {
+        self.nodes.get(id as usize).ok_or(HistoryError::NoSnapshot(id, self.nodes.len()))
+    }
+
+    pub fn canvas(&self, id: SnapshotId) -> Result<&Canvas, HistoryError> {
+        Ok(&self.node(id)?.canvas)
+    }
+
+    /// Number of snapshots, the blank canvas included.
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// All snapshots in creation order, for scrubbing.
+    pub fn timeline(&self) -> impl Iterator<Item = (SnapshotId, &Node)> {
+        self.nodes.iter().enumerate().map(|(i, n)| (i as SnapshotId, n))
+    }
+
+    /// The tips of all branches (snapshots with no children), in creation order.
+    pub fn branches(&self) -> Vec<SnapshotId> {
+        self.timeline().filter(|(_, n)| n.children.is_empty()).map(|(i, _)| i).collect()
+    }
+
+    /// Paints `stroke` on the current snapshot; the result becomes a new child and current.
+    /// On error nothing changes.
+    pub fn paint(&mut self, stroke: Stroke) -> Result<SnapshotId, HistoryError> {
+        let canvas = self.current().paint(&stroke)?;
+        Ok(self.push(canvas, Some(Arc::new(stroke))))
+    }
+
+    /// Adds an already computed snapshot as a child of the current one (used by file loading).
+    pub fn push(&mut self, canvas: Canvas, stroke: Option<Arc<Stroke>>) -> SnapshotId {
+        let id = self.nodes.len() as SnapshotId;
+        let parent = self.current;
+        self.nodes.push(Node { canvas, parent: Some(parent), stroke, children: Vec::new(), redo_child: None });
+        let p = &mut self.nodes[parent as usize];
+        p.children.push(id);
+        p.redo_child = Some(id);
+        self.current = id;
+        id
+    }
+
+    /// Moves to the parent. Returns false at the blank canvas.
+    pub fn undo(&mut self) -> bool {
+        match self.nodes[self.current as usize].parent {
+            Some(p) => {
+                self.nodes[p as usize].redo_child = Some(self.current);
+                self.current = p;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Moves to the most recently visited child. Returns false at a branch tip.
+    pub fn redo(&mut self) -> bool {
+        match self.nodes[self.current as usize].redo_child {
+            Some(c) => {
+                self.current = c;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Makes `id` current; redo from its parent then leads back to it.
+    pub fn jump(&mut self, id: SnapshotId) -> Result<(), HistoryError> {
+        let parent = self.node(id)?.parent;
+        if let Some(p) = parent {
+            self.nodes[p as usize].redo_child = Some(id);
+        }
+        self.current = id;
+        Ok(())
+    }
+}
