@@ -1,8 +1,17 @@
 //! tripaint: vector painting with triangles.
 //!
-//! Data flow, one direction only (a module never imports one further down this list's right):
-//! `stroke` -> `vectorize` -> `canvas` (composite) -> `history` -> `render` / `io`.
+//! Data flow, one direction only; a module never imports one that comes later in this list:
+//!
+//! ```text
+//! color, stroke -> vectorize -> canvas (composite, check) -> history -> render, io, script
+//! ```
+//!
+//! The model (everything but `render`) has no GPU or UI types, so it builds, tests and
+//! benchmarks without a window.
+pub mod canvas;
 pub mod color;
+pub mod history;
+pub mod io;
 pub mod render;
 pub mod script;
 pub mod stroke;

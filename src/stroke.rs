@@ -137,12 +137,17 @@ pub enum StrokeError {
     Zoom(f64),
     #[error("view size {0}x{1} must be between 1 and 65536 pixels")]
     ViewSize(u32, u32),
+    #[error("sample {index} lies farther than 1e15 canvas units from the origin")]
+    FarAway { index: usize },
     #[error("stroke has {0} samples, more than the supported 1,000,000")]
     TooManySamples(usize),
 }
 
 /// Largest brush radius in screen pixels.
 pub const MAX_RADIUS_PX: f64 = 1e7;
+/// Largest sample coordinate accepted: far beyond any canvas, small enough that no arithmetic
+/// on it overflows.
+pub const MAX_COORDINATE: f64 = 1e15;
 /// Most samples one stroke may carry.
 pub const MAX_SAMPLES: usize = 1_000_000;
 
@@ -175,6 +180,9 @@ impl Stroke {
         for (index, s) in self.samples.iter().enumerate() {
             if !s.pos.is_finite() {
                 return Err(StrokeError::NonFinite("sample position"));
+            }
+            if s.pos.abs().max_element() > MAX_COORDINATE {
+                return Err(StrokeError::FarAway { index });
             }
             if !(s.pressure.is_finite() && (0.0..=1.0).contains(&s.pressure)) {
                 return Err(StrokeError::Pressure { index, pressure: s.pressure });

@@ -42,7 +42,7 @@ use super::triangulation::{Cdt, Triangulation, to_dvec};
 use super::{Canvas, CanvasError, ColorArcs};
 use crate::color::Rgba;
 use crate::stroke::Stroke;
-use crate::vectorize::{Contours, Level};
+use crate::vectorize::{Contour, Contours, Level, Shape};
 
 /// Most points a canvas may hold (point ids are `u32`).
 pub const MAX_POINTS: usize = u32::MAX as usize - 1;
@@ -52,6 +52,13 @@ pub(super) fn composite(
     stroke: &Stroke,
     contours: &Contours,
 ) -> Result<Canvas, CanvasError> {
+    let densified;
+    let contours = if let Shape::Soft { inner_fraction } = contours.shape {
+        densified = densify_soft(stroke, contours, inner_fraction);
+        &densified
+    } else {
+        contours
+    };
     let old = &canvas.tri;
     let mut cdt: Cdt = old.cdt.clone();
     let old_count = cdt.num_vertices();
@@ -120,7 +127,7 @@ pub(super) fn composite(
         let x = to_dvec(vh.position());
         let color_of = |face: FaceHandle<'_, InnerTag, _, _, _, _>| {
             let probe = centroid(face.positions().map(to_dvec));
-            sector_color(old, &field, stroke, on_contour.get(&v).copied(), x, probe)
+            sector_color(canvas.size, old, &field, stroke, on_contour.get(&v).copied(), x, probe)
         };
         let mut new_arcs = Vec::new();
         for e in vh.out_edges().filter(|e| e.is_constraint_edge()) {
@@ -163,6 +170,7 @@ fn insert_point(cdt: &mut Cdt, p: DVec2) -> Result<FixedVertexHandle, CanvasErro
 
 /// The new colour of point `x` in the arc that holds `probe` (see the module docs).
 fn sector_color(
+    size: DVec2,
     old: &Triangulation,
     field: &StrokeField<'_>,
     stroke: &Stroke,
@@ -172,6 +180,9 @@ fn sector_color(
 ) -> Rgba {
     let below = old.limit(x, probe);
     let coverage = match level {
+        // Where the canvas border clipped a soft stroke, its contour runs along the border but
+        // is no iso-line of the falloff: there the brush model gives the coverage.
+        Some(_) if !field.is_hard() && on_border(x, size) => field.coverage(x, probe),
         Some(level) => field.coverage_on_contour(level, probe),
         None => field.coverage(x, probe),
     };
@@ -180,6 +191,39 @@ fn sector_color(
     } else {
         stroke.brush.color.with_coverage(coverage as f32).over(below)
     }
+}
+
+/// Splits the contour segments of a soft stroke so none is longer than its falloff is wide.
+///
+/// Pruning leaves long straight segments, and a constrained Delaunay triangulation then joins the
+/// far ends of the two contours with long slivers that also touch the round caps, so the
+/// gradient across the falloff would bend. With segments no longer than the falloff width, every
+/// triangle between the contours spans it locally and the gradient is linear across it.
+fn densify_soft(stroke: &Stroke, contours: &Contours, inner_fraction: f64) -> Contours {
+    let min_radius = (0..stroke.samples.len()).map(|i| stroke.sample_radius(i)).fold(f64::INFINITY, f64::min);
+    let ramp = (min_radius * (1.0 - inner_fraction)).max(contours.grid_step * 2.0);
+    let contours_out = contours
+        .contours
+        .iter()
+        .map(|c| {
+            let n = c.points.len();
+            let mut points = Vec::with_capacity(n);
+            for i in 0..n {
+                let (a, b) = (c.points[i], c.points[(i + 1) % n]);
+                points.push(a);
+                let pieces = ((b - a).length() / ramp).ceil().min(1e4) as usize;
+                for k in 1..pieces {
+                    points.push(a + (b - a) * (k as f64 / pieces as f64));
+                }
+            }
+            Contour { level: c.level, points }
+        })
+        .collect();
+    Contours { shape: contours.shape, contours: contours_out, grid_step: contours.grid_step }
+}
+
+fn on_border(p: DVec2, size: DVec2) -> bool {
+    p.x == 0.0 || p.y == 0.0 || p.x == size.x || p.y == size.y
 }
 
 fn centroid(p: [DVec2; 3]) -> DVec2 {

@@ -36,7 +36,7 @@ use crate::vectorize::VectorizeError;
 pub use arcs::ColorArcs;
 pub use check::CheckError;
 pub use stroke_mesh::StrokeMesh;
-pub use triangulation::Triangulation;
+pub use triangulation::{RenderTri, Triangulation};
 use triangulation::{Cdt, to_point};
 
 /// A boundary edge: two point ids, smaller first.

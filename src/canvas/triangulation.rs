@@ -20,7 +20,6 @@ use spade::{ConstrainedDelaunayTriangulation, Point2, PositionInTriangulation, T
 
 use super::arcs::ColorArcs;
 use crate::color::Rgba;
-use crate::render::RenderTri;
 
 pub(crate) type Cdt = ConstrainedDelaunayTriangulation<Point2<f64>>;
 
@@ -33,6 +32,21 @@ pub(crate) fn to_point(p: DVec2) -> Point2<f64> {
 
 pub(crate) fn to_dvec(p: Point2<f64>) -> DVec2 {
     DVec2::new(p.x, p.y)
+}
+
+/// One triangle ready to draw: canvas-unit positions and the resolved straight-alpha colour of
+/// each corner. Colours are interpolated linearly in premultiplied space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderTri {
+    pub p: [DVec2; 3],
+    pub c: [Rgba; 3],
+}
+
+impl RenderTri {
+    /// A flat-shaded triangle.
+    pub fn flat(p: [DVec2; 3], c: Rgba) -> RenderTri {
+        RenderTri { p, c: [c; 3] }
+    }
 }
 
 /// A snapshot's triangulation with every corner's colour resolved.

@@ -207,12 +207,20 @@ fn paint(script_path: &Path, output: &Path, report: Option<&Path>) -> Result<()>
                 });
                 bar.inc(1);
             }
-            Event::Undo(n) => (0..n).for_each(|_| {
-                history.undo();
-            }),
-            Event::Redo(n) => (0..n).for_each(|_| {
-                history.redo();
-            }),
+            Event::Undo(n) => {
+                for _ in 0..n {
+                    if !history.undo() {
+                        break;
+                    }
+                }
+            }
+            Event::Redo(n) => {
+                for _ in 0..n {
+                    if !history.redo() {
+                        break;
+                    }
+                }
+            }
             Event::Jump(id) => history.jump(id).with_context(|| format!("event {i}"))?,
         }
     }

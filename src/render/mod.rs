@@ -16,27 +16,13 @@ pub mod reference;
 
 use std::sync::Mutex;
 
-use glam::DVec2;
 
-use crate::color::Rgba;
 
 pub use cpu::{RenderOptions, Wireframe, render, render_rows};
 pub use image::{Image, RenderError};
 
-/// One triangle ready to draw: canvas-unit positions and the resolved straight-alpha colour of
-/// each corner. Colours are interpolated linearly in premultiplied space.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RenderTri {
-    pub p: [DVec2; 3],
-    pub c: [Rgba; 3],
-}
-
-impl RenderTri {
-    /// A flat-shaded triangle.
-    pub fn flat(p: [DVec2; 3], c: Rgba) -> RenderTri {
-        RenderTri { p, c: [c; 3] }
-    }
-}
+/// The triangles the renderers draw come from the model's cached triangulation.
+pub use crate::canvas::RenderTri;
 
 /// Calls `f(y, rows)` for consecutive chunks of `chunk_rows` rows of the row-major buffer
 /// `pixels` (`width` per row; the first row is image row `y0`), on all available cores. Each
