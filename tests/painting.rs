@@ -121,7 +121,7 @@ fn red_over_blue_crossing_has_the_four_colours_of_figure_7() {
     assert_eq!(color(&c, 300.0, 300.0), white);
     // The intersection points: four boundary edges, four arcs, one of each colour.
     let mut crossings = 0;
-    for arcs in c.arcs().iter().filter(|a| a.len() == 4) {
+    for arcs in c.arcs().values().filter(|a| a.len() == 4) {
         let mut got: Vec<[u8; 4]> = arcs.0.iter().map(|(_, col)| col.to_rgba8()).collect();
         got.sort();
         let mut want: Vec<[u8; 4]> = [white, b, r, rb].iter().map(|c| c.to_rgba8()).collect();
@@ -139,7 +139,7 @@ fn strokes_outside_the_canvas_change_nothing() {
     assert_eq!(before, after);
     let half = paint(&before, &hard(20.0, BLUE, &[(1000.0, 500.0)]));
     assert_eq!(color(&half, 995.0, 500.0), BLUE);
-    assert!(half.points().iter().all(|p| p.x <= 1000.0));
+    assert!(half.points().values().all(|p| p.x <= 1000.0));
 }
 
 #[test]

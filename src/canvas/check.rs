@@ -136,8 +136,14 @@ fn check_point_arcs(
 
 /// Every invariant of a canvas and its cached triangulation (see the module docs).
 pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
-    let points: Vec<DVec2> = canvas.points.iter().copied().collect();
-    let arcs: Vec<ColorArcs> = canvas.arcs.iter().cloned().collect();
+    // Ids are dense: `0..len` in both maps (checked by comparing keys with positions).
+    if canvas.points.keys().enumerate().any(|(i, &k)| k != i as u32)
+        || canvas.arcs.keys().enumerate().any(|(i, &k)| k != i as u32)
+    {
+        return Err(CheckError::ArcCount { points: canvas.points.len(), arcs: canvas.arcs.len() });
+    }
+    let points: Vec<DVec2> = canvas.points.values().copied().collect();
+    let arcs: Vec<ColorArcs> = canvas.arcs.values().cloned().collect();
     let edges: Vec<Edge> = canvas.edges.iter().copied().collect();
     check_parts(canvas.size, canvas.background, &points, &edges, &arcs)?;
 
@@ -218,7 +224,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
             let d = ((p[(k + 1) % 3] - p[k]) + (p[(k + 2) % 3] - p[k])) / 3.0;
             let key = geometric_arc(p[k], d, &points, &incident[v as usize])
                 .ok_or(CheckError::AmbiguousCorner { tri: ids, point: v })?;
-            let arc = canvas.arcs[v as usize].color(key);
+            let arc = arcs[v as usize].color(key);
             if arc != cached[k] {
                 return Err(CheckError::CornerColor { tri: ids, point: v, cached: cached[k], arc });
             }

@@ -108,9 +108,9 @@ pub(super) fn composite(
         }
     }
     let (lo, hi) = stroke.bounds();
-    for (id, &p) in canvas.points.iter().enumerate() {
+    for (&id, &p) in canvas.points.iter() {
         if p.cmpge(lo).all() && p.cmple(hi).all() && field.in_outer(p) {
-            dirty.insert(id);
+            dirty.insert(id as usize);
         }
     }
 
@@ -118,8 +118,7 @@ pub(super) fn composite(
     let mut points = canvas.points.clone();
     let mut arcs = canvas.arcs.clone();
     for v in cdt.vertices().skip(old_count) {
-        points.push_back(to_dvec(v.position()));
-        arcs.push_back(ColorArcs::single(Rgba::TRANSPARENT));
+        points.insert(v.fix().index() as u32, to_dvec(v.position()));
     }
     let mut edges = canvas.edges.clone();
     for &v in &dirty {
@@ -142,7 +141,7 @@ pub(super) fn composite(
             new_arcs.push((None, color));
         }
         let was: BTreeSet<u32> =
-            if v < old_count { canvas.arcs[v].keys().flatten().collect() } else { BTreeSet::new() };
+            canvas.arcs.get(&(v as u32)).map_or_else(BTreeSet::new, |a| a.keys().flatten().collect());
         let now: BTreeSet<u32> = new_arcs.iter().filter_map(|(k, _)| *k).collect();
         let v32 = v as u32;
         for &u in was.difference(&now) {
@@ -151,7 +150,7 @@ pub(super) fn composite(
         for &u in now.difference(&was) {
             edges.insert((v32.min(u), v32.max(u)));
         }
-        arcs[v] = ColorArcs(new_arcs);
+        arcs.insert(v32, ColorArcs(new_arcs));
     }
 
     let tri = Arc::new(Triangulation::new(cdt, &arcs));

@@ -26,7 +26,7 @@ pub mod triangulation;
 use std::sync::Arc;
 
 use glam::DVec2;
-use imbl::{OrdSet, Vector};
+use imbl::{OrdMap, OrdSet};
 use spade::Triangulation as _;
 
 use crate::color::Rgba;
@@ -74,9 +74,9 @@ pub struct Stats {
 pub struct Canvas {
     size: DVec2,
     background: Rgba,
-    points: Vector<DVec2>,
+    points: OrdMap<u32, DVec2>,
     edges: OrdSet<Edge>,
-    arcs: Vector<ColorArcs>,
+    arcs: OrdMap<u32, ColorArcs>,
     tri: Arc<Triangulation>,
 }
 
@@ -120,7 +120,7 @@ impl Canvas {
             cdt.insert(to_point(p)).map_err(|e| CanvasError::Triangulation(format!("{e:?}")))?;
         }
         let mut edges = OrdSet::new();
-        let mut arcs = Vector::new();
+        let mut arcs = OrdMap::new();
         for i in 0..n {
             let (prev, next) = ((i + n - 1) % n, (i + 1) % n);
             cdt.add_constraint(
@@ -130,10 +130,11 @@ impl Canvas {
             edges.insert((i.min(next), i.max(next)));
             // The sector from `next` turning counter-clockwise reaches `prev` through the
             // canvas interior (the border runs counter-clockwise); from `prev` it goes outside.
-            arcs.push_back(ColorArcs(vec![(Some(next), background), (Some(prev), Rgba::TRANSPARENT)]));
+            arcs.insert(i, ColorArcs(vec![(Some(next), background), (Some(prev), Rgba::TRANSPARENT)]));
         }
         let tri = Arc::new(Triangulation::new(cdt, &arcs));
-        Ok(Canvas { size: DVec2::new(w, h), background, points: border.into_iter().collect(), edges, arcs, tri })
+        let points = border.into_iter().enumerate().map(|(i, p)| (i as u32, p)).collect();
+        Ok(Canvas { size: DVec2::new(w, h), background, points, edges, arcs, tri })
     }
 
     pub fn width(&self) -> f64 {
@@ -152,8 +153,8 @@ impl Canvas {
         self.background
     }
 
-    /// Point positions, indexed by point id.
-    pub fn points(&self) -> &Vector<DVec2> {
+    /// Point positions by point id (ids are `0..len`).
+    pub fn points(&self) -> &OrdMap<u32, DVec2> {
         &self.points
     }
 
@@ -161,8 +162,8 @@ impl Canvas {
         &self.edges
     }
 
-    /// Colour arcs, indexed by point id.
-    pub fn arcs(&self) -> &Vector<ColorArcs> {
+    /// Colour arcs by point id.
+    pub fn arcs(&self) -> &OrdMap<u32, ColorArcs> {
         &self.arcs
     }
 
@@ -200,12 +201,12 @@ impl Canvas {
         if cdt.num_vertices() != points.len() {
             return Err(CheckError::DuplicatePoints);
         }
-        let arcs: Vector<ColorArcs> = arcs.into_iter().collect();
+        let arcs: OrdMap<u32, ColorArcs> = arcs.into_iter().enumerate().map(|(i, a)| (i as u32, a)).collect();
         let tri = Arc::new(Triangulation::new(cdt, &arcs));
         let canvas = Canvas {
             size,
             background,
-            points: points.into_iter().collect(),
+            points: points.into_iter().enumerate().map(|(i, p)| (i as u32, p)).collect(),
             edges: edges.into_iter().collect(),
             arcs,
             tri,

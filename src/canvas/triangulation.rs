@@ -70,15 +70,15 @@ impl std::fmt::Debug for Triangulation {
 
 impl Triangulation {
     /// Resolves every corner colour of `cdt` from `arcs` (indexed by point id = vertex index).
-    pub(crate) fn new(cdt: Cdt, arcs: &imbl::Vector<ColorArcs>) -> Triangulation {
+    pub(crate) fn new(cdt: Cdt, arcs: &imbl::OrdMap<u32, ColorArcs>) -> Triangulation {
         let keys = sector_keys(&cdt);
         let mut face_colors = vec![[Rgba::TRANSPARENT; 3]; cdt.all_faces().len()];
         let mut render = Vec::with_capacity(cdt.num_inner_faces());
         for face in cdt.inner_faces() {
             let mut c = [Rgba::TRANSPARENT; 3];
             for (i, e) in face.adjacent_edges().iter().enumerate() {
-                let v = e.from().fix().index();
-                c[i] = arcs[v].color(keys[e.fix().index()]);
+                let v = e.from().fix().index() as u32;
+                c[i] = arcs.get(&v).map_or(Rgba::TRANSPARENT, |a| a.color(keys[e.fix().index()]));
             }
             face_colors[face.fix().index()] = c;
             render.push(RenderTri { p: face.positions().map(to_dvec), c });

@@ -277,8 +277,8 @@ fn wireframe_of(canvas: &Canvas, tris: &[RenderTri]) -> Wireframe {
         }
     }
     let points = canvas.points();
-    let boundary_edges = canvas.edges().iter().map(|&(a, b)| [points[a as usize], points[b as usize]]).collect();
-    Wireframe { triangle_edges, boundary_edges, points: points.iter().copied().collect() }
+    let boundary_edges = canvas.edges().iter().map(|&(a, b)| [points[&a], points[&b]]).collect();
+    Wireframe { triangle_edges, boundary_edges, points: points.values().copied().collect() }
 }
 
 fn is_hull(canvas: &Canvas, a: DVec2, b: DVec2) -> bool {
