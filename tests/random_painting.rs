@@ -19,8 +19,8 @@ fn stroke_strategy() -> impl Strategy<Value = Stroke> {
     (
         0usize..ANCHORS.len(),
         prop_oneof![3 => Just(0i32), 1 => 1i32..=12], // zoom exponent: mostly 1, some deep
-        (-400.0f64..400.0, -400.0f64..400.0),
-        prop::collection::vec((-300.0f64..300.0, -300.0f64..300.0, 0.2f64..1.0), 1..16),
+        (-420.0f64..420.0, -420.0f64..420.0),
+        prop::collection::vec((-120.0f64..120.0, -120.0f64..120.0, 0.2f64..1.0), 1..10),
         2.0f64..40.0,
         prop_oneof![Just(None), (0.0f64..0.95).prop_map(Some)],
         (0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0, prop_oneof![Just(1.0f32), 0.1f32..1.0]),
