@@ -20,6 +20,7 @@
 //!              d
 //! ```
 
+use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::color::Rgba;
@@ -56,4 +57,44 @@ impl ColorArcs {
     pub fn is_empty(&self) -> bool {
         self.0.is_empty()
     }
+}
+
+/// The paper's rule: the arc whose sector contains the direction `d` from `p` starts at the
+/// boundary edge nearest clockwise of it. `None` if the direction lies exactly
+/// along a boundary edge. Angles are compared with cross products, not `atan2`, so sectors a few
+/// ulps wide at extreme zoom are still told apart.
+pub(crate) fn arc_key_towards(
+    p: DVec2,
+    d: DVec2,
+    boundaries: impl Iterator<Item = (u32, DVec2)>,
+) -> Option<Option<u32>> {
+    // Half-turn index of `e` measured clockwise from `d`: 0 within (0, pi), 1 at pi, 2 beyond.
+    let half = |e: DVec2| {
+        let s = d.perp_dot(e);
+        if s < 0.0 {
+            0
+        } else if s == 0.0 {
+            1
+        } else {
+            2
+        }
+    };
+    let mut best: Option<(DVec2, u32)> = None;
+    for (b, q) in boundaries {
+        let e = q - p;
+        if d.perp_dot(e) == 0.0 && d.dot(e) > 0.0 {
+            return None;
+        }
+        let better = match best {
+            None => true,
+            Some((cur, _)) => {
+                let (h, hc) = (half(e), half(cur));
+                h < hc || (h == hc && e.perp_dot(cur) < 0.0)
+            }
+        };
+        if better {
+            best = Some((e, b));
+        }
+    }
+    Some(best.map(|(_, b)| b))
 }

@@ -8,8 +8,8 @@
 //!    arcs are aligned with boundary edges, disjoint and cover 2 pi by construction), or a single
 //!    unkeyed arc when it has none; no two of a point's boundary edges leave in the same direction
 //!    (that would be an empty arc); every colour is valid;
-//! 3. the boundary edges are exactly the triangulation's constraint edges, and each is an edge of
-//!    the triangles, so no triangle crosses one;
+//! 3. the cached triangulation's adjacency agrees with its triangles and every point is a corner;
+//!    every boundary edge is an edge of the triangles, so no triangle crosses one;
 //! 4. the triangles tile the canvas: each has positive area, each interior edge is shared by two
 //!    triangles in opposite directions, the others lie on the canvas border, and the areas sum to
 //!    the canvas area;
@@ -21,6 +21,7 @@ use std::collections::{BTreeSet, HashMap};
 
 use glam::DVec2;
 
+use super::arcs::arc_key_towards;
 use super::{Canvas, ColorArcs, Edge};
 use crate::color::Rgba;
 
@@ -42,10 +43,12 @@ pub enum CheckError {
     EmptyArc { point: u32, a: u32, b: u32 },
     #[error("point {0} has an invalid colour")]
     BadColor(u32),
-    #[error("boundary edge {0:?} is not a constraint of the triangulation")]
+    #[error("boundary edge {0:?} is not an edge of the triangulation")]
     EdgeNotConstrained(Edge),
-    #[error("constraint edge {0:?} of the triangulation is not a boundary edge")]
-    ExtraConstraint(Edge),
+    #[error("triangle {0}'s adjacency entries are inconsistent")]
+    Adjacency(u64),
+    #[error("point {0} is not a corner of any triangle")]
+    UnusedPoint(u32),
     #[error("triangle {0:?} has zero or negative area")]
     DegenerateTriangle([u32; 3]),
     #[error("edge {0:?} is used by more than two triangles or twice in one direction (overlap)")]
@@ -147,27 +150,36 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     let edges: Vec<Edge> = canvas.edges.iter().copied().collect();
     check_parts(canvas.size, canvas.background, &points, &edges, &arcs)?;
 
-    let tri = canvas.triangulation();
-    let cdt = &tri.cdt;
-    use spade::Triangulation as _;
-    if cdt.num_vertices() != points.len() {
-        return Err(CheckError::TriangulationPoints { tri: cdt.num_vertices(), model: points.len() });
-    }
-    for v in cdt.vertices() {
-        let p = v.position();
-        if DVec2::new(p.x, p.y) != points[v.fix().index()] {
-            return Err(CheckError::BadPoint(v.fix().index() as u32));
+    // The cached triangulation: adjacency agrees with the triangles, every point is used.
+    let mesh = &canvas.mesh;
+    let mut used = vec![false; points.len()];
+    for (&id, t) in mesh.tris.iter() {
+        for k in 0..3 {
+            let v = t.v[k] as usize;
+            if v >= points.len() {
+                return Err(CheckError::TriangulationPoints { tri: v + 1, model: points.len() });
+            }
+            used[v] = true;
+            if mesh.by_edge.get(&(t.v[k], t.v[(k + 1) % 3])) != Some(&id) {
+                return Err(CheckError::Adjacency(id));
+            }
         }
     }
-
-    // 3. Boundary edges are exactly the constraints.
-    let constraints: BTreeSet<Edge> = tri.constraint_edges().collect();
-    if let Some(&e) = canvas.edges.iter().find(|e| !constraints.contains(e)) {
-        return Err(CheckError::EdgeNotConstrained(e));
+    if mesh.by_edge.len() != 3 * mesh.tris.len() {
+        return Err(CheckError::Adjacency(u64::MAX));
     }
-    if let Some(&e) = constraints.iter().find(|e| !canvas.edges.contains(*e)) {
-        return Err(CheckError::ExtraConstraint(e));
+    if let Some(v) = used.iter().position(|&u| !u) {
+        return Err(CheckError::UnusedPoint(v as u32));
     }
+    for (&v, t) in mesh.vertex_tri.iter() {
+        if !mesh.tris.get(t).is_some_and(|t| t.v.contains(&v)) {
+            return Err(CheckError::UnusedPoint(v));
+        }
+    }
+    if mesh.spatial.len() != points.len() {
+        return Err(CheckError::TriangulationPoints { tri: mesh.spatial.len(), model: points.len() });
+    }
+    let tri = canvas.triangulation();
 
     // 4. Tiling.
     let mut uses: HashMap<Edge, (u8, u8)> = HashMap::new();
@@ -222,7 +234,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
             // Direction to the centroid, from differences only: rounding the centroid itself to
             // absolute coordinates could put it on a boundary line at extreme zoom.
             let d = ((p[(k + 1) % 3] - p[k]) + (p[(k + 2) % 3] - p[k])) / 3.0;
-            let key = geometric_arc(p[k], d, &points, &incident[v as usize])
+            let key = arc_key_towards(p[k], d, incident[v as usize].iter().map(|&b| (b, points[b as usize])))
                 .ok_or(CheckError::AmbiguousCorner { tri: ids, point: v })?;
             let arc = arcs[v as usize].color(key);
             if arc != cached[k] {
@@ -233,41 +245,3 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     Ok(())
 }
 
-/// The paper's rule: the arc whose sector contains the direction `d` from `p` starts at the
-/// boundary edge nearest clockwise of it. `None` if the direction lies exactly
-/// along a boundary edge. Angles are compared with cross products, not `atan2`, so sectors a few
-/// ulps wide at extreme zoom are still told apart.
-fn geometric_arc(p: DVec2, d: DVec2, points: &[DVec2], boundaries: &[u32]) -> Option<Option<u32>> {
-    if boundaries.is_empty() {
-        return Some(None);
-    }
-    // Half-turn index of `e` measured clockwise from `d`: 0 within (0, pi), 1 at pi, 2 beyond.
-    let half = |e: DVec2| {
-        let s = d.perp_dot(e);
-        if s < 0.0 {
-            0
-        } else if s == 0.0 {
-            1
-        } else {
-            2
-        }
-    };
-    let mut best: Option<(DVec2, u32)> = None;
-    for &b in boundaries {
-        let e = points[b as usize] - p;
-        if d.perp_dot(e) == 0.0 && d.dot(e) > 0.0 {
-            return None;
-        }
-        let better = match best {
-            None => true,
-            Some((cur, _)) => {
-                let (h, hc) = (half(e), half(cur));
-                h < hc || (h == hc && e.perp_dot(cur) < 0.0)
-            }
-        };
-        if better {
-            best = Some((e, b));
-        }
-    }
-    best.map(|(_, b)| Some(b))
-}

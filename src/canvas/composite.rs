@@ -30,15 +30,15 @@
 //! The whole canvas triangulation is copied per stroke here; the rest of the canvas keeps its
 //! points, boundaries and arcs shared with the previous snapshot.
 
-use std::collections::{BTreeMap, BTreeSet};
-use std::sync::Arc;
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 
 use glam::DVec2;
-use spade::handles::{FaceHandle, FixedVertexHandle, InnerTag};
+use spade::handles::{FaceHandle, FixedFaceHandle, FixedVertexHandle, InnerTag};
 use spade::{Point2, PositionInTriangulation, Triangulation as _};
 
+use super::arcs::arc_key_towards;
 use super::stroke_mesh::StrokeField;
-use super::triangulation::{Cdt, Triangulation, to_dvec};
+use super::triangulation::{Cdt, sector_keys, to_dvec, to_point};
 use super::{Canvas, CanvasError, ColorArcs};
 use crate::color::Rgba;
 use crate::stroke::Stroke;
@@ -59,10 +59,44 @@ pub(super) fn composite(
     } else {
         contours
     };
-    let old = &canvas.tri;
-    let mut cdt: Cdt = old.cdt.clone();
-    let old_count = cdt.num_vertices();
     let field = StrokeField::new(stroke, contours);
+    let size = canvas.size;
+    let (old_points, old_edges, old_mesh) = (&canvas.points, &canvas.edges, &canvas.mesh);
+
+    // 0. The region to retriangulate (5.4): every triangle near the stroke, and the full star of
+    //    each of their points, so that every point whose arcs can change keeps its whole
+    //    neighbourhood inside the region.
+    let region = affected_region(canvas, contours)?;
+    let mut local_ids: Vec<u32> = region.iter().flat_map(|t| old_mesh.tris[t].v).collect();
+    local_ids.sort_unstable();
+    local_ids.dedup();
+    let local_of: HashMap<u32, usize> = local_ids.iter().enumerate().map(|(i, &g)| (g, i)).collect();
+    let mut ring: HashSet<(u32, u32)> = HashSet::new();
+    let mut constraints: BTreeSet<(u32, u32)> = BTreeSet::new();
+    for t in &region {
+        let v = old_mesh.tris[t].v;
+        for k in 0..3 {
+            let (a, b) = (v[k], v[(k + 1) % 3]);
+            let key = (a.min(b), a.max(b));
+            if !old_mesh.twin(a, b).is_some_and(|n| region.contains(&n)) {
+                ring.insert(key);
+                constraints.insert(key);
+            } else if old_edges.contains(&key) {
+                constraints.insert(key);
+            }
+        }
+    }
+    let verts: Vec<Point2<f64>> = local_ids.iter().map(|g| to_point(old_points[g])).collect();
+    let cons: Vec<[usize; 2]> = constraints.iter().map(|(a, b)| [local_of[a], local_of[b]]).collect();
+    let mut conflicts = 0usize;
+    let mut cdt = Cdt::try_bulk_load_cdt(verts, cons, |_| conflicts += 1)
+        .map_err(|e| CanvasError::Triangulation(format!("{e:?}")))?;
+    let old_count = local_ids.len();
+    if conflicts > 0 || cdt.num_vertices() != old_count {
+        return Err(CanvasError::Triangulation("the region to retriangulate is not planar".into()));
+    }
+    let base = old_points.len();
+    let gid = |l: usize| if l < old_count { local_ids[l] } else { (base + l - old_count) as u32 };
 
     // 1. Points and boundaries.
     let mut on_contour: BTreeMap<usize, Level> = BTreeMap::new();
@@ -77,18 +111,16 @@ pub(super) fn composite(
         while handles.len() > 1 && handles.first() == handles.last() {
             handles.pop();
         }
-        if cdt.num_vertices() > MAX_POINTS {
+        if base + cdt.num_vertices() - old_count > MAX_POINTS {
             return Err(CanvasError::TooManyPoints(MAX_POINTS));
         }
         let n = handles.len();
         if n < 2 {
             continue;
         }
-        for i in 0..n {
+        let segments = if n == 2 { 1 } else { n };
+        for i in 0..segments {
             let (a, b) = (handles[i], handles[(i + 1) % n]);
-            if n == 2 && i == 1 {
-                break;
-            }
             for e in cdt.add_constraint_and_split(a, b, |p| p) {
                 for v in cdt.directed_edge(e).vertices() {
                     on_contour.entry(v.fix().index()).or_insert(contour.level);
@@ -97,7 +129,7 @@ pub(super) fn composite(
         }
     }
 
-    // 2. Which points change.
+    // 2. Which points change (local indices).
     let mut dirty: BTreeSet<usize> = on_contour.keys().copied().collect();
     dirty.extend(old_count..cdt.num_vertices());
     for &v in on_contour.keys() {
@@ -108,53 +140,167 @@ pub(super) fn composite(
         }
     }
     let (lo, hi) = stroke.bounds();
-    for (&id, &p) in canvas.points.iter() {
+    for (l, g) in local_ids.iter().enumerate() {
+        let p = old_points[g];
         if p.cmpge(lo).all() && p.cmple(hi).all() && field.in_outer(p) {
-            dirty.insert(id as usize);
+            dirty.insert(l);
         }
     }
 
     // 3. Colours, and the boundary edge set.
-    let mut points = canvas.points.clone();
-    let mut arcs = canvas.arcs.clone();
+    let mut points = old_points.clone();
+    let mut mesh = old_mesh.edited();
     for v in cdt.vertices().skip(old_count) {
-        points.insert(v.fix().index() as u32, to_dvec(v.position()));
+        let (g, p) = (gid(v.fix().index()), to_dvec(v.position()));
+        points.insert(g, p);
+        mesh.add_point(g, p, size);
     }
-    let mut edges = canvas.edges.clone();
+    let mut arcs = canvas.arcs.clone();
+    let mut edges = old_edges.clone();
+    let mut hint = None;
     for &v in &dirty {
         let vh = cdt.vertex(FixedVertexHandle::from_index(v));
-        let x = to_dvec(vh.position());
-        let color_of = |face: FaceHandle<'_, InnerTag, _, _, _, _>| {
+        let (g, x) = (gid(v), to_dvec(vh.position()));
+        if let Some(&t) = old_mesh.vertex_tri.get(&g) {
+            hint = Some(t);
+        }
+        let level = on_contour.get(&v).copied();
+        let mut color_of = |face: FaceHandle<'_, InnerTag, _, _, _, _>| {
             let probe = centroid(face.positions().map(to_dvec));
-            sector_color(canvas.size, old, &field, stroke, on_contour.get(&v).copied(), x, probe)
+            let (below, at) = old_mesh.limit(old_points, old_edges, x, probe, hint);
+            hint = at;
+            over_with_coverage(size, &field, stroke, level, x, probe, below)
         };
         let mut new_arcs = Vec::new();
         for e in vh.out_edges().filter(|e| e.is_constraint_edge()) {
-            let color = e.face().as_inner().map_or(Rgba::TRANSPARENT, color_of);
-            new_arcs.push((Some(e.to().fix().index() as u32), color));
+            let color = e.face().as_inner().map_or(Rgba::TRANSPARENT, &mut color_of);
+            new_arcs.push((Some(gid(e.to().fix().index())), color));
         }
         if new_arcs.is_empty() {
-            let color = vh
-                .out_edges()
-                .find_map(|e| e.face().as_inner())
-                .map_or(Rgba::TRANSPARENT, color_of);
-            new_arcs.push((None, color));
+            let face = vh.out_edges().find_map(|e| e.face().as_inner());
+            new_arcs.push((None, face.map_or(Rgba::TRANSPARENT, &mut color_of)));
         }
-        let was: BTreeSet<u32> =
-            canvas.arcs.get(&(v as u32)).map_or_else(BTreeSet::new, |a| a.keys().flatten().collect());
+        let was: BTreeSet<u32> = canvas.arcs.get(&g).map_or_else(BTreeSet::new, |a| a.keys().flatten().collect());
         let now: BTreeSet<u32> = new_arcs.iter().filter_map(|(k, _)| *k).collect();
-        let v32 = v as u32;
         for &u in was.difference(&now) {
-            edges.remove(&(v32.min(u), v32.max(u)));
+            edges.remove(&(g.min(u), g.max(u)));
         }
         for &u in now.difference(&was) {
-            edges.insert((v32.min(u), v32.max(u)));
+            edges.insert((g.min(u), g.max(u)));
         }
-        arcs.insert(v32, ColorArcs(new_arcs));
+        arcs.insert(g, ColorArcs(new_arcs));
     }
 
-    let tri = Arc::new(Triangulation::new(cdt, &arcs));
-    Ok(Canvas { size: canvas.size, background: canvas.background, points, edges, arcs, tri })
+    // 4. Replace the region's triangles by the new ones inside the ring.
+    let keys = sector_keys(&cdt);
+    let inside = faces_inside_ring(&cdt, &ring, &gid, dirty.first().copied());
+    for t in &region {
+        mesh.remove(*t);
+    }
+    for f in inside {
+        let face = cdt.face(f);
+        let edges_of = face.adjacent_edges();
+        let v = edges_of.map(|e| gid(e.from().fix().index()));
+        let p = v.map(|g| points[&g]);
+        let mut c = [Rgba::TRANSPARENT; 3];
+        for k in 0..3 {
+            let arcs_k = &arcs[&v[k]];
+            let key = if dirty.contains(&edges_of[k].from().fix().index()) {
+                // Points whose whole star is local: exact topological rule.
+                keys[edges_of[k].fix().index()].map(|l| gid(l as usize))
+            } else {
+                let d = ((p[(k + 1) % 3] - p[k]) + (p[(k + 2) % 3] - p[k])) / 3.0;
+                let around = arcs_k.keys().flatten().map(|b| (b, points[&b]));
+                arc_key_towards(p[k], d, around).unwrap_or(arcs_k.0[0].0)
+            };
+            c[k] = arcs_k.color(key);
+        }
+        mesh.insert(v, c);
+    }
+    Ok(Canvas { size, background: canvas.background, points, edges, arcs, mesh })
+}
+
+/// The old triangles to retriangulate: every triangle whose bounding box meets the contours'
+/// bounding box, found by a flood fill from the triangle under the first contour point, plus the
+/// star of each of their points.
+fn affected_region(canvas: &Canvas, contours: &Contours) -> Result<BTreeSet<u64>, CanvasError> {
+    let (points, mesh) = (&canvas.points, &canvas.mesh);
+    let mut lo = DVec2::splat(f64::INFINITY);
+    let mut hi = DVec2::splat(f64::NEG_INFINITY);
+    for p in contours.contours.iter().flat_map(|c| &c.points) {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    let pad = contours.grid_step;
+    let (lo, hi) = (lo - DVec2::splat(pad), hi + DVec2::splat(pad));
+    let first = contours.contours[0].points[0];
+    let seed = mesh
+        .locate(points, first, mesh.hint(first, canvas.size))
+        .ok_or_else(|| CanvasError::Triangulation("stroke point outside the mesh".into()))?;
+    let meets = |t: u64| {
+        let v = mesh.tris[&t].v.map(|i| points[&i]);
+        let (tl, th) = (v[0].min(v[1]).min(v[2]), v[0].max(v[1]).max(v[2]));
+        tl.cmple(hi).all() && th.cmpge(lo).all()
+    };
+    let mut near: BTreeSet<u64> = BTreeSet::from([seed]);
+    let mut queue = vec![seed];
+    while let Some(t) = queue.pop() {
+        let v = mesh.tris[&t].v;
+        for k in 0..3 {
+            if let Some(n) = mesh.twin(v[k], v[(k + 1) % 3])
+                && !near.contains(&n)
+                && meets(n)
+            {
+                near.insert(n);
+                queue.push(n);
+            }
+        }
+    }
+    let mut corners: Vec<u32> = near.iter().flat_map(|t| mesh.tris[t].v).collect();
+    corners.sort_unstable();
+    corners.dedup();
+    let mut region = near;
+    let mut star = Vec::new();
+    for v in corners {
+        star.clear();
+        mesh.star(v, &mut star);
+        region.extend(star.iter().copied());
+    }
+    Ok(region)
+}
+
+/// The faces of the local triangulation inside the region's ring: a flood fill from a face at
+/// `seed` (a point strictly inside the region) that never crosses a ring edge.
+fn faces_inside_ring(
+    cdt: &Cdt,
+    ring: &HashSet<(u32, u32)>,
+    gid: &impl Fn(usize) -> u32,
+    seed: Option<usize>,
+) -> Vec<FixedFaceHandle<InnerTag>> {
+    let Some(seed) = seed else { return Vec::new() };
+    let Some(start) = cdt.vertex(FixedVertexHandle::from_index(seed)).out_edges().find_map(|e| e.face().as_inner())
+    else {
+        return Vec::new();
+    };
+    let mut seen: HashSet<FixedFaceHandle<InnerTag>> = HashSet::from([start.fix()]);
+    let mut queue = vec![start.fix()];
+    let mut out = Vec::new();
+    while let Some(f) = queue.pop() {
+        out.push(f);
+        for e in cdt.face(f).adjacent_edges() {
+            let (a, b) = (gid(e.from().fix().index()), gid(e.to().fix().index()));
+            if ring.contains(&(a.min(b), a.max(b))) {
+                continue;
+            }
+            if let Some(n) = e.rev().face().as_inner()
+                && seen.insert(n.fix())
+            {
+                queue.push(n.fix());
+            }
+        }
+    }
+    out.sort_unstable_by_key(|f| f.index());
+    out
 }
 
 /// Adds `p` to the triangulation, reusing the point already there if one has that exact
@@ -167,17 +313,17 @@ fn insert_point(cdt: &mut Cdt, p: DVec2) -> Result<FixedVertexHandle, CanvasErro
     cdt.insert(p).map_err(|e| CanvasError::Triangulation(format!("{e:?} at {p:?}")))
 }
 
-/// The new colour of point `x` in the arc that holds `probe` (see the module docs).
-fn sector_color(
+/// The new colour of point `x` in the arc that holds `probe`: the stroke's coverage there
+/// (see the module docs) over `below`, the old colour there.
+fn over_with_coverage(
     size: DVec2,
-    old: &Triangulation,
     field: &StrokeField<'_>,
     stroke: &Stroke,
     level: Option<Level>,
     x: DVec2,
     probe: DVec2,
+    below: Rgba,
 ) -> Rgba {
-    let below = old.limit(x, probe);
     let coverage = match level {
         // Where the canvas border clipped a soft stroke, its contour runs along the border but
         // is no iso-line of the falloff: there the brush model gives the coverage.

@@ -20,10 +20,9 @@
 pub mod arcs;
 pub mod check;
 mod composite;
+pub mod mesh;
 pub mod stroke_mesh;
 pub mod triangulation;
-
-use std::sync::Arc;
 
 use glam::DVec2;
 use imbl::{OrdMap, OrdSet};
@@ -37,7 +36,8 @@ pub use arcs::ColorArcs;
 pub use check::CheckError;
 pub use stroke_mesh::StrokeMesh;
 pub use triangulation::{RenderTri, Triangulation};
-use triangulation::{Cdt, to_point};
+use mesh::Mesh;
+use triangulation::{Cdt, mesh_from_cdt, to_point};
 
 /// A boundary edge: two point ids, smaller first.
 pub type Edge = (u32, u32);
@@ -77,7 +77,7 @@ pub struct Canvas {
     points: OrdMap<u32, DVec2>,
     edges: OrdSet<Edge>,
     arcs: OrdMap<u32, ColorArcs>,
-    tri: Arc<Triangulation>,
+    mesh: Mesh,
 }
 
 impl PartialEq for Canvas {
@@ -132,9 +132,10 @@ impl Canvas {
             // canvas interior (the border runs counter-clockwise); from `prev` it goes outside.
             arcs.insert(i, ColorArcs(vec![(Some(next), background), (Some(prev), Rgba::TRANSPARENT)]));
         }
-        let tri = Arc::new(Triangulation::new(cdt, &arcs));
+        let size = DVec2::new(w, h);
+        let mesh = mesh_from_cdt(&cdt, &arcs, size);
         let points = border.into_iter().enumerate().map(|(i, p)| (i as u32, p)).collect();
-        Ok(Canvas { size: DVec2::new(w, h), background, points, edges, arcs, tri })
+        Ok(Canvas { size, background, points, edges, arcs, mesh })
     }
 
     pub fn width(&self) -> f64 {
@@ -168,15 +169,15 @@ impl Canvas {
     }
 
     /// The cached triangulation of this snapshot.
-    pub fn triangulation(&self) -> &Triangulation {
-        &self.tri
+    pub fn triangulation(&self) -> Triangulation<'_> {
+        Triangulation { mesh: &self.mesh, points: &self.points }
     }
 
     pub fn stats(&self) -> Stats {
         Stats {
             points: self.points.len(),
             boundary_edges: self.edges.len(),
-            triangles: self.tri.num_triangles(),
+            triangles: self.mesh.num_triangles(),
         }
     }
 
@@ -202,14 +203,14 @@ impl Canvas {
             return Err(CheckError::DuplicatePoints);
         }
         let arcs: OrdMap<u32, ColorArcs> = arcs.into_iter().enumerate().map(|(i, a)| (i as u32, a)).collect();
-        let tri = Arc::new(Triangulation::new(cdt, &arcs));
+        let mesh = mesh_from_cdt(&cdt, &arcs, size);
         let canvas = Canvas {
             size,
             background,
             points: points.into_iter().enumerate().map(|(i, p)| (i as u32, p)).collect(),
             edges: edges.into_iter().collect(),
             arcs,
-            tri,
+            mesh,
         };
         canvas.check()?;
         Ok(canvas)
@@ -217,7 +218,7 @@ impl Canvas {
 
     /// The painted colour at canvas point `p`, or `None` outside the canvas.
     pub fn color_at(&self, p: DVec2) -> Option<Rgba> {
-        self.tri.color_at(p)
+        self.triangulation().color_at(p, self.size)
     }
 
     /// Validates every invariant (see [`check`]).

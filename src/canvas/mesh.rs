@@ -1,0 +1,254 @@
+//! The persistent triangulation cached with every snapshot.
+//!
+//! Triangles live in `imbl` maps, so a snapshot shares every triangle that a stroke did not touch
+//! with its parent, and cloning a snapshot is O(1):
+//!
+//! * `tris`: triangle id -> the three point ids (counter-clockwise in (x, y)) and the resolved
+//!   colour of each corner. Ids are handed out in creation order, so the triangles one stroke
+//!   creates sit side by side in the tree and the stroke copies only the few tree nodes along
+//!   that run, plus the nodes of the older triangles it replaces.
+//! * `by_edge`: directed edge `a -> b` -> the triangle on its left. This is the adjacency that
+//!   walks use (point location, and the side-aware colour limit of compositing).
+//! * `vertex_tri`: point id -> one triangle incident to it.
+//! * `spatial`: the points ordered along a Z-order (Morton) curve of their quantised positions.
+//!   It is the spatial index: it has every scale at once, so a stroke at zoom 10^12 finds its
+//!   neighbours as quickly as one at zoom 1, and keys that follow space mean the points a
+//!   stroke adds land in neighbouring tree nodes. A query takes the nearest key along the
+//!   curve as the start of a walk, which then reaches the target in a few steps.
+
+use std::sync::{Arc, OnceLock};
+
+use glam::DVec2;
+use imbl::{OrdMap, OrdSet};
+
+use super::Edge;
+use super::triangulation::{RenderTri, barycentric, segments_cross};
+use crate::color::Rgba;
+
+/// Most triangles a walk visits before point location falls back to a scan of every triangle.
+const MAX_WALK: usize = 1 << 16;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tri {
+    pub v: [u32; 3],
+    pub c: [Rgba; 3],
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct Mesh {
+    pub(crate) tris: OrdMap<u64, Tri>,
+    pub(crate) by_edge: OrdMap<(u32, u32), u64>,
+    pub(crate) vertex_tri: OrdMap<u32, u64>,
+    pub(crate) spatial: OrdMap<u128, u32>,
+    pub(crate) next_tri: u64,
+    /// Flat triangle list for renderers, built once per snapshot on first use.
+    render: Arc<OnceLock<Vec<RenderTri>>>,
+}
+
+/// Position along the Z-order curve of `p` in a canvas of `size`: each coordinate quantised to
+/// 64 bits of its fraction of the canvas side, bits interleaved.
+pub(crate) fn morton(p: DVec2, size: DVec2) -> u128 {
+    let q = |v: f64, s: f64| ((v / s).clamp(0.0, 1.0) * (u64::MAX as f64)) as u64;
+    let spread = |x: u64| {
+        let mut r = 0u128;
+        for bit in 0..64 {
+            r |= (((x >> bit) & 1) as u128) << (2 * bit);
+        }
+        r
+    };
+    spread(q(p.x, size.x)) | (spread(q(p.y, size.y)) << 1)
+}
+
+impl Mesh {
+    pub fn num_triangles(&self) -> usize {
+        self.tris.len()
+    }
+
+    pub fn triangles(&self, points: &OrdMap<u32, DVec2>) -> &[RenderTri] {
+        self.render.get_or_init(|| {
+            self.tris
+                .values()
+                .map(|t| RenderTri { p: t.v.map(|i| points[&i]), c: t.c })
+                .collect()
+        })
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = (u64, &Tri)> + '_ {
+        self.tris.iter().map(|(&k, t)| (k, t))
+    }
+
+    /// A copy that will get its own render list (after an edit).
+    pub(crate) fn edited(&self) -> Mesh {
+        Mesh { render: Arc::new(OnceLock::new()), ..self.clone() }
+    }
+
+    pub(crate) fn add_point(&mut self, id: u32, p: DVec2, size: DVec2) {
+        self.spatial.insert(morton(p, size), id);
+    }
+
+    /// Adds a triangle (counter-clockwise point ids) and its adjacency.
+    pub(crate) fn insert(&mut self, v: [u32; 3], c: [Rgba; 3]) -> u64 {
+        let id = self.next_tri;
+        self.next_tri += 1;
+        self.tris.insert(id, Tri { v, c });
+        for k in 0..3 {
+            self.by_edge.insert((v[k], v[(k + 1) % 3]), id);
+            self.vertex_tri.insert(v[k], id);
+        }
+        id
+    }
+
+    /// Removes a triangle and the adjacency entries that still point at it.
+    pub(crate) fn remove(&mut self, id: u64) {
+        if let Some(t) = self.tris.remove(&id) {
+            for k in 0..3 {
+                let e = (t.v[k], t.v[(k + 1) % 3]);
+                if self.by_edge.get(&e) == Some(&id) {
+                    self.by_edge.remove(&e);
+                }
+            }
+        }
+    }
+
+    /// The triangle on the other side of the edge `a -> b` of some triangle (the one left of
+    /// `b -> a`), if any.
+    pub(crate) fn twin(&self, a: u32, b: u32) -> Option<u64> {
+        self.by_edge.get(&(b, a)).copied()
+    }
+
+    /// A triangle near `p`, to start a walk from: one incident to the point nearest to `p`
+    /// along the Z-order curve.
+    pub(crate) fn hint(&self, p: DVec2, size: DVec2) -> Option<u64> {
+        let key = morton(p, size);
+        let near = self.spatial.get_prev(&key).or_else(|| self.spatial.get_next(&key))?;
+        self.vertex_tri.get(near.1).copied()
+    }
+
+    /// The triangle containing `p` (on its boundary counts), by a visibility walk from `hint`;
+    /// `None` outside the mesh.
+    pub(crate) fn locate(&self, points: &OrdMap<u32, DVec2>, p: DVec2, hint: Option<u64>) -> Option<u64> {
+        let mut t = hint.filter(|h| self.tris.contains_key(h)).or_else(|| self.tris.keys().next().copied())?;
+        for step in 0..MAX_WALK {
+            let tri = &self.tris[&t];
+            let q = tri.v.map(|i| points[&i] - p);
+            // Edges whose line has p strictly on the outer side.
+            let mut outside = [false; 3];
+            for k in 0..3 {
+                outside[k] = q[k].perp_dot(q[(k + 1) % 3]) < 0.0;
+            }
+            let n_out = outside.iter().filter(|&&o| o).count();
+            if n_out == 0 {
+                return Some(t);
+            }
+            // With two candidate edges, alternate the choice: this stochastic-style visibility
+            // walk cannot cycle forever in a non-Delaunay triangulation.
+            let pick = if n_out == 2 { step % 2 } else { 0 };
+            let k = (0..3).filter(|&k| outside[k]).nth(pick).expect("counted above");
+            match self.twin(tri.v[k], tri.v[(k + 1) % 3]) {
+                Some(next) => t = next,
+                None => return None,
+            }
+        }
+        self.scan(points, p)
+    }
+
+    fn scan(&self, points: &OrdMap<u32, DVec2>, p: DVec2) -> Option<u64> {
+        self.tris.iter().find_map(|(&id, t)| {
+            let q = t.v.map(|i| points[&i] - p);
+            (0..3).all(|k| q[k].perp_dot(q[(k + 1) % 3]) >= 0.0).then_some(id)
+        })
+    }
+
+    /// The colour field at `x` as seen from `probe`, walking from the triangle containing
+    /// `probe` towards `x` without crossing a boundary edge (see compositing).
+    pub(crate) fn limit(
+        &self,
+        points: &OrdMap<u32, DVec2>,
+        edges: &OrdSet<Edge>,
+        x: DVec2,
+        probe: DVec2,
+        hint: Option<u64>,
+    ) -> (Rgba, Option<u64>) {
+        let Some(mut t) = self.locate(points, probe, hint) else {
+            return (Rgba::TRANSPARENT, hint);
+        };
+        for _ in 0..MAX_WALK {
+            let tri = &self.tris[&t];
+            let pts = tri.v.map(|i| points[&i]);
+            let bary = barycentric(pts, x);
+            if bary.iter().all(|&b| b >= -1e-12) {
+                break;
+            }
+            // Barycentric i < 0 means x is beyond the edge opposite corner i.
+            let mut exit = None;
+            for i in 0..3 {
+                if bary[i] < 0.0 && segments_cross(probe, x, pts[(i + 1) % 3], pts[(i + 2) % 3]) {
+                    exit = Some(i);
+                    break;
+                }
+            }
+            let i = exit.unwrap_or_else(|| {
+                (0..3).min_by(|&a, &b| bary[a].total_cmp(&bary[b])).expect("three corners")
+            });
+            let (a, b) = (tri.v[(i + 1) % 3], tri.v[(i + 2) % 3]);
+            if edges.contains(&(a.min(b), a.max(b))) {
+                break;
+            }
+            match self.twin(a, b) {
+                Some(next) => t = next,
+                None => break,
+            }
+        }
+        (self.eval(points, t, x), Some(t))
+    }
+
+    /// Triangle `t`'s linear colour at `x`, clamped into the triangle; exactly a corner's colour
+    /// at that corner, so colours that do not change never drift.
+    pub(crate) fn eval(&self, points: &OrdMap<u32, DVec2>, t: u64, x: DVec2) -> Rgba {
+        let tri = &self.tris[&t];
+        let pts = tri.v.map(|i| points[&i]);
+        if let Some(i) = pts.iter().position(|&p| p == x) {
+            return tri.c[i];
+        }
+        let mut w = barycentric(pts, x).map(|b| b.max(0.0));
+        let sum: f64 = w.iter().sum();
+        w = if sum > 0.0 && sum.is_finite() { w.map(|b| b / sum) } else { [1.0 / 3.0; 3] };
+        Rgba::mix(&tri.c, &w)
+    }
+
+    /// Every triangle incident to point `v`, found by turning around it from `start`.
+    pub(crate) fn star(&self, v: u32, out: &mut Vec<u64>) {
+        let Some(&start) = self.vertex_tri.get(&v) else { return };
+        if !self.tris.contains_key(&start) {
+            return;
+        }
+        // Counter-clockwise: across the edge (prev corner -> v).
+        let mut t = start;
+        loop {
+            out.push(t);
+            let tri = &self.tris[&t];
+            let k = tri.v.iter().position(|&i| i == v).expect("star of a corner");
+            let prev = tri.v[(k + 2) % 3];
+            match self.twin(prev, v) {
+                Some(n) if n == start => return,
+                Some(n) => t = n,
+                None => break,
+            }
+        }
+        // Hit the hull: go clockwise from the start as well.
+        let mut t = start;
+        loop {
+            let tri = &self.tris[&t];
+            let k = tri.v.iter().position(|&i| i == v).expect("star of a corner");
+            let next = tri.v[(k + 1) % 3];
+            match self.twin(v, next) {
+                Some(n) if n == start => return,
+                Some(n) => {
+                    out.push(n);
+                    t = n;
+                }
+                None => return,
+            }
+        }
+    }
+}
