@@ -1,0 +1,226 @@
+//! History benchmark (issue "Persistent history"): commit times, their growth with the canvas,
+//! memory with and without the history, and undo/redo/jump times. Prints JSON.
+//!
+//! ```text
+//! cargo run --release --bin tripaint-bench -- all            # everything, one JSON object
+//! cargo run --release --bin tripaint-bench -- commits 1000 zooming|flat
+//! cargo run --release --bin tripaint-bench -- memory 1000 keep|drop
+//! ```
+//! It lives in `src/bin` rather than `examples/` so that it builds without the test-only
+//! `imbl/small-chunks` feature (shrunk tree nodes) that dev-dependencies turn on.
+
+use std::time::Instant;
+
+use glam::DVec2;
+use serde_json::{Value, json};
+use tripaint::canvas::Canvas;
+use tripaint::color::Rgba;
+use tripaint::history::History;
+use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
+
+/// xorshift64*: deterministic strokes without a dependency.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next()
+    }
+}
+
+const SIZE: f64 = 1000.0;
+
+/// A random stroke: hard or soft, opaque or translucent, radius 4-40 px, 15-60 samples on a
+/// smooth random walk; at a log-uniform zoom in 1..10^4 somewhere on the canvas when zooming.
+fn random_stroke(rng: &mut Rng, zooming: bool) -> Stroke {
+    let zoom = if zooming { 10f64.powf(rng.range(0.0, 4.0)) } else { 1.0 };
+    let center = DVec2::new(rng.range(0.0, SIZE), rng.range(0.0, SIZE));
+    let view = View { center, zoom, width: 1000, height: 800 };
+    let n = rng.range(15.0, 61.0) as usize;
+    let mut p = DVec2::new(rng.range(-300.0, 300.0), rng.range(-250.0, 250.0));
+    let mut heading = rng.range(0.0, std::f64::consts::TAU);
+    let step = rng.range(2.0, 8.0);
+    let samples = (0..n)
+        .map(|_| {
+            heading += rng.range(-0.4, 0.4);
+            p += DVec2::new(heading.cos(), heading.sin()) * step;
+            let q = center + p / zoom;
+            Sample::with_pressure(q.x, q.y, rng.range(0.5, 1.0))
+        })
+        .collect();
+    let kind = if rng.next() < 0.5 { BrushKind::Hard } else { BrushKind::Soft { hardness: rng.range(0.0, 0.9) } };
+    let alpha = if rng.next() < 0.5 { 1.0 } else { rng.range(0.2, 0.9) as f32 };
+    let color = Rgba::new(rng.next() as f32, rng.next() as f32, rng.next() as f32, alpha);
+    Stroke { brush: Brush { kind, radius: rng.range(4.0, 40.0), color }, view, samples }
+}
+
+fn blank() -> Canvas {
+    Canvas::blank(SIZE, SIZE, Rgba::WHITE).expect("valid canvas")
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[i]
+}
+
+fn summary(mut ms: Vec<f64>) -> Value {
+    ms.sort_by(f64::total_cmp);
+    json!({
+        "count": ms.len(),
+        "p50_ms": percentile(&ms, 0.5),
+        "p95_ms": percentile(&ms, 0.95),
+        "p99_ms": percentile(&ms, 0.99),
+        "max_ms": ms.last().copied().unwrap_or(0.0),
+        "mean_ms": ms.iter().sum::<f64>() / ms.len().max(1) as f64,
+    })
+}
+
+fn commits(strokes: usize, zooming: bool) -> Value {
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut history = History::new(blank());
+    let mut times = Vec::with_capacity(strokes);
+    for _ in 0..strokes {
+        let s = random_stroke(&mut rng, zooming);
+        let t = Instant::now();
+        history.paint(s).expect("stroke paints");
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let st = history.current().stats();
+    json!({
+        "strokes": strokes,
+        "mode": if zooming { "zooming" } else { "flat" },
+        "commit": summary(times),
+        "points": st.points,
+        "boundary_edges": st.boundary_edges,
+        "triangles": st.triangles,
+    })
+}
+
+/// The same fixed stroke committed on canvases of 100, 1000 and 5000 zooming strokes.
+fn scaling() -> Value {
+    let mut rng = Rng(0xD1B5_4A32_D192_ED03);
+    let fixed = Stroke {
+        brush: Brush { kind: BrushKind::Soft { hardness: 0.4 }, radius: 20.0, color: Rgba::new(0.8, 0.2, 0.3, 0.7) },
+        view: View { center: DVec2::new(420.0, 610.0), zoom: 10.0, width: 1000, height: 800 },
+        samples: (0..40).map(|i| Sample::new(400.0 + i as f64 * 1.0, 600.0 + (i as f64 * 0.2).sin() * 8.0)).collect(),
+    };
+    let mut canvas = blank();
+    let mut painted = 0;
+    let mut rows = Vec::new();
+    for target in [100, 1000, 5000] {
+        while painted < target {
+            canvas = canvas.paint(&random_stroke(&mut rng, true)).expect("stroke paints");
+            painted += 1;
+        }
+        let mut ms: Vec<f64> = (0..21)
+            .map(|_| {
+                let t = Instant::now();
+                let c = canvas.paint(&fixed).expect("fixed stroke paints");
+                let e = t.elapsed().as_secs_f64() * 1e3;
+                drop(c);
+                e
+            })
+            .collect();
+        ms.sort_by(f64::total_cmp);
+        rows.push(json!({"canvas_strokes": target, "median_ms": percentile(&ms, 0.5), "points": canvas.stats().points}));
+    }
+    let base = rows[0]["median_ms"].as_f64().unwrap_or(1.0);
+    let worst = rows.iter().filter_map(|r| r["median_ms"].as_f64()).fold(0.0, f64::max);
+    json!({"rows": rows, "worst_over_100": worst / base})
+}
+
+fn peak_rss_kb() -> u64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
+fn memory(strokes: usize, keep: bool) -> Value {
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let base = peak_rss_kb();
+    if keep {
+        let mut history = History::new(blank());
+        for _ in 0..strokes {
+            history.paint(random_stroke(&mut rng, true)).expect("stroke paints");
+        }
+        json!({"keep": true, "snapshots": history.len(), "peak_rss_kb": peak_rss_kb(), "start_rss_kb": base})
+    } else {
+        let mut canvas = blank();
+        for _ in 0..strokes {
+            canvas = canvas.paint(&random_stroke(&mut rng, true)).expect("stroke paints");
+        }
+        json!({"keep": false, "points": canvas.stats().points, "peak_rss_kb": peak_rss_kb(), "start_rss_kb": base})
+    }
+}
+
+fn undo_redo_jump() -> Value {
+    let mut rng = Rng(7);
+    let mut history = History::new(blank());
+    for _ in 0..200 {
+        history.paint(random_stroke(&mut rng, true)).expect("stroke paints");
+    }
+    let n = 1_000_000u32;
+    let t = Instant::now();
+    for _ in 0..n {
+        history.undo();
+        history.redo();
+    }
+    let undo_redo_ns = t.elapsed().as_secs_f64() * 1e9 / (2.0 * n as f64);
+    let t = Instant::now();
+    for i in 0..n {
+        history.jump(u64::from(i % 200)).expect("snapshot exists");
+    }
+    let jump_ns = t.elapsed().as_secs_f64() * 1e9 / n as f64;
+    json!({"undo_redo_ns": undo_redo_ns, "jump_ns": jump_ns})
+}
+
+fn memory_in_child(strokes: usize, keep: bool) -> Value {
+    let exe = std::env::current_exe().expect("own path");
+    let out = std::process::Command::new(exe)
+        .args(["memory", &strokes.to_string(), if keep { "keep" } else { "drop" }])
+        .output()
+        .expect("child runs");
+    serde_json::from_slice(&out.stdout).unwrap_or(Value::Null)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let arg = |i: usize| args.get(i).map(String::as_str);
+    let n = |i: usize, d: usize| arg(i).and_then(|s| s.parse().ok()).unwrap_or(d);
+    let out = match arg(0).unwrap_or("all") {
+        "commits" => commits(n(1, 1000), arg(2) != Some("flat")),
+        "scaling" => scaling(),
+        "memory" => memory(n(1, 1000), arg(2) != Some("drop")),
+        "undo" => undo_redo_jump(),
+        "all" => {
+            let keep = memory_in_child(1000, true);
+            let drop = memory_in_child(1000, false);
+            let ratio = keep["peak_rss_kb"].as_f64().unwrap_or(0.0) / drop["peak_rss_kb"].as_f64().unwrap_or(1.0);
+            json!({
+                "commits_zooming": commits(1000, true),
+                "commits_flat": commits(300, false),
+                "scaling": scaling(),
+                "memory": {"keep_all": keep, "drop_each": drop, "ratio": ratio},
+                "history_ops": undo_redo_jump(),
+            })
+        }
+        other => {
+            eprintln!("tripaint-bench: unknown benchmark `{other}` (all, commits, scaling, memory, undo)");
+            std::process::exit(2);
+        }
+    };
+    println!("{}", serde_json::to_string_pretty(&out).expect("JSON"));
+}
