@@ -75,7 +75,7 @@ pub(crate) fn check_parts(
     edges: &[Edge],
     arcs: &[ColorArcs],
 ) -> Result<(), CheckError> {
-    if !(size.is_finite() && size.cmpgt(DVec2::ZERO).all()) || !background.is_valid() {
+    if !(size.is_finite() && size.cmpgt(DVec2::ZERO).all() && background.is_valid()) {
         return Err(CheckError::Canvas);
     }
     if points.len() != arcs.len() {
@@ -187,7 +187,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     for (ids, _) in tri.indexed_triangles() {
         let p = ids.map(|i| points[i as usize]);
         let a2 = (p[1] - p[0]).perp_dot(p[2] - p[0]);
-        if !(a2 > 0.0) {
+        if a2.is_nan() || a2 <= 0.0 {
             return Err(CheckError::DegenerateTriangle(ids));
         }
         area += a2 * 0.5;

@@ -66,7 +66,7 @@ pub(super) fn composite(
     // 0. The region to retriangulate (5.4): every triangle near the stroke, and the full star of
     //    each of their points, so that every point whose arcs can change keeps its whole
     //    neighbourhood inside the region.
-    let region = affected_region(canvas, contours)?;
+    let region = affected_region(canvas, contours, &field)?;
     let mut local_ids: Vec<u32> = region.iter().flat_map(|t| old_mesh.tris[t].v).collect();
     local_ids.sort_unstable();
     local_ids.dedup();
@@ -167,7 +167,7 @@ pub(super) fn composite(
         let level = on_contour.get(&v).copied();
         let mut color_of = |face: FaceHandle<'_, InnerTag, _, _, _, _>| {
             let probe = centroid(face.positions().map(to_dvec));
-            let (below, at) = old_mesh.limit(old_points, old_edges, x, probe, hint);
+            let (below, at) = old_mesh.limit(old_edges, x, probe, hint);
             hint = at;
             over_with_coverage(size, &field, stroke, level, x, probe, below)
         };
@@ -215,41 +215,34 @@ pub(super) fn composite(
             };
             c[k] = arcs_k.color(key);
         }
-        mesh.insert(v, c);
+        mesh.insert(v, p, c);
     }
     Ok(Canvas { size, background: canvas.background, points, edges, arcs, mesh })
 }
 
-/// The old triangles to retriangulate: every triangle whose bounding box meets the contours'
-/// bounding box, found by a flood fill from the triangle under the first contour point, plus the
-/// star of each of their points.
-fn affected_region(canvas: &Canvas, contours: &Contours) -> Result<BTreeSet<u64>, CanvasError> {
-    let (points, mesh) = (&canvas.points, &canvas.mesh);
-    let mut lo = DVec2::splat(f64::INFINITY);
-    let mut hi = DVec2::splat(f64::NEG_INFINITY);
-    for p in contours.contours.iter().flat_map(|c| &c.points) {
-        lo = lo.min(*p);
-        hi = hi.max(*p);
+/// The old triangles to retriangulate: every triangle that meets the stroke (its contours or
+/// the area they enclose, on a coarse grid of cells), found by a flood fill from the triangle
+/// under the first point of each outer contour, plus the star of each of their points.
+fn affected_region(canvas: &Canvas, contours: &Contours, field: &StrokeField<'_>) -> Result<BTreeSet<u64>, CanvasError> {
+    let mesh = &canvas.mesh;
+    let cells = StrokeCells::new(contours, field);
+    let mut near: BTreeSet<u64> = BTreeSet::new();
+    let mut queue = Vec::new();
+    for c in contours.contours.iter().filter(|c| c.level == Level::Outer) {
+        let first = c.points[0];
+        let seed = mesh
+            .locate(first, mesh.hint(first, canvas.size))
+            .ok_or_else(|| CanvasError::Triangulation("stroke point outside the mesh".into()))?;
+        if near.insert(seed) {
+            queue.push(seed);
+        }
     }
-    let pad = contours.grid_step;
-    let (lo, hi) = (lo - DVec2::splat(pad), hi + DVec2::splat(pad));
-    let first = contours.contours[0].points[0];
-    let seed = mesh
-        .locate(points, first, mesh.hint(first, canvas.size))
-        .ok_or_else(|| CanvasError::Triangulation("stroke point outside the mesh".into()))?;
-    let meets = |t: u64| {
-        let v = mesh.tris[&t].v.map(|i| points[&i]);
-        let (tl, th) = (v[0].min(v[1]).min(v[2]), v[0].max(v[1]).max(v[2]));
-        tl.cmple(hi).all() && th.cmpge(lo).all()
-    };
-    let mut near: BTreeSet<u64> = BTreeSet::from([seed]);
-    let mut queue = vec![seed];
     while let Some(t) = queue.pop() {
         let v = mesh.tris[&t].v;
         for k in 0..3 {
             if let Some(n) = mesh.twin(v[k], v[(k + 1) % 3])
                 && !near.contains(&n)
-                && meets(n)
+                && cells.meets(mesh.tris[&n].p)
             {
                 near.insert(n);
                 queue.push(n);
@@ -267,6 +260,74 @@ fn affected_region(canvas: &Canvas, contours: &Contours) -> Result<BTreeSet<u64>
         region.extend(star.iter().copied());
     }
     Ok(region)
+}
+
+/// The cells of a coarse grid over the stroke that its contour segments touch or that lie
+/// inside it: a cheap, conservative "does this triangle meet the stroke" test, much tighter than
+/// the stroke's bounding box for long diagonal or curved strokes.
+struct StrokeCells {
+    lo: DVec2,
+    cell: DVec2,
+    n: usize,
+    marked: Vec<bool>,
+}
+
+impl StrokeCells {
+    const MAX_CELLS_PER_SIDE: usize = 64;
+
+    fn new(contours: &Contours, field: &StrokeField<'_>) -> StrokeCells {
+        let mut lo = DVec2::splat(f64::INFINITY);
+        let mut hi = DVec2::splat(f64::NEG_INFINITY);
+        for p in contours.contours.iter().flat_map(|c| &c.points) {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        let pad = DVec2::splat(contours.grid_step);
+        let (lo, hi) = (lo - pad, hi + pad);
+        let n = Self::MAX_CELLS_PER_SIDE;
+        let cell = ((hi - lo) / n as f64).max(DVec2::splat(f64::MIN_POSITIVE));
+        let mut cells = StrokeCells { lo, cell, n, marked: vec![false; n * n] };
+        for c in &contours.contours {
+            let m = c.points.len();
+            for i in 0..m {
+                let (a, b) = (c.points[i], c.points[(i + 1) % m]);
+                let (x0, y0) = cells.index(a.min(b) - pad);
+                let (x1, y1) = cells.index(a.max(b) + pad);
+                for y in y0..=y1 {
+                    for x in x0..=x1 {
+                        cells.marked[y * n + x] = true;
+                    }
+                }
+            }
+        }
+        for y in 0..n {
+            for x in 0..n {
+                let centre = lo + (DVec2::new(x as f64, y as f64) + 0.5) * cell;
+                if !cells.marked[y * n + x] && field.in_outer(centre) {
+                    cells.marked[y * n + x] = true;
+                }
+            }
+        }
+        cells
+    }
+
+    fn index(&self, p: DVec2) -> (usize, usize) {
+        let q = ((p - self.lo) / self.cell).floor();
+        let clamp = |v: f64| (v.max(0.0) as usize).min(self.n - 1);
+        (clamp(q.x), clamp(q.y))
+    }
+
+    /// Whether the bounding box of triangle `p` overlaps a marked cell.
+    fn meets(&self, p: [DVec2; 3]) -> bool {
+        let (tl, th) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
+        let hi = self.lo + self.cell * self.n as f64;
+        if tl.cmpgt(hi).any() || th.cmplt(self.lo).any() {
+            return false;
+        }
+        let (x0, y0) = self.index(tl);
+        let (x1, y1) = self.index(th);
+        (y0..=y1).any(|y| (x0..=x1).any(|x| self.marked[y * self.n + x]))
+    }
 }
 
 /// The faces of the local triangulation inside the region's ring: a flood fill from a face at

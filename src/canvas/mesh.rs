@@ -31,6 +31,9 @@ const MAX_WALK: usize = 1 << 16;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Tri {
     pub v: [u32; 3],
+    /// The corners' positions (points never move, so this copy is never stale); walks read
+    /// them without a lookup per corner.
+    pub p: [DVec2; 3],
     pub c: [Rgba; 3],
 }
 
@@ -64,11 +67,11 @@ impl Mesh {
         self.tris.len()
     }
 
-    pub fn triangles(&self, points: &OrdMap<u32, DVec2>) -> &[RenderTri] {
+    pub fn triangles(&self) -> &[RenderTri] {
         self.render.get_or_init(|| {
             self.tris
                 .values()
-                .map(|t| RenderTri { p: t.v.map(|i| points[&i]), c: t.c })
+                .map(|t| RenderTri { p: t.p, c: t.c })
                 .collect()
         })
     }
@@ -87,10 +90,10 @@ impl Mesh {
     }
 
     /// Adds a triangle (counter-clockwise point ids) and its adjacency.
-    pub(crate) fn insert(&mut self, v: [u32; 3], c: [Rgba; 3]) -> u64 {
+    pub(crate) fn insert(&mut self, v: [u32; 3], p: [DVec2; 3], c: [Rgba; 3]) -> u64 {
         let id = self.next_tri;
         self.next_tri += 1;
-        self.tris.insert(id, Tri { v, c });
+        self.tris.insert(id, Tri { v, p, c });
         for k in 0..3 {
             self.by_edge.insert((v[k], v[(k + 1) % 3]), id);
             self.vertex_tri.insert(v[k], id);
@@ -126,11 +129,11 @@ impl Mesh {
 
     /// The triangle containing `p` (on its boundary counts), by a visibility walk from `hint`;
     /// `None` outside the mesh.
-    pub(crate) fn locate(&self, points: &OrdMap<u32, DVec2>, p: DVec2, hint: Option<u64>) -> Option<u64> {
+    pub(crate) fn locate(&self, p: DVec2, hint: Option<u64>) -> Option<u64> {
         let mut t = hint.filter(|h| self.tris.contains_key(h)).or_else(|| self.tris.keys().next().copied())?;
         for step in 0..MAX_WALK {
             let tri = &self.tris[&t];
-            let q = tri.v.map(|i| points[&i] - p);
+            let q = tri.p.map(|c| c - p);
             // Edges whose line has p strictly on the outer side.
             let mut outside = [false; 3];
             for k in 0..3 {
@@ -149,12 +152,12 @@ impl Mesh {
                 None => return None,
             }
         }
-        self.scan(points, p)
+        self.scan(p)
     }
 
-    fn scan(&self, points: &OrdMap<u32, DVec2>, p: DVec2) -> Option<u64> {
+    fn scan(&self, p: DVec2) -> Option<u64> {
         self.tris.iter().find_map(|(&id, t)| {
-            let q = t.v.map(|i| points[&i] - p);
+            let q = t.p.map(|c| c - p);
             (0..3).all(|k| q[k].perp_dot(q[(k + 1) % 3]) >= 0.0).then_some(id)
         })
     }
@@ -163,18 +166,17 @@ impl Mesh {
     /// `probe` towards `x` without crossing a boundary edge (see compositing).
     pub(crate) fn limit(
         &self,
-        points: &OrdMap<u32, DVec2>,
         edges: &OrdSet<Edge>,
         x: DVec2,
         probe: DVec2,
         hint: Option<u64>,
     ) -> (Rgba, Option<u64>) {
-        let Some(mut t) = self.locate(points, probe, hint) else {
+        let Some(mut t) = self.locate(probe, hint) else {
             return (Rgba::TRANSPARENT, hint);
         };
         for _ in 0..MAX_WALK {
             let tri = &self.tris[&t];
-            let pts = tri.v.map(|i| points[&i]);
+            let pts = tri.p;
             let bary = barycentric(pts, x);
             if bary.iter().all(|&b| b >= -1e-12) {
                 break;
@@ -199,14 +201,14 @@ impl Mesh {
                 None => break,
             }
         }
-        (self.eval(points, t, x), Some(t))
+        (self.eval(t, x), Some(t))
     }
 
     /// Triangle `t`'s linear colour at `x`, clamped into the triangle; exactly a corner's colour
     /// at that corner, so colours that do not change never drift.
-    pub(crate) fn eval(&self, points: &OrdMap<u32, DVec2>, t: u64, x: DVec2) -> Rgba {
+    pub(crate) fn eval(&self, t: u64, x: DVec2) -> Rgba {
         let tri = &self.tris[&t];
-        let pts = tri.v.map(|i| points[&i]);
+        let pts = tri.p;
         if let Some(i) = pts.iter().position(|&p| p == x) {
             return tri.c[i];
         }

@@ -170,7 +170,7 @@ impl Canvas {
 
     /// The cached triangulation of this snapshot.
     pub fn triangulation(&self) -> Triangulation<'_> {
-        Triangulation { mesh: &self.mesh, points: &self.points }
+        Triangulation { mesh: &self.mesh }
     }
 
     pub fn stats(&self) -> Stats {

@@ -47,13 +47,12 @@ impl RenderTri {
 #[derive(Clone, Copy)]
 pub struct Triangulation<'a> {
     pub(crate) mesh: &'a Mesh,
-    pub(crate) points: &'a OrdMap<u32, DVec2>,
 }
 
 impl<'a> Triangulation<'a> {
     /// Every triangle with its positions and corner colours, built once per snapshot.
     pub fn triangles(&self) -> &'a [RenderTri] {
-        self.mesh.triangles(self.points)
+        self.mesh.triangles()
     }
 
     pub fn num_triangles(&self) -> usize {
@@ -71,8 +70,8 @@ impl<'a> Triangulation<'a> {
         if !p.is_finite() {
             return None;
         }
-        let t = self.mesh.locate(self.points, p, self.mesh.hint(p, size))?;
-        Some(self.mesh.eval(self.points, t, p))
+        let t = self.mesh.locate(p, self.mesh.hint(p, size))?;
+        Some(self.mesh.eval(t, p))
     }
 }
 
@@ -92,7 +91,7 @@ pub(crate) fn mesh_from_cdt(cdt: &Cdt, arcs: &OrdMap<u32, ColorArcs>, size: DVec
             ids[i] = v;
             c[i] = arcs.get(&v).map_or(Rgba::TRANSPARENT, |a| a.color(keys[e.fix().index()]));
         }
-        mesh.insert(ids, c);
+        mesh.insert(ids, face.positions().map(to_dvec), c);
     }
     mesh
 }
