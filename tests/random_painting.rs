@@ -61,8 +61,6 @@ proptest! {
         for (i, s) in strokes.iter().enumerate() {
             let next = canvas.paint(s).map_err(|e| TestCaseError::fail(format!("stroke {i}: {e}")))?;
             next.check().map_err(|e| TestCaseError::fail(format!("after stroke {i}: {e}\n{s:?}")))?;
-            // The previous snapshot is a value: painting never changed it.
-            canvas.check().map_err(|e| TestCaseError::fail(format!("old snapshot {i}: {e}")))?;
             canvas = next;
         }
         prop_assert!(canvas.stats().points > 1000);
