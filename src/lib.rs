@@ -4,12 +4,14 @@
 //!
 //! ```text
 //! color, stroke -> vectorize -> canvas (composite, check) -> history -> render, io, script
+//!   -> export
 //! ```
 //!
 //! The model (everything but `render`) has no GPU or UI types, so it builds, tests and
 //! benchmarks without a window.
 pub mod canvas;
 pub mod color;
+pub mod export;
 pub mod history;
 pub mod io;
 pub mod render;

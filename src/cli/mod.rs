@@ -13,7 +13,7 @@ use serde::Serialize;
 use tripaint::canvas::Canvas;
 use tripaint::history::{History, SnapshotId};
 use tripaint::render::RenderTri;
-use tripaint::render::cpu::{self, RenderOptions, Wireframe};
+use tripaint::render::cpu::{RenderOptions, Wireframe};
 use tripaint::script::{Event, Script};
 use tripaint::stroke::View;
 
@@ -49,6 +49,16 @@ enum Command {
         /// Draw triangles, boundary edges and points over the painting.
         #[arg(long)]
         wireframe: bool,
+        /// Snapshot id (default: the current one).
+        #[arg(long)]
+        at: Option<SnapshotId>,
+    },
+    /// Export a snapshot: mesh JSON (.json), Gouraud-shaded PDF (.pdf) or flat-shaded SVG
+    /// (.svg), chosen by the output's extension.
+    Export {
+        file: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
         /// Snapshot id (default: the current one).
         #[arg(long)]
         at: Option<SnapshotId>,
@@ -108,6 +118,7 @@ fn run(command: Command) -> Result<()> {
         Command::Render { file, output, view, size, wireframe, at } => {
             render(&file, &output, view, size, wireframe, at)
         }
+        Command::Export { file, output, at } => export(&file, &output, at),
         Command::Stats { file, json, at } => stats(&file, json, at),
         Command::Check { file, at, all } => check(&file, at, all),
         Command::History { file, json } => history(&file, json),
@@ -250,19 +261,28 @@ fn render(
         wireframe: wireframe.then(|| wireframe_of(canvas, tris)),
         ..RenderOptions::default()
     };
+    // Rendered in bands streamed into the PNG encoder: memory stays at a few bands.
     let bar = progress(height as usize, "rendering");
-    let band = 64;
-    let mut image = tripaint::render::image::Image::new(width, height);
-    for y0 in (0..height).step_by(band as usize) {
-        let rows = band.min(height - y0);
-        let part = cpu::render_rows(tris, &view, &opts, y0, rows);
-        let start = (y0 * width) as usize;
-        image.pixels[start..start + part.pixels.len()].copy_from_slice(&part.pixels);
-        bar.inc(rows as u64);
-    }
+    let result = tripaint::export::png::save(output, tris, &view, &opts, None, |done, _| {
+        bar.set_position(done as u64);
+    });
     bar.finish_and_clear();
-    image.write_png(output)?;
-    Ok(())
+    Ok(result?)
+}
+
+fn export(file: &Path, output: &Path, at: Option<SnapshotId>) -> Result<()> {
+    use tripaint::export::{ExportError, Format};
+    let format = Format::from_path(output)
+        .ok_or_else(|| ExportError::UnknownFormat { path: output.to_path_buf() })?;
+    let history = load(file)?;
+    let canvas = snapshot(&history, at)?;
+    let bar = progress(canvas.stats().triangles, "exporting");
+    let result = tripaint::export::export(canvas, output, format, |done, total| {
+        bar.set_length(total);
+        bar.set_position(done);
+    });
+    bar.finish_and_clear();
+    Ok(result?)
 }
 
 fn wireframe_of(canvas: &Canvas, tris: &[RenderTri]) -> Wireframe {

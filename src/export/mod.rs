@@ -1,0 +1,185 @@
+//! Exporting a snapshot to other programs' formats.
+//!
+//! * [`json`]: the mesh itself (points, boundary edges, colour arcs and the resolved triangles),
+//!   lossless, described by `schema/mesh.schema.json`.
+//! * [`pdf`]: a one-page PDF whose page is the canvas, filled with a single free-form
+//!   Gouraud-shaded triangle mesh (shading type 4): the exact colour field of the painting, as
+//!   vector data any PDF viewer draws.
+//! * [`svg`]: flat-shaded triangles, one `<polygon>` each (an approximation wherever a
+//!   triangle carries a gradient; see the module for why and how).
+//! * [`png`]: the CPU renderer's image, rendered in bands and streamed into the PNG encoder, so
+//!   a very large image never has to fit in memory.
+//!
+//! Every writer streams: output goes to a temporary file beside the target, one triangle at a
+//! time, and is renamed over the target only once it is complete and synced, so a failure never
+//! leaves a half-written file behind and the memory used does not grow with the output.
+
+pub mod json;
+pub mod pdf;
+pub mod png;
+pub mod svg;
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use crate::canvas::Canvas;
+
+/// The formats `tripaint export` writes, chosen by the output file's extension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Json,
+    Pdf,
+    Svg,
+}
+
+impl Format {
+    /// The format named by `path`'s extension (`.json`, `.pdf`, `.svg`, any letter case).
+    pub fn from_path(path: &Path) -> Option<Format> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        match ext.as_str() {
+            "json" => Some(Format::Json),
+            "pdf" => Some(Format::Pdf),
+            "svg" => Some(Format::Svg),
+            _ => None,
+        }
+    }
+}
+
+/// Why an export failed. Each message is one line naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error(
+        "cannot tell the export format of {}: the name must end in .json, .pdf or .svg",
+        path.display()
+    )]
+    UnknownFormat { path: PathBuf },
+    #[error("cannot write {}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// Writes `canvas` to `path` in `format`, atomically. `progress(done, total)` is called as
+/// triangles are written.
+pub fn export(
+    canvas: &Canvas,
+    path: &Path,
+    format: Format,
+    progress: impl FnMut(u64, u64),
+) -> Result<(), ExportError> {
+    let io = |source| ExportError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut file = AtomicFile::create(path).map_err(io)?;
+    let w = file.writer();
+    match format {
+        Format::Json => json::write(canvas, w, progress),
+        Format::Pdf => pdf::write(canvas, w, progress),
+        Format::Svg => svg::write(canvas, w, progress),
+    }
+    .map_err(io)?;
+    file.commit().map_err(io)
+}
+
+/// Writes `path` by way of a temporary file beside it: [`AtomicFile::commit`] flushes, syncs
+/// and renames it over `path`; dropping it uncommitted removes the temporary file.
+pub(crate) struct AtomicFile {
+    path: PathBuf,
+    tmp: PathBuf,
+    file: Option<BufWriter<File>>,
+}
+
+impl AtomicFile {
+    pub(crate) fn create(path: &Path) -> io::Result<AtomicFile> {
+        let dir = path
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+        let file = File::create(&tmp)?;
+        Ok(AtomicFile {
+            path: path.to_path_buf(),
+            tmp,
+            file: Some(BufWriter::with_capacity(1 << 20, file)),
+        })
+    }
+
+    pub(crate) fn writer(&mut self) -> &mut BufWriter<File> {
+        self.file.as_mut().expect("an uncommitted file is open")
+    }
+
+    pub(crate) fn commit(mut self) -> io::Result<()> {
+        let file = self.file.take().expect("an uncommitted file is open");
+        let file = file.into_inner().map_err(|e| e.into_error())?;
+        file.sync_all()?;
+        drop(file);
+        std::fs::rename(&self.tmp, &self.path)
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if self.file.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// A writer that counts the bytes written through it (for the PDF cross-reference table).
+pub(crate) struct Counting<W> {
+    pub(crate) inner: W,
+    pub(crate) count: u64,
+}
+
+impl<W: Write> Write for Counting<W> {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.count += n as u64;
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn format_follows_the_extension() {
+        assert_eq!(Format::from_path(Path::new("a/b.json")), Some(Format::Json));
+        assert_eq!(Format::from_path(Path::new("b.PDF")), Some(Format::Pdf));
+        assert_eq!(Format::from_path(Path::new("b.Svg")), Some(Format::Svg));
+        assert_eq!(Format::from_path(Path::new("b.png")), None);
+        assert_eq!(Format::from_path(Path::new("json")), None);
+    }
+
+    #[test]
+    fn a_failed_export_leaves_nothing_behind() {
+        let dir =
+            std::env::temp_dir().join(format!("tripaint-export-atomic-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("x.json");
+        {
+            let mut f = AtomicFile::create(&path).unwrap();
+            f.writer().write_all(b"partial").unwrap();
+            // Dropped without commit.
+        }
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+        let mut f = AtomicFile::create(&path).unwrap();
+        f.writer().write_all(b"whole").unwrap();
+        f.commit().unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"whole");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
