@@ -197,6 +197,8 @@ pub(super) fn composite(
     for t in &region {
         mesh.remove(*t);
     }
+    // Each region point gets one of its new triangles as its entry into the mesh.
+    let mut star_set: HashSet<usize> = HashSet::new();
     for f in inside {
         let face = cdt.face(f);
         let edges_of = face.adjacent_edges();
@@ -215,7 +217,14 @@ pub(super) fn composite(
             };
             c[k] = arcs_k.color(key);
         }
-        mesh.insert(v, p, c);
+        let t = mesh.insert(v, p, c);
+        for (k, g) in v.into_iter().enumerate() {
+            let local = edges_of[k].from().fix().index();
+            if !star_set.contains(&local) {
+                star_set.insert(local);
+                mesh.set_vertex_tri(g, t);
+            }
+        }
     }
     Ok(Canvas { size, background: canvas.background, points, edges, arcs, mesh })
 }

@@ -89,16 +89,22 @@ impl Mesh {
         self.spatial.insert(morton(p, size), id);
     }
 
-    /// Adds a triangle (counter-clockwise point ids) and its adjacency.
+    /// Adds a triangle (counter-clockwise point ids) and its adjacency. The caller keeps
+    /// `vertex_tri` current with [`Mesh::set_vertex_tri`] (once per point, not per corner).
     pub(crate) fn insert(&mut self, v: [u32; 3], p: [DVec2; 3], c: [Rgba; 3]) -> u64 {
         let id = self.next_tri;
         self.next_tri += 1;
         self.tris.insert(id, Tri { v, p, c });
         for k in 0..3 {
             self.by_edge.insert((v[k], v[(k + 1) % 3]), id);
-            self.vertex_tri.insert(v[k], id);
         }
         id
+    }
+
+    pub(crate) fn set_vertex_tri(&mut self, v: u32, t: u64) {
+        if self.vertex_tri.get(&v) != Some(&t) {
+            self.vertex_tri.insert(v, t);
+        }
     }
 
     /// Removes a triangle and the adjacency entries that still point at it.

@@ -91,7 +91,10 @@ pub(crate) fn mesh_from_cdt(cdt: &Cdt, arcs: &OrdMap<u32, ColorArcs>, size: DVec
             ids[i] = v;
             c[i] = arcs.get(&v).map_or(Rgba::TRANSPARENT, |a| a.color(keys[e.fix().index()]));
         }
-        mesh.insert(ids, face.positions().map(to_dvec), c);
+        let t = mesh.insert(ids, face.positions().map(to_dvec), c);
+        for v in ids {
+            mesh.set_vertex_tri(v, t);
+        }
     }
     mesh
 }
