@@ -34,7 +34,7 @@ fn random_stroke(rng: &mut Rng) -> Stroke {
     let c = (rng.f(50.0, 950.0), rng.f(50.0, 950.0));
     let pts: Vec<(f64, f64)> = (0..1 + rng.next() % 6).map(|_| (c.0 + rng.f(-60.0, 60.0), c.1 + rng.f(-60.0, 60.0))).collect();
     let color = Rgba::new(rng.f(0.0, 1.0) as f32, rng.f(0.0, 1.0) as f32, rng.f(0.0, 1.0) as f32, rng.f(0.3, 1.0) as f32);
-    let kind = if rng.next() % 2 == 0 { BrushKind::Hard } else { BrushKind::Soft { hardness: rng.f(0.0, 0.9) } };
+    let kind = if rng.next().is_multiple_of(2) { BrushKind::Hard } else { BrushKind::Soft { hardness: rng.f(0.0, 0.9) } };
     stroke(kind, rng.f(3.0, 25.0), color, &pts)
 }
 

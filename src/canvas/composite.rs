@@ -30,6 +30,7 @@
 //! The whole canvas triangulation is copied per stroke here; the rest of the canvas keeps its
 //! points, boundaries and arcs shared with the previous snapshot.
 
+use std::collections::hash_map::Entry;
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 
 use glam::DVec2;
@@ -37,6 +38,7 @@ use spade::handles::{FaceHandle, FixedFaceHandle, FixedVertexHandle, InnerTag};
 use spade::{Point2, PositionInTriangulation, Triangulation as _};
 
 use super::arcs::arc_key_towards;
+use super::mesh::Tri;
 use super::stroke_mesh::StrokeField;
 use super::triangulation::{Cdt, sector_keys, to_dvec, to_point};
 use super::{Canvas, CanvasError, ColorArcs};
@@ -67,18 +69,18 @@ pub(super) fn composite(
     //    each of their points, so that every point whose arcs can change keeps its whole
     //    neighbourhood inside the region.
     let region = affected_region(canvas, contours, &field)?;
-    let mut local_ids: Vec<u32> = region.iter().flat_map(|t| old_mesh.tris[t].v).collect();
+    let mut local_ids: Vec<u32> = region.values().flat_map(|t| t.v).collect();
     local_ids.sort_unstable();
     local_ids.dedup();
     let local_of: HashMap<u32, usize> = local_ids.iter().enumerate().map(|(i, &g)| (g, i)).collect();
     let mut ring: HashSet<(u32, u32)> = HashSet::new();
     let mut constraints: BTreeSet<(u32, u32)> = BTreeSet::new();
-    for t in &region {
-        let v = old_mesh.tris[t].v;
+    for t in region.values() {
+        let v = t.v;
         for k in 0..3 {
             let (a, b) = (v[k], v[(k + 1) % 3]);
             let key = (a.min(b), a.max(b));
-            if !old_mesh.twin(a, b).is_some_and(|n| region.contains(&n)) {
+            if !old_mesh.twin(a, b).is_some_and(|n| region.contains_key(&n)) {
                 ring.insert(key);
                 constraints.insert(key);
             } else if old_edges.contains(&key) {
@@ -194,8 +196,8 @@ pub(super) fn composite(
     // 4. Replace the region's triangles by the new ones inside the ring.
     let keys = sector_keys(&cdt);
     let inside = faces_inside_ring(&cdt, &ring, &gid, dirty.first().copied());
-    for t in &region {
-        mesh.remove(*t);
+    for (&t, _) in region.iter() {
+        mesh.remove(t);
     }
     // Each region point gets one of its new triangles as its entry into the mesh.
     let mut star_set: HashSet<usize> = HashSet::new();
@@ -232,33 +234,43 @@ pub(super) fn composite(
 /// The old triangles to retriangulate: every triangle that meets the stroke (its contours or
 /// the area they enclose, on a coarse grid of cells), found by a flood fill from the triangle
 /// under the first point of each outer contour, plus the star of each of their points.
-fn affected_region(canvas: &Canvas, contours: &Contours, field: &StrokeField<'_>) -> Result<BTreeSet<u64>, CanvasError> {
+fn affected_region(
+    canvas: &Canvas,
+    contours: &Contours,
+    field: &StrokeField<'_>,
+) -> Result<HashMap<u64, Tri>, CanvasError> {
     let mesh = &canvas.mesh;
     let cells = StrokeCells::new(contours, field);
-    let mut near: BTreeSet<u64> = BTreeSet::new();
+    let mut near: HashMap<u64, Tri> = HashMap::new();
     let mut queue = Vec::new();
     for c in contours.contours.iter().filter(|c| c.level == Level::Outer) {
         let first = c.points[0];
         let seed = mesh
             .locate(first, mesh.hint(first, canvas.size))
             .ok_or_else(|| CanvasError::Triangulation("stroke point outside the mesh".into()))?;
-        if near.insert(seed) {
+        if let Entry::Vacant(e) = near.entry(seed) {
+            e.insert(mesh.tris[&seed]);
             queue.push(seed);
         }
     }
+    let mut rejected: HashSet<u64> = HashSet::new();
     while let Some(t) = queue.pop() {
-        let v = mesh.tris[&t].v;
+        let v = near[&t].v;
         for k in 0..3 {
-            if let Some(n) = mesh.twin(v[k], v[(k + 1) % 3])
-                && !near.contains(&n)
-                && cells.meets(mesh.tris[&n].p)
-            {
-                near.insert(n);
+            let Some(n) = mesh.twin(v[k], v[(k + 1) % 3]) else { continue };
+            if near.contains_key(&n) || rejected.contains(&n) {
+                continue;
+            }
+            let tri = mesh.tris[&n];
+            if cells.meets(tri.p) {
+                near.insert(n, tri);
                 queue.push(n);
+            } else {
+                rejected.insert(n);
             }
         }
     }
-    let mut corners: Vec<u32> = near.iter().flat_map(|t| mesh.tris[t].v).collect();
+    let mut corners: Vec<u32> = near.values().flat_map(|t| t.v).collect();
     corners.sort_unstable();
     corners.dedup();
     let mut region = near;
@@ -266,7 +278,9 @@ fn affected_region(canvas: &Canvas, contours: &Contours, field: &StrokeField<'_>
     for v in corners {
         star.clear();
         mesh.star(v, &mut star);
-        region.extend(star.iter().copied());
+        for &t in &star {
+            region.entry(t).or_insert_with(|| mesh.tris[&t]);
+        }
     }
     Ok(region)
 }
