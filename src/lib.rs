@@ -11,6 +11,7 @@
 //! benchmarks without a window.
 pub mod canvas;
 pub mod color;
+pub mod diff;
 pub mod export;
 pub mod history;
 pub mod io;

@@ -1028,12 +1028,10 @@ mod tests {
             e,
             "canvas.height: 0 must be finite, greater than 0 and at most 1e9"
         );
-        // A colour channel that overflows f32 becomes infinity, which validation rejects.
+        // A colour channel that overflows f32 is rejected while parsing (serde_json's exact
+        // float parsing reports it as out of range).
         let e = err(&edited("[1, 1, 1, 1]", "[1, 1, 1e300, 1]"));
-        assert_eq!(
-            e,
-            "canvas.background: colour [1.0, 1.0, inf, 1.0] must have every channel within [0, 1]"
-        );
+        assert!(e.starts_with("canvas") && e.contains("number out of range at line 2"), "{e}");
         let e = err(&edited("\"jump\": 3", "\"jump\": 1e30"));
         assert!(e.contains("events[4]: invalid type: floating point"), "{e}");
         let e = err(&edited("\"jump\": 3", "\"jump\": NaN"));

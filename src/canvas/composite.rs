@@ -17,7 +17,7 @@
 //!                   /|\                     old   = old canvas at x, seen from probe's side
 //!                  / t \  <- new stroke     alpha = stroke coverage at x, probe's side
 //!                 /  |  \    contour        colour = brush.with(alpha) over old
-//! ```
+//!    ```
 //!
 //!    The old colour is read from the old snapshot's cached triangles by walking from the probe
 //!    towards the point without crossing a boundary ([`Triangulation::limit`]). For an old point

@@ -135,7 +135,7 @@ fn parse_view(s: &str) -> Result<(f64, f64, f64), String> {
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let v: Vec<f64> = parse_list(s, 2)?;
-    let ok = |x: f64| x >= 1.0 && x <= 65536.0 && x.fract() == 0.0;
+    let ok = |x: f64| (1.0..=65536.0).contains(&x) && x.fract() == 0.0;
     if !ok(v[0]) || !ok(v[1]) {
         return Err("width and height must be whole numbers from 1 to 65536".into());
     }

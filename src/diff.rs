@@ -1,0 +1,260 @@
+//! Diffs between two versions of a painting: what was added, removed and changed, and where.
+//!
+//! [`diff`] walks the persistent maps of two snapshots with `imbl`'s `diff`, which skips every
+//! subtree the two share, so two snapshots of one history cost time in proportion to what
+//! differs, not to the canvas. [`naive_diff`] compares everything; tests check the two agree and
+//! that [`CanvasDiff::apply`] turns `a` into `b` exactly.
+//!
+//! Point ids are per history: in two branches the same id may name different points. A point
+//! whose id exists in both with another position is reported as changed (moved), which keeps
+//! the diff exact for branches and for unrelated paintings alike.
+
+use glam::DVec2;
+use imbl::ordmap::DiffItem as MapItem;
+use imbl::ordset::DiffItem as SetItem;
+use serde::Serialize;
+
+use crate::canvas::{Canvas, CheckError, ColorArcs, Edge};
+use crate::history::{History, SnapshotId};
+
+/// Everything that differs between two snapshots, with the values of `b`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CanvasDiff {
+    pub points_added: Vec<(u32, DVec2)>,
+    pub points_removed: Vec<u32>,
+    pub points_moved: Vec<(u32, DVec2)>,
+    pub edges_added: Vec<Edge>,
+    pub edges_removed: Vec<Edge>,
+    pub arcs_added: Vec<(u32, ColorArcs)>,
+    pub arcs_removed: Vec<u32>,
+    pub arcs_changed: Vec<(u32, ColorArcs)>,
+}
+
+/// Counts of a diff, as `tripaint diff --json` prints them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct DiffCounts {
+    pub points_added: usize,
+    pub points_removed: usize,
+    pub points_moved: usize,
+    pub edges_added: usize,
+    pub edges_removed: usize,
+    pub arcs_added: usize,
+    pub arcs_removed: usize,
+    pub arcs_changed: usize,
+}
+
+/// The structural diff from `a` to `b`, skipping shared structure.
+pub fn diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
+    let mut d = CanvasDiff::default();
+    for item in a.points().diff(b.points()) {
+        match item {
+            MapItem::Add(&k, &p) => d.points_added.push((k, p)),
+            MapItem::Remove(&k, _) => d.points_removed.push(k),
+            MapItem::Update { new: (&k, &p), .. } => d.points_moved.push((k, p)),
+        }
+    }
+    for item in a.edges().diff(b.edges()) {
+        match item {
+            SetItem::Add(&e) => d.edges_added.push(e),
+            SetItem::Remove(&e) => d.edges_removed.push(e),
+        }
+    }
+    for item in a.arcs().diff(b.arcs()) {
+        match item {
+            MapItem::Add(&k, v) => d.arcs_added.push((k, v.clone())),
+            MapItem::Remove(&k, _) => d.arcs_removed.push(k),
+            MapItem::Update { new: (&k, v), .. } => d.arcs_changed.push((k, v.clone())),
+        }
+    }
+    d
+}
+
+/// The same diff by comparing every element: the reference for tests and benchmarks.
+pub fn naive_diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
+    let mut d = CanvasDiff::default();
+    let (pa, pb) = (a.points(), b.points());
+    for (&k, &p) in pb.iter() {
+        match pa.get(&k) {
+            None => d.points_added.push((k, p)),
+            Some(&q) if q != p => d.points_moved.push((k, p)),
+            Some(_) => {}
+        }
+    }
+    d.points_removed = pa.keys().filter(|k| !pb.contains_key(*k)).copied().collect();
+    d.edges_added = b.edges().iter().filter(|e| !a.edges().contains(*e)).copied().collect();
+    d.edges_removed = a.edges().iter().filter(|e| !b.edges().contains(*e)).copied().collect();
+    let (aa, ab) = (a.arcs(), b.arcs());
+    for (&k, v) in ab.iter() {
+        match aa.get(&k) {
+            None => d.arcs_added.push((k, v.clone())),
+            Some(w) if w != v => d.arcs_changed.push((k, v.clone())),
+            Some(_) => {}
+        }
+    }
+    d.arcs_removed = aa.keys().filter(|k| !ab.contains_key(*k)).copied().collect();
+    d
+}
+
+impl CanvasDiff {
+    pub fn is_empty(&self) -> bool {
+        self.counts() == DiffCounts::default()
+    }
+
+    pub fn counts(&self) -> DiffCounts {
+        DiffCounts {
+            points_added: self.points_added.len(),
+            points_removed: self.points_removed.len(),
+            points_moved: self.points_moved.len(),
+            edges_added: self.edges_added.len(),
+            edges_removed: self.edges_removed.len(),
+            arcs_added: self.arcs_added.len(),
+            arcs_removed: self.arcs_removed.len(),
+            arcs_changed: self.arcs_changed.len(),
+        }
+    }
+
+    /// `a` with this diff applied: equal to `b` when the diff came from `diff(a, b)`. The
+    /// triangulation is rebuilt and every invariant checked.
+    pub fn apply(&self, a: &Canvas) -> Result<Canvas, CheckError> {
+        let mut points = a.points().clone();
+        for k in &self.points_removed {
+            points.remove(k);
+        }
+        for &(k, p) in self.points_added.iter().chain(&self.points_moved) {
+            points.insert(k, p);
+        }
+        let mut edges = a.edges().clone();
+        for e in &self.edges_removed {
+            edges.remove(e);
+        }
+        edges.extend(self.edges_added.iter().copied());
+        let mut arcs = a.arcs().clone();
+        for k in &self.arcs_removed {
+            arcs.remove(k);
+        }
+        for (k, v) in self.arcs_added.iter().chain(&self.arcs_changed) {
+            arcs.insert(*k, v.clone());
+        }
+        Canvas::from_parts(
+            a.size(),
+            a.background(),
+            points.values().copied().collect(),
+            edges.into_iter().collect(),
+            arcs.values().cloned().collect(),
+        )
+    }
+
+    /// Where the painting changed, as canvas-space rectangles `[x0, y0, x1, y1]`: the boxes of
+    /// every changed point in `a` or `b` (the ends of changed edges included), grown by `margin`
+    /// and merged while any two overlap.
+    pub fn regions(&self, a: &Canvas, b: &Canvas, margin: f64) -> Vec<[f64; 4]> {
+        let mut pts: Vec<DVec2> = Vec::new();
+        let at = |c: &Canvas, k: u32| c.points().get(&k).copied();
+        pts.extend(self.points_added.iter().map(|&(_, p)| p));
+        pts.extend(self.points_moved.iter().map(|&(_, p)| p));
+        pts.extend(self.points_moved.iter().filter_map(|&(k, _)| at(a, k)));
+        pts.extend(self.points_removed.iter().filter_map(|&k| at(a, k)));
+        for &(x, y) in self.edges_added.iter() {
+            pts.extend([at(b, x), at(b, y)].into_iter().flatten());
+        }
+        for &(x, y) in self.edges_removed.iter() {
+            pts.extend([at(a, x), at(a, y)].into_iter().flatten());
+        }
+        pts.extend(self.arcs_changed.iter().filter_map(|&(k, _)| at(b, k)));
+        merge_boxes(pts.into_iter().map(|p| [p.x - margin, p.y - margin, p.x + margin, p.y + margin]).collect())
+    }
+}
+
+/// Merges overlapping rectangles until none overlap.
+pub fn merge_boxes(mut boxes: Vec<[f64; 4]>) -> Vec<[f64; 4]> {
+    loop {
+        boxes.sort_by(|p, q| p[0].total_cmp(&q[0]));
+        let mut out: Vec<[f64; 4]> = Vec::with_capacity(boxes.len());
+        let mut merged_any = false;
+        'next: for b in boxes {
+            for o in out.iter_mut().rev() {
+                if b[0] <= o[2] && o[1] <= b[3] && b[1] <= o[3] {
+                    *o = [o[0].min(b[0]), o[1].min(b[1]), o[2].max(b[2]), o[3].max(b[3])];
+                    merged_any = true;
+                    continue 'next;
+                }
+            }
+            out.push(b);
+        }
+        boxes = out;
+        if !merged_any {
+            return boxes;
+        }
+    }
+}
+
+/// The strokes between two snapshots of one history: the ones undone on the way from `a` up to
+/// their common ancestor, and the ones applied from there down to `b`.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct StrokePath {
+    pub common_ancestor: SnapshotId,
+    /// Snapshots from `a` up to (not including) the ancestor, whose strokes `b` lacks.
+    pub undone: Vec<SnapshotId>,
+    /// Snapshots from the ancestor (not included) down to `b`, whose strokes `a` lacks.
+    pub applied: Vec<SnapshotId>,
+}
+
+/// The path between `a` and `b` in the history tree.
+pub fn stroke_path(history: &History, a: SnapshotId, b: SnapshotId) -> StrokePath {
+    let ancestors = |mut id: SnapshotId| {
+        let mut v = vec![id];
+        while let Some(p) = history.node(id).ok().and_then(|n| n.parent) {
+            v.push(p);
+            id = p;
+        }
+        v
+    };
+    let (ua, ub) = (ancestors(a), ancestors(b));
+    let in_b: std::collections::HashSet<SnapshotId> = ub.iter().copied().collect();
+    let common = ua.iter().copied().find(|id| in_b.contains(id)).unwrap_or(0);
+    let undone = ua.into_iter().take_while(|&id| id != common).collect();
+    let mut applied: Vec<SnapshotId> = ub.into_iter().take_while(|&id| id != common).collect();
+    applied.reverse();
+    StrokePath { common_ancestor: common, undone, applied }
+}
+
+/// A content hash of every snapshot's stroke chain (FNV-1a over the strokes' encoding from the
+/// root): two files that continue one history share the hashes of their shared snapshots.
+pub fn chain_hashes(history: &History) -> Vec<u64> {
+    let mut hashes: Vec<u64> = Vec::with_capacity(history.len());
+    for (_, node) in history.timeline() {
+        let parent = node.parent.map_or(0xcbf2_9ce4_8422_2325, |p| hashes[p as usize]);
+        let bytes = match node.stroke.as_deref() {
+            Some(s) => bincode::serde::encode_to_vec(s, bincode::config::standard()).unwrap_or_default(),
+            // The root: the blank canvas is its size and background.
+            None => {
+                let c = &node.canvas;
+                let mut b: Vec<u8> = [c.width(), c.height()].iter().flat_map(|v| v.to_le_bytes()).collect();
+                b.extend(c.background().0.iter().flat_map(|v| v.to_le_bytes()));
+                b
+            }
+        };
+        let mut h = parent;
+        for b in parent.to_le_bytes().iter().chain(&bytes) {
+            h ^= u64::from(*b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        hashes.push(h);
+    }
+    hashes
+}
+
+/// For snapshot `b` of history `hb`, the nearest ancestor (or itself) whose stroke chain also
+/// occurs in history `ha`: `(id in ha, id in hb)`, or `None` for unrelated paintings.
+pub fn common_snapshot(ha: &History, hb: &History, b: SnapshotId) -> Option<(SnapshotId, SnapshotId)> {
+    let (xa, xb) = (chain_hashes(ha), chain_hashes(hb));
+    let in_a: std::collections::HashMap<u64, SnapshotId> =
+        xa.iter().enumerate().map(|(i, &h)| (h, i as SnapshotId)).collect();
+    let mut id = b;
+    loop {
+        if let Some(&ia) = in_a.get(xb.get(id as usize)?) {
+            return Some((ia, id));
+        }
+        id = hb.node(id).ok()?.parent?;
+    }
+}
