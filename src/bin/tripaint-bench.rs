@@ -5,6 +5,7 @@
 //! cargo run --release --bin tripaint-bench -- all            # everything, one JSON object
 //! cargo run --release --bin tripaint-bench -- commits 1000 zooming|flat
 //! cargo run --release --bin tripaint-bench -- memory 1000 keep|drop
+//! cargo run --release --bin tripaint-bench -- diff 1000
 //! ```
 //! It lives in `src/bin` rather than `examples/` so that it builds without the test-only
 //! `imbl/small-chunks` feature (shrunk tree nodes) that dev-dependencies turn on.
@@ -187,6 +188,48 @@ fn undo_redo_jump() -> Value {
     json!({"undo_redo_ns": undo_redo_ns, "jump_ns": jump_ns})
 }
 
+/// Diffs between adjacent snapshots and between the first and last of a 1000-zooming-stroke
+/// history, structural (skipping shared subtrees) against a naive full comparison.
+fn diffs(strokes: usize) -> Value {
+    use tripaint::diff::{diff, naive_diff};
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut history = History::new(blank());
+    for _ in 0..strokes {
+        history.paint(random_stroke(&mut rng, true)).expect("stroke paints");
+    }
+    let time = |f: &mut dyn FnMut()| {
+        let t = Instant::now();
+        f();
+        t.elapsed().as_secs_f64() * 1e3
+    };
+    let n = history.len() as u64;
+    let mut fast = Vec::new();
+    let mut naive = Vec::new();
+    for id in (1..n).step_by(((n / 50) as usize).max(1)) {
+        let (a, b) = (history.canvas(id - 1).expect("exists"), history.canvas(id).expect("exists"));
+        let mut d1 = None;
+        fast.push(time(&mut || d1 = Some(diff(a, b))));
+        let mut d2 = None;
+        naive.push(time(&mut || d2 = Some(naive_diff(a, b))));
+        assert_eq!(d1, d2, "diff and naive diff agree");
+    }
+    let (first, last) = (history.canvas(0).expect("root"), history.canvas(n - 1).expect("last"));
+    let whole_fast = time(&mut || drop(diff(first, last)));
+    let whole_naive = time(&mut || drop(naive_diff(first, last)));
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        percentile(&v, 0.5)
+    };
+    let (mf, mn) = (median(fast), median(naive));
+    json!({
+        "adjacent_median_ms": mf,
+        "adjacent_naive_median_ms": mn,
+        "adjacent_speedup": mn / mf,
+        "first_last_ms": whole_fast,
+        "first_last_naive_ms": whole_naive,
+    })
+}
+
 fn memory_in_child(strokes: usize, keep: bool) -> Value {
     let exe = std::env::current_exe().expect("own path");
     let out = std::process::Command::new(exe)
@@ -205,6 +248,7 @@ fn main() {
         "scaling" => scaling(),
         "memory" => memory(n(1, 1000), arg(2) != Some("drop")),
         "undo" => undo_redo_jump(),
+        "diff" => diffs(n(1, 1000)),
         "all" => {
             let keep = memory_in_child(1000, true);
             let drop = memory_in_child(1000, false);
@@ -215,10 +259,11 @@ fn main() {
                 "scaling": scaling(),
                 "memory": {"keep_all": keep, "drop_each": drop, "ratio": ratio},
                 "history_ops": undo_redo_jump(),
+                "diff": diffs(1000),
             })
         }
         other => {
-            eprintln!("tripaint-bench: unknown benchmark `{other}` (all, commits, scaling, memory, undo)");
+            eprintln!("tripaint-bench: unknown benchmark `{other}` (all, commits, scaling, memory, undo, diff)");
             std::process::exit(2);
         }
     };

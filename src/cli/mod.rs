@@ -1,5 +1,7 @@
 //! Subcommands of the `tripaint` binary. Each one is a small function over the library.
 
+mod diff;
+
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -63,6 +65,8 @@ enum Command {
         #[arg(long)]
         at: Option<SnapshotId>,
     },
+    /// Compare two versions of a painting (two files, or one file at two snapshots).
+    Diff(diff::DiffArgs),
     /// Print counts for a snapshot.
     Stats {
         file: PathBuf,
@@ -119,13 +123,14 @@ fn run(command: Command) -> Result<()> {
             render(&file, &output, view, size, wireframe, at)
         }
         Command::Export { file, output, at } => export(&file, &output, at),
+        Command::Diff(args) => diff::run(args, load),
         Command::Stats { file, json, at } => stats(&file, json, at),
         Command::Check { file, at, all } => check(&file, at, all),
         Command::History { file, json } => history(&file, json),
     }
 }
 
-fn parse_view(s: &str) -> Result<(f64, f64, f64), String> {
+pub(crate) fn parse_view(s: &str) -> Result<(f64, f64, f64), String> {
     let v: Vec<f64> = parse_list(s, 3)?;
     if v[2] <= 0.0 {
         return Err("zoom must be greater than 0".into());
@@ -133,7 +138,7 @@ fn parse_view(s: &str) -> Result<(f64, f64, f64), String> {
     Ok((v[0], v[1], v[2]))
 }
 
-fn parse_size(s: &str) -> Result<(u32, u32), String> {
+pub(crate) fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let v: Vec<f64> = parse_list(s, 2)?;
     let ok = |x: f64| (1.0..=65536.0).contains(&x) && x.fract() == 0.0;
     if !ok(v[0]) || !ok(v[1]) {
