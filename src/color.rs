@@ -9,7 +9,9 @@
 use serde::{Deserialize, Serialize};
 
 /// A straight-alpha colour, each channel in `[0, 1]`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, bincode::Encode, bincode::Decode)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Serialize, Deserialize, bincode::Encode, bincode::Decode,
+)]
 pub struct Rgba(pub [f32; 4]);
 
 impl Rgba {
@@ -27,7 +29,9 @@ impl Rgba {
 
     /// True when every channel is finite and within `[0, 1]`.
     pub fn is_valid(self) -> bool {
-        self.0.iter().all(|c| c.is_finite() && (0.0..=1.0).contains(c))
+        self.0
+            .iter()
+            .all(|c| c.is_finite() && (0.0..=1.0).contains(c))
     }
 
     /// This colour with its alpha multiplied by `coverage` (a brush's alpha field).

@@ -80,9 +80,23 @@ pub fn naive_diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
             Some(_) => {}
         }
     }
-    d.points_removed = pa.keys().filter(|k| !pb.contains_key(*k)).copied().collect();
-    d.edges_added = b.edges().iter().filter(|e| !a.edges().contains(*e)).copied().collect();
-    d.edges_removed = a.edges().iter().filter(|e| !b.edges().contains(*e)).copied().collect();
+    d.points_removed = pa
+        .keys()
+        .filter(|k| !pb.contains_key(*k))
+        .copied()
+        .collect();
+    d.edges_added = b
+        .edges()
+        .iter()
+        .filter(|e| !a.edges().contains(*e))
+        .copied()
+        .collect();
+    d.edges_removed = a
+        .edges()
+        .iter()
+        .filter(|e| !b.edges().contains(*e))
+        .copied()
+        .collect();
     let (aa, ab) = (a.arcs(), b.arcs());
     for (&k, v) in ab.iter() {
         match aa.get(&k) {
@@ -91,7 +105,11 @@ pub fn naive_diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
             Some(_) => {}
         }
     }
-    d.arcs_removed = aa.keys().filter(|k| !ab.contains_key(*k)).copied().collect();
+    d.arcs_removed = aa
+        .keys()
+        .filter(|k| !ab.contains_key(*k))
+        .copied()
+        .collect();
     d
 }
 
@@ -161,7 +179,11 @@ impl CanvasDiff {
             pts.extend([at(a, x), at(a, y)].into_iter().flatten());
         }
         pts.extend(self.arcs_changed.iter().filter_map(|&(k, _)| at(b, k)));
-        merge_boxes(pts.into_iter().map(|p| [p.x - margin, p.y - margin, p.x + margin, p.y + margin]).collect())
+        merge_boxes(
+            pts.into_iter()
+                .map(|p| [p.x - margin, p.y - margin, p.x + margin, p.y + margin])
+                .collect(),
+        )
     }
 }
 
@@ -174,7 +196,12 @@ pub fn merge_boxes(mut boxes: Vec<[f64; 4]>) -> Vec<[f64; 4]> {
         'next: for b in boxes {
             for o in out.iter_mut().rev() {
                 if b[0] <= o[2] && o[1] <= b[3] && b[1] <= o[3] {
-                    *o = [o[0].min(b[0]), o[1].min(b[1]), o[2].max(b[2]), o[3].max(b[3])];
+                    *o = [
+                        o[0].min(b[0]),
+                        o[1].min(b[1]),
+                        o[2].max(b[2]),
+                        o[3].max(b[3]),
+                    ];
                     merged_any = true;
                     continue 'next;
                 }
@@ -215,7 +242,11 @@ pub fn stroke_path(history: &History, a: SnapshotId, b: SnapshotId) -> StrokePat
     let undone = ua.into_iter().take_while(|&id| id != common).collect();
     let mut applied: Vec<SnapshotId> = ub.into_iter().take_while(|&id| id != common).collect();
     applied.reverse();
-    StrokePath { common_ancestor: common, undone, applied }
+    StrokePath {
+        common_ancestor: common,
+        undone,
+        applied,
+    }
 }
 
 /// A content hash of every snapshot's stroke chain (FNV-1a over the strokes' encoding from the
@@ -223,13 +254,20 @@ pub fn stroke_path(history: &History, a: SnapshotId, b: SnapshotId) -> StrokePat
 pub fn chain_hashes(history: &History) -> Vec<u64> {
     let mut hashes: Vec<u64> = Vec::with_capacity(history.len());
     for (_, node) in history.timeline() {
-        let parent = node.parent.map_or(0xcbf2_9ce4_8422_2325, |p| hashes[p as usize]);
+        let parent = node
+            .parent
+            .map_or(0xcbf2_9ce4_8422_2325, |p| hashes[p as usize]);
         let bytes = match node.stroke.as_deref() {
-            Some(s) => bincode::serde::encode_to_vec(s, bincode::config::standard()).unwrap_or_default(),
+            Some(s) => {
+                bincode::serde::encode_to_vec(s, bincode::config::standard()).unwrap_or_default()
+            }
             // The root: the blank canvas is its size and background.
             None => {
                 let c = &node.canvas;
-                let mut b: Vec<u8> = [c.width(), c.height()].iter().flat_map(|v| v.to_le_bytes()).collect();
+                let mut b: Vec<u8> = [c.width(), c.height()]
+                    .iter()
+                    .flat_map(|v| v.to_le_bytes())
+                    .collect();
                 b.extend(c.background().0.iter().flat_map(|v| v.to_le_bytes()));
                 b
             }
@@ -246,10 +284,17 @@ pub fn chain_hashes(history: &History) -> Vec<u64> {
 
 /// For snapshot `b` of history `hb`, the nearest ancestor (or itself) whose stroke chain also
 /// occurs in history `ha`: `(id in ha, id in hb)`, or `None` for unrelated paintings.
-pub fn common_snapshot(ha: &History, hb: &History, b: SnapshotId) -> Option<(SnapshotId, SnapshotId)> {
+pub fn common_snapshot(
+    ha: &History,
+    hb: &History,
+    b: SnapshotId,
+) -> Option<(SnapshotId, SnapshotId)> {
     let (xa, xb) = (chain_hashes(ha), chain_hashes(hb));
-    let in_a: std::collections::HashMap<u64, SnapshotId> =
-        xa.iter().enumerate().map(|(i, &h)| (h, i as SnapshotId)).collect();
+    let in_a: std::collections::HashMap<u64, SnapshotId> = xa
+        .iter()
+        .enumerate()
+        .map(|(i, &h)| (h, i as SnapshotId))
+        .collect();
     let mut id = b;
     loop {
         if let Some(&ia) = in_a.get(xb.get(id as usize)?) {

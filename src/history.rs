@@ -40,8 +40,17 @@ pub struct History {
 
 impl History {
     pub fn new(blank: Canvas) -> History {
-        let root = Node { canvas: blank, parent: None, stroke: None, children: Vec::new(), redo_child: None };
-        History { nodes: vec![root], current: 0 }
+        let root = Node {
+            canvas: blank,
+            parent: None,
+            stroke: None,
+            children: Vec::new(),
+            redo_child: None,
+        };
+        History {
+            nodes: vec![root],
+            current: 0,
+        }
     }
 
     pub fn current_id(&self) -> SnapshotId {
@@ -53,7 +62,9 @@ impl History {
     }
 
     pub fn node(&self, id: SnapshotId) -> Result<&Node, HistoryError> {
-        self.nodes.get(id as usize).ok_or(HistoryError::NoSnapshot(id, self.nodes.len()))
+        self.nodes
+            .get(id as usize)
+            .ok_or(HistoryError::NoSnapshot(id, self.nodes.len()))
     }
 
     pub fn canvas(&self, id: SnapshotId) -> Result<&Canvas, HistoryError> {
@@ -71,12 +82,18 @@ impl History {
 
     /// All snapshots in creation order, for scrubbing.
     pub fn timeline(&self) -> impl Iterator<Item = (SnapshotId, &Node)> {
-        self.nodes.iter().enumerate().map(|(i, n)| (i as SnapshotId, n))
+        self.nodes
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (i as SnapshotId, n))
     }
 
     /// The tips of all branches (snapshots with no children), in creation order.
     pub fn branches(&self) -> Vec<SnapshotId> {
-        self.timeline().filter(|(_, n)| n.children.is_empty()).map(|(i, _)| i).collect()
+        self.timeline()
+            .filter(|(_, n)| n.children.is_empty())
+            .map(|(i, _)| i)
+            .collect()
     }
 
     /// Paints `stroke` on the current snapshot; the result becomes a new child and current.
@@ -90,7 +107,13 @@ impl History {
     pub fn push(&mut self, canvas: Canvas, stroke: Option<Arc<Stroke>>) -> SnapshotId {
         let id = self.nodes.len() as SnapshotId;
         let parent = self.current;
-        self.nodes.push(Node { canvas, parent: Some(parent), stroke, children: Vec::new(), redo_child: None });
+        self.nodes.push(Node {
+            canvas,
+            parent: Some(parent),
+            stroke,
+            children: Vec::new(),
+            redo_child: None,
+        });
         let p = &mut self.nodes[parent as usize];
         p.children.push(id);
         p.redo_child = Some(id);

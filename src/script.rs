@@ -1031,7 +1031,10 @@ mod tests {
         // A colour channel that overflows f32 is rejected while parsing (serde_json's exact
         // float parsing reports it as out of range).
         let e = err(&edited("[1, 1, 1, 1]", "[1, 1, 1e300, 1]"));
-        assert!(e.starts_with("canvas") && e.contains("number out of range at line 2"), "{e}");
+        assert!(
+            e.starts_with("canvas") && e.contains("number out of range at line 2"),
+            "{e}"
+        );
         let e = err(&edited("\"jump\": 3", "\"jump\": 1e30"));
         assert!(e.contains("events[4]: invalid type: floating point"), "{e}");
         let e = err(&edited("\"jump\": 3", "\"jump\": NaN"));

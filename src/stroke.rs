@@ -31,7 +31,9 @@ pub const MAX_ZOOM: f64 = 1e13;
 pub const MIN_ZOOM: f64 = 1e-9;
 
 /// Brush shape.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, bincode::Encode, bincode::Decode)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Serialize, Deserialize, bincode::Encode, bincode::Decode,
+)]
 pub enum BrushKind {
     /// Sharp edge at `radius`.
     Hard,
@@ -39,7 +41,9 @@ pub enum BrushKind {
     Soft { hardness: f64 },
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, bincode::Encode, bincode::Decode)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Serialize, Deserialize, bincode::Encode, bincode::Decode,
+)]
 pub struct Brush {
     pub kind: BrushKind,
     /// Radius in screen pixels of the stroke's view.
@@ -48,7 +52,9 @@ pub struct Brush {
 }
 
 /// The view a stroke was painted through: what the artist saw.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, bincode::Encode, bincode::Decode)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Serialize, Deserialize, bincode::Encode, bincode::Decode,
+)]
 pub struct View {
     /// Canvas point at the centre of the window.
     #[bincode(with_serde)]
@@ -92,7 +98,9 @@ impl View {
 }
 
 /// One input sample: a canvas position and a pen pressure in `[0, 1]` that scales the radius.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, bincode::Encode, bincode::Decode)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Serialize, Deserialize, bincode::Encode, bincode::Decode,
+)]
 pub struct Sample {
     #[bincode(with_serde)]
     pub pos: DVec2,
@@ -101,11 +109,17 @@ pub struct Sample {
 
 impl Sample {
     pub fn new(x: f64, y: f64) -> Sample {
-        Sample { pos: DVec2::new(x, y), pressure: 1.0 }
+        Sample {
+            pos: DVec2::new(x, y),
+            pressure: 1.0,
+        }
     }
 
     pub fn with_pressure(x: f64, y: f64, pressure: f64) -> Sample {
-        Sample { pos: DVec2::new(x, y), pressure }
+        Sample {
+            pos: DVec2::new(x, y),
+            pressure,
+        }
     }
 }
 
@@ -185,7 +199,10 @@ impl Stroke {
                 return Err(StrokeError::FarAway { index });
             }
             if !(s.pressure.is_finite() && (0.0..=1.0).contains(&s.pressure)) {
-                return Err(StrokeError::Pressure { index, pressure: s.pressure });
+                return Err(StrokeError::Pressure {
+                    index,
+                    pressure: s.pressure,
+                });
             }
         }
         Ok(())
@@ -211,7 +228,12 @@ impl Stroke {
         let count = if n == 1 { 1 } else { n - 1 };
         (0..count).map(move |i| {
             let j = if n == 1 { 0 } else { i + 1 };
-            (self.samples[i].pos, self.samples[j].pos, self.sample_radius(i), self.sample_radius(j))
+            (
+                self.samples[i].pos,
+                self.samples[j].pos,
+                self.sample_radius(i),
+                self.sample_radius(j),
+            )
         })
     }
 
@@ -268,7 +290,11 @@ impl Stroke {
 pub fn segment_distance(p: DVec2, a: DVec2, b: DVec2, ra: f64, rb: f64) -> (f64, f64) {
     let ab = b - a;
     let len2 = ab.length_squared();
-    let t = if len2 > 0.0 { ((p - a).dot(ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    let t = if len2 > 0.0 {
+        ((p - a).dot(ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let c = a + ab * t;
     ((p - c).length(), ra + (rb - ra) * t)
 }
@@ -289,12 +315,21 @@ mod tests {
     use super::*;
 
     fn view() -> View {
-        View { center: DVec2::new(50.0, 50.0), zoom: 1.0, width: 100, height: 100 }
+        View {
+            center: DVec2::new(50.0, 50.0),
+            zoom: 1.0,
+            width: 100,
+            height: 100,
+        }
     }
 
     fn stroke(kind: BrushKind, radius: f64, pts: &[(f64, f64)]) -> Stroke {
         Stroke {
-            brush: Brush { kind, radius, color: Rgba::BLACK },
+            brush: Brush {
+                kind,
+                radius,
+                color: Rgba::BLACK,
+            },
             view: view(),
             samples: pts.iter().map(|&(x, y)| Sample::new(x, y)).collect(),
         }
@@ -352,7 +387,12 @@ mod tests {
 
     #[test]
     fn view_round_trips_at_extreme_zoom() {
-        let v = View { center: DVec2::new(500.0, 500.0), zoom: 1e12, width: 800, height: 600 };
+        let v = View {
+            center: DVec2::new(500.0, 500.0),
+            zoom: 1e12,
+            width: 800,
+            height: 600,
+        };
         let p = DVec2::new(500.0 + 1e-10, 500.0 - 2e-10);
         let s = v.to_screen(p);
         assert!((s - DVec2::new(500.0, 100.0)).length() < 0.1);

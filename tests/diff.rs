@@ -11,11 +11,22 @@ use tripaint::history::History;
 use tripaint::stroke::{BrushKind, Stroke};
 
 fn op_strategy() -> impl Strategy<Value = (u8, (f64, f64), (f64, f64), f64, bool, u64)> {
-    (0u8..4, (50.0f64..950.0, 50.0f64..950.0), (-80.0f64..80.0, -80.0f64..80.0), 3.0f64..25.0, any::<bool>(), any::<u64>())
+    (
+        0u8..4,
+        (50.0f64..950.0, 50.0f64..950.0),
+        (-80.0f64..80.0, -80.0f64..80.0),
+        3.0f64..25.0,
+        any::<bool>(),
+        any::<u64>(),
+    )
 }
 
 fn to_stroke(c: (f64, f64), d: (f64, f64), r: f64, is_soft: bool) -> Stroke {
-    let kind = if is_soft { BrushKind::Soft { hardness: 0.4 } } else { BrushKind::Hard };
+    let kind = if is_soft {
+        BrushKind::Soft { hardness: 0.4 }
+    } else {
+        BrushKind::Hard
+    };
     let color = tripaint::color::Rgba::new((c.0 / 1000.0) as f32, 0.3, (c.1 / 1000.0) as f32, 0.8);
     stroke(kind, r, color, &[c, (c.0 + d.0, c.1 + d.1)])
 }
@@ -55,7 +66,8 @@ proptest! {
 #[test]
 fn adjacent_snapshots_differ_by_one_stroke() {
     let mut h = History::new(blank());
-    h.paint(hard(10.0, RED, &[(200.0, 200.0), (300.0, 220.0)])).unwrap();
+    h.paint(hard(10.0, RED, &[(200.0, 200.0), (300.0, 220.0)]))
+        .unwrap();
     h.paint(hard(10.0, BLUE, &[(600.0, 600.0)])).unwrap();
     let d = diff(h.canvas(1).unwrap(), h.canvas(2).unwrap());
     assert!(!d.points_added.is_empty());
@@ -63,9 +75,19 @@ fn adjacent_snapshots_differ_by_one_stroke() {
     let regions = d.regions(h.canvas(1).unwrap(), h.canvas(2).unwrap(), 5.0);
     assert_eq!(regions.len(), 1, "{regions:?}");
     let [x0, y0, x1, y1] = regions[0];
-    assert!(x0 > 580.0 && y0 > 580.0 && x1 < 620.0 && y1 < 620.0 && x1 - x0 > 20.0, "{regions:?}");
+    assert!(
+        x0 > 580.0 && y0 > 580.0 && x1 < 620.0 && y1 < 620.0 && x1 - x0 > 20.0,
+        "{regions:?}"
+    );
     let path = stroke_path(&h, 1, 2);
-    assert_eq!((path.common_ancestor, path.undone.clone(), path.applied.clone()), (1, vec![], vec![2]));
+    assert_eq!(
+        (
+            path.common_ancestor,
+            path.undone.clone(),
+            path.applied.clone()
+        ),
+        (1, vec![], vec![2])
+    );
     assert_eq!(stroke_path(&h, 2, 0).undone, vec![2, 1]);
 }
 
@@ -85,6 +107,11 @@ fn a_continued_history_shares_its_snapshots() {
 
 #[test]
 fn overlapping_boxes_merge() {
-    let merged = merge_boxes(vec![[0.0, 0.0, 2.0, 2.0], [1.0, 1.0, 3.0, 3.0], [10.0, 10.0, 11.0, 11.0], [2.5, 2.5, 4.0, 4.0]]);
+    let merged = merge_boxes(vec![
+        [0.0, 0.0, 2.0, 2.0],
+        [1.0, 1.0, 3.0, 3.0],
+        [10.0, 10.0, 11.0, 11.0],
+        [2.5, 2.5, 4.0, 4.0],
+    ]);
     assert_eq!(merged, vec![[0.0, 0.0, 4.0, 4.0], [10.0, 10.0, 11.0, 11.0]]);
 }

@@ -27,14 +27,30 @@ impl Rng {
 }
 
 fn env(name: &str, default: u64) -> u64 {
-    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
 
 fn random_stroke(rng: &mut Rng) -> Stroke {
     let c = (rng.f(50.0, 950.0), rng.f(50.0, 950.0));
-    let pts: Vec<(f64, f64)> = (0..1 + rng.next() % 6).map(|_| (c.0 + rng.f(-60.0, 60.0), c.1 + rng.f(-60.0, 60.0))).collect();
-    let color = Rgba::new(rng.f(0.0, 1.0) as f32, rng.f(0.0, 1.0) as f32, rng.f(0.0, 1.0) as f32, rng.f(0.3, 1.0) as f32);
-    let kind = if rng.next().is_multiple_of(2) { BrushKind::Hard } else { BrushKind::Soft { hardness: rng.f(0.0, 0.9) } };
+    let pts: Vec<(f64, f64)> = (0..1 + rng.next() % 6)
+        .map(|_| (c.0 + rng.f(-60.0, 60.0), c.1 + rng.f(-60.0, 60.0)))
+        .collect();
+    let color = Rgba::new(
+        rng.f(0.0, 1.0) as f32,
+        rng.f(0.0, 1.0) as f32,
+        rng.f(0.0, 1.0) as f32,
+        rng.f(0.3, 1.0) as f32,
+    );
+    let kind = if rng.next().is_multiple_of(2) {
+        BrushKind::Hard
+    } else {
+        BrushKind::Soft {
+            hardness: rng.f(0.0, 0.9),
+        }
+    };
     stroke(kind, rng.f(3.0, 25.0), color, &pts)
 }
 
@@ -67,7 +83,12 @@ fn random_histories_match_a_replayed_reference() {
     let ops = env("OPERATIONS", 160);
     let mut rng = Rng(seed | 1);
     let mut h = History::new(blank());
-    let mut m = Model { parent: vec![None], stroke: vec![None], redo: vec![None], current: 0 };
+    let mut m = Model {
+        parent: vec![None],
+        stroke: vec![None],
+        redo: vec![None],
+        current: 0,
+    };
     for op in 0..ops {
         match rng.next() % 6 {
             0 | 1 => {
@@ -107,14 +128,21 @@ fn random_histories_match_a_replayed_reference() {
         assert_eq!(h.len(), m.parent.len());
         if op % 16 == 0 {
             let replayed = m.replay(m.current);
-            assert_eq!(*h.current(), replayed, "seed {seed} op {op}: snapshot differs from its replay");
+            assert_eq!(
+                *h.current(),
+                replayed,
+                "seed {seed} op {op}: snapshot differs from its replay"
+            );
             h.current().check().unwrap();
         }
     }
     // Nothing is ever lost: every snapshot still equals its replay.
     for id in 0..h.len() {
         assert_eq!(*h.canvas(id as u64).unwrap(), m.replay(id), "snapshot {id}");
-        assert_eq!(h.node(id as u64).unwrap().parent, m.parent[id].map(|p| p as u64));
+        assert_eq!(
+            h.node(id as u64).unwrap().parent,
+            m.parent[id].map(|p| p as u64)
+        );
     }
     assert!(h.branches().len() > 1, "the random run made branches");
 }
@@ -122,9 +150,11 @@ fn random_histories_match_a_replayed_reference() {
 #[test]
 fn undo_restores_the_earlier_snapshot_point_for_point() {
     let mut h = History::new(blank());
-    h.paint(hard(20.0, RED, &[(300.0, 300.0), (600.0, 400.0)])).unwrap();
+    h.paint(hard(20.0, RED, &[(300.0, 300.0), (600.0, 400.0)]))
+        .unwrap();
     let before = h.current().clone();
-    h.paint(soft(40.0, 0.3, BLUE, &[(400.0, 200.0), (450.0, 600.0)])).unwrap();
+    h.paint(soft(40.0, 0.3, BLUE, &[(400.0, 200.0), (450.0, 600.0)]))
+        .unwrap();
     assert_ne!(*h.current(), before);
     assert!(h.undo());
     assert_eq!(*h.current(), before);
@@ -160,7 +190,12 @@ fn local_retriangulation_renders_like_a_full_one() {
     )
     .unwrap();
     assert_eq!(full, c);
-    let view = View { center: DVec2::new(500.0, 500.0), zoom: 0.4, width: 400, height: 400 };
+    let view = View {
+        center: DVec2::new(500.0, 500.0),
+        zoom: 0.4,
+        width: 400,
+        height: 400,
+    };
     let opts = RenderOptions::default();
     let a = render(c.triangulation().triangles(), &view, &opts);
     let b = render(full.triangulation().triangles(), &view, &opts);
@@ -174,5 +209,9 @@ fn local_retriangulation_renders_like_a_full_one() {
     // The two triangulations differ only where soft gradients are split differently.
     let p999 = diffs[diffs.len() * 999 / 1000];
     assert!(p999 <= 3, "99.9th percentile difference {p999}/255");
-    assert!(*diffs.last().unwrap() <= 16, "max difference {}/255", diffs.last().unwrap());
+    assert!(
+        *diffs.last().unwrap() <= 16,
+        "max difference {}/255",
+        diffs.last().unwrap()
+    );
 }

@@ -23,14 +23,24 @@ fn a_dot_is_a_disc_of_the_brush_colour() {
 
 #[test]
 fn a_line_is_lean_after_pruning() {
-    let line = hard(10.0, RED, &(0..60).map(|i| (0.0 + i as f64 * 1000.0 / 59.0, 500.0)).collect::<Vec<_>>());
+    let line = hard(
+        10.0,
+        RED,
+        &(0..60)
+            .map(|i| (0.0 + i as f64 * 1000.0 / 59.0, 500.0))
+            .collect::<Vec<_>>(),
+    );
     let c = paint(&blank(), &line);
     let s = c.stats();
     // A 1000 px long, 20 px wide stroke (clipped at the canvas sides).
     assert!(s.points < 8 + 300, "{s:?}");
     assert_eq!(color(&c, 300.0, 505.0), RED);
     assert_eq!(color(&c, 300.0, 512.0), Rgba::WHITE);
-    assert_eq!(color(&c, 0.5, 500.0), RED, "clipped at the canvas border, not short of it");
+    assert_eq!(
+        color(&c, 0.5, 500.0),
+        RED,
+        "clipped at the canvas border, not short of it"
+    );
 }
 
 #[test]
@@ -53,7 +63,10 @@ fn a_c_has_no_paint_and_no_stroke_triangles_in_its_concavity() {
     for t in &mesh.triangles {
         let ctr = (mesh.points[t[0]] + mesh.points[t[1]] + mesh.points[t[2]]) / 3.0;
         let d = (ctr - DVec2::new(500.0, 500.0)).length();
-        assert!((d - 100.0).abs() < 14.0, "stroke triangle at {ctr} lies outside the C");
+        assert!(
+            (d - 100.0).abs() < 14.0,
+            "stroke triangle at {ctr} lies outside the C"
+        );
     }
 }
 
@@ -70,7 +83,10 @@ fn an_o_and_a_figure_eight_have_holes() {
         .map(|i| {
             let t = i as f64 / 200.0 * 2.0 * PI;
             let d = 1.0 + t.sin().powi(2);
-            (500.0 + 250.0 * t.cos() / d, 500.0 + 250.0 * t.sin() * t.cos() / d)
+            (
+                500.0 + 250.0 * t.cos() / d,
+                500.0 + 250.0 * t.sin() * t.cos() / d,
+            )
         })
         .collect();
     let c = paint(&blank(), &hard(8.0, BLUE, &eight));
@@ -84,7 +100,10 @@ fn an_o_and_a_figure_eight_have_holes() {
 #[test]
 fn soft_strokes_are_exact_gradients_between_their_contours() {
     // Radius 40, hardness 0.5: opaque within 20, linear to 0 at 40.
-    let c = paint(&blank(), &soft(40.0, 0.5, BLUE, &[(300.0, 500.0), (700.0, 500.0)]));
+    let c = paint(
+        &blank(),
+        &soft(40.0, 0.5, BLUE, &[(300.0, 500.0), (700.0, 500.0)]),
+    );
     let at = |dy: f64| color(&c, 500.0, 500.0 + dy);
     assert_close(at(0.0), BLUE, 0.5);
     assert_close(at(19.0), BLUE, 0.5);
@@ -99,7 +118,10 @@ fn soft_strokes_are_exact_gradients_between_their_contours() {
 #[test]
 fn translucent_over_opaque_blends() {
     let c = paint(&blank(), &hard(30.0, BLUE, &[(500.0, 500.0)]));
-    let c = paint(&c, &hard(10.0, Rgba::new(1.0, 0.0, 0.0, 0.5), &[(500.0, 500.0)]));
+    let c = paint(
+        &c,
+        &hard(10.0, Rgba::new(1.0, 0.0, 0.0, 0.5), &[(500.0, 500.0)]),
+    );
     assert_eq!(color(&c, 500.0, 500.0), Rgba::new(0.5, 0.0, 0.5, 1.0));
     assert_eq!(color(&c, 520.0, 500.0), BLUE);
     assert_eq!(color(&c, 540.0, 500.0), Rgba::WHITE);
@@ -109,7 +131,10 @@ fn translucent_over_opaque_blends() {
 fn red_over_blue_crossing_has_the_four_colours_of_figure_7() {
     let blue = Rgba::new(0.0, 0.0, 1.0, 0.8);
     let red = Rgba::new(1.0, 0.0, 0.0, 0.6);
-    let c = paint(&blank(), &hard(15.0, blue, &[(500.0, 200.0), (500.0, 800.0)]));
+    let c = paint(
+        &blank(),
+        &hard(15.0, blue, &[(500.0, 200.0), (500.0, 800.0)]),
+    );
     let c = paint(&c, &hard(15.0, red, &[(200.0, 500.0), (800.0, 500.0)]));
     let white = Rgba::WHITE;
     let b = blue.over(white);
@@ -129,13 +154,19 @@ fn red_over_blue_crossing_has_the_four_colours_of_figure_7() {
         assert_eq!(got, want);
         crossings += 1;
     }
-    assert_eq!(crossings, 4, "two boundaries of each stroke cross at four points");
+    assert_eq!(
+        crossings, 4,
+        "two boundaries of each stroke cross at four points"
+    );
 }
 
 #[test]
 fn strokes_outside_the_canvas_change_nothing() {
     let before = paint(&blank(), &hard(10.0, RED, &[(500.0, 500.0)]));
-    let after = paint(&before, &hard(10.0, BLUE, &[(-100.0, -100.0), (-50.0, -200.0)]));
+    let after = paint(
+        &before,
+        &hard(10.0, BLUE, &[(-100.0, -100.0), (-50.0, -200.0)]),
+    );
     assert_eq!(before, after);
     let half = paint(&before, &hard(20.0, BLUE, &[(1000.0, 500.0)]));
     assert_eq!(color(&half, 995.0, 500.0), BLUE);
@@ -165,7 +196,18 @@ fn deep_zoom_strokes_are_as_exact_as_at_zoom_one() {
         assert_eq!(inside, s.brush.color, "zoom {zoom}");
     }
     // Each nested dot shows its own colour in the ring between it and the next one in.
-    for (dx, want) in [(15.0, RED), (0.015, BLUE), (1.5e-5, RED), (1.5e-8, BLUE), (1e-11, RED), (25.0, Rgba::WHITE)] {
-        assert_eq!(c.color_at(p + DVec2::new(dx, 0.0)).unwrap(), want, "at +{dx}");
+    for (dx, want) in [
+        (15.0, RED),
+        (0.015, BLUE),
+        (1.5e-5, RED),
+        (1.5e-8, BLUE),
+        (1e-11, RED),
+        (25.0, Rgba::WHITE),
+    ] {
+        assert_eq!(
+            c.color_at(p + DVec2::new(dx, 0.0)).unwrap(),
+            want,
+            "at +{dx}"
+        );
     }
 }

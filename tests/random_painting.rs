@@ -23,27 +23,49 @@ fn stroke_strategy() -> impl Strategy<Value = Stroke> {
         prop::collection::vec((-120.0f64..120.0, -120.0f64..120.0, 0.2f64..1.0), 1..10),
         2.0f64..40.0,
         prop_oneof![Just(None), (0.0f64..0.95).prop_map(Some)],
-        (0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0, prop_oneof![Just(1.0f32), 0.1f32..1.0]),
+        (
+            0.0f32..1.0,
+            0.0f32..1.0,
+            0.0f32..1.0,
+            prop_oneof![Just(1.0f32), 0.1f32..1.0],
+        ),
     )
-        .prop_map(|(anchor, exp, (ox, oy), pts, radius, hardness, (r, g, b, a))| {
-            let zoom = 10f64.powi(exp);
-            let (ax, ay) = ANCHORS[anchor];
-            // Zoomed views sit on the anchor; at zoom 1 the view wanders over the canvas.
-            let center = if exp == 0 { DVec2::new(500.0 + ox, 500.0 + oy) } else { DVec2::new(ax, ay) };
-            let samples = pts
-                .iter()
-                .map(|&(x, y, p)| Sample::with_pressure(center.x + x / zoom, center.y + y / zoom, p))
-                .collect();
-            let kind = match hardness {
-                None => BrushKind::Hard,
-                Some(h) => BrushKind::Soft { hardness: h },
-            };
-            Stroke {
-                brush: Brush { kind, radius, color: Rgba::new(r, g, b, a) },
-                view: View { center, zoom, width: 800, height: 800 },
-                samples,
-            }
-        })
+        .prop_map(
+            |(anchor, exp, (ox, oy), pts, radius, hardness, (r, g, b, a))| {
+                let zoom = 10f64.powi(exp);
+                let (ax, ay) = ANCHORS[anchor];
+                // Zoomed views sit on the anchor; at zoom 1 the view wanders over the canvas.
+                let center = if exp == 0 {
+                    DVec2::new(500.0 + ox, 500.0 + oy)
+                } else {
+                    DVec2::new(ax, ay)
+                };
+                let samples = pts
+                    .iter()
+                    .map(|&(x, y, p)| {
+                        Sample::with_pressure(center.x + x / zoom, center.y + y / zoom, p)
+                    })
+                    .collect();
+                let kind = match hardness {
+                    None => BrushKind::Hard,
+                    Some(h) => BrushKind::Soft { hardness: h },
+                };
+                Stroke {
+                    brush: Brush {
+                        kind,
+                        radius,
+                        color: Rgba::new(r, g, b, a),
+                    },
+                    view: View {
+                        center,
+                        zoom,
+                        width: 800,
+                        height: 800,
+                    },
+                    samples,
+                }
+            },
+        )
 }
 
 proptest! {

@@ -40,9 +40,18 @@ const SIZE: f64 = 1000.0;
 /// A random stroke: hard or soft, opaque or translucent, radius 4-40 px, 15-60 samples on a
 /// smooth random walk; at a log-uniform zoom in 1..10^4 somewhere on the canvas when zooming.
 fn random_stroke(rng: &mut Rng, zooming: bool) -> Stroke {
-    let zoom = if zooming { 10f64.powf(rng.range(0.0, 4.0)) } else { 1.0 };
+    let zoom = if zooming {
+        10f64.powf(rng.range(0.0, 4.0))
+    } else {
+        1.0
+    };
     let center = DVec2::new(rng.range(0.0, SIZE), rng.range(0.0, SIZE));
-    let view = View { center, zoom, width: 1000, height: 800 };
+    let view = View {
+        center,
+        zoom,
+        width: 1000,
+        height: 800,
+    };
     let n = rng.range(15.0, 61.0) as usize;
     let mut p = DVec2::new(rng.range(-300.0, 300.0), rng.range(-250.0, 250.0));
     let mut heading = rng.range(0.0, std::f64::consts::TAU);
@@ -55,10 +64,33 @@ fn random_stroke(rng: &mut Rng, zooming: bool) -> Stroke {
             Sample::with_pressure(q.x, q.y, rng.range(0.5, 1.0))
         })
         .collect();
-    let kind = if rng.next() < 0.5 { BrushKind::Hard } else { BrushKind::Soft { hardness: rng.range(0.0, 0.9) } };
-    let alpha = if rng.next() < 0.5 { 1.0 } else { rng.range(0.2, 0.9) as f32 };
-    let color = Rgba::new(rng.next() as f32, rng.next() as f32, rng.next() as f32, alpha);
-    Stroke { brush: Brush { kind, radius: rng.range(4.0, 40.0), color }, view, samples }
+    let kind = if rng.next() < 0.5 {
+        BrushKind::Hard
+    } else {
+        BrushKind::Soft {
+            hardness: rng.range(0.0, 0.9),
+        }
+    };
+    let alpha = if rng.next() < 0.5 {
+        1.0
+    } else {
+        rng.range(0.2, 0.9) as f32
+    };
+    let color = Rgba::new(
+        rng.next() as f32,
+        rng.next() as f32,
+        rng.next() as f32,
+        alpha,
+    );
+    Stroke {
+        brush: Brush {
+            kind,
+            radius: rng.range(4.0, 40.0),
+            color,
+        },
+        view,
+        samples,
+    }
 }
 
 fn blank() -> Canvas {
@@ -110,16 +142,29 @@ fn commits(strokes: usize, zooming: bool) -> Value {
 fn scaling() -> Value {
     let mut rng = Rng(0xD1B5_4A32_D192_ED03);
     let fixed = Stroke {
-        brush: Brush { kind: BrushKind::Soft { hardness: 0.4 }, radius: 20.0, color: Rgba::new(0.8, 0.2, 0.3, 0.7) },
-        view: View { center: DVec2::new(420.0, 610.0), zoom: 10.0, width: 1000, height: 800 },
-        samples: (0..40).map(|i| Sample::new(400.0 + i as f64 * 1.0, 600.0 + (i as f64 * 0.2).sin() * 8.0)).collect(),
+        brush: Brush {
+            kind: BrushKind::Soft { hardness: 0.4 },
+            radius: 20.0,
+            color: Rgba::new(0.8, 0.2, 0.3, 0.7),
+        },
+        view: View {
+            center: DVec2::new(420.0, 610.0),
+            zoom: 10.0,
+            width: 1000,
+            height: 800,
+        },
+        samples: (0..40)
+            .map(|i| Sample::new(400.0 + i as f64 * 1.0, 600.0 + (i as f64 * 0.2).sin() * 8.0))
+            .collect(),
     };
     let mut canvas = blank();
     let mut painted = 0;
     let mut rows = Vec::new();
     for target in [100, 1000, 5000] {
         while painted < target {
-            canvas = canvas.paint(&random_stroke(&mut rng, true)).expect("stroke paints");
+            canvas = canvas
+                .paint(&random_stroke(&mut rng, true))
+                .expect("stroke paints");
             painted += 1;
         }
         let mut ms: Vec<f64> = (0..21)
@@ -135,7 +180,10 @@ fn scaling() -> Value {
         rows.push(json!({"canvas_strokes": target, "median_ms": percentile(&ms, 0.5), "points": canvas.stats().points}));
     }
     let base = rows[0]["median_ms"].as_f64().unwrap_or(1.0);
-    let worst = rows.iter().filter_map(|r| r["median_ms"].as_f64()).fold(0.0, f64::max);
+    let worst = rows
+        .iter()
+        .filter_map(|r| r["median_ms"].as_f64())
+        .fold(0.0, f64::max);
     json!({"rows": rows, "worst_over_100": worst / base})
 }
 
@@ -155,13 +203,17 @@ fn memory(strokes: usize, keep: bool) -> Value {
     if keep {
         let mut history = History::new(blank());
         for _ in 0..strokes {
-            history.paint(random_stroke(&mut rng, true)).expect("stroke paints");
+            history
+                .paint(random_stroke(&mut rng, true))
+                .expect("stroke paints");
         }
         json!({"keep": true, "snapshots": history.len(), "peak_rss_kb": peak_rss_kb(), "start_rss_kb": base})
     } else {
         let mut canvas = blank();
         for _ in 0..strokes {
-            canvas = canvas.paint(&random_stroke(&mut rng, true)).expect("stroke paints");
+            canvas = canvas
+                .paint(&random_stroke(&mut rng, true))
+                .expect("stroke paints");
         }
         json!({"keep": false, "points": canvas.stats().points, "peak_rss_kb": peak_rss_kb(), "start_rss_kb": base})
     }
@@ -171,7 +223,9 @@ fn undo_redo_jump() -> Value {
     let mut rng = Rng(7);
     let mut history = History::new(blank());
     for _ in 0..200 {
-        history.paint(random_stroke(&mut rng, true)).expect("stroke paints");
+        history
+            .paint(random_stroke(&mut rng, true))
+            .expect("stroke paints");
     }
     let n = 1_000_000u32;
     let t = Instant::now();
@@ -195,7 +249,9 @@ fn diffs(strokes: usize) -> Value {
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
     let mut history = History::new(blank());
     for _ in 0..strokes {
-        history.paint(random_stroke(&mut rng, true)).expect("stroke paints");
+        history
+            .paint(random_stroke(&mut rng, true))
+            .expect("stroke paints");
     }
     let time = |f: &mut dyn FnMut()| {
         let t = Instant::now();
@@ -206,14 +262,20 @@ fn diffs(strokes: usize) -> Value {
     let mut fast = Vec::new();
     let mut naive = Vec::new();
     for id in (1..n).step_by(((n / 50) as usize).max(1)) {
-        let (a, b) = (history.canvas(id - 1).expect("exists"), history.canvas(id).expect("exists"));
+        let (a, b) = (
+            history.canvas(id - 1).expect("exists"),
+            history.canvas(id).expect("exists"),
+        );
         let mut d1 = None;
         fast.push(time(&mut || d1 = Some(diff(a, b))));
         let mut d2 = None;
         naive.push(time(&mut || d2 = Some(naive_diff(a, b))));
         assert_eq!(d1, d2, "diff and naive diff agree");
     }
-    let (first, last) = (history.canvas(0).expect("root"), history.canvas(n - 1).expect("last"));
+    let (first, last) = (
+        history.canvas(0).expect("root"),
+        history.canvas(n - 1).expect("last"),
+    );
     let whole_fast = time(&mut || drop(diff(first, last)));
     let whole_naive = time(&mut || drop(naive_diff(first, last)));
     let median = |mut v: Vec<f64>| {
@@ -233,7 +295,11 @@ fn diffs(strokes: usize) -> Value {
 fn memory_in_child(strokes: usize, keep: bool) -> Value {
     let exe = std::env::current_exe().expect("own path");
     let out = std::process::Command::new(exe)
-        .args(["memory", &strokes.to_string(), if keep { "keep" } else { "drop" }])
+        .args([
+            "memory",
+            &strokes.to_string(),
+            if keep { "keep" } else { "drop" },
+        ])
         .output()
         .expect("child runs");
     serde_json::from_slice(&out.stdout).unwrap_or(Value::Null)
@@ -252,7 +318,8 @@ fn main() {
         "all" => {
             let keep = memory_in_child(1000, true);
             let drop = memory_in_child(1000, false);
-            let ratio = keep["peak_rss_kb"].as_f64().unwrap_or(0.0) / drop["peak_rss_kb"].as_f64().unwrap_or(1.0);
+            let ratio = keep["peak_rss_kb"].as_f64().unwrap_or(0.0)
+                / drop["peak_rss_kb"].as_f64().unwrap_or(1.0);
             json!({
                 "commits_zooming": commits(1000, true),
                 "commits_flat": commits(300, false),
@@ -263,7 +330,9 @@ fn main() {
             })
         }
         other => {
-            eprintln!("tripaint-bench: unknown benchmark `{other}` (all, commits, scaling, memory, undo, diff)");
+            eprintln!(
+                "tripaint-bench: unknown benchmark `{other}` (all, commits, scaling, memory, undo, diff)"
+            );
             std::process::exit(2);
         }
     };

@@ -37,8 +37,14 @@ pub enum CheckError {
     TriangulationPoints { tri: usize, model: usize },
     #[error("two points share one position")]
     DuplicatePoints,
-    #[error("point {point}: colour arcs keyed {keys:?} do not match its boundary edges to {boundaries:?}")]
-    ArcKeys { point: u32, keys: Vec<Option<u32>>, boundaries: Vec<u32> },
+    #[error(
+        "point {point}: colour arcs keyed {keys:?} do not match its boundary edges to {boundaries:?}"
+    )]
+    ArcKeys {
+        point: u32,
+        keys: Vec<Option<u32>>,
+        boundaries: Vec<u32>,
+    },
     #[error("point {point}: boundary edges to {a} and {b} leave in the same direction (empty arc)")]
     EmptyArc { point: u32, a: u32, b: u32 },
     #[error("point {0} has an invalid colour")]
@@ -60,7 +66,12 @@ pub enum CheckError {
     #[error("triangle {tri:?}: corner {point} points along a boundary edge, not into one arc")]
     AmbiguousCorner { tri: [u32; 3], point: u32 },
     #[error("triangle {tri:?}: corner {point} is cached as {cached:?} but its arc has {arc:?}")]
-    CornerColor { tri: [u32; 3], point: u32, cached: Rgba, arc: Rgba },
+    CornerColor {
+        tri: [u32; 3],
+        point: u32,
+        cached: Rgba,
+        arc: Rgba,
+    },
     #[error("the canvas size or background is invalid")]
     Canvas,
     #[error("the triangulator rejected the points: {0}")]
@@ -79,7 +90,10 @@ pub(crate) fn check_parts(
         return Err(CheckError::Canvas);
     }
     if points.len() != arcs.len() {
-        return Err(CheckError::ArcCount { points: points.len(), arcs: arcs.len() });
+        return Err(CheckError::ArcCount {
+            points: points.len(),
+            arcs: arcs.len(),
+        });
     }
     for (i, p) in points.iter().enumerate() {
         if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
@@ -140,10 +154,17 @@ fn check_point_arcs(
 /// Every invariant of a canvas and its cached triangulation (see the module docs).
 pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     // Ids are dense: `0..len` in both maps (checked by comparing keys with positions).
-    if canvas.points.keys().enumerate().any(|(i, &k)| k != i as u32)
+    if canvas
+        .points
+        .keys()
+        .enumerate()
+        .any(|(i, &k)| k != i as u32)
         || canvas.arcs.keys().enumerate().any(|(i, &k)| k != i as u32)
     {
-        return Err(CheckError::ArcCount { points: canvas.points.len(), arcs: canvas.arcs.len() });
+        return Err(CheckError::ArcCount {
+            points: canvas.points.len(),
+            arcs: canvas.arcs.len(),
+        });
     }
     let points: Vec<DVec2> = canvas.points.values().copied().collect();
     let arcs: Vec<ColorArcs> = canvas.arcs.values().cloned().collect();
@@ -157,7 +178,10 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
         for k in 0..3 {
             let v = t.v[k] as usize;
             if v >= points.len() {
-                return Err(CheckError::TriangulationPoints { tri: v + 1, model: points.len() });
+                return Err(CheckError::TriangulationPoints {
+                    tri: v + 1,
+                    model: points.len(),
+                });
             }
             used[v] = true;
             if mesh.by_edge.get(&(t.v[k], t.v[(k + 1) % 3])) != Some(&id) {
@@ -177,7 +201,10 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
         }
     }
     if mesh.spatial.len() != points.len() {
-        return Err(CheckError::TriangulationPoints { tri: mesh.spatial.len(), model: points.len() });
+        return Err(CheckError::TriangulationPoints {
+            tri: mesh.spatial.len(),
+            model: points.len(),
+        });
     }
     let tri = canvas.triangulation();
 
@@ -218,7 +245,10 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     }
     let expected = w * h;
     if (area - expected).abs() > expected * 1e-9 {
-        return Err(CheckError::Area { sum: area, expected });
+        return Err(CheckError::Area {
+            sum: area,
+            expected,
+        });
     }
 
     // 5. Corners resolve to exactly one arc, and the cache agrees.
@@ -234,14 +264,24 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
             // Direction to the centroid, from differences only: rounding the centroid itself to
             // absolute coordinates could put it on a boundary line at extreme zoom.
             let d = ((p[(k + 1) % 3] - p[k]) + (p[(k + 2) % 3] - p[k])) / 3.0;
-            let key = arc_key_towards(p[k], d, incident[v as usize].iter().map(|&b| (b, points[b as usize])))
-                .ok_or(CheckError::AmbiguousCorner { tri: ids, point: v })?;
+            let key = arc_key_towards(
+                p[k],
+                d,
+                incident[v as usize]
+                    .iter()
+                    .map(|&b| (b, points[b as usize])),
+            )
+            .ok_or(CheckError::AmbiguousCorner { tri: ids, point: v })?;
             let arc = arcs[v as usize].color(key);
             if arc != cached[k] {
-                return Err(CheckError::CornerColor { tri: ids, point: v, cached: cached[k], arc });
+                return Err(CheckError::CornerColor {
+                    tri: ids,
+                    point: v,
+                    cached: cached[k],
+                    arc,
+                });
             }
         }
     }
     Ok(())
 }
-

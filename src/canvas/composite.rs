@@ -72,7 +72,8 @@ pub(super) fn composite(
     let mut local_ids: Vec<u32> = region.values().flat_map(|t| t.v).collect();
     local_ids.sort_unstable();
     local_ids.dedup();
-    let local_of: HashMap<u32, usize> = local_ids.iter().enumerate().map(|(i, &g)| (g, i)).collect();
+    let local_of: HashMap<u32, usize> =
+        local_ids.iter().enumerate().map(|(i, &g)| (g, i)).collect();
     let mut ring: HashSet<(u32, u32)> = HashSet::new();
     let mut constraints: BTreeSet<(u32, u32)> = BTreeSet::new();
     for t in region.values() {
@@ -89,16 +90,27 @@ pub(super) fn composite(
         }
     }
     let verts: Vec<Point2<f64>> = local_ids.iter().map(|g| to_point(old_points[g])).collect();
-    let cons: Vec<[usize; 2]> = constraints.iter().map(|(a, b)| [local_of[a], local_of[b]]).collect();
+    let cons: Vec<[usize; 2]> = constraints
+        .iter()
+        .map(|(a, b)| [local_of[a], local_of[b]])
+        .collect();
     let mut conflicts = 0usize;
     let mut cdt = Cdt::try_bulk_load_cdt(verts, cons, |_| conflicts += 1)
         .map_err(|e| CanvasError::Triangulation(format!("{e:?}")))?;
     let old_count = local_ids.len();
     if conflicts > 0 || cdt.num_vertices() != old_count {
-        return Err(CanvasError::Triangulation("the region to retriangulate is not planar".into()));
+        return Err(CanvasError::Triangulation(
+            "the region to retriangulate is not planar".into(),
+        ));
     }
     let base = old_points.len();
-    let gid = |l: usize| if l < old_count { local_ids[l] } else { (base + l - old_count) as u32 };
+    let gid = |l: usize| {
+        if l < old_count {
+            local_ids[l]
+        } else {
+            (base + l - old_count) as u32
+        }
+    };
 
     // 1. Points and boundaries.
     let mut on_contour: BTreeMap<usize, Level> = BTreeMap::new();
@@ -182,7 +194,10 @@ pub(super) fn composite(
             let face = vh.out_edges().find_map(|e| e.face().as_inner());
             new_arcs.push((None, face.map_or(Rgba::TRANSPARENT, &mut color_of)));
         }
-        let was: BTreeSet<u32> = canvas.arcs.get(&g).map_or_else(BTreeSet::new, |a| a.keys().flatten().collect());
+        let was: BTreeSet<u32> = canvas
+            .arcs
+            .get(&g)
+            .map_or_else(BTreeSet::new, |a| a.keys().flatten().collect());
         let now: BTreeSet<u32> = new_arcs.iter().filter_map(|(k, _)| *k).collect();
         for &u in was.difference(&now) {
             edges.remove(&(g.min(u), g.max(u)));
@@ -228,7 +243,14 @@ pub(super) fn composite(
             }
         }
     }
-    Ok(Canvas { size, background: canvas.background, points, edges, arcs, mesh })
+    Ok(Canvas {
+        size,
+        background: canvas.background,
+        points,
+        edges,
+        arcs,
+        mesh,
+    })
 }
 
 /// The old triangles to retriangulate: every triangle that meets the stroke (its contours or
@@ -257,7 +279,9 @@ fn affected_region(
     while let Some(t) = queue.pop() {
         let v = near[&t].v;
         for k in 0..3 {
-            let Some(n) = mesh.twin(v[k], v[(k + 1) % 3]) else { continue };
+            let Some(n) = mesh.twin(v[k], v[(k + 1) % 3]) else {
+                continue;
+            };
             if near.contains_key(&n) || rejected.contains(&n) {
                 continue;
             }
@@ -309,7 +333,12 @@ impl StrokeCells {
         let (lo, hi) = (lo - pad, hi + pad);
         let n = Self::MAX_CELLS_PER_SIDE;
         let cell = ((hi - lo) / n as f64).max(DVec2::splat(f64::MIN_POSITIVE));
-        let mut cells = StrokeCells { lo, cell, n, marked: vec![false; n * n] };
+        let mut cells = StrokeCells {
+            lo,
+            cell,
+            n,
+            marked: vec![false; n * n],
+        };
         for c in &contours.contours {
             let m = c.points.len();
             for i in 0..m {
@@ -362,7 +391,10 @@ fn faces_inside_ring(
     seed: Option<usize>,
 ) -> Vec<FixedFaceHandle<InnerTag>> {
     let Some(seed) = seed else { return Vec::new() };
-    let Some(start) = cdt.vertex(FixedVertexHandle::from_index(seed)).out_edges().find_map(|e| e.face().as_inner())
+    let Some(start) = cdt
+        .vertex(FixedVertexHandle::from_index(seed))
+        .out_edges()
+        .find_map(|e| e.face().as_inner())
     else {
         return Vec::new();
     };
@@ -394,7 +426,8 @@ fn insert_point(cdt: &mut Cdt, p: DVec2) -> Result<FixedVertexHandle, CanvasErro
     if let PositionInTriangulation::OnVertex(h) = cdt.locate(p) {
         return Ok(h);
     }
-    cdt.insert(p).map_err(|e| CanvasError::Triangulation(format!("{e:?} at {p:?}")))
+    cdt.insert(p)
+        .map_err(|e| CanvasError::Triangulation(format!("{e:?} at {p:?}")))
 }
 
 /// The new colour of point `x` in the arc that holds `probe`: the stroke's coverage there
@@ -418,7 +451,11 @@ fn over_with_coverage(
     if coverage <= 0.0 {
         below
     } else {
-        stroke.brush.color.with_coverage(coverage as f32).over(below)
+        stroke
+            .brush
+            .color
+            .with_coverage(coverage as f32)
+            .over(below)
     }
 }
 
@@ -429,7 +466,9 @@ fn over_with_coverage(
 /// gradient across the falloff would bend. With segments no longer than the falloff width, every
 /// triangle between the contours spans it locally and the gradient is linear across it.
 fn densify_soft(stroke: &Stroke, contours: &Contours, inner_fraction: f64) -> Contours {
-    let min_radius = (0..stroke.samples.len()).map(|i| stroke.sample_radius(i)).fold(f64::INFINITY, f64::min);
+    let min_radius = (0..stroke.samples.len())
+        .map(|i| stroke.sample_radius(i))
+        .fold(f64::INFINITY, f64::min);
     let ramp = (min_radius * (1.0 - inner_fraction)).max(contours.grid_step * 2.0);
     let contours_out = contours
         .contours
@@ -445,10 +484,17 @@ fn densify_soft(stroke: &Stroke, contours: &Contours, inner_fraction: f64) -> Co
                     points.push(a + (b - a) * (k as f64 / pieces as f64));
                 }
             }
-            Contour { level: c.level, points }
+            Contour {
+                level: c.level,
+                points,
+            }
         })
         .collect();
-    Contours { shape: contours.shape, contours: contours_out, grid_step: contours.grid_step }
+    Contours {
+        shape: contours.shape,
+        contours: contours_out,
+        grid_step: contours.grid_step,
+    }
 }
 
 fn on_border(p: DVec2, size: DVec2) -> bool {

@@ -82,7 +82,10 @@ impl Mesh {
 
     /// A copy that will get its own render list (after an edit).
     pub(crate) fn edited(&self) -> Mesh {
-        Mesh { render: Arc::new(OnceLock::new()), ..self.clone() }
+        Mesh {
+            render: Arc::new(OnceLock::new()),
+            ..self.clone()
+        }
     }
 
     pub(crate) fn add_point(&mut self, id: u32, p: DVec2, size: DVec2) {
@@ -129,14 +132,19 @@ impl Mesh {
     /// along the Z-order curve.
     pub(crate) fn hint(&self, p: DVec2, size: DVec2) -> Option<u64> {
         let key = morton(p, size);
-        let near = self.spatial.get_prev(&key).or_else(|| self.spatial.get_next(&key))?;
+        let near = self
+            .spatial
+            .get_prev(&key)
+            .or_else(|| self.spatial.get_next(&key))?;
         self.vertex_tri.get(near.1).copied()
     }
 
     /// The triangle containing `p` (on its boundary counts), by a visibility walk from `hint`;
     /// `None` outside the mesh.
     pub(crate) fn locate(&self, p: DVec2, hint: Option<u64>) -> Option<u64> {
-        let mut t = hint.filter(|h| self.tris.contains_key(h)).or_else(|| self.tris.keys().next().copied())?;
+        let mut t = hint
+            .filter(|h| self.tris.contains_key(h))
+            .or_else(|| self.tris.keys().next().copied())?;
         for step in 0..MAX_WALK {
             let tri = &self.tris[&t];
             let q = tri.p.map(|c| c - p);
@@ -152,7 +160,10 @@ impl Mesh {
             // With two candidate edges, alternate the choice: this stochastic-style visibility
             // walk cannot cycle forever in a non-Delaunay triangulation.
             let pick = if n_out == 2 { step % 2 } else { 0 };
-            let k = (0..3).filter(|&k| outside[k]).nth(pick).expect("counted above");
+            let k = (0..3)
+                .filter(|&k| outside[k])
+                .nth(pick)
+                .expect("counted above");
             match self.twin(tri.v[k], tri.v[(k + 1) % 3]) {
                 Some(next) => t = next,
                 None => return None,
@@ -164,7 +175,9 @@ impl Mesh {
     fn scan(&self, p: DVec2) -> Option<u64> {
         self.tris.iter().find_map(|(&id, t)| {
             let q = t.p.map(|c| c - p);
-            (0..3).all(|k| q[k].perp_dot(q[(k + 1) % 3]) >= 0.0).then_some(id)
+            (0..3)
+                .all(|k| q[k].perp_dot(q[(k + 1) % 3]) >= 0.0)
+                .then_some(id)
         })
     }
 
@@ -196,7 +209,9 @@ impl Mesh {
                 }
             }
             let i = exit.unwrap_or_else(|| {
-                (0..3).min_by(|&a, &b| bary[a].total_cmp(&bary[b])).expect("three corners")
+                (0..3)
+                    .min_by(|&a, &b| bary[a].total_cmp(&bary[b]))
+                    .expect("three corners")
             });
             let (a, b) = (tri.v[(i + 1) % 3], tri.v[(i + 2) % 3]);
             if edges.contains(&(a.min(b), a.max(b))) {
@@ -220,13 +235,19 @@ impl Mesh {
         }
         let mut w = barycentric(pts, x).map(|b| b.max(0.0));
         let sum: f64 = w.iter().sum();
-        w = if sum > 0.0 && sum.is_finite() { w.map(|b| b / sum) } else { [1.0 / 3.0; 3] };
+        w = if sum > 0.0 && sum.is_finite() {
+            w.map(|b| b / sum)
+        } else {
+            [1.0 / 3.0; 3]
+        };
         Rgba::mix(&tri.c, &w)
     }
 
     /// Every triangle incident to point `v`, found by turning around it from `start`.
     pub(crate) fn star(&self, v: u32, out: &mut Vec<u64>) {
-        let Some(&start) = self.vertex_tri.get(&v) else { return };
+        let Some(&start) = self.vertex_tri.get(&v) else {
+            return;
+        };
         if !self.tris.contains_key(&start) {
             return;
         }
@@ -235,7 +256,11 @@ impl Mesh {
         loop {
             out.push(t);
             let tri = &self.tris[&t];
-            let k = tri.v.iter().position(|&i| i == v).expect("star of a corner");
+            let k = tri
+                .v
+                .iter()
+                .position(|&i| i == v)
+                .expect("star of a corner");
             let prev = tri.v[(k + 2) % 3];
             match self.twin(prev, v) {
                 Some(n) if n == start => return,
@@ -247,7 +272,11 @@ impl Mesh {
         let mut t = start;
         loop {
             let tri = &self.tris[&t];
-            let k = tri.v.iter().position(|&i| i == v).expect("star of a corner");
+            let k = tri
+                .v
+                .iter()
+                .position(|&i| i == v)
+                .expect("star of a corner");
             let next = tri.v[(k + 1) % 3];
             match self.twin(v, next) {
                 Some(n) if n == start => return,

@@ -34,10 +34,10 @@ use crate::vectorize;
 use crate::vectorize::VectorizeError;
 pub use arcs::ColorArcs;
 pub use check::CheckError;
-pub use stroke_mesh::StrokeMesh;
-pub use triangulation::{RenderTri, Triangulation};
 use mesh::Mesh;
+pub use stroke_mesh::StrokeMesh;
 use triangulation::{Cdt, mesh_from_cdt, to_point};
+pub use triangulation::{RenderTri, Triangulation};
 
 /// A boundary edge: two point ids, smaller first.
 pub type Edge = (u32, u32);
@@ -117,7 +117,8 @@ impl Canvas {
         let n = border.len() as u32;
         let mut cdt = Cdt::new();
         for p in border {
-            cdt.insert(to_point(p)).map_err(|e| CanvasError::Triangulation(format!("{e:?}")))?;
+            cdt.insert(to_point(p))
+                .map_err(|e| CanvasError::Triangulation(format!("{e:?}")))?;
         }
         let mut edges = OrdSet::new();
         let mut arcs = OrdMap::new();
@@ -130,12 +131,29 @@ impl Canvas {
             edges.insert((i.min(next), i.max(next)));
             // The sector from `next` turning counter-clockwise reaches `prev` through the
             // canvas interior (the border runs counter-clockwise); from `prev` it goes outside.
-            arcs.insert(i, ColorArcs(vec![(Some(next), background), (Some(prev), Rgba::TRANSPARENT)]));
+            arcs.insert(
+                i,
+                ColorArcs(vec![
+                    (Some(next), background),
+                    (Some(prev), Rgba::TRANSPARENT),
+                ]),
+            );
         }
         let size = DVec2::new(w, h);
         let mesh = mesh_from_cdt(&cdt, &arcs, size);
-        let points = border.into_iter().enumerate().map(|(i, p)| (i as u32, p)).collect();
-        Ok(Canvas { size, background, points, edges, arcs, mesh })
+        let points = border
+            .into_iter()
+            .enumerate()
+            .map(|(i, p)| (i as u32, p))
+            .collect();
+        Ok(Canvas {
+            size,
+            background,
+            points,
+            edges,
+            arcs,
+            mesh,
+        })
     }
 
     pub fn width(&self) -> f64 {
@@ -192,22 +210,35 @@ impl Canvas {
     ) -> Result<Canvas, CheckError> {
         check::check_parts(size, background, &points, &edges, &arcs)?;
         let verts: Vec<_> = points.iter().map(|&p| to_point(p)).collect();
-        let cons: Vec<[usize; 2]> = edges.iter().map(|&(a, b)| [a as usize, b as usize]).collect();
+        let cons: Vec<[usize; 2]> = edges
+            .iter()
+            .map(|&(a, b)| [a as usize, b as usize])
+            .collect();
         let mut conflicts = 0usize;
         let cdt = Cdt::try_bulk_load_cdt(verts, cons, |_| conflicts += 1)
             .map_err(|e| CheckError::Triangulation(format!("{e:?}")))?;
         if conflicts > 0 {
-            return Err(CheckError::Triangulation(format!("{conflicts} boundary edges cross others")));
+            return Err(CheckError::Triangulation(format!(
+                "{conflicts} boundary edges cross others"
+            )));
         }
         if cdt.num_vertices() != points.len() {
             return Err(CheckError::DuplicatePoints);
         }
-        let arcs: OrdMap<u32, ColorArcs> = arcs.into_iter().enumerate().map(|(i, a)| (i as u32, a)).collect();
+        let arcs: OrdMap<u32, ColorArcs> = arcs
+            .into_iter()
+            .enumerate()
+            .map(|(i, a)| (i as u32, a))
+            .collect();
         let mesh = mesh_from_cdt(&cdt, &arcs, size);
         let canvas = Canvas {
             size,
             background,
-            points: points.into_iter().enumerate().map(|(i, p)| (i as u32, p)).collect(),
+            points: points
+                .into_iter()
+                .enumerate()
+                .map(|(i, p)| (i as u32, p))
+                .collect(),
             edges: edges.into_iter().collect(),
             arcs,
             mesh,
@@ -247,7 +278,9 @@ impl Canvas {
                 .map(|s| s.to_string())
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_default();
-            Err(CanvasError::Triangulation(format!("internal failure, stroke not applied: {what}")))
+            Err(CanvasError::Triangulation(format!(
+                "internal failure, stroke not applied: {what}"
+            )))
         })
     }
 

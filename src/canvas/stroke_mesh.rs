@@ -41,7 +41,11 @@ impl LoopSet {
             y1 = y1.max(a.y.max(b.y));
         }
         let nrows = ((edges.len() as f64).sqrt().ceil() as usize).clamp(1, 4096);
-        let row_height = if y1 > y0 { (y1 - y0) / nrows as f64 } else { 1.0 };
+        let row_height = if y1 > y0 {
+            (y1 - y0) / nrows as f64
+        } else {
+            1.0
+        };
         let mut rows = vec![Vec::new(); nrows];
         for (i, &(a, b)) in edges.iter().enumerate() {
             let r0 = Self::row_of(y0, row_height, nrows, a.y.min(b.y));
@@ -50,7 +54,12 @@ impl LoopSet {
                 row.push(i as u32);
             }
         }
-        LoopSet { edges, y0, row_height, rows }
+        LoopSet {
+            edges,
+            y0,
+            row_height,
+            rows,
+        }
     }
 
     fn row_of(y0: f64, h: f64, n: usize, y: f64) -> usize {
@@ -167,7 +176,10 @@ impl StrokeMesh {
                 }
             }
         }
-        let points: Vec<DVec2> = cdt.vertices().map(|v| DVec2::new(v.position().x, v.position().y)).collect();
+        let points: Vec<DVec2> = cdt
+            .vertices()
+            .map(|v| DVec2::new(v.position().x, v.position().y))
+            .collect();
         let triangles = cdt
             .inner_faces()
             .filter(|f| {
@@ -181,6 +193,10 @@ impl StrokeMesh {
             .filter(|e| e.is_constraint_edge())
             .map(|e| e.vertices().map(|v| v.fix().index()))
             .collect();
-        StrokeMesh { points, triangles, boundaries }
+        StrokeMesh {
+            points,
+            triangles,
+            boundaries,
+        }
     }
 }

@@ -89,7 +89,9 @@ pub(crate) fn mesh_from_cdt(cdt: &Cdt, arcs: &OrdMap<u32, ColorArcs>, size: DVec
         for (i, e) in face.adjacent_edges().iter().enumerate() {
             let v = e.from().fix().index() as u32;
             ids[i] = v;
-            c[i] = arcs.get(&v).map_or(Rgba::TRANSPARENT, |a| a.color(keys[e.fix().index()]));
+            c[i] = arcs
+                .get(&v)
+                .map_or(Rgba::TRANSPARENT, |a| a.color(keys[e.fix().index()]));
         }
         let t = mesh.insert(ids, face.positions().map(to_dvec), c);
         for v in ids {
@@ -109,7 +111,10 @@ pub(crate) fn sector_keys(cdt: &Cdt) -> Vec<Option<u32>> {
         outs.clear();
         outs.extend(v.out_edges().map(|e| e.fix()));
         let n = outs.len();
-        let Some(start) = outs.iter().position(|&e| cdt.is_constraint_edge(e.as_undirected())) else {
+        let Some(start) = outs
+            .iter()
+            .position(|&e| cdt.is_constraint_edge(e.as_undirected()))
+        else {
             continue;
         };
         let mut key = None;

@@ -62,19 +62,33 @@ pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<History>) -> Result<()
     }
     let same_file = args.a == args.b;
     let ha = load(&args.a)?;
-    let hb = if same_file { ha.clone() } else { load(&args.b)? };
+    let hb = if same_file {
+        ha.clone()
+    } else {
+        load(&args.b)?
+    };
     let ia = args.at_a.unwrap_or(ha.current_id());
     let ib = args.at_b.unwrap_or(hb.current_id());
     let (ca, cb) = (ha.canvas(ia)?, hb.canvas(ib)?);
     if ca.size() != cb.size() {
-        bail!("the canvases differ in size ({}x{} and {}x{})", ca.width(), ca.height(), cb.width(), cb.height());
+        bail!(
+            "the canvases differ in size ({}x{} and {}x{})",
+            ca.width(),
+            ca.height(),
+            cb.width(),
+            cb.height()
+        );
     }
     let d = diff(ca, cb);
 
     // The strokes in between: through the common ancestor, within one history or across two.
     let (undone, applied, common) = if same_file {
         let p = stroke_path(&ha, ia, ib);
-        (p.undone, p.applied, Some((p.common_ancestor, p.common_ancestor)))
+        (
+            p.undone,
+            p.applied,
+            Some((p.common_ancestor, p.common_ancestor)),
+        )
     } else {
         match common_snapshot(&ha, &hb, ib) {
             Some((ca_id, cb_id)) => {
@@ -89,7 +103,14 @@ pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<History>) -> Result<()
     let stroke_bounds = |h: &History, ids: &[SnapshotId]| -> Vec<[f64; 4]> {
         ids.iter()
             .filter_map(|&id| h.node(id).ok()?.stroke.as_ref().map(|s| s.bounds()))
-            .map(|(lo, hi)| [lo.x.max(0.0), lo.y.max(0.0), hi.x.min(ca.width()), hi.y.min(ca.height())])
+            .map(|(lo, hi)| {
+                [
+                    lo.x.max(0.0),
+                    lo.y.max(0.0),
+                    hi.x.min(ca.width()),
+                    hi.y.min(ca.height()),
+                ]
+            })
             .filter(|r| r[0] <= r[2] && r[1] <= r[3])
             .collect()
     };
@@ -102,7 +123,12 @@ pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<History>) -> Result<()
     };
 
     if let (Some(path), Some((cx, cy, zoom)), Some((w, h))) = (&args.image, args.view, args.size) {
-        let view = View { center: DVec2::new(cx, cy), zoom, width: w, height: h };
+        let view = View {
+            center: DVec2::new(cx, cy),
+            zoom,
+            width: w,
+            height: h,
+        };
         picture(ca, cb, &view, &regions, args.mode, args.opacity).write_png(path)?;
     }
 
@@ -156,15 +182,31 @@ fn print_text(
         ),
         None => println!("unrelated paintings: compared as wholes"),
     }
-    println!("points  +{} -{} moved {}", c.points_added, c.points_removed, c.points_moved);
+    println!(
+        "points  +{} -{} moved {}",
+        c.points_added, c.points_removed, c.points_moved
+    );
     println!("edges   +{} -{}", c.edges_added, c.edges_removed);
-    println!("arcs    +{} -{} changed {}", c.arcs_added, c.arcs_removed, c.arcs_changed);
+    println!(
+        "arcs    +{} -{} changed {}",
+        c.arcs_added, c.arcs_removed, c.arcs_changed
+    );
     for r in regions {
-        println!("changed region [{:.6}, {:.6}] - [{:.6}, {:.6}]", r[0], r[1], r[2], r[3]);
+        println!(
+            "changed region [{:.6}, {:.6}] - [{:.6}, {:.6}]",
+            r[0], r[1], r[2], r[3]
+        );
     }
 }
 
-fn picture(a: &Canvas, b: &Canvas, view: &View, regions: &[[f64; 4]], mode: Mode, opacity: f32) -> Image {
+fn picture(
+    a: &Canvas,
+    b: &Canvas,
+    view: &View,
+    regions: &[[f64; 4]],
+    mode: Mode,
+    opacity: f32,
+) -> Image {
     let opts = RenderOptions::default();
     let ra = render(a.triangulation().triangles(), view, &opts);
     let rb = render(b.triangulation().triangles(), view, &opts);
@@ -213,7 +255,9 @@ fn picture(a: &Canvas, b: &Canvas, view: &View, regions: &[[f64; 4]], mode: Mode
             for y in 0..h {
                 for x in 0..w {
                     let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
-                    let inside = |r: &[f64; 4], m: f64| px >= r[0] - m && px <= r[2] + m && py >= r[1] - m && py <= r[3] + m;
+                    let inside = |r: &[f64; 4], m: f64| {
+                        px >= r[0] - m && px <= r[2] + m && py >= r[1] - m && py <= r[3] + m
+                    };
                     let p = &mut out.pixels[(y * w + x) as usize];
                     if screen.iter().any(|r| inside(r, 0.0)) {
                         continue;

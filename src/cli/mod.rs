@@ -111,17 +111,30 @@ pub fn main() -> ExitCode {
         Err(e) => {
             let line = format!("{e:#}").replace('\n', " ");
             eprintln!("tripaint: {line}");
-            if e.downcast_ref::<Violation>().is_some() { ExitCode::from(1) } else { ExitCode::from(2) }
+            if e.downcast_ref::<Violation>().is_some() {
+                ExitCode::from(1)
+            } else {
+                ExitCode::from(2)
+            }
         }
     }
 }
 
 fn run(command: Command) -> Result<()> {
     match command {
-        Command::Paint { script, output, report } => paint(&script, &output, report.as_deref()),
-        Command::Render { file, output, view, size, wireframe, at } => {
-            render(&file, &output, view, size, wireframe, at)
-        }
+        Command::Paint {
+            script,
+            output,
+            report,
+        } => paint(&script, &output, report.as_deref()),
+        Command::Render {
+            file,
+            output,
+            view,
+            size,
+            wireframe,
+            at,
+        } => render(&file, &output, view, size, wireframe, at),
         Command::Export { file, output, at } => export(&file, &output, at),
         Command::Diff(args) => diff::run(args, load),
         Command::Stats { file, json, at } => stats(&file, json, at),
@@ -150,10 +163,17 @@ pub(crate) fn parse_size(s: &str) -> Result<(u32, u32), String> {
 fn parse_list(s: &str, n: usize) -> Result<Vec<f64>, String> {
     let v: Vec<f64> = s
         .split(',')
-        .map(|p| p.trim().parse::<f64>().map_err(|_| format!("`{p}` is not a number")))
+        .map(|p| {
+            p.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("`{p}` is not a number"))
+        })
         .collect::<Result<_, _>>()?;
     if v.len() != n {
-        return Err(format!("expected {n} comma-separated numbers, got {}", v.len()));
+        return Err(format!(
+            "expected {n} comma-separated numbers, got {}",
+            v.len()
+        ));
     }
     if v.iter().any(|x| !x.is_finite()) {
         return Err("numbers must be finite".into());
@@ -163,7 +183,9 @@ fn parse_list(s: &str, n: usize) -> Result<Vec<f64>, String> {
 
 fn progress(len: usize, what: &str) -> ProgressBar {
     let bar = ProgressBar::new(len as u64);
-    if let Ok(style) = ProgressStyle::with_template(&format!("{what} {{bar:40}} {{pos}}/{{len}} {{eta}}")) {
+    if let Ok(style) =
+        ProgressStyle::with_template(&format!("{what} {{bar:40}} {{pos}}/{{len}} {{eta}}"))
+    {
         bar.set_style(style);
     }
     bar
@@ -203,7 +225,11 @@ fn paint(script_path: &Path, output: &Path, report: Option<&Path>) -> Result<()>
     let spec = &script.canvas;
     let blank = Canvas::blank(spec.width, spec.height, spec.background)?;
     let mut history = History::new(blank);
-    let strokes_total = script.events.iter().filter(|e| matches!(e, Event::Stroke(_))).count();
+    let strokes_total = script
+        .events
+        .iter()
+        .filter(|e| matches!(e, Event::Stroke(_)))
+        .count();
     let bar = progress(strokes_total, "painting");
     let mut reports = Vec::new();
     let started = Instant::now();
@@ -211,7 +237,9 @@ fn paint(script_path: &Path, output: &Path, report: Option<&Path>) -> Result<()>
         match event {
             Event::Stroke(stroke) => {
                 let t = Instant::now();
-                history.paint(stroke).with_context(|| format!("event {i}"))?;
+                history
+                    .paint(stroke)
+                    .with_context(|| format!("event {i}"))?;
                 let ms = t.elapsed().as_secs_f64() * 1e3;
                 let s = history.current().stats();
                 reports.push(StrokeReport {
@@ -244,7 +272,10 @@ fn paint(script_path: &Path, output: &Path, report: Option<&Path>) -> Result<()>
     bar.finish_and_clear();
     tripaint::io::save(&history, output)?;
     if let Some(path) = report {
-        let json = serde_json::to_string_pretty(&PaintReport { strokes: reports, total_ms })?;
+        let json = serde_json::to_string_pretty(&PaintReport {
+            strokes: reports,
+            total_ms,
+        })?;
         tripaint::io::write_atomically(path, json.as_bytes())?;
     }
     Ok(())
@@ -260,7 +291,12 @@ fn render(
 ) -> Result<()> {
     let history = load(file)?;
     let canvas = snapshot(&history, at)?;
-    let view = View { center: DVec2::new(cx, cy), zoom, width, height };
+    let view = View {
+        center: DVec2::new(cx, cy),
+        zoom,
+        width,
+        height,
+    };
     let tris = canvas.triangulation().triangles();
     let opts = RenderOptions {
         wireframe: wireframe.then(|| wireframe_of(canvas, tris)),
@@ -277,8 +313,9 @@ fn render(
 
 fn export(file: &Path, output: &Path, at: Option<SnapshotId>) -> Result<()> {
     use tripaint::export::{ExportError, Format};
-    let format = Format::from_path(output)
-        .ok_or_else(|| ExportError::UnknownFormat { path: output.to_path_buf() })?;
+    let format = Format::from_path(output).ok_or_else(|| ExportError::UnknownFormat {
+        path: output.to_path_buf(),
+    })?;
     let history = load(file)?;
     let canvas = snapshot(&history, at)?;
     let bar = progress(canvas.stats().triangles, "exporting");
@@ -302,8 +339,16 @@ fn wireframe_of(canvas: &Canvas, tris: &[RenderTri]) -> Wireframe {
         }
     }
     let points = canvas.points();
-    let boundary_edges = canvas.edges().iter().map(|&(a, b)| [points[&a], points[&b]]).collect();
-    Wireframe { triangle_edges, boundary_edges, points: points.values().copied().collect() }
+    let boundary_edges = canvas
+        .edges()
+        .iter()
+        .map(|&(a, b)| [points[&a], points[&b]])
+        .collect();
+    Wireframe {
+        triangle_edges,
+        boundary_edges,
+        points: points.values().copied().collect(),
+    }
 }
 
 fn is_hull(canvas: &Canvas, a: DVec2, b: DVec2) -> bool {
@@ -356,8 +401,11 @@ fn path_to_root(history: &History, mut id: SnapshotId) -> Vec<SnapshotId> {
 
 fn check(file: &Path, at: Option<SnapshotId>, all: bool) -> Result<()> {
     let history = load(file)?;
-    let ids: Vec<SnapshotId> =
-        if all { (0..history.len() as SnapshotId).collect() } else { vec![at.unwrap_or(history.current_id())] };
+    let ids: Vec<SnapshotId> = if all {
+        (0..history.len() as SnapshotId).collect()
+    } else {
+        vec![at.unwrap_or(history.current_id())]
+    };
     let bar = progress(ids.len(), "checking");
     for &id in &ids {
         let canvas = snapshot(&history, Some(id))?;
@@ -368,7 +416,11 @@ fn check(file: &Path, at: Option<SnapshotId>, all: bool) -> Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let what = if all { format!("all {} snapshots", ids.len()) } else { format!("snapshot {}", ids[0]) };
+    let what = if all {
+        format!("all {} snapshots", ids.len())
+    } else {
+        format!("snapshot {}", ids[0])
+    };
     println!("ok: {what} pass every check");
     Ok(())
 }
@@ -413,7 +465,10 @@ fn history(file: &Path, json: bool) -> Result<()> {
                 None => "blank canvas".to_string(),
                 Some(st) => format!(
                     "{:?} r={} px zoom={:e} {} samples",
-                    st.brush.kind, st.brush.radius, st.view.zoom, st.samples.len()
+                    st.brush.kind,
+                    st.brush.radius,
+                    st.view.zoom,
+                    st.samples.len()
                 ),
             };
             let s = node.canvas.stats();

@@ -16,8 +16,6 @@ pub mod reference;
 
 use std::sync::Mutex;
 
-
-
 pub use cpu::{RenderOptions, Wireframe, render, render_rows};
 pub use image::{Image, RenderError};
 

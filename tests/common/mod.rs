@@ -14,12 +14,21 @@ pub fn blank() -> Canvas {
 }
 
 pub fn view_at(center: DVec2, zoom: f64) -> View {
-    View { center, zoom, width: 1000, height: 1000 }
+    View {
+        center,
+        zoom,
+        width: 1000,
+        height: 1000,
+    }
 }
 
 pub fn stroke(kind: BrushKind, radius: f64, color: Rgba, pts: &[(f64, f64)]) -> Stroke {
     Stroke {
-        brush: Brush { kind, radius, color },
+        brush: Brush {
+            kind,
+            radius,
+            color,
+        },
         view: view_at(DVec2::new(500.0, 500.0), 1.0),
         samples: pts.iter().map(|&(x, y)| Sample::new(x, y)).collect(),
     }
@@ -50,9 +59,14 @@ pub fn paint(canvas: &Canvas, s: &Stroke) -> Canvas {
 }
 
 pub fn color(canvas: &Canvas, x: f64, y: f64) -> Rgba {
-    canvas.color_at(DVec2::new(x, y)).expect("inside the canvas")
+    canvas
+        .color_at(DVec2::new(x, y))
+        .expect("inside the canvas")
 }
 
 pub fn assert_close(a: Rgba, b: Rgba, tol_255: f32) {
-    assert!(a.max_diff_255(b) <= tol_255, "{a:?} differs from {b:?} by more than {tol_255}/255");
+    assert!(
+        a.max_diff_255(b) <= tol_255,
+        "{a:?} differs from {b:?} by more than {tol_255}/255"
+    );
 }

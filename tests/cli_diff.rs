@@ -1,0 +1,110 @@
+//! `tripaint diff` end to end: JSON fields, strokes in between, images of every mode.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("tripaint-cli-diff-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn tripaint(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_tripaint"))
+        .args(args)
+        .output()
+        .expect("binary runs")
+}
+
+fn painted(name: &str) -> PathBuf {
+    let file = tmp(name);
+    let out = tripaint(&[
+        "paint",
+        "examples/scripts/undo.json",
+        "-o",
+        file.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    file
+}
+
+#[test]
+fn json_names_counts_strokes_and_regions() {
+    let file = painted("json.tri");
+    let f = file.to_str().unwrap();
+    let out = tripaint(&["diff", f, f, "--at-a", "1", "--at-b", "2", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["common"]["a"], 1);
+    assert_eq!(v["strokes"]["applied"].as_array().unwrap().len(), 1);
+    assert_eq!(v["strokes"]["applied"][0]["snapshot"], 2);
+    assert_eq!(v["strokes"]["undone"].as_array().unwrap().len(), 0);
+    assert!(v["counts"]["points_added"].as_u64().unwrap() > 0);
+    assert_eq!(v["identical"], false);
+    let r = &v["regions"][0];
+    assert!(r[0].as_f64().unwrap() < r[2].as_f64().unwrap());
+    // A snapshot against itself.
+    let out = tripaint(&["diff", f, f, "--at-a", "2", "--at-b", "2", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["identical"], true);
+    assert_eq!(v["regions"].as_array().unwrap().len(), 0);
+}
+
+#[test]
+fn every_image_mode_writes_a_png_of_the_right_size() {
+    let file = painted("image.tri");
+    let f = file.to_str().unwrap();
+    for (mode, width) in [
+        ("highlight", 120),
+        ("side-by-side", 240),
+        ("onion", 120),
+        ("difference", 120),
+    ] {
+        let png = tmp(&format!("{mode}.png"));
+        let out = tripaint(&[
+            "diff",
+            f,
+            f,
+            "--at-a",
+            "1",
+            "--at-b",
+            "3",
+            "--image",
+            png.to_str().unwrap(),
+            "--view",
+            "500,500,0.12",
+            "--size",
+            "120,100",
+            "--mode",
+            mode,
+        ]);
+        assert!(
+            out.status.success(),
+            "{mode}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let img = tripaint::render::image::Image::read_png(&png).unwrap();
+        assert_eq!((img.width, img.height), (width, 100), "{mode}");
+    }
+}
+
+#[test]
+fn bad_arguments_are_one_line_errors() {
+    let file = painted("bad.tri");
+    let f = file.to_str().unwrap();
+    let out = tripaint(&["diff", f, f, "--at-a", "999"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("999"), "{err}");
+    let out = tripaint(&["diff", f, "/nonexistent/x.tri"]);
+    assert_eq!(out.status.code(), Some(2));
+}
