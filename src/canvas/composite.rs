@@ -211,11 +211,8 @@ pub(super) fn composite(
     // 4. Replace the region's triangles by the new ones inside the ring.
     let keys = sector_keys(&cdt);
     let inside = faces_inside_ring(&cdt, &ring, &gid, dirty.first().copied());
-    for (&t, _) in region.iter() {
-        mesh.remove(t);
-    }
-    // Each region point gets one of its new triangles as its entry into the mesh.
-    let mut star_set: HashSet<usize> = HashSet::new();
+    let mut new_tris = Vec::with_capacity(inside.len());
+    let mut locals = Vec::with_capacity(inside.len());
     for f in inside {
         let face = cdt.face(f);
         let edges_of = face.adjacent_edges();
@@ -234,12 +231,16 @@ pub(super) fn composite(
             };
             c[k] = arcs_k.color(key);
         }
-        let t = mesh.insert(v, p, c);
-        for (k, g) in v.into_iter().enumerate() {
-            let local = edges_of[k].from().fix().index();
-            if !star_set.contains(&local) {
-                star_set.insert(local);
-                mesh.set_vertex_tri(g, t);
+        new_tris.push(Tri { v, p, c });
+        locals.push(edges_of.map(|e| e.from().fix().index()));
+    }
+    let ids = mesh.replace(&region, new_tris);
+    // Each region point gets one of its new triangles as its entry into the mesh.
+    let mut entered: HashSet<usize> = HashSet::new();
+    for (t, local) in ids.into_iter().zip(locals) {
+        for l in local {
+            if entered.insert(l) {
+                mesh.set_vertex_tri(gid(l), t);
             }
         }
     }

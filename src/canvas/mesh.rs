@@ -110,6 +110,51 @@ impl Mesh {
         }
     }
 
+    /// Replaces the triangles `old` by `new` and returns the new triangles' ids. The old ids are
+    /// reused first: they sit where the stroke is, so the tree nodes a stroke copies are the ones
+    /// it had to touch anyway, and an adjacency entry whose edge survives is overwritten in place
+    /// instead of removed and added again.
+    pub(crate) fn replace(
+        &mut self,
+        old: &std::collections::HashMap<u64, Tri>,
+        new: Vec<Tri>,
+    ) -> Vec<u64> {
+        let mut ids: Vec<u64> = old.keys().copied().collect();
+        ids.sort_unstable();
+        let kept: std::collections::HashSet<(u32, u32)> = new
+            .iter()
+            .flat_map(|t| (0..3).map(move |k| (t.v[k], t.v[(k + 1) % 3])))
+            .collect();
+        for t in old.values() {
+            for k in 0..3 {
+                let e = (t.v[k], t.v[(k + 1) % 3]);
+                if !kept.contains(&e) {
+                    self.by_edge.remove(&e);
+                }
+            }
+        }
+        let n = new.len();
+        let mut out = Vec::with_capacity(n);
+        for (i, t) in new.into_iter().enumerate() {
+            let id = match ids.get(i) {
+                Some(&id) => id,
+                None => {
+                    self.next_tri += 1;
+                    self.next_tri - 1
+                }
+            };
+            for k in 0..3 {
+                self.by_edge.insert((t.v[k], t.v[(k + 1) % 3]), id);
+            }
+            self.tris.insert(id, t);
+            out.push(id);
+        }
+        for id in ids.iter().skip(n) {
+            self.tris.remove(id);
+        }
+        out
+    }
+
     /// Removes a triangle and the adjacency entries that still point at it.
     pub(crate) fn remove(&mut self, id: u64) {
         if let Some(t) = self.tris.remove(&id) {
