@@ -211,3 +211,14 @@ fn deep_zoom_strokes_are_as_exact_as_at_zoom_one() {
         );
     }
 }
+
+#[test]
+fn nearly_coincident_points_merge_instead_of_making_slivers() {
+    let c = paint(&blank(), &hard(20.0, RED, &[(500.0, 500.0)]));
+    // The same dot again, shifted by a millionth of a pixel: its contour points land within the
+    // merge tolerance of the first dot's, so no new points appear.
+    let again = paint(&c, &hard(20.0, BLUE, &[(500.0 + 1e-6, 500.0)]));
+    assert_eq!(again.stats().points, c.stats().points);
+    assert_eq!(color(&again, 500.0, 500.0), BLUE);
+    assert_eq!(color(&again, 530.0, 500.0), Rgba::WHITE);
+}

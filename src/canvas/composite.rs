@@ -117,7 +117,7 @@ pub(super) fn composite(
     for contour in &contours.contours {
         let mut handles: Vec<FixedVertexHandle> = Vec::with_capacity(contour.points.len());
         for &p in &contour.points {
-            let h = insert_point(&mut cdt, p)?;
+            let h = insert_point(&mut cdt, p, contours.grid_step * MERGE_FRACTION)?;
             if handles.last() != Some(&h) {
                 handles.push(h);
             }
@@ -420,15 +420,35 @@ fn faces_inside_ring(
     out
 }
 
-/// Adds `p` to the triangulation, reusing the point already there if one has that exact
-/// position (spade would otherwise overwrite it).
-fn insert_point(cdt: &mut Cdt, p: DVec2) -> Result<FixedVertexHandle, CanvasError> {
-    let p = spade::mitigate_underflow(Point2::new(p.x, p.y));
-    if let PositionInTriangulation::OnVertex(h) = cdt.locate(p) {
-        return Ok(h);
+/// Fraction of the stroke's raster step within which a new point merges with an existing one
+/// (paper 6.2: nearly coincident vertices make slivers). At 10^-3 px the merge is invisible at the
+/// stroke's own zoom, and it scales with the zoom, so a deep-zoom stroke keeps its detail.
+const MERGE_FRACTION: f64 = 1e-3;
+
+/// Adds `p` to the triangulation, reusing a point that has that exact position (spade would
+/// otherwise overwrite it) or lies within `merge` of it.
+fn insert_point(cdt: &mut Cdt, p: DVec2, merge: f64) -> Result<FixedVertexHandle, CanvasError> {
+    let q = spade::mitigate_underflow(Point2::new(p.x, p.y));
+    let near = |cdt: &Cdt, vs: &[FixedVertexHandle]| {
+        vs.iter()
+            .map(|&v| (v, to_dvec(cdt.vertex(v).position()).distance(p)))
+            .filter(|&(_, d)| d <= merge)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(v, _)| v)
+    };
+    let candidates: Vec<FixedVertexHandle> = match cdt.locate(q) {
+        PositionInTriangulation::OnVertex(h) => return Ok(h),
+        PositionInTriangulation::OnFace(f) => cdt.face(f).vertices().map(|v| v.fix()).to_vec(),
+        PositionInTriangulation::OnEdge(e) => {
+            cdt.directed_edge(e).vertices().map(|v| v.fix()).to_vec()
+        }
+        _ => Vec::new(),
+    };
+    if let Some(v) = near(cdt, &candidates) {
+        return Ok(v);
     }
-    cdt.insert(p)
-        .map_err(|e| CanvasError::Triangulation(format!("{e:?} at {p:?}")))
+    cdt.insert(q)
+        .map_err(|e| CanvasError::Triangulation(format!("{e:?} at {q:?}")))
 }
 
 /// The new colour of point `x` in the arc that holds `probe`: the stroke's coverage there
