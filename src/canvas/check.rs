@@ -76,6 +76,8 @@ pub enum CheckError {
     Canvas,
     #[error("the triangulator rejected the points: {0}")]
     Triangulation(String),
+    #[error("the delta does not fit its parent snapshot: {0}")]
+    Delta(String),
 }
 
 /// Checks the model alone (before a triangulation exists): used when loading files.

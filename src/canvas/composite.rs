@@ -1,10 +1,20 @@
 //! Compositing a vectorized stroke onto a canvas (paper section 5).
 //!
-//! 1. **Points and boundaries** (5.1). The stroke's contour points are added to a copy of the
-//!    canvas triangulation and its contour segments become constraints. Where a new segment
-//!    crosses an old boundary, the triangulator splits both at an intersection point (5.3); where
-//!    it would pass within rounding distance of a point, spade routes it through that point
-//!    instead, so no degenerate sliver is ever created.
+//! 0. **The region** (5.4). The paper marks the cells of a static grid that the stroke covers;
+//!    a static grid cannot serve strokes twelve decades of scale apart (one cell would hold a
+//!    whole zoomed-in painting, or a stroke would cover millions of cells). Instead a flood fill
+//!    over the persistent mesh's adjacency, started under the stroke, collects the triangles that
+//!    meet the stroke (tested against a 64 x 64 grid fitted to the stroke itself, so it adapts to
+//!    any scale), and adds the full star of each of their points. The region's outer ring and
+//!    the old boundaries inside it become constraints of a small spade triangulation; everything
+//!    outside the ring is reused as it is. Taking whole stars means every point whose arcs can
+//!    change has its entire neighbourhood inside the region, so its arcs are computed exactly
+//!    from the local triangulation.
+//! 1. **Points and boundaries** (5.1). The stroke's contour points are added to the local
+//!    triangulation and its contour segments become constraints. Where a new segment crosses an
+//!    old boundary, the triangulator splits both at an intersection point (5.3); where it would
+//!    pass within rounding distance of a point, spade routes it through that point instead, and a
+//!    new point within 10^-3 px of an old one is merged with it, so no degenerate sliver is made.
 //! 2. **Which points change.** Every point on a new constraint, every point whose boundary
 //!    edges changed (the ends of split boundaries), and every old point inside the stroke's outer
 //!    contour.
@@ -20,15 +30,13 @@
 //!    ```
 //!
 //!    The old colour is read from the old snapshot's cached triangles by walking from the probe
-//!    towards the point without crossing a boundary ([`Triangulation::limit`]). For an old point
-//!    this returns its old arc colour exactly; for an intersection point it is the paper's
-//!    interpolation along the old boundary, on the correct side; for a new point inside an old
-//!    triangle it is that triangle's linear colour. One rule covers new points, covered old
-//!    points and intersection points (Figure 7's four colours fall out of it), and stays correct
-//!    where several intersection points are adjacent.
-//!
-//! The whole canvas triangulation is copied per stroke here; the rest of the canvas keeps its
-//! points, boundaries and arcs shared with the previous snapshot.
+//!    towards the point without crossing a boundary ([`Mesh::limit`](super::mesh::Mesh)). For an
+//!    old point this returns its old arc colour exactly; for an intersection point it is the
+//!    paper's interpolation along the old boundary, on the correct side; for a new point inside
+//!    an old triangle it is that triangle's linear colour. One rule covers new points, covered
+//!    old points and intersection points (Figure 7's four colours fall out of it), and stays
+//!    correct where several intersection points are adjacent.
+//! 4. **The new triangles** replace the region's in the persistent mesh, reusing their ids.
 
 use std::collections::hash_map::Entry;
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};

@@ -5,7 +5,7 @@
 //! triangulation) and [`Canvas::paint`] returns a new canvas, leaving the old one untouched.
 //!
 //! * **Points** have stable ids `0, 1, 2, ...` in creation order; a point never moves and is
-//!   never removed. The id is also the point's index in the cached triangulation.
+//!   never removed.
 //! * **Boundary edges** are unordered pairs of point ids; no triangle crosses one.
 //! * **Colour arcs** per point, see [`arcs`].
 //! * **Triangles** are not part of the model (any valid constrained triangulation will do) but
@@ -20,6 +20,7 @@
 pub mod arcs;
 pub mod check;
 mod composite;
+pub mod delta;
 pub mod mesh;
 pub mod stroke_mesh;
 pub mod triangulation;

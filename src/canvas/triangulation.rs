@@ -2,12 +2,12 @@
 //!
 //! Each triangle corner takes the colour of the colour arc that contains it. Arcs are keyed by
 //! the boundary edge they start at (see [`super::arcs`]). In a spade triangulation resolving a
-//! corner is topological ([`sector_keys`]): turn clockwise around the corner's point from the
+//! corner is topological (`sector_keys`): turn clockwise around the corner's point from the
 //! triangle until a boundary edge is met; that edge starts the arc. This is equivalent to the
 //! paper's "arc containing the direction to the centroid" (no triangle crosses a boundary, so a
 //! triangle's corner lies wholly within one arc) but needs no angle arithmetic, so it is exact
 //! at any zoom. Where only part of a point's neighbourhood is at hand, the paper's geometric
-//! rule ([`super::arcs::arc_key_towards`]) is used instead, with exact-sign cross products.
+//! rule (`arcs::arc_key_towards`) is used instead, with exact-sign cross products.
 
 use glam::DVec2;
 use imbl::OrdMap;

@@ -3,7 +3,7 @@
 //! * [`cpu`]: the reference mesh renderer. Each [`RenderTri`] is shaded by linear interpolation
 //!   of its corner colours in premultiplied space and rasterized with stratified supersampling,
 //!   in the view's pixel space, with exact orientation tests so that a tiling shows no seams.
-//! * [`reference`]: an independent raster of the brush model itself (no mesh), the ground truth
+//! * [`reference`](mod@reference): an independent raster of the brush model itself (no mesh), the ground truth
 //!   the mesh renderer is compared against.
 //! * [`fidelity`]: that comparison, as numbers.
 //! * [`image`]: the RGBA8 image type and PNG I/O.
