@@ -1,0 +1,384 @@
+//! Issue 2's done criterion: the mesh rendering of a painting matches the brush model.
+//!
+//! About 40 overlapping hard and soft, opaque and translucent strokes are painted on a 500 x 500
+//! canvas; the CPU mesh renderer's image of the snapshot's triangles is compared with the
+//! reference raster of the same strokes (no mesh), leaving out pixels within 1.5 px of a hard
+//! edge. Targets: at least 99.5% of the other ("far") pixels within 3/255, and their 99th
+//! percentile error at most 8/255. The deep-zoom variant does the same for strokes painted at
+//! zoom 10^9 and 10^12, each viewed at its own zoom. (Hard edges of strokes painted at a
+//! coarser zoom are left out within 1.5 px *of their own view*: their outline is only defined to
+//! the vectorizer's half pixel there.)
+//!
+//! Today the paintings with hard strokes only meet the targets; with soft strokes they do not,
+//! and the tests that say so are ignored with the cause. Three smaller tests isolate the causes
+//! found (see each one's `ignore` line); `cargo run --release --example fidelity` measures a
+//! 300-stroke painting and attributes the bad pixels.
+//!
+//! On failure the mesh, reference and difference images are written to `out/fidelity-*.png`.
+
+use glam::DVec2;
+use tripaint::canvas::Canvas;
+use tripaint::color::Rgba;
+use tripaint::render::cpu::{RenderOptions, render};
+use tripaint::render::fidelity::{FidelityReport, compare, pixel_diff};
+use tripaint::render::image::Image;
+use tripaint::render::reference::{near_hard_edge_mask, reference_image};
+use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
+
+const SIZE: f64 = 500.0;
+const EDGE_PX: f64 = 1.5;
+const WITHIN_3_TARGET: f64 = 0.995;
+const P99_TARGET: f64 = 8.0;
+
+/// SplitMix64: a tiny deterministic generator, so the painting is the same on every machine.
+struct Rng(u64);
+
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[lo, hi)`.
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+
+    fn chance(&mut self, p: f64) -> bool {
+        self.range(0.0, 1.0) < p
+    }
+}
+
+/// A random stroke seen through `view`: a short polyline (offsets of up to +-`spread` screen
+/// pixels around a random point of the window), hard or soft, opaque or translucent.
+fn random_stroke(rng: &mut Rng, view: View, spread: f64, soft_share: f64) -> Stroke {
+    let w = view.width as f64;
+    let h = view.height as f64;
+    let anchor = DVec2::new(rng.range(0.1 * w, 0.9 * w), rng.range(0.1 * h, 0.9 * h));
+    let n = 1 + rng.below(6);
+    let samples = (0..n)
+        .map(|_| {
+            let s = anchor + DVec2::new(rng.range(-spread, spread), rng.range(-spread, spread));
+            let p = view.to_canvas(s);
+            let pressure = if rng.chance(0.5) {
+                1.0
+            } else {
+                rng.range(0.4, 1.0)
+            };
+            Sample { pos: p, pressure }
+        })
+        .collect();
+    let kind = if rng.chance(1.0 - soft_share) {
+        BrushKind::Hard
+    } else {
+        BrushKind::Soft {
+            hardness: rng.range(0.0, 0.9),
+        }
+    };
+    let alpha = if rng.chance(0.5) {
+        1.0
+    } else {
+        rng.range(0.2, 0.9) as f32
+    };
+    let color = Rgba::new(
+        rng.range(0.0, 1.0) as f32,
+        rng.range(0.0, 1.0) as f32,
+        rng.range(0.0, 1.0) as f32,
+        alpha,
+    );
+    Stroke {
+        brush: Brush {
+            kind,
+            radius: rng.range(4.0, 40.0),
+            color,
+        },
+        view,
+        samples,
+    }
+}
+
+/// Pixels within [`EDGE_PX`] of a hard edge, where that distance is measured in the pixels of
+/// the view each stroke was painted through: a stroke's outline is only defined to the
+/// vectorizer's half-pixel tolerance *of its own view*, so seen 100 times deeper the outline of
+/// a coarse stroke may legitimately be 50 px from the brush model's. Strokes painted at the
+/// view's zoom or deeper get exactly `EDGE_PX`.
+fn near_edges(canvas_size: DVec2, strokes: &[Stroke], view: &View) -> Vec<bool> {
+    let mut zooms: Vec<f64> = strokes.iter().map(|s| s.view.zoom).collect();
+    zooms.sort_by(f64::total_cmp);
+    zooms.dedup();
+    let mut near = near_hard_edge_mask(canvas_size, &[], view, EDGE_PX);
+    for z in zooms {
+        let group: Vec<Stroke> = strokes
+            .iter()
+            .filter(|s| s.view.zoom == z)
+            .cloned()
+            .collect();
+        let px = EDGE_PX * (view.zoom / z).max(1.0);
+        let mask = near_hard_edge_mask(canvas_size, &group, view, px);
+        for (n, m) in near.iter_mut().zip(mask) {
+            *n |= m;
+        }
+    }
+    near
+}
+
+fn view_at(center: DVec2, zoom: f64) -> View {
+    View {
+        center,
+        zoom,
+        width: 500,
+        height: 500,
+    }
+}
+
+fn paint_all(strokes: &[Stroke]) -> Canvas {
+    let mut canvas = Canvas::blank(SIZE, SIZE, Rgba::WHITE).unwrap();
+    for (i, s) in strokes.iter().enumerate() {
+        canvas = canvas
+            .paint(s)
+            .unwrap_or_else(|e| panic!("stroke {i}: {e}\n{s:?}"));
+    }
+    canvas.check().expect("the painting passes every check");
+    canvas
+}
+
+/// Renders `canvas` and the reference raster of `strokes` through `view` and compares them;
+/// writes the images under `out/` (named by `name`) when a target is missed.
+fn measure(name: &str, canvas: &Canvas, strokes: &[Stroke], view: &View) -> FidelityReport {
+    let opts = RenderOptions::default();
+    let mesh = render(canvas.triangulation().triangles(), view, &opts);
+    let reference = reference_image(
+        canvas.size(),
+        canvas.background(),
+        strokes,
+        view,
+        opts.samples_per_axis,
+    );
+    let near = near_edges(canvas.size(), strokes, view);
+    let report = compare(&mesh, &reference, &near);
+    eprintln!("{name}: {}", serde_json::to_string(&report).unwrap());
+    if !meets_targets(&report) {
+        write_images(name, &mesh, &reference, &near);
+    }
+    report
+}
+
+fn meets_targets(r: &FidelityReport) -> bool {
+    r.far_within_3 >= WITHIN_3_TARGET && r.p99_far <= P99_TARGET
+}
+
+fn write_images(name: &str, mesh: &Image, reference: &Image, near: &[bool]) {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("out");
+    if std::fs::create_dir_all(&dir).is_err() {
+        return;
+    }
+    // Difference: grey for near-edge pixels, red scaled so 8/255 is full intensity elsewhere.
+    let mut diff = Image::new(mesh.width, mesh.height);
+    for (i, px) in diff.pixels.iter_mut().enumerate() {
+        let d = pixel_diff(mesh.pixels[i], reference.pixels[i]);
+        *px = if near[i] {
+            [60, 60, 60, 255]
+        } else {
+            let v = (d / 8.0 * 255.0).min(255.0) as u8;
+            [v, 0, 0, 255]
+        };
+    }
+    let _ = mesh.write_png(&dir.join(format!("fidelity-{name}-mesh.png")));
+    let _ = reference.write_png(&dir.join(format!("fidelity-{name}-reference.png")));
+    let _ = diff.write_png(&dir.join(format!("fidelity-{name}-diff.png")));
+}
+
+fn assert_targets(name: &str, r: &FidelityReport) {
+    assert!(
+        r.pixels_far_from_edges as f64 > 0.5 * r.pixels_compared as f64,
+        "{name}: too few pixels compared: {r:?}"
+    );
+    assert!(
+        r.far_within_3 >= WITHIN_3_TARGET,
+        "{name}: only {:.4}% of far pixels within 3/255 (target {}%): {r:?}",
+        r.far_within_3 * 100.0,
+        WITHIN_3_TARGET * 100.0
+    );
+    assert!(
+        r.p99_far <= P99_TARGET,
+        "{name}: 99th percentile error {}/255 (target {P99_TARGET}): {r:?}",
+        r.p99_far
+    );
+}
+
+/// The 40-stroke painting: half hard, half soft; half opaque, half translucent.
+fn forty_strokes(soft_share: f64) -> (View, Vec<Stroke>) {
+    let mut rng = Rng(0xF1DE_1175);
+    let view = view_at(DVec2::splat(SIZE / 2.0), 1.0);
+    let strokes: Vec<Stroke> = (0..40)
+        .map(|_| random_stroke(&mut rng, view, 120.0, soft_share))
+        .collect();
+    (view, strokes)
+}
+
+#[test]
+#[ignore = "bug: soft falloffs miss the targets (95.9% within 3/255, p99 11/255); see the three soft-stroke tests below"]
+fn forty_overlapping_strokes_match_the_brush_model() {
+    let (view, strokes) = forty_strokes(0.5);
+    let soft = strokes.iter().filter(|s| s.hardness() < 1.0).count();
+    assert!((10..=30).contains(&soft), "{soft} soft strokes");
+    let canvas = paint_all(&strokes);
+    let r = measure("zoom1", &canvas, &strokes, &view);
+    assert_targets("zoom 1", &r);
+}
+
+/// What holds today: the same kind of painting with hard brushes only (opaque and translucent,
+/// overlapping) meets the targets.
+#[test]
+fn forty_overlapping_hard_strokes_match_the_brush_model() {
+    let (view, strokes) = forty_strokes(0.0);
+    let canvas = paint_all(&strokes);
+    let r = measure("zoom1-hard", &canvas, &strokes, &view);
+    assert_targets("zoom 1, hard strokes", &r);
+}
+
+/// A few strokes at zoom 1 under everything (one big one through the centre, so the deep views
+/// look at paint), then 12 strokes at each of zoom 10^9 and 10^12 around (250, 250).
+fn deep_painting(soft_share: f64) -> Vec<Stroke> {
+    let mut rng = Rng(0xDEE9_2008);
+    let center = DVec2::new(250.0, 250.0);
+    let base = view_at(center, 1.0);
+    let mut strokes: Vec<Stroke> = (0..6)
+        .map(|_| random_stroke(&mut rng, base, 120.0, soft_share))
+        .collect();
+    strokes.push(Stroke {
+        brush: Brush {
+            kind: BrushKind::Hard,
+            radius: 60.0,
+            color: Rgba::new(0.2, 0.5, 0.8, 1.0),
+        },
+        view: base,
+        samples: vec![Sample::new(200.0, 250.0), Sample::new(300.0, 250.0)],
+    });
+    for zoom in DEEP {
+        let view = view_at(center, zoom);
+        strokes.extend((0..12).map(|_| random_stroke(&mut rng, view, 120.0, soft_share)));
+    }
+    strokes
+}
+
+const DEEP: [f64; 2] = [1e9, 1e12];
+
+fn deep_zoom_targets(soft_share: f64, name: &str) {
+    let strokes = deep_painting(soft_share);
+    let canvas = paint_all(&strokes);
+    let reports: Vec<(f64, FidelityReport)> = DEEP
+        .into_iter()
+        .map(|zoom| {
+            let view = view_at(DVec2::new(250.0, 250.0), zoom);
+            (
+                zoom,
+                measure(&format!("{name}{zoom:e}"), &canvas, &strokes, &view),
+            )
+        })
+        .collect();
+    for (zoom, r) in reports {
+        assert_targets(&format!("{name} zoom {zoom:e}"), &r);
+    }
+}
+
+#[test]
+#[ignore = "bug: soft falloffs miss the targets at zoom 1e9 (99.05% within 3/255) and 1e12 (97.8%, p99 6/255); causes as at zoom 1"]
+fn deep_zoom_strokes_match_the_brush_model_at_their_own_zoom() {
+    deep_zoom_targets(0.5, "deep");
+}
+
+#[test]
+fn deep_zoom_hard_strokes_match_the_brush_model_at_their_own_zoom() {
+    deep_zoom_targets(0.0, "deep-hard");
+}
+
+fn soft_stroke(radius: f64, hardness: f64, pts: &[(f64, f64)]) -> Stroke {
+    Stroke {
+        brush: Brush {
+            kind: BrushKind::Soft { hardness },
+            radius,
+            color: Rgba::new(0.1, 0.2, 0.9, 1.0),
+        },
+        view: view_at(DVec2::splat(SIZE / 2.0), 1.0),
+        samples: pts.iter().map(|&(x, y)| Sample::new(x, y)).collect(),
+    }
+}
+
+/// The mesh's colour and the brush model's colour at `p`, over white, as RGBA8.
+fn mesh_and_model(s: &Stroke, p: DVec2) -> ([u8; 4], [u8; 4]) {
+    let canvas = paint_all(std::slice::from_ref(s));
+    let mesh = canvas.color_at(p).unwrap().to_rgba8();
+    let model = s
+        .brush
+        .color
+        .with_coverage(s.coverage(p) as f32)
+        .over(Rgba::WHITE)
+        .to_rgba8();
+    (mesh, model)
+}
+
+#[test]
+#[ignore = "bug: soft hardness below 1 px / radius is painted as hardness 1 px / radius (core coverage 1), 10% too dark at radius 10"]
+fn hardness_zero_falloff_follows_the_brush_model() {
+    // A horizontal line: its contours are straight, so pruning moves nothing.
+    let s = soft_stroke(10.0, 0.0, &[(100.0, 250.0), (400.0, 250.0)]);
+    for dy in [1.5, 2.0, 3.0, 5.0, 8.0] {
+        let p = DVec2::new(250.3, 250.0 + dy);
+        let (mesh, model) = mesh_and_model(&s, p);
+        assert!(
+            pixel_diff(mesh, model) <= 3.0,
+            "{dy} px from the centre line: mesh {mesh:?}, brush model {model:?}"
+        );
+    }
+}
+
+#[test]
+#[ignore = "bug: pruning soft contours by 0.5 px shifts a 20 px falloff by 2.5% (6/255); 2.3% of its pixels miss 3/255"]
+fn one_slanted_soft_line_meets_the_targets() {
+    let s = soft_stroke(40.0, 0.5, &[(100.0, 250.0), (400.0, 300.0)]);
+    let canvas = paint_all(std::slice::from_ref(&s));
+    let r = measure(
+        "soft-line",
+        &canvas,
+        &[s],
+        &view_at(DVec2::splat(SIZE / 2.0), 1.0),
+    );
+    assert_targets("one soft line", &r);
+}
+
+#[test]
+#[ignore = "bug: a hole of a soft stroke's inner contour inside its outer region is filled flat at full coverage"]
+fn a_soft_loop_dips_inside_its_opaque_core() {
+    // A closed triangle of side 60: its inradius (17.3 px) is more than the opaque core's radius
+    // (9 px) and less than the brush radius (30 px), so the core has a hole in the middle where
+    // the brush model's coverage falls to (30 - 17.3) / (30 - 9) = 0.6.
+    let s = soft_stroke(
+        30.0,
+        0.3,
+        &[
+            (200.0, 200.0),
+            (260.0, 200.0),
+            (230.0, 200.0 + 60.0 * 0.75f64.sqrt()),
+            (200.0, 200.0),
+        ],
+    );
+    let centre = DVec2::new(230.0, 200.0 + 60.0 * 0.75f64.sqrt() / 3.0);
+    assert!(
+        (s.coverage(centre) - 0.6).abs() < 0.01,
+        "{}",
+        s.coverage(centre)
+    );
+    let (mesh, model) = mesh_and_model(&s, centre);
+    assert!(
+        pixel_diff(mesh, model) <= 3.0,
+        "mesh {mesh:?}, brush model {model:?}"
+    );
+}

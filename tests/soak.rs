@@ -1,0 +1,1046 @@
+//! Soak harness (issue 6, item 2): a seeded random mix of strokes, undo, redo, jump, save and
+//! load, with degenerate input on purpose, checking every invariant after every step.
+//!
+//! ```text
+//! cargo test --test soak                                   # the default: 400 strokes, seed 1 (about 30 s)
+//! SEED=7 STROKES=100000 cargo test --release --test soak -- --nocapture
+//! ```
+//!
+//! Environment:
+//! * `SEED` (default 1) and `STROKES` (default 400): the run is a function of these two only.
+//! * `SOAK_DOC_STROKES` (default 250): a document is started afresh (a new blank canvas, of a
+//!   size drawn from a small list) after at most this many strokes, because geometry grows
+//!   quadratically with overlap; so a long run is many documents.
+//! * `SOAK_SECONDS`: stop early after this much wall time (the run reports how far it got).
+//! * `SOAK_SHRINK` (default 1): on a failure, drop earlier strokes one run at a time while the
+//!   failure persists, to get a small reproduction.
+//!
+//! Each step is one of: a valid stroke (plain, or one of the degenerate kinds below), a stroke
+//! with a NaN or infinite value injected (it must be rejected with an error and the document
+//! left exactly as it was), undo, redo, jump, or save and load through `tripaint::io` (the
+//! loaded history must have the same snapshots and an equal current snapshot). After every step
+//! the current snapshot passes `Canvas::check`.
+//!
+//! Degenerate kinds: a single sample, repeated samples, thousands of samples within one pixel,
+//! radius near the 0.5 px minimum, radius 10^6 px (covers everything), samples outside the
+//! canvas, strokes wholly outside, strokes along the canvas border, strokes exactly through
+//! existing points, strokes along existing boundary edges (their two end points as consecutive
+//! samples), pressure 0, zooms 10^0 to 10^12.
+//!
+//! A failure is printed with its seed and step, and the document's strokes (the path from the
+//! blank canvas to the failing snapshot, plus the failing stroke) are written as a stroke
+//! script under `out/soak/` (`tripaint paint` replays it). Every failure found becomes a plain
+//! regression test at the end of this file.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use glam::DVec2;
+use tripaint::canvas::Canvas;
+use tripaint::color::Rgba;
+use tripaint::history::History;
+use tripaint::script::{CanvasSpec, Event, Script};
+use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
+
+/// SplitMix64.
+struct Rng(u64);
+
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+
+    fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n.max(1) as u64) as usize
+    }
+
+    fn chance(&mut self, p: f64) -> bool {
+        self.unit() < p
+    }
+
+    /// An index into `weights`, drawn in proportion to them.
+    fn weighted(&mut self, weights: &[u32]) -> usize {
+        let total: u32 = weights.iter().sum();
+        let mut x = self.below(total as usize) as u32;
+        for (i, &w) in weights.iter().enumerate() {
+            if x < w {
+                return i;
+            }
+            x -= w;
+        }
+        weights.len() - 1
+    }
+}
+
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    match std::env::var(name) {
+        Ok(v) => v
+            .parse()
+            .unwrap_or_else(|_| panic!("{name}={v} is not a valid value")),
+        Err(_) => default,
+    }
+}
+
+/// Canvas sizes a document is drawn on.
+const SIZES: [(f64, f64); 5] = [
+    (1000.0, 1000.0),
+    (1000.0, 1000.0),
+    (640.0, 480.0),
+    (1500.0, 300.0),
+    (10.0, 10.0),
+];
+
+/// The degenerate (and plain) kinds of valid stroke, with their weights.
+const KINDS: [(&str, u32); 14] = [
+    ("plain", 40),
+    ("single", 5),
+    ("repeated", 4),
+    ("pixel-cloud", 2),
+    ("thin", 5),
+    ("huge", 1),
+    ("partly-outside", 5),
+    ("outside", 3),
+    ("border", 5),
+    ("corner", 2),
+    ("through-points", 6),
+    ("along-boundary", 6),
+    ("pressure-zero", 2),
+    ("dense", 2),
+];
+
+/// A random point exactly on the canvas border, and the outward normal of its side.
+fn border_point(rng: &mut Rng, size: DVec2) -> (DVec2, DVec2) {
+    let t = rng.unit();
+    match rng.below(4) {
+        0 => (DVec2::new(0.0, t * size.y), DVec2::NEG_X),
+        1 => (DVec2::new(size.x, t * size.y), DVec2::X),
+        2 => (DVec2::new(t * size.x, 0.0), DVec2::NEG_Y),
+        _ => (DVec2::new(t * size.x, size.y), DVec2::Y),
+    }
+}
+
+/// A random valid stroke of a random kind, on `canvas`.
+fn random_stroke(rng: &mut Rng, canvas: &Canvas) -> (Stroke, &'static str) {
+    let weights: Vec<u32> = KINDS.iter().map(|k| k.1).collect();
+    let kind = KINDS[rng.weighted(&weights)].0;
+    let size = canvas.size();
+    let exp = if rng.chance(0.6) {
+        0
+    } else {
+        1 + rng.below(12) as i32
+    };
+    let mut zoom = 10f64.powi(exp);
+    let random_point =
+        |rng: &mut Rng| DVec2::new(rng.range(-0.1, 1.1) * size.x, rng.range(-0.1, 1.1) * size.y);
+    let existing_point = |rng: &mut Rng| {
+        let n = canvas.points().len();
+        canvas.points()[&(rng.below(n) as u32)]
+    };
+    // Where the stroke is: a random spot, mostly; deep strokes often on existing points so they
+    // land on earlier geometry.
+    let mut center = if exp > 0 && rng.chance(0.7) {
+        existing_point(rng)
+    } else {
+        random_point(rng)
+    };
+    let mut radius = rng.range(2.0, 40.0);
+    let offset = |rng: &mut Rng, zoom: f64| {
+        DVec2::new(rng.range(-120.0, 120.0), rng.range(-120.0, 120.0)) / zoom
+    };
+    let pressure = |rng: &mut Rng| {
+        if rng.chance(0.5) {
+            1.0
+        } else {
+            rng.range(0.2, 1.0)
+        }
+    };
+    let polyline = |rng: &mut Rng, center: DVec2, zoom: f64, n: usize| -> Vec<Sample> {
+        (0..n)
+            .map(|_| {
+                let p = center + offset(rng, zoom);
+                Sample::with_pressure(p.x, p.y, pressure(rng))
+            })
+            .collect()
+    };
+    let samples: Vec<Sample> = match kind {
+        "single" => vec![Sample::with_pressure(center.x, center.y, pressure(rng))],
+        "repeated" => {
+            let p = center + offset(rng, zoom);
+            let mut s = {
+                let n = 1 + rng.below(3);
+                polyline(rng, center, zoom, n)
+            };
+            let k = rng.below(s.len() + 1);
+            let copies = 2 + rng.below(50);
+            s.splice(k..k, std::iter::repeat_n(Sample::new(p.x, p.y), copies));
+            s
+        }
+        "pixel-cloud" => {
+            let n = 1000 + rng.below(4000);
+            (0..n)
+                .map(|_| {
+                    let d = DVec2::new(rng.unit(), rng.unit()) / zoom;
+                    Sample::with_pressure(center.x + d.x, center.y + d.y, pressure(rng))
+                })
+                .collect()
+        }
+        "thin" => {
+            radius = rng.range(0.3, 0.8);
+            {
+                let n = 1 + rng.below(8);
+                polyline(rng, center, zoom, n)
+            }
+        }
+        "huge" => {
+            radius = 1e6;
+            {
+                let n = 1 + rng.below(3);
+                polyline(rng, center, zoom, n)
+            }
+        }
+        "partly-outside" => {
+            // From just outside one side of the canvas to just inside it.
+            let (b, out) = border_point(rng, size);
+            let along = DVec2::new(-out.y, out.x);
+            let outside = b + out * rng.range(1.0, 100.0) / zoom;
+            let inside =
+                b - out * rng.range(1.0, 100.0) / zoom + along * rng.range(-50.0, 50.0) / zoom;
+            center = b;
+            vec![
+                Sample::new(outside.x, outside.y),
+                Sample::new(inside.x, inside.y),
+            ]
+        }
+        "outside" => {
+            zoom = 1.0;
+            center = DVec2::new(
+                -200.0 - rng.range(0.0, 500.0),
+                rng.range(-500.0, size.y + 500.0),
+            );
+            if rng.chance(0.5) {
+                center = DVec2::new(size.x, size.y) - center;
+            }
+            {
+                let n = 1 + rng.below(6);
+                polyline(rng, center, 1e3, n)
+            }
+        }
+        "border" => {
+            // Samples exactly on one border line, a few px apart.
+            let (b, out) = border_point(rng, size);
+            let along = DVec2::new(-out.y, out.x).abs();
+            center = b;
+            let n = 2 + rng.below(6);
+            let mut p = b;
+            (0..n)
+                .map(|_| {
+                    let s = Sample::new(p.x, p.y);
+                    p += along * rng.range(-60.0, 60.0) / zoom;
+                    p = p.clamp(DVec2::ZERO, size);
+                    s
+                })
+                .collect()
+        }
+        "corner" => {
+            let c = DVec2::new(
+                if rng.chance(0.5) { 0.0 } else { size.x },
+                if rng.chance(0.5) { 0.0 } else { size.y },
+            );
+            center = c;
+            let mut s = vec![Sample::new(c.x, c.y)];
+            s.extend({
+                let n = rng.below(3);
+                polyline(rng, c, zoom, n)
+            });
+            s
+        }
+        "through-points" => {
+            // Through consecutive point ids (neighbours along a contour, mostly), at a zoom that
+            // makes the polyline at most a few hundred px long.
+            let n = canvas.points().len();
+            let first = rng.below(n);
+            let k = 1 + rng.below(5);
+            let pts: Vec<DVec2> = (first..(first + k).min(n))
+                .map(|i| canvas.points()[&(i as u32)])
+                .collect();
+            center = pts[0];
+            let extent = pts
+                .iter()
+                .map(|p| (*p - center).length())
+                .fold(0.0, f64::max);
+            if extent > 0.0 {
+                zoom = zoom.min(300.0 / extent).max(1e-3);
+            }
+            pts.iter()
+                .map(|p| Sample::with_pressure(p.x, p.y, pressure(rng)))
+                .collect()
+        }
+        "along-boundary" => {
+            let edges = canvas.edges();
+            let k = rng.below(edges.len());
+            let &(a, b) = edges.iter().nth(k).expect("a canvas has boundary edges");
+            let (pa, pb) = (canvas.points()[&a], canvas.points()[&b]);
+            let len = (pb - pa).length();
+            if len > 0.0 {
+                zoom = zoom.min(400.0 / len).max(1e-3);
+            }
+            center = pa;
+            radius = rng.range(1.0, 20.0);
+            let mut s = vec![Sample::new(pa.x, pa.y), Sample::new(pb.x, pb.y)];
+            if rng.chance(0.3) {
+                s.push(Sample::new(pa.x, pa.y));
+            }
+            s
+        }
+        "pressure-zero" => {
+            let mut s = {
+                let n = 2 + rng.below(5);
+                polyline(rng, center, zoom, n)
+            };
+            let k = rng.below(s.len());
+            s[k].pressure = 0.0;
+            if rng.chance(0.3) {
+                for x in &mut s {
+                    x.pressure = 0.0;
+                }
+            }
+            s
+        }
+        "dense" => {
+            // Many samples along a short path, like a slow pen.
+            let a = center;
+            let b = center + offset(rng, zoom);
+            let n = 50 + rng.below(400);
+            (0..n)
+                .map(|i| {
+                    let p = a.lerp(b, i as f64 / (n - 1) as f64);
+                    Sample::with_pressure(p.x, p.y, pressure(rng))
+                })
+                .collect()
+        }
+        _ => {
+            let n = 1 + rng.below(9);
+            polyline(rng, center, zoom, n)
+        }
+    };
+    let kind_of_brush = match rng.below(5) {
+        0 | 1 => BrushKind::Hard,
+        2 => BrushKind::Soft { hardness: 0.0 },
+        3 => BrushKind::Soft {
+            hardness: rng.range(0.0, 1.0),
+        },
+        _ => BrushKind::Soft {
+            hardness: if rng.chance(0.5) { 1.0 } else { 0.95 },
+        },
+    };
+    let alpha = match rng.below(6) {
+        0 => 0.0,
+        1 | 2 => 1.0,
+        _ => rng.range(0.05, 1.0) as f32,
+    };
+    let color = Rgba::new(
+        rng.unit() as f32,
+        rng.unit() as f32,
+        rng.unit() as f32,
+        alpha,
+    );
+    let view = View {
+        center,
+        zoom,
+        width: 200 + rng.below(1000) as u32,
+        height: 200 + rng.below(1000) as u32,
+    };
+    let stroke = Stroke {
+        brush: Brush {
+            kind: kind_of_brush,
+            radius,
+            color,
+        },
+        view,
+        samples,
+    };
+    (stroke, kind)
+}
+
+/// `stroke` with one NaN or infinite value put in a random place, and where.
+fn poisoned(rng: &mut Rng, mut stroke: Stroke) -> (Stroke, &'static str) {
+    let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][rng.below(3)];
+    let i = rng.below(stroke.samples.len());
+    let what = match rng.below(9) {
+        0 => {
+            stroke.samples[i].pos.x = bad;
+            "sample x"
+        }
+        1 => {
+            stroke.samples[i].pos.y = bad;
+            "sample y"
+        }
+        2 => {
+            stroke.samples[i].pressure = bad;
+            "pressure"
+        }
+        3 => {
+            stroke.brush.radius = bad;
+            "radius"
+        }
+        4 => {
+            stroke.brush.kind = BrushKind::Soft { hardness: bad };
+            "hardness"
+        }
+        5 => {
+            stroke.view.zoom = bad;
+            "zoom"
+        }
+        6 => {
+            stroke.view.center.y = bad;
+            "view centre"
+        }
+        7 => {
+            stroke.brush.color.0[rng.below(4)] = bad as f32;
+            "colour"
+        }
+        _ => {
+            stroke.samples[i].pos = DVec2::splat(bad);
+            "sample position"
+        }
+    };
+    (stroke, what)
+}
+
+/// One problem found: what happened, and the strokes that reproduce it.
+struct Failure {
+    step: u64,
+    what: String,
+    spec: CanvasSpec,
+    /// From the blank canvas to the snapshot the failing step started from.
+    path: Vec<Stroke>,
+    stroke: Option<Stroke>,
+    script: Option<PathBuf>,
+}
+
+/// The strokes from the blank canvas to the current snapshot.
+fn path_strokes(history: &History) -> Vec<Stroke> {
+    let mut id = history.current_id();
+    let mut out = Vec::new();
+    while let Ok(node) = history.node(id) {
+        match (node.parent, &node.stroke) {
+            (Some(p), Some(s)) => {
+                out.push(Stroke::clone(s));
+                id = p;
+            }
+            _ => break,
+        }
+    }
+    out.reverse();
+    out
+}
+
+fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "(non-string panic)".into())
+}
+
+/// Paints `strokes` in order on a blank canvas of `spec`, checking after each; the first
+/// problem, if any.
+fn replay_problem(spec: &CanvasSpec, strokes: &[Stroke]) -> Option<String> {
+    catch_unwind(AssertUnwindSafe(|| {
+        let mut canvas = Canvas::blank(spec.width, spec.height, spec.background).ok()?;
+        for (i, s) in strokes.iter().enumerate() {
+            match canvas.paint(s) {
+                Ok(c) => canvas = c,
+                Err(e) => return Some(format!("stroke {i} rejected: {e}")),
+            }
+            if let Err(e) = canvas.check() {
+                return Some(format!("after stroke {i}: check failed: {e}"));
+            }
+        }
+        None
+    }))
+    .unwrap_or_else(|p| Some(format!("panic: {}", panic_message(&*p))))
+}
+
+/// Drops strokes before the last one while the replay still fails (runs of halving length,
+/// then single strokes), then samples of every stroke.
+fn shrink(spec: &CanvasSpec, mut strokes: Vec<Stroke>) -> Vec<Stroke> {
+    if replay_problem(spec, &strokes).is_none() {
+        return strokes;
+    }
+    let mut chunk = (strokes.len() / 2).max(1);
+    loop {
+        let mut i = 0;
+        while i + 1 < strokes.len() {
+            let end = (i + chunk).min(strokes.len() - 1);
+            let mut trial = strokes[..i].to_vec();
+            trial.extend_from_slice(&strokes[end..]);
+            if replay_problem(spec, &trial).is_some() {
+                strokes = trial;
+            } else {
+                i = end;
+            }
+        }
+        if chunk == 1 {
+            break;
+        }
+        chunk /= 2;
+    }
+    // Then samples, one at a time, in every stroke.
+    for k in 0..strokes.len() {
+        let mut i = 0;
+        while i < strokes[k].samples.len() && strokes[k].samples.len() > 1 {
+            let mut trial = strokes.clone();
+            trial[k].samples.remove(i);
+            if replay_problem(spec, &trial).is_some() {
+                strokes = trial;
+            } else {
+                i += 1;
+            }
+        }
+    }
+    strokes
+}
+
+fn out_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("out/soak")
+}
+
+fn write_script(name: &str, spec: &CanvasSpec, strokes: &[Stroke]) -> Option<PathBuf> {
+    let script = Script {
+        canvas: spec.clone(),
+        events: strokes.iter().cloned().map(Event::Stroke).collect(),
+    };
+    let dir = out_dir();
+    std::fs::create_dir_all(&dir).ok()?;
+    let path = dir.join(name);
+    std::fs::write(&path, script.to_json()).ok()?;
+    Some(path)
+}
+
+struct Soak {
+    rng: Rng,
+    seed: u64,
+    spec: CanvasSpec,
+    history: History,
+    doc_strokes: usize,
+    doc_limit: usize,
+    step: u64,
+    file: PathBuf,
+    shrink: bool,
+    /// `SOAK_TRACE=1`: one line per step with its time.
+    trace: bool,
+    last_kind: &'static str,
+    failures: Vec<Failure>,
+    // Counters for the summary.
+    strokes: usize,
+    changed: usize,
+    rejected_poison: usize,
+    undos: usize,
+    redos: usize,
+    jumps: usize,
+    saves: usize,
+    docs: usize,
+    by_kind: std::collections::BTreeMap<&'static str, usize>,
+}
+
+impl Soak {
+    fn new(seed: u64, file: PathBuf) -> Soak {
+        let spec = CanvasSpec {
+            width: 1000.0,
+            height: 1000.0,
+            background: Rgba::WHITE,
+        };
+        let history = History::new(Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap());
+        Soak {
+            rng: Rng(seed ^ 0x50A4_0000),
+            seed,
+            spec,
+            history,
+            doc_strokes: 0,
+            doc_limit: 0,
+            step: 0,
+            file,
+            shrink: env_or("SOAK_SHRINK", 1) != 0,
+            trace: env_or("SOAK_TRACE", 0) != 0,
+            last_kind: "",
+            failures: Vec::new(),
+            strokes: 0,
+            changed: 0,
+            rejected_poison: 0,
+            undos: 0,
+            redos: 0,
+            jumps: 0,
+            saves: 0,
+            docs: 0,
+            by_kind: Default::default(),
+        }
+    }
+
+    fn new_document(&mut self) {
+        let (w, h) = SIZES[self.rng.below(SIZES.len())];
+        let background = if self.rng.chance(0.8) {
+            Rgba::WHITE
+        } else {
+            Rgba::new(
+                self.rng.unit() as f32,
+                self.rng.unit() as f32,
+                self.rng.unit() as f32,
+                self.rng.unit() as f32,
+            )
+        };
+        self.spec = CanvasSpec {
+            width: w,
+            height: h,
+            background,
+        };
+        self.history = History::new(Canvas::blank(w, h, background).unwrap());
+        self.doc_strokes = 0;
+        let max: usize = env_or("SOAK_DOC_STROKES", 250);
+        self.doc_limit = max / 4 + self.rng.below(max - max / 4 + 1);
+        self.docs += 1;
+    }
+
+    fn fail(&mut self, what: String, stroke: Option<Stroke>) {
+        let path = path_strokes(&self.history);
+        eprintln!(
+            "SOAK FAILURE seed {} step {} (document {}, {} strokes deep): {what}",
+            self.seed,
+            self.step,
+            self.docs,
+            path.len()
+        );
+        let mut all = path.clone();
+        all.extend(stroke.clone());
+        let name = format!("seed{}-step{}.json", self.seed, self.step);
+        let script = write_script(&name, &self.spec, &all);
+        if let Some(s) = &script {
+            eprintln!("  the document's strokes: {}", s.display());
+        }
+        if self.shrink && stroke.is_some() {
+            let small = shrink(&self.spec, all);
+            let name = format!("seed{}-step{}-shrunk.json", self.seed, self.step);
+            if let Some(s) = write_script(&name, &self.spec, &small) {
+                eprintln!(
+                    "  shrunk to {} strokes ({}): {}",
+                    small.len(),
+                    replay_problem(&self.spec, &small).unwrap_or_else(|| "no longer fails".into()),
+                    s.display()
+                );
+            }
+        }
+        self.failures.push(Failure {
+            step: self.step,
+            what,
+            spec: self.spec.clone(),
+            path,
+            stroke,
+            script,
+        });
+        // Carry on with a fresh document.
+        self.new_document();
+    }
+
+    fn check_current(&mut self, after: &str) {
+        if let Err(e) = self.history.current().check() {
+            self.fail(format!("check failed after {after}: {e}"), None);
+        }
+    }
+
+    fn paint(&mut self) {
+        let (stroke, kind) = random_stroke(&mut self.rng, self.history.current());
+        *self.by_kind.entry(kind).or_default() += 1;
+        self.last_kind = kind;
+        self.strokes += 1;
+        self.doc_strokes += 1;
+        if let Err(e) = stroke.validate() {
+            self.fail(
+                format!("the generator made an invalid {kind} stroke: {e}"),
+                Some(stroke),
+            );
+            return;
+        }
+        let before = self.history.current().clone();
+        match self.history.paint(stroke.clone()) {
+            Ok(_) => {
+                if let Err(e) = self.history.current().check() {
+                    // Report from the snapshot the stroke was painted on.
+                    self.history.undo();
+                    self.fail(
+                        format!("check failed after a {kind} stroke: {e}"),
+                        Some(stroke),
+                    );
+                    return;
+                }
+                if *self.history.current() != before {
+                    self.changed += 1;
+                }
+                // The snapshot painted on is a value: painting never changed it.
+                if self.rng.chance(0.05) && before.check().is_err() {
+                    self.history.undo();
+                    self.fail(
+                        format!("a {kind} stroke changed the snapshot under it"),
+                        Some(stroke),
+                    );
+                }
+            }
+            Err(e) => self.fail(
+                format!("a valid {kind} stroke was rejected: {e}"),
+                Some(stroke),
+            ),
+        }
+    }
+
+    fn poison(&mut self) {
+        let (stroke, _) = random_stroke(&mut self.rng, self.history.current());
+        let (stroke, what) = poisoned(&mut self.rng, stroke);
+        let (id, len) = (self.history.current_id(), self.history.len());
+        let before = self.history.current().clone();
+        if stroke.validate().is_ok() {
+            self.fail(
+                format!("a stroke with a non-finite {what} validates"),
+                Some(stroke),
+            );
+            return;
+        }
+        match self.history.paint(stroke.clone()) {
+            Ok(_) => {
+                self.history.undo();
+                self.fail(
+                    format!("a stroke with a non-finite {what} was painted"),
+                    Some(stroke),
+                );
+            }
+            Err(_) => {
+                self.rejected_poison += 1;
+                let intact = self.history.current_id() == id
+                    && self.history.len() == len
+                    && *self.history.current() == before;
+                if !intact {
+                    self.fail(
+                        format!("rejecting a non-finite {what} changed the document"),
+                        None,
+                    );
+                }
+            }
+        }
+    }
+
+    fn save_load(&mut self) {
+        self.saves += 1;
+        if let Err(e) = tripaint::io::save(&self.history, &self.file) {
+            self.fail(format!("save failed: {e}"), None);
+            return;
+        }
+        let loaded = match tripaint::io::load(&self.file, |_, _| {}) {
+            Ok(h) => h,
+            Err(e) => {
+                self.fail(format!("load failed: {e}"), None);
+                return;
+            }
+        };
+        let same_shape = loaded.len() == self.history.len()
+            && loaded.current_id() == self.history.current_id()
+            && loaded
+                .timeline()
+                .zip(self.history.timeline())
+                .all(|((_, a), (_, b))| a.parent == b.parent && a.stroke == b.stroke);
+        if !same_shape {
+            self.fail("the loaded history differs from the saved one".into(), None);
+            return;
+        }
+        if loaded.current() != self.history.current() {
+            self.fail(
+                format!(
+                    "snapshot {} after save and load is not equal to the one saved",
+                    loaded.current_id()
+                ),
+                None,
+            );
+            return;
+        }
+        // One more snapshot, at random.
+        let other = self.rng.below(loaded.len()) as u64;
+        if loaded.canvas(other).unwrap() != self.history.canvas(other).unwrap() {
+            self.fail(
+                format!("snapshot {other} after save and load differs"),
+                None,
+            );
+            return;
+        }
+        self.history = loaded;
+    }
+
+    fn step(&mut self) {
+        self.step += 1;
+        if self.doc_strokes >= self.doc_limit {
+            // Every document ends with a save and load.
+            self.save_load();
+            self.new_document();
+        }
+        // stroke, poisoned stroke, undo, redo, jump, save+load
+        let op = self.rng.weighted(&[80, 4, 6, 5, 3, 1]);
+        let label = [
+            "stroke",
+            "poisoned stroke",
+            "undo",
+            "redo",
+            "jump",
+            "save and load",
+        ][op];
+        let t = Instant::now();
+        let result = catch_unwind(AssertUnwindSafe(|| match op {
+            0 => self.paint(),
+            1 => self.poison(),
+            2 => {
+                self.undos += 1;
+                for _ in 0..1 + self.rng.below(3) {
+                    self.history.undo();
+                }
+            }
+            3 => {
+                self.redos += 1;
+                for _ in 0..1 + self.rng.below(3) {
+                    self.history.redo();
+                }
+            }
+            4 => {
+                self.jumps += 1;
+                let id = self.rng.below(self.history.len()) as u64;
+                self.history.jump(id).unwrap();
+            }
+            _ => self.save_load(),
+        }));
+        if let Err(p) = result {
+            let msg = panic_message(&*p);
+            self.fail(format!("panic during {label}: {msg}"), None);
+            return;
+        }
+        let t_op = t.elapsed();
+        self.check_current(label);
+        if self.trace {
+            let stats = self.history.current().stats();
+            eprintln!(
+                "step {} {label} {}: {:.3} s + check {:.3} s; {} points",
+                self.step,
+                if op == 0 { self.last_kind } else { "" },
+                t_op.as_secs_f64(),
+                (t.elapsed() - t_op).as_secs_f64(),
+                stats.points
+            );
+        }
+    }
+}
+
+#[test]
+fn soak() {
+    let seed: u64 = env_or("SEED", 1);
+    let strokes: usize = env_or("STROKES", 400);
+    let limit = std::env::var("SOAK_SECONDS")
+        .ok()
+        .map(|s| Duration::from_secs_f64(s.parse().expect("SOAK_SECONDS")));
+    let file =
+        std::env::temp_dir().join(format!("tripaint-soak-{}-{seed}.tri", std::process::id()));
+    let mut soak = Soak::new(seed, file.clone());
+    soak.new_document();
+    let started = Instant::now();
+    let mut last_report = Instant::now();
+    while soak.strokes < strokes {
+        soak.step();
+        if limit.is_some_and(|l| started.elapsed() > l) {
+            eprintln!("soak: SOAK_SECONDS reached");
+            break;
+        }
+        if last_report.elapsed() > Duration::from_secs(60) {
+            last_report = Instant::now();
+            eprintln!(
+                "soak: seed {seed}: {} strokes, {} steps, {} documents, {} failures, {:.0} s",
+                soak.strokes,
+                soak.step,
+                soak.docs,
+                soak.failures.len(),
+                started.elapsed().as_secs_f64()
+            );
+        }
+    }
+    soak.save_load();
+    let _ = std::fs::remove_file(&file);
+    eprintln!(
+        "soak: seed {seed}: {} strokes ({} changed the canvas; by kind {:?}), {} poisoned strokes \
+         rejected, {} undo, {} redo, {} jump, {} save+load, {} documents, {} steps in {:.1} s; \
+         {} failures",
+        soak.strokes,
+        soak.changed,
+        soak.by_kind,
+        soak.rejected_poison,
+        soak.undos,
+        soak.redos,
+        soak.jumps,
+        soak.saves,
+        soak.docs,
+        soak.step,
+        started.elapsed().as_secs_f64(),
+        soak.failures.len()
+    );
+    let report: Vec<String> = soak
+        .failures
+        .iter()
+        .map(|f| {
+            format!(
+                "step {}: {} ({} strokes deep, canvas {}x{}, script {})",
+                f.step,
+                f.what,
+                f.path.len() + usize::from(f.stroke.is_some()),
+                f.spec.width,
+                f.spec.height,
+                f.script
+                    .as_ref()
+                    .map_or("not written".into(), |p| p.display().to_string())
+            )
+        })
+        .collect();
+    assert!(
+        report.is_empty(),
+        "seed {seed}: {} failures:\n{}",
+        report.len(),
+        report.join("\n")
+    );
+}
+
+// -------------------------------------------------------------------------------------------
+// Regression tests: every failure the soak found, as a plain test (shrunk by the harness).
+//
+// All of them pass at cb7b55b (before the persistent triangulation, cbeccff) and fail from
+// cbeccff on: a canvas border point (ids 0 to 7: the corners and side midpoints of the blank
+// canvas) is no longer a corner of any triangle after a local retriangulation, or, at zoom
+// 10^12 on the border, the triangulation has one point fewer than the model.
+
+/// Paints `strokes` (a stroke script's JSON) in order, checking after every stroke.
+fn replay_script(json: &str) {
+    let script = Script::from_json(json).unwrap();
+    let spec = &script.canvas;
+    let mut history =
+        History::new(Canvas::blank(spec.width, spec.height, spec.background).unwrap());
+    for (i, e) in script.events.into_iter().enumerate() {
+        if let Event::Stroke(s) = e {
+            history
+                .paint(s)
+                .unwrap_or_else(|e| panic!("stroke {i}: {e}"));
+            history
+                .current()
+                .check()
+                .unwrap_or_else(|e| panic!("after stroke {i}: {e}"));
+        }
+    }
+}
+
+/// Soak SEED=2, step 3370.
+#[test]
+#[ignore = "bug: one soft dot on the left border at zoom 1e12 leaves the triangulation one point short of the model (46 vs 47)"]
+fn a_soft_dot_on_the_left_border_at_zoom_1e12() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":1500.0,"height":300.0,"background":[1.0,1.0,1.0,1.0]},"events":[
+{"stroke":{"brush":{"kind":"soft","radius":36.535047059527436,"hardness":0.7126168502782672,"color":[0.40606168,0.44328952,0.5211827,0.46597275]},"view":{"center":[0.0,201.2414325621965],"zoom":1000000000000.0,"width":247,"height":1098},"points":[[0.0,201.24143256218883]]}}]}"#,
+    );
+}
+
+/// Soak SEED=2, step 8349.
+#[test]
+#[ignore = "bug: two strokes well inside a 1000x1000 canvas drop its corner (0, 1000), point 6, from the triangulation"]
+fn two_strokes_inside_the_canvas_drop_a_far_corner() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":1000.0,"height":1000.0,"background":[0.3356105,0.4578207,0.11080148,0.98027927]},"events":[
+{"stroke":{"brush":{"kind":"soft","radius":23.997741725337015,"hardness":0.8880737677967551,"color":[0.7194958,0.4384247,0.7053798,0.50716686]},"view":{"center":[425.3645669162685,682.8363708982386],"zoom":1.0,"width":820,"height":945},"points":[[522.3206524880977,750.6611503864405],[312.80544245760757,563.267893930922,0.28037144533586345],[424.7126547184739,597.6310240289852,0.31468719093473524]]}},
+{"stroke":{"brush":{"kind":"hard","radius":0.5107795262889692,"color":[0.19322921,0.77813923,0.21698867,1.0]},"view":{"center":[390.7018940540867,638.7967803767766],"zoom":1.0,"width":376,"height":404},"points":[[324.02715323097743,522.3155249907187,0.25675428646195564],[403.3060406228914,679.8373537408424,0.3505587696224141],[285.20489881279104,650.5087651777133]]}}]}"#,
+    );
+}
+
+/// Soak SEED=2, step 9154.
+#[test]
+#[ignore = "bug: a soft stroke starting exactly at corner (640, 480) drops that corner, point 4, from the triangulation"]
+fn a_soft_stroke_from_a_corner_drops_the_corner() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":640.0,"height":480.0,"background":[1.0,1.0,1.0,1.0]},"events":[
+{"stroke":{"brush":{"kind":"soft","radius":31.292605749721115,"hardness":0.0,"color":[0.5000746,0.98858577,0.66169703,0.3095075]},"view":{"center":[667.2421275980389,489.0465659596385],"zoom":1.0,"width":892,"height":911},"points":[[610.3872992326869,450.76791596751434,0.8483838493680613],[781.3106202241908,479.7330102526325,0.28474831208852863],[550.7250946525618,433.7175915907818],[641.2144129504328,587.9362896367293]]}},
+{"stroke":{"brush":{"kind":"soft","radius":3.3332032238569305,"hardness":0.6800330125809579,"color":[0.09482255,0.30096754,0.57350737,1.0]},"view":{"center":[640.0,480.0],"zoom":1.0,"width":682,"height":911},"points":[[640.0,480.0],[654.7775884907983,418.48272670907284,0.2925054481027745],[541.8915234209253,450.3792726607122,0.9176345822082814]]}}]}"#,
+    );
+}
+
+/// Soak SEED=2, step 2402.
+#[test]
+#[ignore = "bug: two soft strokes over the right border drop corner (1500, 300), point 4, from the triangulation"]
+fn two_soft_strokes_over_the_right_border() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":1500.0,"height":300.0,"background":[1.0,1.0,1.0,1.0]},"events":[
+{"stroke":{"brush":{"kind":"soft","radius":5.885048315395614,"hardness":0.5413620607921591,"color":[0.1587179,0.37014985,0.8264594,0.72699547]},"view":{"center":[1436.2139614823907,166.90246231454648],"zoom":1.0,"width":996,"height":1037},"points":[[1374.4226754564704,199.60167922141937],[1509.9457513685313,183.95627405865767,0.21217462879246363],[1323.0487759479238,111.93258553074836]]}},
+{"stroke":{"brush":{"kind":"soft","radius":19.924038416977552,"hardness":0.8499805158983397,"color":[0.544346,0.364454,0.7774653,0.6681941]},"view":{"center":[1455.6625790764606,241.1109256206503],"zoom":1.0,"width":541,"height":462},"points":[[1489.1646819634395,122.18128238876903,0.542653795868149],[1539.9684810999922,256.15651172054066,0.4173301598737079],[1448.1339280297784,218.12380944094954,0.8395260225660928]]}}]}"#,
+    );
+}
+
+/// Soak SEED=2, step 5113.
+#[test]
+#[ignore = "bug: three strokes over the left border drop corner (0, 0), point 0, from the triangulation"]
+fn strokes_over_the_left_border_on_a_translucent_canvas() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":640.0,"height":480.0,"background":[0.7837798,0.37830985,0.98313713,0.29516584]},"events":[
+{"stroke":{"brush":{"kind":"soft","radius":13.07938265225123,"hardness":0.4425272854737846,"color":[0.20185237,0.36065367,0.71583337,0.0]},"view":{"center":[187.82457853423523,134.09257775100716],"zoom":1.0,"width":912,"height":457},"points":[[130.42099722731217,158.06182332237518,0.8424486468482333]]}},
+{"stroke":{"brush":{"kind":"hard","radius":14.107236978966098,"color":[0.99367833,0.53136677,0.56336427,0.85718906]},"view":{"center":[14.272692802640687,166.03631838579076],"zoom":1.0,"width":400,"height":563},"points":[[116.25851525977554,139.8178602741679,0.8426151940978199],[-104.39932264740864,285.5098804221818,0.41072848576276677],[-19.816985481547125,145.8670821629776,0.41272053564337796],[49.8869865590146,200.71484393991705,0.8228259373903481]]}},
+{"stroke":{"brush":{"kind":"soft","radius":2.1156456995713055,"hardness":0.34094618046636593,"color":[0.4050935,0.26959208,0.40633819,0.0]},"view":{"center":[-2.7118493297733703,246.6124186390025],"zoom":1.0,"width":1087,"height":802},"points":[[85.39761317405032,325.0477598084566,0.4696113587679147],[-99.02730273846235,202.23449363167214],[34.796174273039554,150.5399171649144,0.46216742467528615]]}}]}"#,
+    );
+}
+
+/// Soak SEED=1, step 714.
+#[test]
+#[ignore = "bug: five strokes covering a 10x10 canvas drop corner (10, 0), point 2, from the triangulation"]
+fn strokes_covering_a_10x10_canvas() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":10.0,"height":10.0,"background":[1.0,1.0,1.0,1.0]},"events":[
+{"stroke":{"brush":{"kind":"soft","radius":11.760318410070955,"hardness":0.7213722979518156,"color":[0.8141074,0.08627647,0.31880713,0.93965024]},"view":{"center":[10.0,3.6842105263157894],"zoom":1.0,"width":708,"height":463},"points":[[10.0,3.6842105263157894]]}},
+{"stroke":{"brush":{"kind":"soft","radius":34.75961733381189,"hardness":0.0,"color":[0.8640191,0.18537815,0.035830382,0.54089516]},"view":{"center":[7.19492494703191,4.641202513974719],"zoom":1.0,"width":1073,"height":785},"points":[[104.44687531833738,3.2406954458642048],[-70.5898690079599,11.173241605120822]]}},
+{"stroke":{"brush":{"kind":"soft","radius":24.051272428974276,"hardness":0.0,"color":[0.63354135,0.59392315,0.51258075,0.39074546]},"view":{"center":[2.140914556385653,3.494757941722347],"zoom":1.0,"width":1096,"height":830},"points":[[-32.748710055242256,-79.82761238835046],[120.14417149715935,123.07530627820837,0.5838472695837248]]}},
+{"stroke":{"brush":{"kind":"soft","radius":27.48031679758093,"hardness":1.0,"color":[0.15510179,0.4240166,0.33349085,1.0]},"view":{"center":[5.8545726085898275,5.047941896197212],"zoom":100.0,"width":329,"height":896},"points":[[5.644345268210751,5.940074272213179],[5.7645760548131,4.026925304087436],[6.388810493630547,4.002728673164119]]}},
+{"stroke":{"brush":{"kind":"hard","radius":16.530993369637006,"color":[0.5662244,0.03489383,0.8190384,0.5862618]},"view":{"center":[1.7508202475934789,3.397267390578187],"zoom":1.0,"width":208,"height":813},"points":[[15.13918087517183,80.86000335194181],[23.25061072787957,-32.6397804653322,0.43977565516910044],[-9.667185920502677,-10.250618185281503]]}}]}"#,
+    );
+}
+
+/// Soak SEED=2, step 307.
+#[test]
+#[ignore = "bug: five strokes drop corner (1500, 300) of a 1500x300 canvas, point 4, from the triangulation"]
+fn five_strokes_drop_corner_4() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":1500.0,"height":300.0,"background":[1.0,1.0,1.0,1.0]},"events":[
+{"stroke":{"brush":{"kind":"hard","radius":17.046455278292612,"color":[0.12877563,0.28435588,0.4552433,0.8127519]},"view":{"center":[-3.938958832839075,60.12766137498674],"zoom":1.0,"width":703,"height":1079},"points":[[-12.766260069002325,51.7689336188465]]}},
+{"stroke":{"brush":{"kind":"soft","radius":19.091716561745624,"hardness":0.0,"color":[0.50729686,0.94040585,0.9948141,0.0]},"view":{"center":[0.0,59.0787480373935],"zoom":1.0,"width":303,"height":666},"points":[[-52.437448115282606,59.0787480373935],[34.66376238880474,25.267145155852226]]}},
+{"stroke":{"brush":{"kind":"hard","radius":15.53136878151091,"color":[0.024913752,0.9610939,0.2972158,1.0]},"view":{"center":[130.17860306421935,163.31458482876496],"zoom":1.0,"width":406,"height":293},"points":[[130.17978706067333,163.31255399298897,0.8609937696242427]]}},
+{"stroke":{"brush":{"kind":"hard","radius":38.87739118218916,"color":[0.42655715,0.79051805,0.81620634,0.0741297]},"view":{"center":[0.0,43.689457707735194],"zoom":1.0,"width":334,"height":760},"points":[[0.0,26.93759587904521],[0.0,44.1087832943192]]}},
+{"stroke":{"brush":{"kind":"soft","radius":11.574132913350534,"hardness":0.008520330687032285,"color":[0.4876877,0.53780264,0.6851892,0.57500833]},"view":{"center":[-70.57174234790857,110.87969196473985],"zoom":1.0,"width":221,"height":524},"points":[[-0.123143185891891,15.132212146498205,0.42691354393639963],[-68.42159218804166,72.96133511373863],[3.6810039047139327,192.8384265690235]]}}]}"#,
+    );
+}
+
+/// Soak SEED=2, step 4772.
+#[test]
+#[ignore = "bug: seven strokes on a 10x10 canvas drop border midpoint (5, 0), point 1, from the triangulation"]
+fn seven_strokes_drop_border_midpoint_1() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":10.0,"height":10.0,"background":[1.0,1.0,1.0,1.0]},"events":[
+{"stroke":{"brush":{"kind":"hard","radius":4.111671608610992,"color":[0.19976929,0.34114492,0.45786518,1.0]},"view":{"center":[7.518382279346399,8.53228136136641],"zoom":1.0,"width":655,"height":572},"points":[[8.08529907806076,9.042634357997017]]}},
+{"stroke":{"brush":{"kind":"hard","radius":10.77224115046101,"color":[0.8103104,0.4182889,0.87016577,1.0]},"view":{"center":[5.891759693378846,2.9344271275376044],"zoom":1.0,"width":594,"height":760},"points":[[38.53171007777573,-5.653199925321244],[-28.906313697885523,-8.132779180468672]]}},
+{"stroke":{"brush":{"kind":"soft","radius":18.098533382027725,"hardness":0.0,"color":[0.52155226,0.732826,0.88486207,0.0]},"view":{"center":[0.8980898964646733,10.0],"zoom":1.0,"width":1122,"height":470},"points":[[0.8980898964646733,103.94699054037277],[4.937555956026591,-62.74859913695495]]}},
+{"stroke":{"brush":{"kind":"soft","radius":2.701643436541917,"hardness":0.0,"color":[0.41134992,0.993744,0.97423184,1.0]},"view":{"center":[2.6374965547321727,2.662151026879366],"zoom":1.0,"width":358,"height":769},"points":[[2.6374965522186917,2.662151029708158]]}},
+{"stroke":{"brush":{"kind":"soft","radius":23.227353700018647,"hardness":1.0,"color":[0.6718987,0.49085382,0.091588855,0.0]},"view":{"center":[10.0,2.1741323765699576],"zoom":10000000.0,"width":1145,"height":995},"points":[[10.000001746775148,2.1741433071402017]]}},
+{"stroke":{"brush":{"kind":"soft","radius":37.07885453710751,"hardness":1.0,"color":[0.9204394,0.47859117,0.108670376,0.5476015]},"view":{"center":[2.637496611160893,2.6621510753442954],"zoom":10.0,"width":284,"height":1150},"points":[[9.224007597933447,1.8452228182155928,0.5723843645175056],[-0.42694181532011255,11.704926510438117,0.9906310834864356]]}},
+{"stroke":{"brush":{"kind":"soft","radius":11.391097440960618,"hardness":0.0,"color":[0.12230646,0.28225526,0.098331995,1.0]},"view":{"center":[2.637496661316374,2.6621511665550894],"zoom":10.0,"width":219,"height":784},"points":[[8.22283679001126,10.167437364122659],[-2.24147365290654,1.809000825582056],[-5.711146732560183,-7.490362448840974,0.5499306250392936],[6.6681635534690376,-0.8279999621815652]]}}]}"#,
+    );
+}
