@@ -286,6 +286,42 @@ impl Stroke {
     }
 }
 
+impl Stroke {
+    /// The point on the contour at radius fraction `fraction` (the zero set of
+    /// [`Stroke::field`]) nearest to `p`, found by moving `p` along the direction from the
+    /// nearest point of the polyline (two Newton steps; exact for a constant radius). A point
+    /// that lies on the polyline itself has no direction and is returned unchanged.
+    pub fn project_to_contour(&self, p: DVec2, fraction: f64) -> DVec2 {
+        let mut q = p;
+        for _ in 0..2 {
+            let mut best: Option<(f64, DVec2, f64)> = None;
+            for (a, b, ra, rb) in self.segments() {
+                let ab = b - a;
+                let len2 = ab.length_squared();
+                let t = if len2 > 0.0 {
+                    ((q - a).dot(ab) / len2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let c = a + ab * t;
+                let r = ra + (rb - ra) * t;
+                let value = fraction * r - (q - c).length();
+                if best.is_none_or(|(v, _, _)| value > v) {
+                    best = Some((value, c, r));
+                }
+            }
+            let Some((_, c, r)) = best else { return p };
+            let d = q - c;
+            let len = d.length();
+            if !(len > 0.0) || !len.is_finite() {
+                return p;
+            }
+            q = c + d * (fraction * r / len);
+        }
+        q
+    }
+}
+
 /// Distance from `p` to the segment `a -> b`, and the interpolated radius at the nearest point.
 pub fn segment_distance(p: DVec2, a: DVec2, b: DVec2, ra: f64, rb: f64) -> (f64, f64) {
     let ab = b - a;

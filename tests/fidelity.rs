@@ -9,10 +9,9 @@
 //! coarser zoom are left out within 1.5 px *of their own view*: their outline is only defined to
 //! the vectorizer's half pixel there.)
 //!
-//! Today the paintings with hard strokes only meet the targets; with soft strokes they do not,
-//! and the tests that say so are ignored with the cause. Three smaller tests isolate the causes
-//! found (see each one's `ignore` line); `cargo run --release --example fidelity` measures a
-//! 300-stroke painting and attributes the bad pixels.
+//! Smaller tests pin down the soft-falloff cases that once missed (a clamped thin core, pruning
+//! chords across a narrow falloff, a dip inside the opaque core); `cargo run --release --example
+//! fidelity` measures a 300-stroke painting and attributes the bad pixels.
 //!
 //! On failure the mesh, reference and difference images are written to `out/fidelity-*.png`.
 
@@ -224,7 +223,6 @@ fn forty_strokes(soft_share: f64) -> (View, Vec<Stroke>) {
 }
 
 #[test]
-#[ignore = "bug: soft falloffs miss the targets (95.9% within 3/255, p99 11/255); see the three soft-stroke tests below"]
 fn forty_overlapping_strokes_match_the_brush_model() {
     let (view, strokes) = forty_strokes(0.5);
     let soft = strokes.iter().filter(|s| s.hardness() < 1.0).count();
@@ -290,7 +288,6 @@ fn deep_zoom_targets(soft_share: f64, name: &str) {
 }
 
 #[test]
-#[ignore = "bug: soft falloffs miss the targets at zoom 1e9 (99.05% within 3/255) and 1e12 (97.8%, p99 6/255); causes as at zoom 1"]
 fn deep_zoom_strokes_match_the_brush_model_at_their_own_zoom() {
     deep_zoom_targets(0.5, "deep");
 }
@@ -326,7 +323,6 @@ fn mesh_and_model(s: &Stroke, p: DVec2) -> ([u8; 4], [u8; 4]) {
 }
 
 #[test]
-#[ignore = "bug: soft hardness below 1 px / radius is painted as hardness 1 px / radius (core coverage 1), 10% too dark at radius 10"]
 fn hardness_zero_falloff_follows_the_brush_model() {
     // A horizontal line: its contours are straight, so pruning moves nothing.
     let s = soft_stroke(10.0, 0.0, &[(100.0, 250.0), (400.0, 250.0)]);
@@ -341,7 +337,6 @@ fn hardness_zero_falloff_follows_the_brush_model() {
 }
 
 #[test]
-#[ignore = "bug: pruning soft contours by 0.5 px shifts a 20 px falloff by 2.5% (6/255); 2.3% of its pixels miss 3/255"]
 fn one_slanted_soft_line_meets_the_targets() {
     let s = soft_stroke(40.0, 0.5, &[(100.0, 250.0), (400.0, 300.0)]);
     let canvas = paint_all(std::slice::from_ref(&s));
@@ -355,7 +350,6 @@ fn one_slanted_soft_line_meets_the_targets() {
 }
 
 #[test]
-#[ignore = "bug: a hole of a soft stroke's inner contour inside its outer region is filled flat at full coverage"]
 fn a_soft_loop_dips_inside_its_opaque_core() {
     // A closed triangle of side 60: its inradius (17.3 px) is more than the opaque core's radius
     // (9 px) and less than the brush radius (30 px), so the core has a hole in the middle where

@@ -64,7 +64,7 @@ pub(super) fn composite(
 ) -> Result<Canvas, CanvasError> {
     let densified;
     let contours = if let Shape::Soft { inner_fraction } = contours.shape {
-        densified = densify_soft(stroke, contours, inner_fraction);
+        densified = densify_soft(stroke, contours, inner_fraction, canvas.size);
         &densified
     } else {
         contours
@@ -151,6 +151,16 @@ pub(super) fn composite(
         }
     }
 
+    if let Shape::Soft { .. } = contours.shape {
+        refine_falloff(
+            &mut cdt,
+            stroke,
+            &field,
+            old_mesh,
+            contours.grid_step * 0.25,
+        );
+    }
+
     // 2. Which points change (local indices).
     let mut dirty: BTreeSet<usize> = on_contour.keys().copied().collect();
     dirty.extend(old_count..cdt.num_vertices());
@@ -191,7 +201,7 @@ pub(super) fn composite(
             let probe = centroid(face.positions().map(to_dvec));
             let (below, at) = old_mesh.limit(old_edges, x, probe, hint);
             hint = at;
-            over_with_coverage(size, &field, stroke, level, x, probe, below)
+            over_with_coverage(&field, stroke, level, x, probe, below)
         };
         let mut new_arcs = Vec::new();
         for e in vh.out_edges().filter(|e| e.is_constraint_edge()) {
@@ -462,7 +472,6 @@ fn insert_point(cdt: &mut Cdt, p: DVec2, merge: f64) -> Result<FixedVertexHandle
 /// The new colour of point `x` in the arc that holds `probe`: the stroke's coverage there
 /// (see the module docs) over `below`, the old colour there.
 fn over_with_coverage(
-    size: DVec2,
     field: &StrokeField<'_>,
     stroke: &Stroke,
     level: Option<Level>,
@@ -471,10 +480,7 @@ fn over_with_coverage(
     below: Rgba,
 ) -> Rgba {
     let coverage = match level {
-        // Where the canvas border clipped a soft stroke, its contour runs along the border but
-        // is no iso-line of the falloff: there the brush model gives the coverage.
-        Some(_) if !field.is_hard() && on_border(x, size) => field.coverage(x, probe),
-        Some(level) => field.coverage_on_contour(level, probe),
+        Some(_) => field.coverage_on_contour(x, probe),
         None => field.coverage(x, probe),
     };
     if coverage <= 0.0 {
@@ -488,29 +494,140 @@ fn over_with_coverage(
     }
 }
 
-/// Splits the contour segments of a soft stroke so none is longer than its falloff is wide.
+/// Largest difference, in 1/255, between the composited colour at a triangle's centroid and its
+/// corners' interpolation before the falloff refinement splits it.
+const REFINE_TOLERANCE_255: f32 = 3.0;
+
+/// Most extra points one soft stroke may add inside its falloff.
+const MAX_FALLOFF_POINTS: usize = 20_000;
+
+/// Refines the triangles inside a soft stroke until they carry its falloff faithfully.
 ///
-/// Pruning leaves long straight segments, and a constrained Delaunay triangulation then joins the
-/// far ends of the two contours with long slivers that also touch the round caps, so the
-/// gradient across the falloff would bend. With segments no longer than the falloff width, every
-/// triangle between the contours spans it locally and the gradient is linear across it.
-fn densify_soft(stroke: &Stroke, contours: &Contours, inner_fraction: f64) -> Contours {
-    let min_radius = (0..stroke.samples.len())
-        .map(|i| stroke.sample_radius(i))
-        .fold(f64::INFINITY, f64::min);
-    let ramp = (min_radius * (1.0 - inner_fraction)).max(contours.grid_step * 2.0);
+/// The colour a triangle shows is linear, but the painted colour across a soft falloff is not
+/// always: round caps and loops are radial, a hole in the opaque core dips, and a gradient
+/// composited over an old gradient multiplies two linear functions. So for every triangle inside
+/// the stroke, the composited colour at its centroid (brush model over the old canvas) is compared
+/// with what its corners would interpolate; where they differ by more than 1.5/255 the centroid
+/// becomes a point. Up to four rounds; a soft stroke over flat paint along a straight path needs
+/// none, and at most [`MAX_FALLOFF_POINTS`] are added.
+fn refine_falloff(
+    cdt: &mut Cdt,
+    stroke: &Stroke,
+    field: &StrokeField<'_>,
+    old_mesh: &super::mesh::Mesh,
+    merge: f64,
+) {
+    let brush = stroke.brush.color;
+    let mut hint = None;
+    let painted = |p: DVec2, hint: &mut Option<u64>| -> Option<Rgba> {
+        let t = old_mesh.locate(p, *hint)?;
+        *hint = Some(t);
+        let below = old_mesh.eval(t, p);
+        let c = stroke.coverage(p);
+        Some(if c > 0.0 {
+            brush.with_coverage(c as f32).over(below)
+        } else {
+            below
+        })
+    };
+    let mut added = 0;
+    let (lo, hi) = stroke.bounds();
+    let mut corner_cache: HashMap<usize, Option<Rgba>> = HashMap::new();
+    for _round in 0..4 {
+        let mut todo = Vec::new();
+        for face in cdt.inner_faces() {
+            let p = face.positions().map(to_dvec);
+            let c = centroid(p);
+            if c.cmplt(lo).any() || c.cmpgt(hi).any() {
+                continue;
+            }
+            let cov = stroke.coverage(c);
+            if !(cov > 0.0 && cov < 1.0) || !field.in_outer(c) {
+                continue;
+            }
+            if p.iter().any(|q| q.distance(c) <= merge) {
+                continue;
+            }
+            let vs = face.vertices();
+            let mut corners = [Rgba::TRANSPARENT; 3];
+            let mut known = true;
+            for k in 0..3 {
+                let key = vs[k].fix().index();
+                let col = *corner_cache
+                    .entry(key)
+                    .or_insert_with(|| painted(p[k], &mut hint));
+                match col {
+                    Some(col) => corners[k] = col,
+                    None => known = false,
+                }
+            }
+            let Some(truth) = painted(c, &mut hint).filter(|_| known) else {
+                continue;
+            };
+            let guess = Rgba::mix(&corners, &[1.0 / 3.0; 3]);
+            if guess.max_diff_255(truth) > REFINE_TOLERANCE_255 {
+                todo.push(c);
+            }
+        }
+        if todo.is_empty() {
+            return;
+        }
+        for c in todo {
+            if let PositionInTriangulation::OnFace(_) = cdt.locate(to_point(c))
+                && cdt.insert(to_point(c)).is_ok()
+            {
+                added += 1;
+                if added >= MAX_FALLOFF_POINTS {
+                    return;
+                }
+            }
+        }
+    }
+}
+
+/// Splits the contour segments of a soft stroke and puts the new points on the true contour.
+///
+/// Pruning leaves segments up to a chord of 0.5 px off the model's contour. For a hard edge
+/// that is invisible, but across a soft falloff only 20 px wide it tilts the gradient by 2.5%
+/// (6/255), and long straight segments make the triangulation join far ends of the two contours
+/// with slivers. So each segment is split into pieces no longer than the falloff is wide, nor
+/// than a chord with 0.1 px of sagitta on the stroke's radius, and every new point is moved onto
+/// the model's contour of its level. Points on the canvas border stay exactly where they are.
+fn densify_soft(
+    stroke: &Stroke,
+    contours: &Contours,
+    inner_fraction: f64,
+    size: DVec2,
+) -> Contours {
+    let radius = stroke.brush.radius / stroke.view.zoom;
+    let ramp = (radius * (1.0 - inner_fraction)).max(contours.grid_step * 2.0);
+    let sagitta = (8.0 * radius * 0.1 * contours.grid_step).sqrt();
+    let max_len = ramp.min(sagitta).max(contours.grid_step * 2.0);
+    let on_border = |p: DVec2| p.x == 0.0 || p.y == 0.0 || p.x == size.x || p.y == size.y;
     let contours_out = contours
         .contours
         .iter()
         .map(|c| {
+            let fraction = if c.level == Level::Inner {
+                inner_fraction
+            } else {
+                1.0
+            };
             let n = c.points.len();
             let mut points = Vec::with_capacity(n);
             for i in 0..n {
                 let (a, b) = (c.points[i], c.points[(i + 1) % n]);
                 points.push(a);
-                let pieces = ((b - a).length() / ramp).ceil().min(1e4) as usize;
+                let pieces = ((b - a).length() / max_len).ceil().min(1e4) as usize;
                 for k in 1..pieces {
-                    points.push(a + (b - a) * (k as f64 / pieces as f64));
+                    let q = a + (b - a) * (k as f64 / pieces as f64);
+                    let moved = stroke
+                        .project_to_contour(q, fraction)
+                        .clamp(DVec2::ZERO, size);
+                    // Never leave the border, and never move farther than pruning did.
+                    let keep =
+                        on_border(a) && on_border(b) || moved.distance(q) > contours.grid_step;
+                    points.push(if keep { q } else { moved });
                 }
             }
             Contour {
@@ -524,10 +641,6 @@ fn densify_soft(stroke: &Stroke, contours: &Contours, inner_fraction: f64) -> Co
         contours: contours_out,
         grid_step: contours.grid_step,
     }
-}
-
-fn on_border(p: DVec2, size: DVec2) -> bool {
-    p.x == 0.0 || p.y == 0.0 || p.x == size.x || p.y == size.y
 }
 
 fn centroid(p: [DVec2; 3]) -> DVec2 {

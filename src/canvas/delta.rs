@@ -26,7 +26,8 @@
 //! * boundary edges stay edges of the triangulation, every point keeps a live entry triangle,
 //!   and the corners of untouched triangles at recoloured points still match their arcs.
 
-use std::collections::{BTreeMap, BTreeSet, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
+use std::hash::{BuildHasherDefault, Hasher};
 
 use glam::DVec2;
 use imbl::{OrdMap, OrdSet, ordmap, ordset};
@@ -210,6 +211,10 @@ impl Canvas {
 
     /// `local`: validate the tiling against the parent's (false for a snapshot saved alone,
     /// which the caller checks in full).
+    ///
+    /// Written for speed as well as safety: loading a file runs this once per snapshot. The
+    /// persistent maps are written once per change and read only for parent data the delta does
+    /// not carry; everything else goes through small local hash maps.
     fn apply(&self, d: &SnapshotDelta, local: bool) -> Result<Canvas, CheckError> {
         let size = self.size;
 
@@ -218,23 +223,25 @@ impl Canvas {
         if self.points.keys().next_back().is_some_and(|&k| k + 1 != n0) {
             return Err(bad("the parent's point ids are not dense".into()));
         }
+        if u64::from(n0) + d.points_added.len() as u64 > u64::from(u32::MAX) {
+            return Err(bad("too many points".into()));
+        }
         let mut points = self.points.clone();
         let mut mesh = self.mesh.edited();
         for (i, &(id, p)) in d.points_added.iter().enumerate() {
-            if u64::from(id) != u64::from(n0) + i as u64 {
-                return Err(bad(format!("added point {id} should have id {}", u64::from(n0) + i as u64)));
+            if id != n0 + i as u32 {
+                return Err(bad(format!("added point {id} should have id {}", n0 + i as u32)));
             }
             if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
                 return Err(CheckError::BadPoint(id));
             }
-            if mesh.spatial.contains_key(&morton(p, size)) {
+            // What `Mesh::add_point` does, with the duplicate test folded in.
+            if mesh.spatial.insert(morton(p, size), id).is_some() {
                 return Err(CheckError::DuplicatePoints);
             }
             points.insert(id, p);
-            mesh.add_point(id, p, size);
         }
-        let n = points.len() as u32;
-        let pos = |v: u32| points.get(&v).copied();
+        let n = n0 + d.points_added.len() as u32;
 
         // Boundary edges, and the boundary neighbours they add or remove at each point.
         let mut edges = self.edges.clone();
@@ -269,9 +276,10 @@ impl Canvas {
             }
             arcs.insert(*id, a.clone());
         }
-        if arcs.len() != points.len() {
-            return Err(CheckError::ArcCount { points: points.len(), arcs: arcs.len() });
+        if arcs.len() != n as usize {
+            return Err(CheckError::ArcCount { points: n as usize, arcs: arcs.len() });
         }
+        let mut look = Lookup::new(self, d, n0);
         // Points whose boundary edges changed must have had their arcs rewritten to match.
         let changed: BTreeSet<u32> = d.arcs_changed.iter().map(|(id, _)| *id).chain(change.keys().copied()).collect();
         for &g in &changed {
@@ -282,9 +290,9 @@ impl Canvas {
                 }
                 expected.extend(added.iter().copied());
             }
-            let a = &arcs[&g];
+            let a = look.arcs(g).ok_or(CheckError::BadPoint(g))?;
             let mut keys: Vec<Option<u32>> = a.keys().collect();
-            keys.sort();
+            keys.sort_unstable();
             let mut want: Vec<Option<u32>> = expected.iter().map(|&b| Some(b)).collect();
             if want.is_empty() {
                 want.push(None);
@@ -296,9 +304,8 @@ impl Canvas {
                     boundaries: expected.into_iter().collect(),
                 });
             }
-            let p = pos(g).ok_or(CheckError::BadPoint(g))?;
-            let dirs: Vec<(u32, DVec2)> =
-                expected.iter().map(|&b| Ok((b, pos(b).ok_or(CheckError::BadEdge((g.min(b), g.max(b))))? - p))).collect::<Result<_, CheckError>>()?;
+            let v = look.vertex(g)?;
+            let dirs: Vec<(u32, DVec2)> = look.around(&v).iter().map(|&(b, q)| (b, q - v.pos)).collect();
             for (i, &(a, da)) in dirs.iter().enumerate() {
                 for &(b, db) in &dirs[i + 1..] {
                     if da.perp_dot(db) == 0.0 && da.dot(db) > 0.0 {
@@ -308,41 +315,31 @@ impl Canvas {
             }
         }
 
-        // The corner colour of `v` in a triangle with corners `p`, by the geometric rule.
-        let corner = |v: [u32; 3], p: [DVec2; 3], k: usize| -> Result<Rgba, CheckError> {
-            let a = arcs.get(&v[k]).ok_or(CheckError::BadPoint(v[k]))?;
-            let d = ((p[(k + 1) % 3] - p[k]) + (p[(k + 2) % 3] - p[k])) / 3.0;
-            let mut around = Vec::with_capacity(a.len());
-            for b in a.keys().flatten() {
-                around.push((b, pos(b).ok_or(CheckError::BadPoint(b))?));
-            }
-            let key = arc_key_towards(p[k], d, around.into_iter())
-                .ok_or(CheckError::AmbiguousCorner { tri: v, point: v[k] })?;
-            Ok(a.color(key))
-        };
-
         // Triangles.
         strictly_increasing(d.tris_removed.iter().copied(), "removed triangles")?;
         strictly_increasing(d.tris_added.iter().map(|&(id, _)| id), "added triangles")?;
         if d.next_tri < self.mesh.next_tri {
             return Err(bad(format!("next triangle id {} is below the parent's {}", d.next_tri, self.mesh.next_tri)));
         }
-        let mut removed = Vec::with_capacity(d.tris_removed.len());
+        let mut removed: FxMap<u64, [u32; 3]> = FxMap::default();
+        // Directed edge -> the removed triangle on its left (what `by_edge` held).
+        let mut gone: FxMap<(u32, u32), u64> = FxMap::default();
         for &id in &d.tris_removed {
-            let t = *mesh.tris.get(&id).ok_or_else(|| bad(format!("removes triangle {id}, which the parent does not have")))?;
-            removed.push(t);
-            mesh.remove(id);
+            let t = mesh.tris.remove(&id).ok_or_else(|| bad(format!("removes triangle {id}, which the parent does not have")))?;
+            removed.insert(id, t.v);
+            for k in 0..3 {
+                gone.insert((t.v[k], t.v[(k + 1) % 3]), id);
+            }
         }
+        let mut added: FxMap<u64, [u32; 3]> = FxMap::default();
+        let mut new_edges: FxMap<(u32, u32), u64> = FxMap::default();
         for &(id, v) in &d.tris_added {
             if id >= d.next_tri {
                 return Err(bad(format!("adds triangle {id}, not below the next id {}", d.next_tri)));
             }
-            if mesh.tris.contains_key(&id) {
-                return Err(bad(format!("adds triangle {id}, which already exists")));
-            }
             let mut p = [DVec2::ZERO; 3];
             for k in 0..3 {
-                p[k] = pos(v[k]).ok_or(CheckError::TriangulationPoints { tri: v[k] as usize + 1, model: n as usize })?;
+                p[k] = look.pos(v[k]).ok_or(CheckError::TriangulationPoints { tri: v[k] as usize + 1, model: n as usize })?;
             }
             let a2 = (p[1] - p[0]).perp_dot(p[2] - p[0]);
             if a2.is_nan() || a2 <= 0.0 {
@@ -350,71 +347,110 @@ impl Canvas {
             }
             let mut c = [Rgba::TRANSPARENT; 3];
             for (k, ck) in c.iter_mut().enumerate() {
-                *ck = corner(v, p, k)?;
+                *ck = look.corner(v, p, k)?;
             }
+            if mesh.tris.insert(id, Tri { v, p, c }).is_some() {
+                return Err(bad(format!("adds triangle {id}, which already exists")));
+            }
+            added.insert(id, v);
             for k in 0..3 {
                 let e = (v[k], v[(k + 1) % 3]);
-                if mesh.by_edge.insert(e, id).is_some() {
-                    return Err(CheckError::Overlap((e.0.min(e.1), e.0.max(e.1))));
+                let overlap = || CheckError::Overlap((e.0.min(e.1), e.0.max(e.1)));
+                if new_edges.insert(e, id).is_some() {
+                    return Err(overlap());
+                }
+                let was = gone.get(&e).copied();
+                if was == Some(id) {
+                    continue; // The same entry, kept in place.
+                }
+                match mesh.by_edge.insert(e, id) {
+                    None => {}
+                    Some(old) if Some(old) == was => {}
+                    Some(_) => return Err(overlap()),
                 }
             }
-            mesh.tris.insert(id, Tri { v, p, c });
+        }
+        for e in gone.keys() {
+            if !new_edges.contains_key(e) {
+                mesh.by_edge.remove(e);
+            }
         }
         mesh.next_tri = d.next_tri;
 
         // The added triangles tile exactly the region of the removed ones: same boundary.
+        let boundary = |edges: &FxMap<(u32, u32), u64>| {
+            let mut b: Vec<(u32, u32)> = edges.keys().filter(|&&(a, b)| !edges.contains_key(&(b, a))).copied().collect();
+            b.sort_unstable();
+            b
+        };
+        let before = boundary(&gone);
         if local {
-            let boundary = |tris: &mut dyn Iterator<Item = [u32; 3]>| {
-                let directed: HashSet<(u32, u32)> =
-                    tris.flat_map(|v| (0..3).map(move |k| (v[k], v[(k + 1) % 3]))).collect();
-                let mut b: Vec<(u32, u32)> = directed.iter().filter(|&&(a, b)| !directed.contains(&(b, a))).copied().collect();
-                b.sort_unstable();
-                b
-            };
-            let before = boundary(&mut removed.iter().map(|t| t.v));
-            let after = boundary(&mut d.tris_added.iter().map(|&(_, v)| v));
+            let after = boundary(&new_edges);
             if before != after {
-                return Err(bad("the added triangles do not cover exactly the removed ones".into()));
+                // Only the canvas border may be cut differently (a stroke that reaches it splits
+                // its edges); there both must cover the same stretches, the same way round.
+                let only = |x: &[(u32, u32)], y: &[(u32, u32)]| -> Vec<(u32, u32)> {
+                    x.iter().filter(|e| y.binary_search(e).is_err()).copied().collect()
+                };
+                let gone_b = border_chain(&only(&before, &after), &mut |v| look.pos(v), size);
+                let new_b = border_chain(&only(&after, &before), &mut |v| look.pos(v), size);
+                if gone_b.is_none() || gone_b != new_b {
+                    return Err(bad("the added triangles do not cover exactly the removed ones".into()));
+                }
             }
         }
-        // Boundary edges whose triangles changed are still triangle edges.
-        let touched_edges = removed.iter().flat_map(|t| (0..3).map(move |k| (t.v[k], t.v[(k + 1) % 3])));
-        for (a, b) in touched_edges.chain(d.edges_added.iter().copied()) {
-            let e = (a.min(b), a.max(b));
-            if edges.contains(&e) && !mesh.by_edge.contains_key(&e) && !mesh.by_edge.contains_key(&(e.1, e.0)) {
-                return Err(CheckError::EdgeNotConstrained(e));
+
+        // Boundary edges whose triangles changed, or that are new, are still triangle edges.
+        for &(a, b) in gone.keys().chain(d.edges_added.iter()) {
+            if !look.arcs(a).is_some_and(|x| x.keys().any(|k| k == Some(b))) {
+                continue; // Not a boundary edge.
+            }
+            let present = |e: (u32, u32)| new_edges.contains_key(&e) || (!gone.contains_key(&e) && mesh.by_edge.contains_key(&e));
+            if !present((a, b)) && !present((b, a)) {
+                return Err(CheckError::EdgeNotConstrained((a.min(b), a.max(b))));
             }
         }
 
         // Entry triangles: every point whose entry may have gone (or is new) has a live one.
         strictly_increasing(d.vertex_tri.iter().map(|&(v, _)| u64::from(v)), "entry triangles")?;
-        for &(v, t) in &d.vertex_tri {
-            if v >= n {
+        let entries: FxMap<u32, u64> = d.vertex_tri.iter().copied().collect();
+        let mut must: FxSet<u32> = removed.values().flatten().copied().collect();
+        must.extend(n0..n);
+        must.extend(entries.keys().copied());
+        for &v in &must {
+            let (t, new) = match entries.get(&v) {
+                Some(&t) => (t, true),
+                None => (*self.mesh.vertex_tri.get(&v).ok_or(CheckError::UnusedPoint(v))?, false),
+            };
+            let live = match added.get(&t) {
+                Some(corners) => corners.contains(&v),
+                None if removed.contains_key(&t) => false,
+                // An untouched triangle: the parent's entry was valid; a new one must be checked.
+                None => !new || mesh.tris.get(&t).is_some_and(|x| x.v.contains(&v)),
+            };
+            if !live || v >= n {
                 return Err(CheckError::UnusedPoint(v));
             }
-            mesh.set_vertex_tri(v, t);
         }
-        let must_enter = removed
-            .iter()
-            .flat_map(|t| t.v)
-            .chain(n0..n)
-            .chain(d.vertex_tri.iter().map(|&(v, _)| v));
-        for v in must_enter {
-            let live = mesh.vertex_tri.get(&v).and_then(|t| mesh.tris.get(t));
-            if !live.is_some_and(|t| t.v.contains(&v)) {
-                return Err(CheckError::UnusedPoint(v));
-            }
+        for (&v, &t) in &entries {
+            mesh.vertex_tri.insert(v, t);
         }
 
-        // Recoloured old points: the corners of their untouched triangles must follow.
-        let added: HashSet<u64> = d.tris_added.iter().map(|&(id, _)| id).collect();
+        // Recoloured old points: the corners of their untouched triangles must follow. A point
+        // that is a corner of a removed triangle but on no edge of the removed region's boundary
+        // had all its triangles replaced, so only the others need a walk.
+        let ring: FxSet<u32> = before.iter().flat_map(|&(a, b)| [a, b]).collect();
+        let in_region: FxSet<u32> = removed.values().flatten().copied().collect();
         let mut star = Vec::new();
         for (g, _) in d.arcs_changed.iter().filter(|(g, _)| *g < n0) {
+            if in_region.contains(g) && !ring.contains(g) {
+                continue;
+            }
             star_of(&mesh, *g, &mut star).ok_or(CheckError::Adjacency(u64::MAX))?;
-            for t in star.iter().filter(|t| !added.contains(t)) {
-                let tri = mesh.tris[t];
+            for t in star.iter().filter(|t| !added.contains_key(t)) {
+                let tri = mesh.tris.get(t).ok_or(CheckError::Adjacency(*t))?;
                 let k = tri.v.iter().position(|x| x == g).ok_or(CheckError::Adjacency(*t))?;
-                let arc = corner(tri.v, tri.p, k)?;
+                let arc = look.corner(tri.v, tri.p, k)?;
                 if arc != tri.c[k] {
                     return Err(CheckError::CornerColor { tri: tri.v, point: *g, cached: tri.c[k], arc });
                 }
@@ -423,6 +459,152 @@ impl Canvas {
 
         Ok(Canvas { size, background: self.background, points, edges, arcs, mesh })
     }
+}
+
+/// A fast hasher for the small integer keys of the local maps (FxHash's mixing step).
+#[derive(Clone, Copy, Default)]
+struct Fx(u64);
+
+impl Hasher for Fx {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+    fn write_u32(&mut self, i: u32) {
+        self.write_u64(u64::from(i));
+    }
+    fn write_u64(&mut self, i: u64) {
+        self.0 = (self.0.rotate_left(5) ^ i).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    fn write_usize(&mut self, i: usize) {
+        self.write_u64(i as u64);
+    }
+}
+
+type FxMap<K, V> = HashMap<K, V, BuildHasherDefault<Fx>>;
+type FxSet<K> = HashSet<K, BuildHasherDefault<Fx>>;
+
+/// What a corner colour needs to know about a point of the child, looked up once.
+#[derive(Clone, Copy)]
+struct Vertex<'a> {
+    pos: DVec2,
+    arcs: &'a ColorArcs,
+    /// Its boundary neighbours and their positions: `Lookup::around_list[from..to]`.
+    from: usize,
+    to: usize,
+}
+
+/// Reads of the child's points and arcs during [`Canvas::apply`]: the delta's own data for what
+/// it changed, the parent's maps (once per point) for the rest.
+struct Lookup<'a> {
+    parent: &'a Canvas,
+    delta: &'a SnapshotDelta,
+    n0: u32,
+    arcs_at: FxMap<u32, usize>,
+    positions: FxMap<u32, DVec2>,
+    vertices: FxMap<u32, Vertex<'a>>,
+    around_list: Vec<(u32, DVec2)>,
+}
+
+impl<'a> Lookup<'a> {
+    fn new(parent: &'a Canvas, delta: &'a SnapshotDelta, n0: u32) -> Lookup<'a> {
+        Lookup {
+            parent,
+            delta,
+            n0,
+            arcs_at: delta.arcs_changed.iter().enumerate().map(|(i, (id, _))| (*id, i)).collect(),
+            positions: FxMap::default(),
+            vertices: FxMap::default(),
+            around_list: Vec::new(),
+        }
+    }
+
+    fn pos(&mut self, v: u32) -> Option<DVec2> {
+        if v >= self.n0 {
+            return self.delta.points_added.get((v - self.n0) as usize).map(|&(_, p)| p);
+        }
+        if let Some(&p) = self.positions.get(&v) {
+            return Some(p);
+        }
+        let p = *self.parent.points.get(&v)?;
+        self.positions.insert(v, p);
+        Some(p)
+    }
+
+    fn arcs(&self, v: u32) -> Option<&'a ColorArcs> {
+        match self.arcs_at.get(&v) {
+            Some(&i) => Some(&self.delta.arcs_changed[i].1),
+            None => self.parent.arcs.get(&v),
+        }
+    }
+
+    fn vertex(&mut self, v: u32) -> Result<Vertex<'a>, CheckError> {
+        if let Some(&x) = self.vertices.get(&v) {
+            return Ok(x);
+        }
+        let pos = self.pos(v).ok_or(CheckError::BadPoint(v))?;
+        let arcs = self.arcs(v).ok_or(CheckError::BadPoint(v))?;
+        let from = self.around_list.len();
+        for b in arcs.keys().flatten() {
+            let q = self.pos(b).ok_or(CheckError::BadPoint(b))?;
+            self.around_list.push((b, q));
+        }
+        let x = Vertex { pos, arcs, from, to: self.around_list.len() };
+        self.vertices.insert(v, x);
+        Ok(x)
+    }
+
+    fn around(&self, v: &Vertex<'a>) -> &[(u32, DVec2)] {
+        &self.around_list[v.from..v.to]
+    }
+
+    /// The colour of corner `k` of the triangle `v` with positions `p`, by the paper's geometric
+    /// rule (the one [`Canvas::check`] holds the cache to).
+    fn corner(&mut self, v: [u32; 3], p: [DVec2; 3], k: usize) -> Result<Rgba, CheckError> {
+        let x = self.vertex(v[k])?;
+        let d = ((p[(k + 1) % 3] - p[k]) + (p[(k + 2) % 3] - p[k])) / 3.0;
+        let key = arc_key_towards(p[k], d, self.around(&x).iter().copied())
+            .ok_or(CheckError::AmbiguousCorner { tri: v, point: v[k] })?;
+        Ok(x.arcs.color(key))
+    }
+}
+
+/// Directed edges along the canvas border as maximal stretches `(side, from, to)` (sides 0-3:
+/// y = 0, x = width, y = height, x = 0; positions along the side), so that two chains that cut
+/// the same stretches at different points compare equal. `None` if an edge is not on the border.
+fn border_chain(edges: &[(u32, u32)], pos: &mut impl FnMut(u32) -> Option<DVec2>, size: DVec2) -> Option<Vec<(u8, f64, f64)>> {
+    let mut pieces = Vec::with_capacity(edges.len());
+    for &(a, b) in edges {
+        let (p, q) = (pos(a)?, pos(b)?);
+        let piece = if p.y == 0.0 && q.y == 0.0 {
+            (0, p.x, q.x)
+        } else if p.x == size.x && q.x == size.x {
+            (1, p.y, q.y)
+        } else if p.y == size.y && q.y == size.y {
+            (2, p.x, q.x)
+        } else if p.x == 0.0 && q.x == 0.0 {
+            (3, p.y, q.y)
+        } else {
+            return None;
+        };
+        pieces.push(piece);
+    }
+    // Sorted along each side by their lower end; a piece continues the previous stretch when it
+    // starts where that one ends, going the same way.
+    pieces.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.min(x.2).total_cmp(&y.1.min(y.2))));
+    let mut out: Vec<(u8, f64, f64)> = Vec::with_capacity(pieces.len());
+    for (side, from, to) in pieces {
+        match out.last_mut() {
+            Some(last) if last.0 == side && from < to && last.1 < last.2 && last.2 == from => last.2 = to,
+            Some(last) if last.0 == side && from > to && last.1 > last.2 && last.1 == to => last.1 = from,
+            _ => out.push((side, from, to)),
+        }
+    }
+    Some(out)
 }
 
 /// Every triangle incident to `v`, turning around it from its entry triangle; `None` if the

@@ -5,12 +5,14 @@
 //! squares produces: an O is its outer loop minus its hole.
 //!
 //! * hard stroke: coverage 1 inside the outer loops, 0 outside: a sharp edge;
-//! * soft stroke: coverage 1 inside the inner loops, 0 outside the outer loops, and between
-//!   them the brush model's linear falloff. On the contours themselves the coverage is exactly
-//!   0 (outer) and 1 (inner), so the triangles that join the two contours carry the linear
-//!   gradient of Figure 4. Points of the old canvas that fall in the falloff get the brush
-//!   model's coverage at their position ("determined through bilinear interpolation" in 5.2: the
-//!   exact model is the better interpolant and costs the same).
+//! * soft stroke: coverage 0 outside the outer loops; on and inside them, the brush model's
+//!   coverage (`Stroke::coverage`). Contour points therefore carry about 0 (outer) and 1 (inner),
+//!   so the triangles that join the two contours carry the linear gradient of Figure 4; but a
+//!   point that pruning or densifying left on a chord of the true contour, a point where the
+//!   canvas border clipped the stroke, and a thin core (hardness below one pixel) all get the
+//!   model's exact value instead of the contour's nominal one. Points of the old canvas that fall
+//!   in the falloff also get the model's coverage ("determined through bilinear interpolation"
+//!   in 5.2: the exact model is the better interpolant and costs the same).
 
 use glam::DVec2;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation as _};
@@ -92,7 +94,6 @@ pub struct StrokeField<'a> {
     stroke: &'a Stroke,
     shape: Shape,
     outer: LoopSet,
-    inner: LoopSet,
 }
 
 impl<'a> StrokeField<'a> {
@@ -102,7 +103,6 @@ impl<'a> StrokeField<'a> {
             stroke,
             shape: contours.shape,
             outer: LoopSet::new(of(Level::Outer)),
-            inner: LoopSet::new(of(Level::Inner)),
         }
     }
 
@@ -120,25 +120,16 @@ impl<'a> StrokeField<'a> {
     pub fn coverage(&self, x: DVec2, probe: DVec2) -> f64 {
         match self.shape {
             Shape::Hard => f64::from(u8::from(self.outer.contains(probe))),
-            Shape::Soft { inner_fraction } => {
-                if !self.outer.contains(probe) {
-                    0.0
-                } else if self.inner.contains(probe) {
-                    1.0
-                } else {
-                    self.stroke.coverage_with(x, inner_fraction)
-                }
-            }
+            Shape::Soft { .. } if !self.outer.contains(probe) => 0.0,
+            Shape::Soft { .. } => self.stroke.coverage(x),
         }
     }
 
-    /// Coverage at a point on a contour of `level`, on the side of `probe`.
-    pub fn coverage_on_contour(&self, level: Level, probe: DVec2) -> f64 {
-        match (self.shape, level) {
-            (Shape::Hard, _) => f64::from(u8::from(self.outer.contains(probe))),
-            (Shape::Soft { .. }, Level::Outer) => 0.0,
-            (Shape::Soft { .. }, Level::Inner) => 1.0,
-        }
+    /// Coverage at a point on a contour of this stroke, on the side of `probe`. The outer contour
+    /// is where the stroke ends, so outside it the coverage is 0 even where pruning left a chord
+    /// a fraction of a pixel inside the model's zero line; inside, the model at the point.
+    pub fn coverage_on_contour(&self, x: DVec2, probe: DVec2) -> f64 {
+        self.coverage(x, probe)
     }
 }
 
