@@ -313,7 +313,7 @@ impl Stroke {
             let Some((_, c, r)) = best else { return p };
             let d = q - c;
             let len = d.length();
-            if !(len > 0.0) || !len.is_finite() {
+            if len.is_nan() || len <= 0.0 || !len.is_finite() {
                 return p;
             }
             q = c + d * (fraction * r / len);

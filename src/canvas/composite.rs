@@ -542,7 +542,7 @@ fn refine_falloff(
                 continue;
             }
             let cov = stroke.coverage(c);
-            if !(cov > 0.0 && cov < 1.0) || !field.in_outer(c) {
+            if !(cov > 0.0 && cov < 1.0 && field.in_outer(c)) {
                 continue;
             }
             if p.iter().any(|q| q.distance(c) <= merge) {
