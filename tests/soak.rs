@@ -924,8 +924,8 @@ fn soak() {
 //
 // All of them pass at cb7b55b (before the persistent triangulation, cbeccff) and fail from
 // cbeccff on: a canvas border point (ids 0 to 7: the corners and side midpoints of the blank
-// canvas) is no longer a corner of any triangle after a local retriangulation, or, at zoom
-// 10^12 on the border, the triangulation has one point fewer than the model.
+// canvas) is no longer a corner of any triangle after a local retriangulation, or a stroke at
+// zoom 10^9 or 10^12 leaves the triangulation with one point fewer than the model.
 
 /// Paints `strokes` (a stroke script's JSON) in order, checking after every stroke.
 fn replay_script(json: &str) {
@@ -1042,5 +1042,16 @@ fn seven_strokes_drop_border_midpoint_1() {
 {"stroke":{"brush":{"kind":"soft","radius":23.227353700018647,"hardness":1.0,"color":[0.6718987,0.49085382,0.091588855,0.0]},"view":{"center":[10.0,2.1741323765699576],"zoom":10000000.0,"width":1145,"height":995},"points":[[10.000001746775148,2.1741433071402017]]}},
 {"stroke":{"brush":{"kind":"soft","radius":37.07885453710751,"hardness":1.0,"color":[0.9204394,0.47859117,0.108670376,0.5476015]},"view":{"center":[2.637496611160893,2.6621510753442954],"zoom":10.0,"width":284,"height":1150},"points":[[9.224007597933447,1.8452228182155928,0.5723843645175056],[-0.42694181532011255,11.704926510438117,0.9906310834864356]]}},
 {"stroke":{"brush":{"kind":"soft","radius":11.391097440960618,"hardness":0.0,"color":[0.12230646,0.28225526,0.098331995,1.0]},"view":{"center":[2.637496661316374,2.6621511665550894],"zoom":10.0,"width":219,"height":784},"points":[[8.22283679001126,10.167437364122659],[-2.24147365290654,1.809000825582056],[-5.711146732560183,-7.490362448840974,0.5499306250392936],[6.6681635534690376,-0.8279999621815652]]}}]}"#,
+    );
+}
+
+/// Soak SEED=2, step 24011.
+#[test]
+#[ignore = "bug: a soft dot at zoom 1e9 centred on a point of a thin stroke leaves the triangulation one point short of the model (67 vs 68)"]
+fn a_deep_soft_dot_on_an_existing_point() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":1500.0,"height":300.0,"background":[1.0,1.0,1.0,1.0]},"events":[
+{"stroke":{"brush":{"kind":"hard","radius":0.38757751204579954,"color":[0.19803111,0.5144939,0.4365259,0.4061261]},"view":{"center":[224.79271347495632,140.6709585047407],"zoom":10.0,"width":516,"height":706},"points":[[220.614206864931,141.04167099656442,0.8359872740557812],[219.19431536167122,151.93616355500907,0.6546138931048154]]}},
+{"stroke":{"brush":{"kind":"soft","radius":12.123608089064714,"hardness":0.0,"color":[0.11999318,0.22425751,0.061212894,0.85355073]},"view":{"center":[219.84271347495633,147.1812308924979],"zoom":1000000000.0,"width":877,"height":923},"points":[[219.84271347495633,147.1812308924979,0.6821240244497904]]}}]}"#,
     );
 }
