@@ -388,7 +388,6 @@ fn bad_view_and_size_arguments_are_usage_errors() {
 }
 
 #[test]
-#[ignore = "bug: clap usage errors print 3 lines on stderr (error, blank, \"For more information, try '--help'.\")"]
 fn bad_view_and_size_arguments_are_one_line() {
     let dir = Scratch::new("args-one-line");
     let good = good_file(&dir);
