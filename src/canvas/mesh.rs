@@ -155,18 +155,6 @@ impl Mesh {
         out
     }
 
-    /// Removes a triangle and the adjacency entries that still point at it.
-    pub(crate) fn remove(&mut self, id: u64) {
-        if let Some(t) = self.tris.remove(&id) {
-            for k in 0..3 {
-                let e = (t.v[k], t.v[(k + 1) % 3]);
-                if self.by_edge.get(&e) == Some(&id) {
-                    self.by_edge.remove(&e);
-                }
-            }
-        }
-    }
-
     /// The triangle on the other side of the edge `a -> b` of some triangle (the one left of
     /// `b -> a`), if any.
     pub(crate) fn twin(&self, a: u32, b: u32) -> Option<u64> {
