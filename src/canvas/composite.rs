@@ -228,7 +228,7 @@ pub(super) fn composite(
 
     // 4. Replace the region's triangles by the new ones inside the ring.
     let keys = sector_keys(&cdt);
-    let inside = faces_inside_ring(&cdt, &ring, &gid, dirty.first().copied());
+    let inside = faces_inside_ring(&cdt, &ring, &gid, dirty.iter().copied());
     let mut new_tris = Vec::with_capacity(inside.len());
     let mut locals = Vec::with_capacity(inside.len());
     for f in inside {
@@ -401,24 +401,29 @@ impl StrokeCells {
     }
 }
 
-/// The faces of the local triangulation inside the region's ring: a flood fill from a face at
-/// `seed` (a point strictly inside the region) that never crosses a ring edge.
+/// The faces of the local triangulation inside the region's ring: a flood fill that never
+/// crosses a ring edge, from a face at each of `seeds` (points strictly inside the region). The
+/// region can have several parts, one per piece of a stroke that the canvas border cut apart,
+/// so every seed starts its own fill.
 fn faces_inside_ring(
     cdt: &Cdt,
     ring: &HashSet<(u32, u32)>,
     gid: &impl Fn(usize) -> u32,
-    seed: Option<usize>,
+    seeds: impl Iterator<Item = usize>,
 ) -> Vec<FixedFaceHandle<InnerTag>> {
-    let Some(seed) = seed else { return Vec::new() };
-    let Some(start) = cdt
-        .vertex(FixedVertexHandle::from_index(seed))
-        .out_edges()
-        .find_map(|e| e.face().as_inner())
-    else {
-        return Vec::new();
-    };
-    let mut seen: HashSet<FixedFaceHandle<InnerTag>> = HashSet::from([start.fix()]);
-    let mut queue = vec![start.fix()];
+    let mut seen: HashSet<FixedFaceHandle<InnerTag>> = HashSet::new();
+    let mut queue = Vec::new();
+    for seed in seeds {
+        let start = cdt
+            .vertex(FixedVertexHandle::from_index(seed))
+            .out_edges()
+            .find_map(|e| e.face().as_inner());
+        if let Some(f) = start
+            && seen.insert(f.fix())
+        {
+            queue.push(f.fix());
+        }
+    }
     let mut out = Vec::new();
     while let Some(f) = queue.pop() {
         out.push(f);
