@@ -292,6 +292,89 @@ fn diffs(strokes: usize) -> Value {
     })
 }
 
+/// The `.tri` file of a 1000-zooming-stroke history: its size against the final snapshot saved
+/// alone plus the stroke inputs, and save and load times (median of 5).
+fn file(strokes: usize) -> Value {
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut history = History::new(blank());
+    for _ in 0..strokes {
+        history
+            .paint(random_stroke(&mut rng, true))
+            .expect("stroke paints");
+    }
+    let dir = std::env::temp_dir();
+    let path = dir.join(format!("tripaint-bench-{}.tri", std::process::id()));
+    let alone_path = dir.join(format!("tripaint-bench-{}-alone.tri", std::process::id()));
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        percentile(&v, 0.5)
+    };
+    let save_ms = median(
+        (0..5)
+            .map(|_| {
+                let t = Instant::now();
+                tripaint::io::save(&history, &path).expect("saves");
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    );
+    let mut loaded = None;
+    let mut load_times = Vec::new();
+    for _ in 0..5 {
+        drop(loaded.take()); // Freeing the previous copy is not part of loading.
+        let t = Instant::now();
+        loaded = Some(tripaint::io::load(&path, |_, _| {}).expect("loads"));
+        load_times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let load_ms = median(load_times);
+    let loaded = loaded.expect("loaded");
+    let exact = history
+        .timeline()
+        .zip(loaded.timeline())
+        .all(|((_, a), (_, b))| a.canvas.identical(&b.canvas));
+    // Deltas that load as stored (the others would fall back to replaying their stroke).
+    let deltas_apply = history
+        .timeline()
+        .skip(1)
+        .filter(|(_, n)| {
+            let parent = history.canvas(n.parent.unwrap_or(0)).expect("parent");
+            n.canvas
+                .delta_from(parent)
+                .ok()
+                .and_then(|d| parent.apply_delta(&d).ok())
+                .is_some_and(|c| c.identical(&n.canvas))
+        })
+        .count();
+    let file_bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    // The final snapshot saved alone: a history with it as the root.
+    tripaint::io::save(&History::new(history.current().clone()), &alone_path).expect("saves");
+    let alone_bytes = std::fs::metadata(&alone_path).map(|m| m.len()).unwrap_or(0);
+    let strokes_list: Vec<_> = history
+        .timeline()
+        .filter_map(|(_, n)| n.stroke.as_deref().cloned())
+        .collect();
+    let stroke_bytes = bincode::serde::encode_to_vec(&strokes_list, bincode::config::standard())
+        .map(|b| b.len())
+        .unwrap_or(0) as u64;
+    let _ = std::fs::remove_file(&path);
+    let _ = std::fs::remove_file(&alone_path);
+    let st = history.current().stats();
+    json!({
+        "strokes": strokes,
+        "snapshots": history.len(),
+        "points": st.points,
+        "triangles": st.triangles,
+        "file_bytes": file_bytes,
+        "final_snapshot_alone_bytes": alone_bytes,
+        "stroke_input_bytes": stroke_bytes,
+        "ratio": file_bytes as f64 / (alone_bytes + stroke_bytes) as f64,
+        "save_ms": save_ms,
+        "load_ms": load_ms,
+        "round_trip_exact": exact,
+        "deltas_that_apply": deltas_apply,
+    })
+}
+
 fn memory_in_child(strokes: usize, keep: bool) -> Value {
     let exe = std::env::current_exe().expect("own path");
     let out = std::process::Command::new(exe)
@@ -315,6 +398,7 @@ fn main() {
         "memory" => memory(n(1, 1000), arg(2) != Some("drop")),
         "undo" => undo_redo_jump(),
         "diff" => diffs(n(1, 1000)),
+        "file" => file(n(1, 1000)),
         "all" => {
             let keep = memory_in_child(1000, true);
             let drop = memory_in_child(1000, false);

@@ -97,7 +97,9 @@ fn strictly_increasing(ids: impl Iterator<Item = u64>, what: &str) -> Result<(),
     let mut prev = None;
     for id in ids {
         if prev.is_some_and(|p| p >= id) {
-            return Err(bad(format!("{what} are not in strictly increasing order at {id}")));
+            return Err(bad(format!(
+                "{what} are not in strictly increasing order at {id}"
+            )));
         }
         prev = Some(id);
     }
@@ -112,11 +114,15 @@ impl Canvas {
         if self.size != parent.size || self.background != parent.background {
             return Err(DeltaError::Canvas);
         }
-        let mut d = SnapshotDelta { next_tri: self.mesh.next_tri, ..SnapshotDelta::default() };
+        let mut d = SnapshotDelta {
+            next_tri: self.mesh.next_tri,
+            ..SnapshotDelta::default()
+        };
         for item in parent.points.diff(&self.points) {
             match item {
                 ordmap::DiffItem::Add(&id, &p) => d.points_added.push((id, p)),
-                ordmap::DiffItem::Update { old: (&id, _), .. } | ordmap::DiffItem::Remove(&id, _) => {
+                ordmap::DiffItem::Update { old: (&id, _), .. }
+                | ordmap::DiffItem::Remove(&id, _) => {
                     return Err(DeltaError::PointChanged(id));
                 }
             }
@@ -134,13 +140,18 @@ impl Canvas {
                 }
                 // Arcs are never removed (points are not); an empty list keeps the count right
                 // and is rejected when applied, like any other impossible change.
-                ordmap::DiffItem::Remove(&id, _) => d.arcs_changed.push((id, ColorArcs(Vec::new()))),
+                ordmap::DiffItem::Remove(&id, _) => {
+                    d.arcs_changed.push((id, ColorArcs(Vec::new())))
+                }
             }
         }
         for item in parent.mesh.tris.diff(&self.mesh.tris) {
             match item {
                 ordmap::DiffItem::Add(&id, t) => d.tris_added.push((id, t.v)),
-                ordmap::DiffItem::Update { old: (&id, _), new: (_, t) } => {
+                ordmap::DiffItem::Update {
+                    old: (&id, _),
+                    new: (_, t),
+                } => {
                     d.tris_removed.push(id);
                     d.tris_added.push((id, t.v));
                 }
@@ -161,7 +172,8 @@ impl Canvas {
     /// The whole snapshot as a delta from an empty canvas of its size: what saving this snapshot
     /// alone takes. [`Canvas::from_snapshot`] rebuilds it.
     pub fn snapshot_alone(&self) -> SnapshotDelta {
-        self.delta_from(&Canvas::empty(self.size, self.background)).expect("an empty canvas has nothing to change")
+        self.delta_from(&Canvas::empty(self.size, self.background))
+            .expect("an empty canvas has nothing to change")
     }
 
     /// A canvas with no points at all: the parent of a snapshot saved alone. Not valid on its
@@ -179,7 +191,11 @@ impl Canvas {
 
     /// Rebuilds a snapshot saved alone ([`Canvas::snapshot_alone`]) and checks every invariant.
     /// O(size of the canvas), unlike [`Canvas::apply_delta`].
-    pub fn from_snapshot(size: DVec2, background: Rgba, delta: &SnapshotDelta) -> Result<Canvas, CheckError> {
+    pub fn from_snapshot(
+        size: DVec2,
+        background: Rgba,
+        delta: &SnapshotDelta,
+    ) -> Result<Canvas, CheckError> {
         let ok = |v: f64| v.is_finite() && v > 0.0 && v <= MAX_CANVAS_SIZE;
         if !ok(size.x) || !ok(size.y) || !background.is_valid() {
             return Err(CheckError::Canvas);
@@ -228,29 +244,49 @@ impl Canvas {
         }
         let mut points = self.points.clone();
         let mut mesh = self.mesh.edited();
+        let mut keys = Vec::with_capacity(d.points_added.len());
         for (i, &(id, p)) in d.points_added.iter().enumerate() {
             if id != n0 + i as u32 {
-                return Err(bad(format!("added point {id} should have id {}", n0 + i as u32)));
+                return Err(bad(format!(
+                    "added point {id} should have id {}",
+                    n0 + i as u32
+                )));
             }
             if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
                 return Err(CheckError::BadPoint(id));
             }
-            // What `Mesh::add_point` does, with the duplicate test folded in.
-            if mesh.spatial.insert(morton(p, size), id).is_some() {
+            points.insert(id, p);
+            keys.push((morton(p, size), id));
+        }
+        // What `Mesh::add_point` does, in key order, with the duplicate test folded in.
+        keys.sort_unstable();
+        for (key, id) in keys {
+            if mesh.spatial.insert(key, id).is_some() {
                 return Err(CheckError::DuplicatePoints);
             }
-            points.insert(id, p);
         }
         let n = n0 + d.points_added.len() as u32;
 
         // Boundary edges, and the boundary neighbours they add or remove at each point.
         let mut edges = self.edges.clone();
         let mut change: BTreeMap<u32, (Vec<u32>, Vec<u32>)> = BTreeMap::new();
-        strictly_increasing(d.edges_removed.iter().map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)), "removed edges")?;
-        strictly_increasing(d.edges_added.iter().map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)), "added edges")?;
+        strictly_increasing(
+            d.edges_removed
+                .iter()
+                .map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)),
+            "removed edges",
+        )?;
+        strictly_increasing(
+            d.edges_added
+                .iter()
+                .map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)),
+            "added edges",
+        )?;
         for &e in &d.edges_removed {
             if edges.remove(&e).is_none() {
-                return Err(bad(format!("removes boundary edge {e:?}, which the parent does not have")));
+                return Err(bad(format!(
+                    "removes boundary edge {e:?}, which the parent does not have"
+                )));
             }
             change.entry(e.0).or_default().0.push(e.1);
             change.entry(e.1).or_default().0.push(e.0);
@@ -265,11 +301,16 @@ impl Canvas {
         }
 
         // Colour arcs.
-        strictly_increasing(d.arcs_changed.iter().map(|(id, _)| u64::from(*id)), "changed arcs")?;
+        strictly_increasing(
+            d.arcs_changed.iter().map(|(id, _)| u64::from(*id)),
+            "changed arcs",
+        )?;
         let mut arcs = self.arcs.clone();
         for (id, a) in &d.arcs_changed {
             if *id >= n {
-                return Err(bad(format!("changes the arcs of point {id}, which does not exist")));
+                return Err(bad(format!(
+                    "changes the arcs of point {id}, which does not exist"
+                )));
             }
             if a.0.iter().any(|(_, c)| !c.is_valid()) {
                 return Err(CheckError::BadColor(*id));
@@ -277,13 +318,25 @@ impl Canvas {
             arcs.insert(*id, a.clone());
         }
         if arcs.len() != n as usize {
-            return Err(CheckError::ArcCount { points: n as usize, arcs: arcs.len() });
+            return Err(CheckError::ArcCount {
+                points: n as usize,
+                arcs: arcs.len(),
+            });
         }
         let mut look = Lookup::new(self, d, n0);
         // Points whose boundary edges changed must have had their arcs rewritten to match.
-        let changed: BTreeSet<u32> = d.arcs_changed.iter().map(|(id, _)| *id).chain(change.keys().copied()).collect();
+        let changed: BTreeSet<u32> = d
+            .arcs_changed
+            .iter()
+            .map(|(id, _)| *id)
+            .chain(change.keys().copied())
+            .collect();
         for &g in &changed {
-            let mut expected: BTreeSet<u32> = self.arcs.get(&g).map(|a| a.keys().flatten().collect()).unwrap_or_default();
+            let mut expected: BTreeSet<u32> = self
+                .arcs
+                .get(&g)
+                .map(|a| a.keys().flatten().collect())
+                .unwrap_or_default();
             if let Some((removed, added)) = change.get(&g) {
                 for u in removed {
                     expected.remove(u);
@@ -305,7 +358,11 @@ impl Canvas {
                 });
             }
             let v = look.vertex(g)?;
-            let dirs: Vec<(u32, DVec2)> = look.around(&v).iter().map(|&(b, q)| (b, q - v.pos)).collect();
+            let dirs: Vec<(u32, DVec2)> = look
+                .around(&v)
+                .iter()
+                .map(|&(b, q)| (b, q - v.pos))
+                .collect();
             for (i, &(a, da)) in dirs.iter().enumerate() {
                 for &(b, db) in &dirs[i + 1..] {
                     if da.perp_dot(db) == 0.0 && da.dot(db) > 0.0 {
@@ -319,13 +376,20 @@ impl Canvas {
         strictly_increasing(d.tris_removed.iter().copied(), "removed triangles")?;
         strictly_increasing(d.tris_added.iter().map(|&(id, _)| id), "added triangles")?;
         if d.next_tri < self.mesh.next_tri {
-            return Err(bad(format!("next triangle id {} is below the parent's {}", d.next_tri, self.mesh.next_tri)));
+            return Err(bad(format!(
+                "next triangle id {} is below the parent's {}",
+                d.next_tri, self.mesh.next_tri
+            )));
         }
         let mut removed: FxMap<u64, [u32; 3]> = FxMap::default();
         // Directed edge -> the removed triangle on its left (what `by_edge` held).
         let mut gone: FxMap<(u32, u32), u64> = FxMap::default();
         for &id in &d.tris_removed {
-            let t = mesh.tris.remove(&id).ok_or_else(|| bad(format!("removes triangle {id}, which the parent does not have")))?;
+            let t = mesh.tris.remove(&id).ok_or_else(|| {
+                bad(format!(
+                    "removes triangle {id}, which the parent does not have"
+                ))
+            })?;
             removed.insert(id, t.v);
             for k in 0..3 {
                 gone.insert((t.v[k], t.v[(k + 1) % 3]), id);
@@ -335,11 +399,17 @@ impl Canvas {
         let mut new_edges: FxMap<(u32, u32), u64> = FxMap::default();
         for &(id, v) in &d.tris_added {
             if id >= d.next_tri {
-                return Err(bad(format!("adds triangle {id}, not below the next id {}", d.next_tri)));
+                return Err(bad(format!(
+                    "adds triangle {id}, not below the next id {}",
+                    d.next_tri
+                )));
             }
             let mut p = [DVec2::ZERO; 3];
             for k in 0..3 {
-                p[k] = look.pos(v[k]).ok_or(CheckError::TriangulationPoints { tri: v[k] as usize + 1, model: n as usize })?;
+                p[k] = look.pos(v[k]).ok_or(CheckError::TriangulationPoints {
+                    tri: v[k] as usize + 1,
+                    model: n as usize,
+                })?;
             }
             let a2 = (p[1] - p[0]).perp_dot(p[2] - p[0]);
             if a2.is_nan() || a2 <= 0.0 {
@@ -355,31 +425,49 @@ impl Canvas {
             added.insert(id, v);
             for k in 0..3 {
                 let e = (v[k], v[(k + 1) % 3]);
-                let overlap = || CheckError::Overlap((e.0.min(e.1), e.0.max(e.1)));
                 if new_edges.insert(e, id).is_some() {
-                    return Err(overlap());
-                }
-                let was = gone.get(&e).copied();
-                if was == Some(id) {
-                    continue; // The same entry, kept in place.
-                }
-                match mesh.by_edge.insert(e, id) {
-                    None => {}
-                    Some(old) if Some(old) == was => {}
-                    Some(_) => return Err(overlap()),
+                    return Err(CheckError::Overlap((e.0.min(e.1), e.0.max(e.1))));
                 }
             }
         }
-        for e in gone.keys() {
-            if !new_edges.contains_key(e) {
-                mesh.by_edge.remove(e);
+        // Adjacency: the net change, written in key order (neighbouring keys share tree nodes).
+        let mut writes: Vec<((u32, u32), Option<u64>)> =
+            Vec::with_capacity(new_edges.len() + gone.len());
+        for (&e, &id) in &new_edges {
+            if gone.get(&e) != Some(&id) {
+                writes.push((e, Some(id))); // Else the same entry, kept in place.
+            }
+        }
+        writes.extend(
+            gone.keys()
+                .filter(|e| !new_edges.contains_key(e))
+                .map(|&e| (e, None)),
+        );
+        writes.sort_unstable_by_key(|w| w.0);
+        for (e, id) in writes {
+            match id {
+                Some(id) => {
+                    // Overwriting is fine only where a removed triangle was.
+                    if let Some(old) = mesh.by_edge.insert(e, id)
+                        && gone.get(&e) != Some(&old)
+                    {
+                        return Err(CheckError::Overlap((e.0.min(e.1), e.0.max(e.1))));
+                    }
+                }
+                None => {
+                    mesh.by_edge.remove(&e);
+                }
             }
         }
         mesh.next_tri = d.next_tri;
 
         // The added triangles tile exactly the region of the removed ones: same boundary.
         let boundary = |edges: &FxMap<(u32, u32), u64>| {
-            let mut b: Vec<(u32, u32)> = edges.keys().filter(|&&(a, b)| !edges.contains_key(&(b, a))).copied().collect();
+            let mut b: Vec<(u32, u32)> = edges
+                .keys()
+                .filter(|&&(a, b)| !edges.contains_key(&(b, a)))
+                .copied()
+                .collect();
             b.sort_unstable();
             b
         };
@@ -390,12 +478,17 @@ impl Canvas {
                 // Only the canvas border may be cut differently (a stroke that reaches it splits
                 // its edges); there both must cover the same stretches, the same way round.
                 let only = |x: &[(u32, u32)], y: &[(u32, u32)]| -> Vec<(u32, u32)> {
-                    x.iter().filter(|e| y.binary_search(e).is_err()).copied().collect()
+                    x.iter()
+                        .filter(|e| y.binary_search(e).is_err())
+                        .copied()
+                        .collect()
                 };
                 let gone_b = border_chain(&only(&before, &after), &mut |v| look.pos(v), size);
                 let new_b = border_chain(&only(&after, &before), &mut |v| look.pos(v), size);
                 if gone_b.is_none() || gone_b != new_b {
-                    return Err(bad("the added triangles do not cover exactly the removed ones".into()));
+                    return Err(bad(
+                        "the added triangles do not cover exactly the removed ones".into(),
+                    ));
                 }
             }
         }
@@ -405,14 +498,20 @@ impl Canvas {
             if !look.arcs(a).is_some_and(|x| x.keys().any(|k| k == Some(b))) {
                 continue; // Not a boundary edge.
             }
-            let present = |e: (u32, u32)| new_edges.contains_key(&e) || (!gone.contains_key(&e) && mesh.by_edge.contains_key(&e));
+            let present = |e: (u32, u32)| {
+                new_edges.contains_key(&e)
+                    || (!gone.contains_key(&e) && mesh.by_edge.contains_key(&e))
+            };
             if !present((a, b)) && !present((b, a)) {
                 return Err(CheckError::EdgeNotConstrained((a.min(b), a.max(b))));
             }
         }
 
         // Entry triangles: every point whose entry may have gone (or is new) has a live one.
-        strictly_increasing(d.vertex_tri.iter().map(|&(v, _)| u64::from(v)), "entry triangles")?;
+        strictly_increasing(
+            d.vertex_tri.iter().map(|&(v, _)| u64::from(v)),
+            "entry triangles",
+        )?;
         let entries: FxMap<u32, u64> = d.vertex_tri.iter().copied().collect();
         let mut must: FxSet<u32> = removed.values().flatten().copied().collect();
         must.extend(n0..n);
@@ -420,7 +519,14 @@ impl Canvas {
         for &v in &must {
             let (t, new) = match entries.get(&v) {
                 Some(&t) => (t, true),
-                None => (*self.mesh.vertex_tri.get(&v).ok_or(CheckError::UnusedPoint(v))?, false),
+                None => (
+                    *self
+                        .mesh
+                        .vertex_tri
+                        .get(&v)
+                        .ok_or(CheckError::UnusedPoint(v))?,
+                    false,
+                ),
             };
             let live = match added.get(&t) {
                 Some(corners) => corners.contains(&v),
@@ -432,7 +538,7 @@ impl Canvas {
                 return Err(CheckError::UnusedPoint(v));
             }
         }
-        for (&v, &t) in &entries {
+        for &(v, t) in &d.vertex_tri {
             mesh.vertex_tri.insert(v, t);
         }
 
@@ -449,15 +555,31 @@ impl Canvas {
             star_of(&mesh, *g, &mut star).ok_or(CheckError::Adjacency(u64::MAX))?;
             for t in star.iter().filter(|t| !added.contains_key(t)) {
                 let tri = mesh.tris.get(t).ok_or(CheckError::Adjacency(*t))?;
-                let k = tri.v.iter().position(|x| x == g).ok_or(CheckError::Adjacency(*t))?;
+                let k = tri
+                    .v
+                    .iter()
+                    .position(|x| x == g)
+                    .ok_or(CheckError::Adjacency(*t))?;
                 let arc = look.corner(tri.v, tri.p, k)?;
                 if arc != tri.c[k] {
-                    return Err(CheckError::CornerColor { tri: tri.v, point: *g, cached: tri.c[k], arc });
+                    return Err(CheckError::CornerColor {
+                        tri: tri.v,
+                        point: *g,
+                        cached: tri.c[k],
+                        arc,
+                    });
                 }
             }
         }
 
-        Ok(Canvas { size, background: self.background, points, edges, arcs, mesh })
+        Ok(Canvas {
+            size,
+            background: self.background,
+            points,
+            edges,
+            arcs,
+            mesh,
+        })
     }
 }
 
@@ -516,7 +638,12 @@ impl<'a> Lookup<'a> {
             parent,
             delta,
             n0,
-            arcs_at: delta.arcs_changed.iter().enumerate().map(|(i, (id, _))| (*id, i)).collect(),
+            arcs_at: delta
+                .arcs_changed
+                .iter()
+                .enumerate()
+                .map(|(i, (id, _))| (*id, i))
+                .collect(),
             positions: FxMap::default(),
             vertices: FxMap::default(),
             around_list: Vec::new(),
@@ -525,7 +652,11 @@ impl<'a> Lookup<'a> {
 
     fn pos(&mut self, v: u32) -> Option<DVec2> {
         if v >= self.n0 {
-            return self.delta.points_added.get((v - self.n0) as usize).map(|&(_, p)| p);
+            return self
+                .delta
+                .points_added
+                .get((v - self.n0) as usize)
+                .map(|&(_, p)| p);
         }
         if let Some(&p) = self.positions.get(&v) {
             return Some(p);
@@ -553,7 +684,12 @@ impl<'a> Lookup<'a> {
             let q = self.pos(b).ok_or(CheckError::BadPoint(b))?;
             self.around_list.push((b, q));
         }
-        let x = Vertex { pos, arcs, from, to: self.around_list.len() };
+        let x = Vertex {
+            pos,
+            arcs,
+            from,
+            to: self.around_list.len(),
+        };
         self.vertices.insert(v, x);
         Ok(x)
     }
@@ -567,8 +703,12 @@ impl<'a> Lookup<'a> {
     fn corner(&mut self, v: [u32; 3], p: [DVec2; 3], k: usize) -> Result<Rgba, CheckError> {
         let x = self.vertex(v[k])?;
         let d = ((p[(k + 1) % 3] - p[k]) + (p[(k + 2) % 3] - p[k])) / 3.0;
-        let key = arc_key_towards(p[k], d, self.around(&x).iter().copied())
-            .ok_or(CheckError::AmbiguousCorner { tri: v, point: v[k] })?;
+        let key = arc_key_towards(p[k], d, self.around(&x).iter().copied()).ok_or(
+            CheckError::AmbiguousCorner {
+                tri: v,
+                point: v[k],
+            },
+        )?;
         Ok(x.arcs.color(key))
     }
 }
@@ -576,7 +716,11 @@ impl<'a> Lookup<'a> {
 /// Directed edges along the canvas border as maximal stretches `(side, from, to)` (sides 0-3:
 /// y = 0, x = width, y = height, x = 0; positions along the side), so that two chains that cut
 /// the same stretches at different points compare equal. `None` if an edge is not on the border.
-fn border_chain(edges: &[(u32, u32)], pos: &mut impl FnMut(u32) -> Option<DVec2>, size: DVec2) -> Option<Vec<(u8, f64, f64)>> {
+fn border_chain(
+    edges: &[(u32, u32)],
+    pos: &mut impl FnMut(u32) -> Option<DVec2>,
+    size: DVec2,
+) -> Option<Vec<(u8, f64, f64)>> {
     let mut pieces = Vec::with_capacity(edges.len());
     for &(a, b) in edges {
         let (p, q) = (pos(a)?, pos(b)?);
@@ -599,8 +743,12 @@ fn border_chain(edges: &[(u32, u32)], pos: &mut impl FnMut(u32) -> Option<DVec2>
     let mut out: Vec<(u8, f64, f64)> = Vec::with_capacity(pieces.len());
     for (side, from, to) in pieces {
         match out.last_mut() {
-            Some(last) if last.0 == side && from < to && last.1 < last.2 && last.2 == from => last.2 = to,
-            Some(last) if last.0 == side && from > to && last.1 > last.2 && last.1 == to => last.1 = from,
+            Some(last) if last.0 == side && from < to && last.1 < last.2 && last.2 == from => {
+                last.2 = to
+            }
+            Some(last) if last.0 == side && from > to && last.1 > last.2 && last.1 == to => {
+                last.1 = from
+            }
             _ => out.push((side, from, to)),
         }
     }

@@ -1,138 +1,243 @@
-//! The `.tri` file: a painting's whole history.
+//! The `.tri` file: a painting's whole history tree, so undo survives saving and reopening.
 //!
-//! Provisional format (version 0; see README "File format"): the magic bytes `TRIPAINT`, a
-//! little-endian `u32` format version, then one bincode-2 (standard configuration) payload with
-//! the canvas size and background, every snapshot's parent and the stroke that made it, and
-//! the current snapshot. Loading replays the strokes, which the pipeline does deterministically,
-//! and `tripaint check` validates every snapshot. Saving writes a temporary file in the same folder, flushes it
-//! to disk and renames it over the target, so a crash never leaves a half-written painting.
+//! Every file starts with the magic bytes `TRIPAINT` and a little-endian `u32` format version;
+//! `schema/FORMAT.md` documents the byte layout of each version, the version table and the
+//! chunk tags. The current version, 2 ([`v2`]), is a sequence of length-prefixed, tagged,
+//! CRC-32-checked chunks ([`container`]): a header, then one chunk per snapshot holding the
+//! stroke that made it and its delta against its parent (points, boundary edges, colour arcs
+//! and triangles added, removed or changed), so a file grows with what the strokes changed, not
+//! with the number of snapshots times the canvas size. Loading applies each delta to a clone of
+//! its parent, so the snapshots share their structure as they did when painted.
+//!
+//! Older versions keep loading through the migration chain in [`load`]: versions 0 and 1 (one
+//! payload of strokes, without and with a checksum) are replayed stroke by stroke into a
+//! [`History`], which the next save writes as version 2.
+//!
+//! Saving never loses work: the file is written to a temporary file in the same folder, synced
+//! and renamed over the old one. A truncated, corrupted or foreign file is a one-line error
+//! naming the file and what is wrong with it, never a panic, and loading never writes.
+
+pub mod container;
+pub mod v0;
+pub mod v1;
+pub mod v2;
 
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-
-use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::canvas::{Canvas, CanvasError, CheckError};
 use crate::color::Rgba;
-use crate::history::{History, HistoryError, SnapshotId};
+use crate::history::{History, SnapshotId};
 use crate::stroke::Stroke;
 
 pub const MAGIC: &[u8; 8] = b"TRIPAINT";
-pub const FORMAT_VERSION: u32 = 0;
+/// The version [`save`] writes.
+pub const FORMAT_VERSION: u32 = v2::VERSION;
+/// Every version [`load`] reads.
+pub const READABLE_VERSIONS: [u32; 3] = [0, 1, 2];
 /// Largest file accepted, so a corrupted length can never ask for absurd memory.
 const MAX_FILE_BYTES: u64 = 4 << 30;
 
 #[derive(Debug, thiserror::Error)]
 pub enum FileError {
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {error}")]
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
     #[error("{0}: not a tripaint file (bad magic bytes)")]
     Magic(PathBuf),
-    #[error("{path}: file format version {found} is not supported (this build reads {FORMAT_VERSION})")]
+    #[error(
+        "{path}: file format version {found} is not supported (this build reads 0 to {FORMAT_VERSION})"
+    )]
     Version { path: PathBuf, found: u32 },
     #[error("{path}: corrupted or truncated: {reason}")]
     Corrupt { path: PathBuf, reason: String },
-    #[error("{path}: snapshot {snapshot} does not replay: {source}")]
-    Replay { path: PathBuf, snapshot: SnapshotId, source: CanvasError },
-    #[error("{path}: snapshot {snapshot} fails its check: {source}")]
-    Check { path: PathBuf, snapshot: SnapshotId, source: CheckError },
+    #[error("{path}: snapshot {snapshot} does not replay: {error}")]
+    Replay {
+        path: PathBuf,
+        snapshot: SnapshotId,
+        error: CanvasError,
+    },
+    #[error("{path}: snapshot {snapshot} fails its check: {error}")]
+    Check {
+        path: PathBuf,
+        snapshot: SnapshotId,
+        error: CheckError,
+    },
 }
 
-#[derive(Serialize, Deserialize)]
-struct FileV0 {
-    width: f64,
-    height: f64,
-    background: Rgba,
-    /// Snapshots 1.. in id order: (parent, stroke). Snapshot 0 is the blank canvas.
-    nodes: Vec<(SnapshotId, Stroke)>,
-    current: SnapshotId,
-}
-
-/// Writes `history` to `path` atomically (temporary file, flush, rename).
+/// Writes `history` to `path` in the current format, atomically (temporary file, sync, rename):
+/// on any error the file on disk is left as it was.
 pub fn save(history: &History, path: &Path) -> Result<(), FileError> {
-    let blank = history.canvas(0).expect("the root always exists");
-    let nodes = history
-        .timeline()
-        .skip(1)
-        .map(|(_, n)| (n.parent.unwrap_or(0), n.stroke.as_deref().cloned().expect("non-root has a stroke")))
-        .collect();
-    let file = FileV0 {
-        width: blank.width(),
-        height: blank.height(),
-        background: blank.background(),
-        nodes,
-        current: history.current_id(),
-    };
-    let payload = bincode::serde::encode_to_vec(&file, bincode::config::standard())
-        .map_err(|e| FileError::Corrupt { path: path.into(), reason: e.to_string() })?;
-    let mut bytes = Vec::with_capacity(payload.len() + 12);
-    bytes.extend_from_slice(MAGIC);
-    bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    bytes.extend_from_slice(&payload);
-    write_atomically(path, &bytes)
+    write_atomically(path, &v2::encode(history))
 }
 
-/// Writes `bytes` to a temporary file beside `path`, syncs it and renames it over `path`.
+/// The bytes of `history` in format `version` (one of [`READABLE_VERSIONS`]), for tests and
+/// golden files; versions 0 and 1 do not record redo children. `None` for other versions.
+#[doc(hidden)]
+pub fn encode_version(history: &History, version: u32) -> Option<Vec<u8>> {
+    let old = || {
+        bincode::serde::encode_to_vec(v0::FileV0::of(history), bincode::config::standard())
+            .expect("plain data always encodes")
+    };
+    let mut bytes = MAGIC.to_vec();
+    bytes.extend_from_slice(&version.to_le_bytes());
+    match version {
+        0 => bytes.extend(old()),
+        1 => {
+            let payload = old();
+            bytes.extend_from_slice(&payload);
+            bytes.extend_from_slice(&v1::fnv1a(&payload).to_le_bytes());
+        }
+        2 => return Some(v2::encode(history)),
+        _ => return None,
+    }
+    Some(bytes)
+}
+
+/// Distinguishes the temporary files of saves running at once in one process.
+static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// Writes `bytes` to a temporary file beside `path`, syncs it and renames it over `path` (then
+/// syncs the folder, where the platform allows). An existing file keeps its permissions.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
-    let io = |source| FileError::Io { path: path.into(), source };
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let io = |error| FileError::Io {
+        path: path.into(),
+        error,
+    };
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let n = TEMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+    let tmp = dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()));
     let result = (|| {
         let mut f = File::create(&tmp)?;
+        if let Ok(meta) = std::fs::metadata(path) {
+            f.set_permissions(meta.permissions())?;
+        }
         f.write_all(bytes)?;
         f.sync_all()?;
+        drop(f);
         std::fs::rename(&tmp, path)
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
-    result.map_err(io)
+    result.map_err(io)?;
+    // Make the rename itself durable; not every platform can open a folder, so this is best
+    // effort (the file is complete either way).
+    if let Ok(d) = File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
 }
 
-/// Reads a history; `on_snapshot(done, total)` reports progress while strokes replay.
-pub fn load(path: &Path, mut on_snapshot: impl FnMut(usize, usize)) -> Result<History, FileError> {
-    let corrupt = |reason: String| FileError::Corrupt { path: path.into(), reason };
-    let len = std::fs::metadata(path).map_err(|source| FileError::Io { path: path.into(), source })?.len();
+/// Reads a history of any readable version; `on_snapshot(done, total)` reports progress.
+pub fn load(path: &Path, on_snapshot: impl FnMut(usize, usize)) -> Result<History, FileError> {
+    let io = |error| FileError::Io {
+        path: path.into(),
+        error,
+    };
+    let len = std::fs::metadata(path).map_err(io)?.len();
     if len > MAX_FILE_BYTES {
-        return Err(corrupt(format!("{len} bytes is larger than any painting")));
+        return Err(FileError::Corrupt {
+            path: path.into(),
+            reason: format!("{len} bytes is larger than any painting"),
+        });
     }
-    let bytes = std::fs::read(path).map_err(|source| FileError::Io { path: path.into(), source })?;
-    if bytes.len() < 12 || &bytes[..8] != MAGIC {
+    let bytes = std::fs::read(path).map_err(io)?;
+    decode(path, &bytes, on_snapshot)
+}
+
+/// Reads a history from the bytes of a file; `path` only names it in errors.
+pub fn decode(
+    path: &Path,
+    bytes: &[u8],
+    on_snapshot: impl FnMut(usize, usize),
+) -> Result<History, FileError> {
+    if bytes.len() < container::HEADER_BYTES || &bytes[..8] != MAGIC {
         return Err(FileError::Magic(path.into()));
     }
     let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-    if version != FORMAT_VERSION {
-        return Err(FileError::Version { path: path.into(), found: version });
+    let body = &bytes[container::HEADER_BYTES..];
+    let corrupt = |reason: String| FileError::Corrupt {
+        path: path.into(),
+        reason,
+    };
+    // The migration chain: each old version is read into the current in-memory form.
+    match version {
+        0 => replay(path, v0_file(body).map_err(corrupt)?, on_snapshot),
+        1 => replay(
+            path,
+            v0_file(v1::payload(body).map_err(corrupt)?).map_err(corrupt)?,
+            on_snapshot,
+        ),
+        v2::VERSION => v2::decode(path, bytes, on_snapshot),
+        found => Err(FileError::Version {
+            path: path.into(),
+            found,
+        }),
     }
+}
+
+fn v0_file(payload: &[u8]) -> Result<v0::FileV0, String> {
     let config = bincode::config::standard().with_limit::<{ 1 << 30 }>();
-    let (file, used): (FileV0, usize) =
-        bincode::serde::decode_from_slice(&bytes[12..], config).map_err(|e| corrupt(e.to_string()))?;
-    if used != bytes.len() - 12 {
-        return Err(corrupt(format!("{} unexpected bytes after the history", bytes.len() - 12 - used)));
+    let (file, used): (v0::FileV0, usize) =
+        bincode::serde::decode_from_slice(payload, config).map_err(|e| e.to_string())?;
+    if used != payload.len() {
+        return Err(format!(
+            "{} unexpected bytes after the history",
+            payload.len() - used
+        ));
     }
-    let blank = Canvas::blank(file.width, file.height, file.background)
+    Ok(file)
+}
+
+/// Versions 0 and 1: rebuilds the history by painting every stroke on its parent.
+fn replay(
+    path: &Path,
+    file: v0::FileV0,
+    mut on_snapshot: impl FnMut(usize, usize),
+) -> Result<History, FileError> {
+    let corrupt = |reason: String| FileError::Corrupt {
+        path: path.into(),
+        reason,
+    };
+    let blank = Canvas::blank(file.width, file.height, Rgba(file.background))
         .map_err(|e| corrupt(e.to_string()))?;
     let mut history = History::new(blank);
     let total = file.nodes.len();
     for (i, (parent, stroke)) in file.nodes.into_iter().enumerate() {
         let id = i as SnapshotId + 1;
         if parent >= id {
-            return Err(corrupt(format!("snapshot {id} names parent {parent}, which comes after it")));
+            return Err(corrupt(format!(
+                "snapshot {id} names parent {parent}, which comes after it"
+            )));
         }
         history.jump(parent).map_err(|e| corrupt(e.to_string()))?;
+        let stroke = Stroke::from(stroke);
         let canvas = history
             .current()
             .paint(&stroke)
-            .map_err(|source| FileError::Replay { path: path.into(), snapshot: id, source })?;
+            .map_err(|error| FileError::Replay {
+                path: path.into(),
+                snapshot: id,
+                error,
+            })?;
         history.push(canvas, Some(Arc::new(stroke)));
         on_snapshot(i + 1, total);
     }
-    history.jump(file.current).map_err(|e| match e {
-        HistoryError::NoSnapshot(..) => corrupt(format!("current snapshot {} does not exist", file.current)),
-        other => corrupt(other.to_string()),
-    })?;
+    history
+        .jump(file.current)
+        .map_err(|_| corrupt(format!("current snapshot {} does not exist", file.current)))?;
     Ok(history)
 }

@@ -1,0 +1,323 @@
+//! The chunked container of format version 2 and later (see `schema/FORMAT.md`):
+//!
+//! ```text
+//! magic "TRIPAINT" | version: u32 LE | chunk* | "END " chunk
+//! chunk = tag: [u8; 4] | len: u64 LE | crc32: u32 LE | payload: [u8; len]
+//! ```
+//!
+//! The CRC-32 (IEEE 802.3, the one zip and PNG use) covers the tag, the length and the payload,
+//! so a damaged chunk header is caught as surely as a damaged payload. A reader skips the chunks
+//! whose tag it does not know (after checking their CRC).
+
+/// Bytes of the file header: magic and version.
+pub const HEADER_BYTES: usize = 12;
+/// Bytes of a chunk header: tag, length, CRC.
+pub const CHUNK_HEADER_BYTES: usize = 16;
+
+pub const HEAD: [u8; 4] = *b"HEAD";
+pub const SNAP: [u8; 4] = *b"SNAP";
+pub const END: [u8; 4] = *b"END ";
+
+/// CRC-32 lookup tables (reflected polynomial 0xEDB88320), built at compile time: table 0 is
+/// the classic byte-at-a-time table, tables 1-7 advance it by further bytes so that eight input
+/// bytes are folded in per step ("slicing by 8"; the same result, several times faster).
+const CRC_TABLES: [[u32; 256]; 8] = {
+    let mut t = [[0u32; 256]; 8];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u32;
+        let mut k = 0;
+        while k < 8 {
+            c = if c & 1 != 0 {
+                0xEDB8_8320 ^ (c >> 1)
+            } else {
+                c >> 1
+            };
+            k += 1;
+        }
+        t[0][i] = c;
+        i += 1;
+    }
+    let mut j = 1;
+    while j < 8 {
+        let mut i = 0;
+        while i < 256 {
+            let prev = t[j - 1][i];
+            t[j][i] = (prev >> 8) ^ t[0][(prev & 0xff) as usize];
+            i += 1;
+        }
+        j += 1;
+    }
+    t
+};
+
+/// Continues a CRC-32 over more bytes: start from `0`, feed every part in order.
+pub fn crc32_update(crc: u32, bytes: &[u8]) -> u32 {
+    let t = &CRC_TABLES;
+    let mut c = !crc;
+    let mut words = bytes.chunks_exact(8);
+    for w in &mut words {
+        let lo = c ^ u32::from_le_bytes([w[0], w[1], w[2], w[3]]);
+        c = t[7][(lo & 0xff) as usize]
+            ^ t[6][((lo >> 8) & 0xff) as usize]
+            ^ t[5][((lo >> 16) & 0xff) as usize]
+            ^ t[4][(lo >> 24) as usize]
+            ^ t[3][w[4] as usize]
+            ^ t[2][w[5] as usize]
+            ^ t[1][w[6] as usize]
+            ^ t[0][w[7] as usize];
+    }
+    for &b in words.remainder() {
+        c = t[0][((c ^ u32::from(b)) & 0xff) as usize] ^ (c >> 8);
+    }
+    !c
+}
+
+pub fn crc32(bytes: &[u8]) -> u32 {
+    crc32_update(0, bytes)
+}
+
+fn chunk_crc(tag: [u8; 4], len: u64, payload: &[u8]) -> u32 {
+    let crc = crc32_update(0, &tag);
+    let crc = crc32_update(crc, &len.to_le_bytes());
+    crc32_update(crc, payload)
+}
+
+/// Builds a file in memory: header, chunks, then `END `.
+pub struct Writer {
+    bytes: Vec<u8>,
+}
+
+impl Writer {
+    pub fn new(magic: &[u8; 8], version: u32) -> Writer {
+        let mut bytes = Vec::with_capacity(1 << 16);
+        bytes.extend_from_slice(magic);
+        bytes.extend_from_slice(&version.to_le_bytes());
+        Writer { bytes }
+    }
+
+    pub fn chunk(&mut self, tag: [u8; 4], payload: &[u8]) {
+        let len = payload.len() as u64;
+        self.bytes.extend_from_slice(&tag);
+        self.bytes.extend_from_slice(&len.to_le_bytes());
+        self.bytes
+            .extend_from_slice(&chunk_crc(tag, len, payload).to_le_bytes());
+        self.bytes.extend_from_slice(payload);
+    }
+
+    pub fn finish(mut self) -> Vec<u8> {
+        self.chunk(END, &[]);
+        self.bytes
+    }
+}
+
+/// One chunk as read: its position in the file (for error messages) and its payload.
+#[derive(Clone, Copy, Debug)]
+pub struct Chunk<'a> {
+    /// 0 for the first chunk.
+    pub index: usize,
+    /// Byte offset of the chunk header in the file.
+    pub offset: usize,
+    pub tag: [u8; 4],
+    pub payload: &'a [u8],
+}
+
+impl Chunk<'_> {
+    /// "chunk 3 (SNAP) at byte 1234", for error messages.
+    pub fn name(&self) -> String {
+        format!(
+            "chunk {} ({}) at byte {}",
+            self.index,
+            tag_name(self.tag),
+            self.offset
+        )
+    }
+}
+
+/// A tag as text when it is printable ASCII, else as hex.
+pub fn tag_name(tag: [u8; 4]) -> String {
+    if tag.iter().all(|b| b.is_ascii_graphic() || *b == b' ') {
+        String::from_utf8_lossy(&tag).trim_end().to_string()
+    } else {
+        format!(
+            "0x{}",
+            tag.iter().map(|b| format!("{b:02x}")).collect::<String>()
+        )
+    }
+}
+
+/// The chunks after the file header, each with its CRC verified, up to and including `END `,
+/// which must be the last bytes of the file. Each error is one line saying what is wrong where.
+pub struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+    index: usize,
+    done: bool,
+}
+
+impl<'a> Reader<'a> {
+    /// `bytes` is the whole file; reading starts after its header.
+    pub fn new(bytes: &'a [u8]) -> Reader<'a> {
+        Reader {
+            bytes,
+            at: HEADER_BYTES.min(bytes.len()),
+            index: 0,
+            done: false,
+        }
+    }
+
+    /// The next chunk; `Ok(None)` after `END `.
+    pub fn next_chunk(&mut self) -> Result<Option<Chunk<'a>>, String> {
+        if self.done {
+            return Ok(None);
+        }
+        let (index, offset) = (self.index, self.at);
+        let rest = &self.bytes[offset..];
+        if rest.is_empty() {
+            return Err(match index {
+                0 => "the file ends after its header, without chunks".to_string(),
+                _ => format!(
+                    "the file ends after chunk {} without its END chunk",
+                    index - 1
+                ),
+            });
+        }
+        if rest.len() < CHUNK_HEADER_BYTES {
+            return Err(format!(
+                "the file ends inside the header of chunk {index} at byte {offset}"
+            ));
+        }
+        let tag: [u8; 4] = rest[0..4].try_into().expect("4 bytes");
+        let len = u64::from_le_bytes(rest[4..12].try_into().expect("8 bytes"));
+        let crc = u32::from_le_bytes(rest[12..16].try_into().expect("4 bytes"));
+        let available = (rest.len() - CHUNK_HEADER_BYTES) as u64;
+        let what = format!("chunk {index} ({}) at byte {offset}", tag_name(tag));
+        if len > available {
+            return Err(format!(
+                "{what} is truncated: it claims {len} bytes, {available} remain"
+            ));
+        }
+        let payload = &rest[CHUNK_HEADER_BYTES..CHUNK_HEADER_BYTES + len as usize];
+        if chunk_crc(tag, len, payload) != crc {
+            return Err(format!("{what}: checksum mismatch"));
+        }
+        self.at = offset + CHUNK_HEADER_BYTES + len as usize;
+        self.index += 1;
+        if tag == END {
+            self.done = true;
+            if !payload.is_empty() {
+                return Err(format!(
+                    "{what} has {len} bytes of contents, it must have none"
+                ));
+            }
+            let after = self.bytes.len() - self.at;
+            if after > 0 {
+                return Err(format!("{after} unexpected bytes after the END chunk"));
+            }
+        }
+        Ok(Some(Chunk {
+            index,
+            offset,
+            tag,
+            payload,
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crc32_matches_the_standard_check_value() {
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+        assert_eq!(crc32(b""), 0);
+        assert_eq!(crc32_update(crc32(b"1234"), b"56789"), 0xCBF4_3926);
+        assert_eq!(
+            crc32(b"The quick brown fox jumps over the lazy dog"),
+            0x414F_A339
+        );
+        // Slicing by 8 agrees with the bit-by-bit definition at every length and split.
+        let data: Vec<u8> = (0..300u32)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+            .collect();
+        let bitwise = |bytes: &[u8]| {
+            let mut c = !0u32;
+            for &b in bytes {
+                c ^= u32::from(b);
+                for _ in 0..8 {
+                    c = if c & 1 != 0 {
+                        0xEDB8_8320 ^ (c >> 1)
+                    } else {
+                        c >> 1
+                    };
+                }
+            }
+            !c
+        };
+        for n in [0, 1, 7, 8, 9, 15, 16, 17, 63, 300] {
+            assert_eq!(crc32(&data[..n]), bitwise(&data[..n]), "length {n}");
+            let (a, b) = data[..n].split_at(n / 3);
+            assert_eq!(
+                crc32_update(crc32(a), b),
+                bitwise(&data[..n]),
+                "length {n} split"
+            );
+        }
+    }
+
+    #[test]
+    fn chunks_round_trip_and_unknown_tags_are_returned() {
+        let mut w = Writer::new(b"TRIPAINT", 9);
+        w.chunk(*b"ABCD", b"hello");
+        w.chunk(*b"\x00\x01\x02\x03", b"");
+        let bytes = w.finish();
+        let mut r = Reader::new(&bytes);
+        let a = r.next_chunk().unwrap().unwrap();
+        assert_eq!(
+            (a.tag, a.payload, a.index, a.offset),
+            (*b"ABCD", &b"hello"[..], 0, 12)
+        );
+        let b = r.next_chunk().unwrap().unwrap();
+        assert_eq!(tag_name(b.tag), "0x00010203");
+        assert_eq!(r.next_chunk().unwrap().unwrap().tag, END);
+        assert!(r.next_chunk().unwrap().is_none());
+    }
+
+    #[test]
+    fn damage_is_named() {
+        let mut w = Writer::new(b"TRIPAINT", 9);
+        w.chunk(*b"ABCD", b"hello");
+        let bytes = w.finish();
+        let first = |b: &[u8]| Reader::new(b).next_chunk().map(|_| ());
+        let mut flipped = bytes.clone();
+        flipped[30] ^= 1;
+        assert!(
+            first(&flipped)
+                .unwrap_err()
+                .contains("chunk 0 (ABCD) at byte 12: checksum mismatch")
+        );
+        assert!(
+            first(&bytes[..20])
+                .unwrap_err()
+                .contains("inside the header of chunk 0")
+        );
+        assert!(first(&bytes[..30]).unwrap_err().contains("truncated"));
+        let mut longer = bytes.clone();
+        longer.push(0);
+        let mut r = Reader::new(&longer);
+        r.next_chunk().unwrap();
+        assert!(
+            r.next_chunk()
+                .unwrap_err()
+                .contains("1 unexpected bytes after the END chunk")
+        );
+        let mut r = Reader::new(&bytes[..bytes.len() - 16]);
+        r.next_chunk().unwrap();
+        assert!(
+            r.next_chunk()
+                .unwrap_err()
+                .contains("without its END chunk")
+        );
+    }
+}

@@ -1,0 +1,607 @@
+//! Format version 2 (current): the chunked container (`container.rs`) holding the whole history
+//! tree, each snapshot as its delta against its parent. See `schema/FORMAT.md`.
+//!
+//! Chunks, in this order: `HEAD` ([`HeadV2`]), one `SNAP` ([`SnapV2`]) per snapshot in id
+//! order, `END `. Each payload is one bincode-2 value (standard configuration: little-endian
+//! varints, serde). The structs here are frozen: a change is a new format version.
+//!
+//! Sorted id lists are stored as gaps (`id - previous id - 1`, the first id as itself), and
+//! point ids inside a delta relative to a nearby id, so that they take a byte or two each; all
+//! of it with wrapping arithmetic, so the encoding is lossless for any values.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::Arc;
+
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+use super::container::{self, Chunk, Reader, Writer};
+use super::v0::StrokeV0;
+use super::{FileError, MAGIC};
+use crate::canvas::delta::SnapshotDelta;
+use crate::canvas::{Canvas, ColorArcs};
+use crate::color::Rgba;
+use crate::history::{History, Node, SnapshotId};
+use crate::stroke::Stroke;
+
+pub const VERSION: u32 = 2;
+
+/// Largest bincode value read from one chunk, so a damaged length can never ask for absurd
+/// memory (chunk payloads are also bounded by the file).
+const DECODE_LIMIT: usize = 1 << 30;
+
+/// `HEAD`: what a reader needs before the snapshots.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HeadV2 {
+    pub width: f64,
+    pub height: f64,
+    pub background: [f32; 4],
+    /// Number of `SNAP` chunks that follow (the root included).
+    pub snapshots: u64,
+    /// The current snapshot (where undo and redo start).
+    pub current: u64,
+}
+
+/// `SNAP`: one snapshot of the tree.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SnapV2 {
+    /// Equal to its position among the `SNAP` chunks.
+    pub id: u64,
+    /// `None` for the root (snapshot 0) only; otherwise an earlier snapshot.
+    pub parent: Option<u64>,
+    /// The child that redo follows, if any.
+    pub redo_child: Option<u64>,
+    /// The stroke that made it from its parent (`None` for the root only).
+    pub stroke: Option<StrokeV0>,
+    pub body: BodyV2,
+}
+
+/// How a snapshot's canvas is stored.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum BodyV2 {
+    /// Its changes against its parent: the normal case.
+    Delta(DeltaV2),
+    /// The whole canvas, as a delta from nothing: the root, or a snapshot that is not a
+    /// painting of its parent.
+    Full {
+        width: f64,
+        height: f64,
+        background: [f32; 4],
+        delta: DeltaV2,
+    },
+    /// Only the stroke, replayed on the parent when loading (this build does not write it; a
+    /// reader must accept it).
+    Replay,
+}
+
+/// One point's colour arcs as stored: (key minus the point id, palette index).
+pub type ArcsV2 = Vec<(Option<i64>, u32)>;
+
+/// A [`SnapshotDelta`] as stored.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DeltaV2 {
+    /// (id gap, position).
+    pub points: Vec<(u32, [f64; 2])>,
+    /// (gap to the previous edge's first point, second point minus first).
+    pub edges_removed: Vec<(u32, i64)>,
+    pub edges_added: Vec<(u32, i64)>,
+    /// The distinct colours of `arcs`, in first-use order.
+    pub palette: Vec<[f32; 4]>,
+    /// (point id gap, arcs: (key minus the point id, palette index)).
+    pub arcs: Vec<(u32, ArcsV2)>,
+    /// Triangle id gaps.
+    pub tris_removed: Vec<u64>,
+    /// (triangle id gap, corners: first minus the previous triangle's first, the other two
+    /// minus the first).
+    pub tris_added: Vec<(u64, [i64; 3])>,
+    /// (point id gap, `next_tri` minus the entry triangle's id).
+    pub vertex_tri: Vec<(u32, i64)>,
+    pub next_tri: u64,
+}
+
+/// Gap encoding of strictly increasing ids (lossless for any sequence).
+struct Gaps(Option<u64>);
+
+impl Gaps {
+    fn put(&mut self, id: u64) -> u64 {
+        let g = self.0.map_or(id, |p| id.wrapping_sub(p).wrapping_sub(1));
+        self.0 = Some(id);
+        g
+    }
+
+    fn take(&mut self, g: u64) -> u64 {
+        let id = self.0.map_or(g, |p| p.wrapping_add(1).wrapping_add(g));
+        self.0 = Some(id);
+        id
+    }
+}
+
+fn rel(id: u32, base: u32) -> i64 {
+    i64::from(id) - i64::from(base)
+}
+
+fn unrel(r: i64, base: u32) -> u32 {
+    r.wrapping_add(i64::from(base)) as u32
+}
+
+impl DeltaV2 {
+    pub fn of(d: &SnapshotDelta) -> DeltaV2 {
+        let mut g = Gaps(None);
+        let points = d
+            .points_added
+            .iter()
+            .map(|&(id, p)| (g.put(id.into()) as u32, p.to_array()))
+            .collect();
+        let edges = |list: &[(u32, u32)]| {
+            let mut prev = 0u32;
+            list.iter()
+                .map(|&(a, b)| {
+                    let gap = a.wrapping_sub(prev);
+                    prev = a;
+                    (gap, rel(b, a))
+                })
+                .collect()
+        };
+        let mut palette = Vec::new();
+        let mut index: HashMap<[u32; 4], u32> = HashMap::new();
+        let mut g = Gaps(None);
+        let arcs = d
+            .arcs_changed
+            .iter()
+            .map(|(id, a)| {
+                let list =
+                    a.0.iter()
+                        .map(|&(key, c)| {
+                            let i = *index.entry(c.0.map(f32::to_bits)).or_insert_with(|| {
+                                palette.push(c.0);
+                                palette.len() as u32 - 1
+                            });
+                            (key.map(|k| rel(k, *id)), i)
+                        })
+                        .collect();
+                (g.put((*id).into()) as u32, list)
+            })
+            .collect();
+        let mut g = Gaps(None);
+        let tris_removed = d.tris_removed.iter().map(|&id| g.put(id)).collect();
+        let (mut g, mut first) = (Gaps(None), 0u32);
+        let tris_added = d
+            .tris_added
+            .iter()
+            .map(|&(id, v)| {
+                let c = [rel(v[0], first), rel(v[1], v[0]), rel(v[2], v[0])];
+                first = v[0];
+                (g.put(id), c)
+            })
+            .collect();
+        let mut g = Gaps(None);
+        let vertex_tri = d
+            .vertex_tri
+            .iter()
+            .map(|&(v, t)| {
+                (
+                    g.put(v.into()) as u32,
+                    (d.next_tri as i64).wrapping_sub(t as i64),
+                )
+            })
+            .collect();
+        DeltaV2 {
+            points,
+            edges_removed: edges(&d.edges_removed),
+            edges_added: edges(&d.edges_added),
+            palette,
+            arcs,
+            tris_removed,
+            tris_added,
+            vertex_tri,
+            next_tri: d.next_tri,
+        }
+    }
+
+    /// The delta this encodes; an error only for a palette index out of range.
+    pub fn to_delta(&self) -> Result<SnapshotDelta, String> {
+        let mut g = Gaps(None);
+        let points_added = self
+            .points
+            .iter()
+            .map(|&(gap, p)| (g.take(gap.into()) as u32, DVec2::from(p)))
+            .collect();
+        let edges = |list: &[(u32, i64)]| {
+            let mut prev = 0u32;
+            list.iter()
+                .map(|&(gap, r)| {
+                    prev = prev.wrapping_add(gap);
+                    (prev, unrel(r, prev))
+                })
+                .collect()
+        };
+        let mut g = Gaps(None);
+        let mut arcs_changed = Vec::with_capacity(self.arcs.len());
+        for (gap, list) in &self.arcs {
+            let id = g.take((*gap).into()) as u32;
+            let mut a = Vec::with_capacity(list.len());
+            for &(key, i) in list {
+                let c = self.palette.get(i as usize).ok_or_else(|| {
+                    format!(
+                        "colour {i} of point {id} is outside its palette of {}",
+                        self.palette.len()
+                    )
+                })?;
+                a.push((key.map(|k| unrel(k, id)), Rgba(*c)));
+            }
+            arcs_changed.push((id, ColorArcs(a)));
+        }
+        let mut g = Gaps(None);
+        let tris_removed = self.tris_removed.iter().map(|&gap| g.take(gap)).collect();
+        let (mut g, mut first) = (Gaps(None), 0u32);
+        let tris_added = self
+            .tris_added
+            .iter()
+            .map(|&(gap, c)| {
+                let v0 = unrel(c[0], first);
+                first = v0;
+                (g.take(gap), [v0, unrel(c[1], v0), unrel(c[2], v0)])
+            })
+            .collect();
+        let mut g = Gaps(None);
+        let vertex_tri = self
+            .vertex_tri
+            .iter()
+            .map(|&(gap, r)| {
+                (
+                    g.take(gap.into()) as u32,
+                    (self.next_tri as i64).wrapping_sub(r) as u64,
+                )
+            })
+            .collect();
+        Ok(SnapshotDelta {
+            points_added,
+            edges_removed: edges(&self.edges_removed),
+            edges_added: edges(&self.edges_added),
+            arcs_changed,
+            tris_removed,
+            tris_added,
+            vertex_tri,
+            next_tri: self.next_tri,
+        })
+    }
+}
+
+fn encode_value(value: &impl Serialize) -> Vec<u8> {
+    bincode::serde::encode_to_vec(value, bincode::config::standard())
+        .expect("plain data always encodes")
+}
+
+/// How a snapshot is stored: its delta, or the whole canvas when it is not a painting of its
+/// parent (another size, a moved point) or is the root. Not verified here, to keep saving fast:
+/// a delta that does not apply when loading falls back to replaying the stroke, which the
+/// pipeline does deterministically.
+fn body(history: &History, node: &Node) -> BodyV2 {
+    let parent = node.parent.and_then(|p| history.canvas(p).ok());
+    if let Some(delta) = parent.and_then(|p| node.canvas.delta_from(p).ok()) {
+        return BodyV2::Delta(DeltaV2::of(&delta));
+    }
+    let c = &node.canvas;
+    BodyV2::Full {
+        width: c.width(),
+        height: c.height(),
+        background: c.background().0,
+        delta: DeltaV2::of(&c.snapshot_alone()),
+    }
+}
+
+/// The whole history in format version 2. The snapshots are independent of one another here,
+/// so they are encoded on several threads.
+pub fn encode(history: &History) -> Vec<u8> {
+    let root = history.canvas(0).expect("the root always exists");
+    let mut w = Writer::new(MAGIC, VERSION);
+    let head = HeadV2 {
+        width: root.width(),
+        height: root.height(),
+        background: root.background().0,
+        snapshots: history.len() as u64,
+        current: history.current_id(),
+    };
+    w.chunk(container::HEAD, &encode_value(&head));
+    let nodes: Vec<(SnapshotId, &Node)> = history.timeline().collect();
+    let snap = |&(id, node): &(SnapshotId, &Node)| {
+        encode_value(&SnapV2 {
+            id,
+            parent: node.parent,
+            redo_child: node.redo_child,
+            stroke: node.stroke.as_deref().map(StrokeV0::from),
+            body: body(history, node),
+        })
+    };
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(8)
+        .min(nodes.len() / 32)
+        .max(1);
+    if threads == 1 {
+        for n in &nodes {
+            w.chunk(container::SNAP, &snap(n));
+        }
+    } else {
+        let per = nodes.len().div_ceil(threads);
+        std::thread::scope(|s| {
+            let parts: Vec<_> = nodes
+                .chunks(per)
+                .map(|part| s.spawn(move || part.iter().map(snap).collect::<Vec<_>>()))
+                .collect();
+            for part in parts {
+                for payload in part.join().expect("encoding plain data does not panic") {
+                    w.chunk(container::SNAP, &payload);
+                }
+            }
+        });
+    }
+    w.finish()
+}
+
+fn decode_value<T: serde::de::DeserializeOwned>(chunk: &Chunk<'_>) -> Result<T, String> {
+    let config = bincode::config::standard().with_limit::<DECODE_LIMIT>();
+    let (value, used) = bincode::serde::decode_from_slice(chunk.payload, config)
+        .map_err(|e| format!("{}: {e}", chunk.name()))?;
+    if used != chunk.payload.len() {
+        return Err(format!(
+            "{}: {} unexpected bytes after its contents",
+            chunk.name(),
+            chunk.payload.len() - used
+        ));
+    }
+    Ok(value)
+}
+
+/// A chunk as the decoding thread hands it over: checked, decoded and its delta unpacked.
+enum Item {
+    Head { name: String, head: HeadV2 },
+    Snap { name: String, snap: Box<Decoded> },
+}
+
+/// A `SNAP` chunk with its deltas unpacked (or why they cannot be).
+struct Decoded {
+    id: u64,
+    parent: Option<u64>,
+    redo_child: Option<u64>,
+    stroke: Option<StrokeV0>,
+    body: Body,
+}
+
+enum Body {
+    Delta(Result<SnapshotDelta, String>),
+    Full {
+        size: DVec2,
+        background: Rgba,
+        delta: Result<SnapshotDelta, String>,
+    },
+    Replay,
+}
+
+/// Checks the framing and CRC of every chunk first (a damaged file is reported before any
+/// work is spent on it), then decodes them in file order; stops at the first error or when the
+/// receiver hangs up.
+fn read_chunks(bytes: &[u8], out: std::sync::mpsc::SyncSender<Result<Item, String>>) {
+    let mut reader = Reader::new(bytes);
+    let mut chunks = Vec::new();
+    loop {
+        match reader.next_chunk() {
+            Ok(Some(chunk)) => chunks.push(chunk),
+            Ok(None) => break,
+            Err(e) => {
+                let _ = out.send(Err(e));
+                return;
+            }
+        }
+    }
+    for chunk in chunks {
+        let item = match chunk.tag {
+            container::HEAD => decode_value(&chunk).map(|head| Item::Head {
+                name: chunk.name(),
+                head,
+            }),
+            container::SNAP => decode_value::<SnapV2>(&chunk).map(|s| Item::Snap {
+                name: chunk.name(),
+                snap: Box::new(decoded(s)),
+            }),
+            _ => continue, // END, or a chunk of a later minor addition: skipped.
+        };
+        let stop = item.is_err();
+        if out.send(item).is_err() || stop {
+            return;
+        }
+    }
+}
+
+fn decoded(s: SnapV2) -> Decoded {
+    Decoded {
+        id: s.id,
+        parent: s.parent,
+        redo_child: s.redo_child,
+        stroke: s.stroke,
+        body: match s.body {
+            BodyV2::Delta(d) => Body::Delta(d.to_delta()),
+            BodyV2::Full {
+                width,
+                height,
+                background,
+                delta,
+            } => Body::Full {
+                size: DVec2::new(width, height),
+                background: Rgba(background),
+                delta: delta.to_delta(),
+            },
+            BodyV2::Replay => Body::Replay,
+        },
+    }
+}
+
+/// Reads a version-2 file (`bytes` is the whole file, header included). One thread checks and
+/// decodes the chunks while this one rebuilds the snapshots.
+pub fn decode(
+    path: &Path,
+    bytes: &[u8],
+    on_snapshot: impl FnMut(usize, usize),
+) -> Result<History, FileError> {
+    std::thread::scope(|s| {
+        let (tx, rx) = std::sync::mpsc::sync_channel(64);
+        s.spawn(move || read_chunks(bytes, tx));
+        build(path, rx, on_snapshot)
+    })
+}
+
+fn build(
+    path: &Path,
+    items: std::sync::mpsc::Receiver<Result<Item, String>>,
+    mut on_snapshot: impl FnMut(usize, usize),
+) -> Result<History, FileError> {
+    let corrupt = |reason: String| FileError::Corrupt {
+        path: path.into(),
+        reason,
+    };
+    let mut head: Option<HeadV2> = None;
+    let mut history: Option<History> = None;
+    let mut redo: Vec<(SnapshotId, SnapshotId)> = Vec::new();
+    for item in items {
+        match item.map_err(corrupt)? {
+            Item::Head { name, head: h } => {
+                if head.is_some() {
+                    return Err(corrupt(format!("{name}: a second HEAD chunk")));
+                }
+                if h.snapshots == 0 {
+                    return Err(corrupt(format!(
+                        "{name}: a history has at least one snapshot"
+                    )));
+                }
+                head = Some(h);
+            }
+            Item::Snap { name, snap } => {
+                let Some(h) = &head else {
+                    return Err(corrupt(format!("{name} comes before the HEAD chunk")));
+                };
+                let expected = history.as_ref().map_or(0, |h| h.len() as u64);
+                if snap.id != expected {
+                    return Err(corrupt(format!(
+                        "{name} holds snapshot {}, expected {expected}",
+                        snap.id
+                    )));
+                }
+                if snap.id >= h.snapshots {
+                    return Err(corrupt(format!(
+                        "more snapshots than the {} the header announces",
+                        h.snapshots
+                    )));
+                }
+                if let Some(c) = snap.redo_child {
+                    redo.push((snap.id, c));
+                }
+                history = Some(add_snapshot(path, h, history.take(), *snap)?);
+                on_snapshot(expected as usize + 1, h.snapshots as usize);
+            }
+        }
+    }
+    let Some(h) = head else {
+        return Err(corrupt("no HEAD chunk".into()));
+    };
+    let mut history = history.ok_or_else(|| corrupt("no snapshots".into()))?;
+    if history.len() as u64 != h.snapshots {
+        return Err(corrupt(format!(
+            "{} snapshots, the header announces {}",
+            history.len(),
+            h.snapshots
+        )));
+    }
+    for (id, child) in redo {
+        if history.node(child).map_or(true, |n| n.parent != Some(id)) {
+            return Err(corrupt(format!(
+                "snapshot {id}: redo child {child} is not one of its children"
+            )));
+        }
+        history.jump(child).map_err(|e| corrupt(e.to_string()))?;
+    }
+    history
+        .jump(h.current)
+        .map_err(|_| corrupt(format!("current snapshot {} does not exist", h.current)))?;
+    Ok(history)
+}
+
+/// Rebuilds one snapshot on the history read so far (`None` before the root).
+fn add_snapshot(
+    path: &Path,
+    head: &HeadV2,
+    history: Option<History>,
+    snap: Decoded,
+) -> Result<History, FileError> {
+    let id = snap.id;
+    let corrupt = |reason: String| FileError::Corrupt {
+        path: path.into(),
+        reason: format!("snapshot {id}: {reason}"),
+    };
+    let full = |size: DVec2, background: Rgba, delta: Result<SnapshotDelta, String>| {
+        Canvas::from_snapshot(size, background, &delta?).map_err(|e| format!("canvas invalid: {e}"))
+    };
+    let Some(mut history) = history else {
+        if snap.parent.is_some() || snap.stroke.is_some() {
+            return Err(corrupt("the root has a parent or a stroke".into()));
+        }
+        let Body::Full {
+            size,
+            background,
+            delta,
+        } = snap.body
+        else {
+            return Err(corrupt("the root is not stored whole".into()));
+        };
+        if (size.x, size.y, background.0) != (head.width, head.height, head.background) {
+            return Err(corrupt(
+                "the root's size or background differs from the header's".into(),
+            ));
+        }
+        return Ok(History::new(
+            full(size, background, delta).map_err(corrupt)?,
+        ));
+    };
+    let parent = snap.parent.ok_or_else(|| corrupt("no parent".into()))?;
+    if parent >= id {
+        return Err(corrupt(format!(
+            "parent {parent} is missing (it must come before)"
+        )));
+    }
+    let stroke: Stroke = snap
+        .stroke
+        .ok_or_else(|| corrupt("no stroke".into()))?
+        .into();
+    stroke
+        .validate()
+        .map_err(|e| corrupt(format!("stroke invalid: {e}")))?;
+    let base = history.canvas(parent).map_err(|e| corrupt(e.to_string()))?;
+    let stored = match snap.body {
+        Body::Delta(delta) => delta.and_then(|d| {
+            base.apply_delta(&d)
+                .map_err(|e| format!("delta invalid: {e}"))
+        }),
+        Body::Full {
+            size,
+            background,
+            delta,
+        } => full(size, background, delta),
+        Body::Replay => Err(String::new()),
+    };
+    // A stored canvas that does not fit is rebuilt from its stroke, which the pipeline paints
+    // deterministically: only when that fails too is the snapshot lost, and then so is the load.
+    let canvas = match stored {
+        Ok(canvas) => canvas,
+        Err(why) => base.paint(&stroke).map_err(|error| match why.is_empty() {
+            true => FileError::Replay {
+                path: path.into(),
+                snapshot: id,
+                error,
+            },
+            false => corrupt(format!("{why}, and its stroke does not replay: {error}")),
+        })?,
+    };
+    history.jump(parent).map_err(|e| corrupt(e.to_string()))?;
+    history.push(canvas, Some(Arc::new(stroke)));
+    Ok(history)
+}
