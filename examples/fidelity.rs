@@ -20,9 +20,10 @@
 //! are written there as PNG, named by the view's index in `views` (difference: red, full
 //! intensity at 8/255; near-edge pixels grey).
 //!
-//! To isolate an error: `FIDELITY_ONLY=3,17` paints only those strokes of the painting, and
+//! To isolate an error: `FIDELITY_ONLY=3,17` paints only those strokes of the painting,
 //! `FIDELITY_PROBE=x,y` prints the strokes covering pixel (x, y) of the first view with the
-//! model's and the mesh's colour there.
+//! model's and the mesh's colour there, and `FIDELITY_SCRIPT=file.json` writes the painting as
+//! a stroke script.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -334,7 +335,27 @@ fn main() {
         }
     }
     let paint_s = started.elapsed().as_secs_f64();
-    canvas.check().expect("the painting passes every check");
+    // A failed check is reported (and the comparison still made), not a panic.
+    let check = canvas.check().err().map(|e| e.to_string());
+    if let Some(e) = &check {
+        eprintln!("the painting fails its check: {e}");
+    }
+    // `FIDELITY_SCRIPT=path`: write the painting as a stroke script (to replay or shrink it).
+    if let Ok(path) = std::env::var("FIDELITY_SCRIPT") {
+        let script = tripaint::script::Script {
+            canvas: tripaint::script::CanvasSpec {
+                width: size,
+                height: size,
+                background: Rgba::WHITE,
+            },
+            events: strokes
+                .iter()
+                .cloned()
+                .map(tripaint::script::Event::Stroke)
+                .collect(),
+        };
+        std::fs::write(&path, script.to_json()).expect("write the script");
+    }
 
     if let Ok(at) = std::env::var("FIDELITY_PROBE") {
         probe(&at, &canvas, &strokes, &views[0]);
@@ -407,6 +428,7 @@ fn main() {
         "seed": a.seed,
         "strokes": strokes.len(),
         "strokes_rejected": rejected,
+        "check": check,
         "soft_strokes": strokes.iter().filter(|s| s.hardness() < 1.0).count(),
         "canvas": [size, size],
         "points": stats.points,

@@ -919,6 +919,55 @@ fn soak() {
     );
 }
 
+/// `SOAK_SHRINK_FILE=script.json cargo test --release --test soak shrink_file -- --nocapture`:
+/// shrinks a stroke script that fails (a stroke rejected, a check failing or a panic) and writes
+/// `script-shrunk.json` beside it. Does nothing without the variable.
+#[test]
+fn shrink_file() {
+    let Ok(path) = std::env::var("SOAK_SHRINK_FILE") else {
+        return;
+    };
+    let script = Script::load(Path::new(&path)).unwrap();
+    let strokes: Vec<Stroke> = script
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Stroke(s) => Some(s.clone()),
+            _ => None,
+        })
+        .collect();
+    let spec = script.canvas.clone();
+    let Some(problem) = replay_problem(&spec, &strokes) else {
+        eprintln!("{path}: replays without a problem");
+        return;
+    };
+    eprintln!("{path}: {problem}");
+    // Everything after the first failing stroke is irrelevant; a prefix fails exactly when it
+    // reaches that stroke, so bisect.
+    let (mut good, mut bad) = (0, strokes.len());
+    while bad - good > 1 {
+        let mid = (good + bad) / 2;
+        if replay_problem(&spec, &strokes[..mid]).is_some() {
+            bad = mid;
+        } else {
+            good = mid;
+        }
+    }
+    let first_bad = bad;
+    let small = shrink(&spec, strokes[..first_bad].to_vec());
+    let out = path.trim_end_matches(".json").to_string() + "-shrunk.json";
+    let script = Script {
+        canvas: spec.clone(),
+        events: small.iter().cloned().map(Event::Stroke).collect(),
+    };
+    std::fs::write(&out, script.to_json()).unwrap();
+    eprintln!(
+        "shrunk to {} strokes ({}): {out}",
+        small.len(),
+        replay_problem(&spec, &small).unwrap_or_else(|| "no longer fails".into())
+    );
+}
+
 // -------------------------------------------------------------------------------------------
 // Regression tests: every failure the soak found, as a plain test (shrunk by the harness).
 //
@@ -948,7 +997,6 @@ fn replay_script(json: &str) {
 
 /// Soak SEED=2, step 3370.
 #[test]
-#[ignore = "bug: one soft dot on the left border at zoom 1e12 leaves the triangulation one point short of the model (46 vs 47)"]
 fn a_soft_dot_on_the_left_border_at_zoom_1e12() {
     replay_script(
         r#"{"version":1,"canvas":{"width":1500.0,"height":300.0,"background":[1.0,1.0,1.0,1.0]},"events":[
@@ -958,7 +1006,6 @@ fn a_soft_dot_on_the_left_border_at_zoom_1e12() {
 
 /// Soak SEED=2, step 8349.
 #[test]
-#[ignore = "bug: two strokes well inside a 1000x1000 canvas drop its corner (0, 1000), point 6, from the triangulation"]
 fn two_strokes_inside_the_canvas_drop_a_far_corner() {
     replay_script(
         r#"{"version":1,"canvas":{"width":1000.0,"height":1000.0,"background":[0.3356105,0.4578207,0.11080148,0.98027927]},"events":[
@@ -969,7 +1016,6 @@ fn two_strokes_inside_the_canvas_drop_a_far_corner() {
 
 /// Soak SEED=2, step 9154.
 #[test]
-#[ignore = "bug: a soft stroke starting exactly at corner (640, 480) drops that corner, point 4, from the triangulation"]
 fn a_soft_stroke_from_a_corner_drops_the_corner() {
     replay_script(
         r#"{"version":1,"canvas":{"width":640.0,"height":480.0,"background":[1.0,1.0,1.0,1.0]},"events":[
@@ -980,7 +1026,6 @@ fn a_soft_stroke_from_a_corner_drops_the_corner() {
 
 /// Soak SEED=2, step 2402.
 #[test]
-#[ignore = "bug: two soft strokes over the right border drop corner (1500, 300), point 4, from the triangulation"]
 fn two_soft_strokes_over_the_right_border() {
     replay_script(
         r#"{"version":1,"canvas":{"width":1500.0,"height":300.0,"background":[1.0,1.0,1.0,1.0]},"events":[
@@ -991,7 +1036,6 @@ fn two_soft_strokes_over_the_right_border() {
 
 /// Soak SEED=2, step 5113.
 #[test]
-#[ignore = "bug: three strokes over the left border drop corner (0, 0), point 0, from the triangulation"]
 fn strokes_over_the_left_border_on_a_translucent_canvas() {
     replay_script(
         r#"{"version":1,"canvas":{"width":640.0,"height":480.0,"background":[0.7837798,0.37830985,0.98313713,0.29516584]},"events":[
@@ -1003,7 +1047,6 @@ fn strokes_over_the_left_border_on_a_translucent_canvas() {
 
 /// Soak SEED=1, step 714.
 #[test]
-#[ignore = "bug: five strokes covering a 10x10 canvas drop corner (10, 0), point 2, from the triangulation"]
 fn strokes_covering_a_10x10_canvas() {
     replay_script(
         r#"{"version":1,"canvas":{"width":10.0,"height":10.0,"background":[1.0,1.0,1.0,1.0]},"events":[
@@ -1017,7 +1060,6 @@ fn strokes_covering_a_10x10_canvas() {
 
 /// Soak SEED=2, step 307.
 #[test]
-#[ignore = "bug: five strokes drop corner (1500, 300) of a 1500x300 canvas, point 4, from the triangulation"]
 fn five_strokes_drop_corner_4() {
     replay_script(
         r#"{"version":1,"canvas":{"width":1500.0,"height":300.0,"background":[1.0,1.0,1.0,1.0]},"events":[
@@ -1031,7 +1073,6 @@ fn five_strokes_drop_corner_4() {
 
 /// Soak SEED=2, step 4772.
 #[test]
-#[ignore = "bug: seven strokes on a 10x10 canvas drop border midpoint (5, 0), point 1, from the triangulation"]
 fn seven_strokes_drop_border_midpoint_1() {
     replay_script(
         r#"{"version":1,"canvas":{"width":10.0,"height":10.0,"background":[1.0,1.0,1.0,1.0]},"events":[
@@ -1047,7 +1088,6 @@ fn seven_strokes_drop_border_midpoint_1() {
 
 /// Soak SEED=2, step 24011.
 #[test]
-#[ignore = "bug: a soft dot at zoom 1e9 centred on a point of a thin stroke leaves the triangulation one point short of the model (67 vs 68)"]
 fn a_deep_soft_dot_on_an_existing_point() {
     replay_script(
         r#"{"version":1,"canvas":{"width":1500.0,"height":300.0,"background":[1.0,1.0,1.0,1.0]},"events":[
