@@ -6,6 +6,7 @@
 //! cargo run --release --bin tripaint-bench -- commits 1000 zooming|flat
 //! cargo run --release --bin tripaint-bench -- memory 1000 keep|drop
 //! cargo run --release --bin tripaint-bench -- diff 1000
+//! cargo run --release --bin tripaint-bench -- file
 //! ```
 //! It lives in `src/bin` rather than `examples/` so that it builds without the test-only
 //! `imbl/small-chunks` feature (shrunk tree nodes) that dev-dependencies turn on.
@@ -415,7 +416,7 @@ fn main() {
         }
         other => {
             eprintln!(
-                "tripaint-bench: unknown benchmark `{other}` (all, commits, scaling, memory, undo, diff)"
+                "tripaint-bench: unknown benchmark `{other}` (all, commits, scaling, memory, undo, diff, file)"
             );
             std::process::exit(2);
         }
