@@ -1095,3 +1095,15 @@ fn a_deep_soft_dot_on_an_existing_point() {
 {"stroke":{"brush":{"kind":"soft","radius":12.123608089064714,"hardness":0.0,"color":[0.11999318,0.22425751,0.061212894,0.85355073]},"view":{"center":[219.84271347495633,147.1812308924979],"zoom":1000000000.0,"width":877,"height":923},"points":[[219.84271347495633,147.1812308924979,0.6821240244497904]]}}]}"#,
     );
 }
+
+/// From the 300-stroke painting of `cargo run --release --example fidelity` (default seed; its
+/// check failed after stroke 278), shrunk with `shrink_file` to two of its strokes.
+#[test]
+#[ignore = "bug: two soft strokes at zoom 1e11 near (500, 500) leave the triangulation one point short of the model (573 vs 574)"]
+fn two_soft_strokes_at_zoom_1e11() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":1000.0,"height":1000.0,"background":[1.0,1.0,1.0,1.0]},"events":[
+{"stroke":{"brush":{"kind":"soft","radius":7.72443628674197,"hardness":0.6568385830860147,"color":[0.73515105,0.2330615,0.46994436,0.7454751]},"view":{"center":[500.0,500.0],"zoom":100000000000.0,"width":600,"height":600},"points":[[499.9999999990794,500.0000000009456,0.7849204430909176],[499.99999999931987,500.0000000000843,0.8887898933430997]]}},
+{"stroke":{"brush":{"kind":"soft","radius":14.859896486973728,"hardness":0.2828810771267411,"color":[0.7382533,0.24860819,0.1344217,0.79725015]},"view":{"center":[500.0,500.0],"zoom":100000000000.0,"width":600,"height":600},"points":[[499.9999999994587,500.0000000003279,0.9045628590619468],[499.99999999923267,500.0000000006834],[499.9999999981149,500.00000000045696]]}}]}"#,
+    );
+}
