@@ -1099,7 +1099,6 @@ fn a_deep_soft_dot_on_an_existing_point() {
 /// From the 300-stroke painting of `cargo run --release --example fidelity` (default seed; its
 /// check failed after stroke 278), shrunk with `shrink_file` to two of its strokes.
 #[test]
-#[ignore = "bug: two soft strokes at zoom 1e11 near (500, 500) leave the triangulation one point short of the model (573 vs 574)"]
 fn two_soft_strokes_at_zoom_1e11() {
     replay_script(
         r#"{"version":1,"canvas":{"width":1000.0,"height":1000.0,"background":[1.0,1.0,1.0,1.0]},"events":[

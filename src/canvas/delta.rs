@@ -261,7 +261,7 @@ impl Canvas {
         // What `Mesh::add_point` does, in key order, with the duplicate test folded in.
         keys.sort_unstable();
         for (key, id) in keys {
-            if mesh.spatial.insert(key, id).is_some() {
+            if mesh.spatial.insert((key, id), ()).is_some() {
                 return Err(CheckError::DuplicatePoints);
             }
         }

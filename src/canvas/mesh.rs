@@ -42,7 +42,9 @@ pub struct Mesh {
     pub(crate) tris: OrdMap<u64, Tri>,
     pub(crate) by_edge: OrdMap<(u32, u32), u64>,
     pub(crate) vertex_tri: OrdMap<u32, u64>,
-    pub(crate) spatial: OrdMap<u128, u32>,
+    /// (Z-order key, point id): the id keeps two points whose quantised keys coincide (a deep
+    /// zoom's sub-ulp neighbours) apart.
+    pub(crate) spatial: OrdMap<(u128, u32), ()>,
     pub(crate) next_tri: u64,
     /// Flat triangle list for renderers, built once per snapshot on first use.
     render: Arc<OnceLock<Vec<RenderTri>>>,
@@ -89,7 +91,7 @@ impl Mesh {
     }
 
     pub(crate) fn add_point(&mut self, id: u32, p: DVec2, size: DVec2) {
-        self.spatial.insert(morton(p, size), id);
+        self.spatial.insert((morton(p, size), id), ());
     }
 
     /// Adds a triangle (counter-clockwise point ids) and its adjacency. The caller keeps
@@ -164,12 +166,12 @@ impl Mesh {
     /// A triangle near `p`, to start a walk from: one incident to the point nearest to `p`
     /// along the Z-order curve.
     pub(crate) fn hint(&self, p: DVec2, size: DVec2) -> Option<u64> {
-        let key = morton(p, size);
+        let key = (morton(p, size), u32::MAX);
         let near = self
             .spatial
             .get_prev(&key)
             .or_else(|| self.spatial.get_next(&key))?;
-        self.vertex_tri.get(near.1).copied()
+        self.vertex_tri.get(&near.0.1).copied()
     }
 
     /// The triangle containing `p` (on its boundary counts), by a visibility walk from `hint`;
