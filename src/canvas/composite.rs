@@ -39,7 +39,7 @@
 //! 4. **The new triangles** replace the region's in the persistent mesh, reusing their ids.
 
 use std::collections::hash_map::Entry;
-use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
+use std::collections::{BTreeSet, HashMap, HashSet};
 
 use glam::DVec2;
 use spade::handles::{FaceHandle, FixedFaceHandle, FixedVertexHandle, InnerTag};
@@ -121,7 +121,8 @@ pub(super) fn composite(
     };
 
     // 1. Points and boundaries.
-    let mut on_contour: BTreeMap<usize, Level> = BTreeMap::new();
+    // Points on a new constraint (local indices).
+    let mut on_contour: BTreeSet<usize> = BTreeSet::new();
     for contour in &contours.contours {
         let mut handles: Vec<FixedVertexHandle> = Vec::with_capacity(contour.points.len());
         for &p in &contour.points {
@@ -145,7 +146,7 @@ pub(super) fn composite(
             let (a, b) = (handles[i], handles[(i + 1) % n]);
             for e in cdt.add_constraint_and_split(a, b, |p| p) {
                 for v in cdt.directed_edge(e).vertices() {
-                    on_contour.entry(v.fix().index()).or_insert(contour.level);
+                    on_contour.insert(v.fix().index());
                 }
             }
         }
@@ -162,9 +163,9 @@ pub(super) fn composite(
     }
 
     // 2. Which points change (local indices).
-    let mut dirty: BTreeSet<usize> = on_contour.keys().copied().collect();
+    let mut dirty: BTreeSet<usize> = on_contour.clone();
     dirty.extend(old_count..cdt.num_vertices());
-    for &v in on_contour.keys() {
+    for &v in &on_contour {
         for e in cdt.vertex(FixedVertexHandle::from_index(v)).out_edges() {
             if e.is_constraint_edge() {
                 dirty.insert(e.to().fix().index());
@@ -196,12 +197,11 @@ pub(super) fn composite(
         if let Some(&t) = old_mesh.vertex_tri.get(&g) {
             hint = Some(t);
         }
-        let level = on_contour.get(&v).copied();
         let mut color_of = |face: FaceHandle<'_, InnerTag, _, _, _, _>| {
             let probe = centroid(face.positions().map(to_dvec));
             let (below, at) = old_mesh.limit(old_edges, x, probe, hint);
             hint = at;
-            over_with_coverage(&field, stroke, level, x, probe, below)
+            over_with_coverage(&field, stroke, x, probe, below)
         };
         let mut new_arcs = Vec::new();
         for e in vh.out_edges().filter(|e| e.is_constraint_edge()) {
@@ -479,15 +479,11 @@ fn insert_point(cdt: &mut Cdt, p: DVec2, merge: f64) -> Result<FixedVertexHandle
 fn over_with_coverage(
     field: &StrokeField<'_>,
     stroke: &Stroke,
-    level: Option<Level>,
     x: DVec2,
     probe: DVec2,
     below: Rgba,
 ) -> Rgba {
-    let coverage = match level {
-        Some(_) => field.coverage_on_contour(x, probe),
-        None => field.coverage(x, probe),
-    };
+    let coverage = field.coverage(x, probe);
     if coverage <= 0.0 {
         below
     } else {

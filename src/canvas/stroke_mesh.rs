@@ -115,21 +115,16 @@ impl<'a> StrokeField<'a> {
         self.outer.contains(p)
     }
 
-    /// Coverage on the side of `probe` at a point that is not on a contour of this stroke:
-    /// `probe` and `x` lie in the same region (no contour between them).
+    /// Coverage at `x` on the side of `probe` (`probe` and `x` lie in the same region: no
+    /// contour between them). The outer contour is where the stroke ends, so outside it the
+    /// coverage is 0, even where pruning left a chord a fraction of a pixel inside the model's
+    /// zero line; inside, a soft stroke has the brush model's coverage at `x`.
     pub fn coverage(&self, x: DVec2, probe: DVec2) -> f64 {
         match self.shape {
             Shape::Hard => f64::from(u8::from(self.outer.contains(probe))),
             Shape::Soft { .. } if !self.outer.contains(probe) => 0.0,
             Shape::Soft { .. } => self.stroke.coverage(x),
         }
-    }
-
-    /// Coverage at a point on a contour of this stroke, on the side of `probe`. The outer contour
-    /// is where the stroke ends, so outside it the coverage is 0 even where pruning left a chord
-    /// a fraction of a pixel inside the model's zero line; inside, the model at the point.
-    pub fn coverage_on_contour(&self, x: DVec2, probe: DVec2) -> f64 {
-        self.coverage(x, probe)
     }
 }
 
