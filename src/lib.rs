@@ -3,8 +3,8 @@
 //! Data flow, one direction only; a module never imports one that comes later in this list:
 //!
 //! ```text
-//! color, stroke -> vectorize -> canvas (composite, check) -> history -> render, io, script
-//!   -> export
+//! color, stroke -> vectorize -> canvas (composite, check, delta) -> history -> diff, render,
+//!   io, script -> export
 //! ```
 //!
 //! The model (everything but `render`) has no GPU or UI types, so it builds, tests and
