@@ -1106,3 +1106,12 @@ fn two_soft_strokes_at_zoom_1e11() {
 {"stroke":{"brush":{"kind":"soft","radius":14.859896486973728,"hardness":0.2828810771267411,"color":[0.7382533,0.24860819,0.1344217,0.79725015]},"view":{"center":[500.0,500.0],"zoom":100000000000.0,"width":600,"height":600},"points":[[499.9999999994587,500.0000000003279,0.9045628590619468],[499.99999999923267,500.0000000006834],[499.9999999981149,500.00000000045696]]}}]}"#,
     );
 }
+
+/// Soak SEED=4, step 1820 (41 long strokes; the shrinker could not reduce it without changing
+/// the failure). Spade routed a new boundary through a point on the retriangulated region's
+/// ring, whose arcs then lost a boundary edge; the compositor now redoes such a stroke over the
+/// whole canvas.
+#[test]
+fn a_boundary_routed_through_the_region_ring() {
+    replay_script(include_str!("regressions/soak-seed4-step1820.json"));
+}

@@ -62,6 +62,23 @@ pub(super) fn composite(
     stroke: &Stroke,
     contours: &Contours,
 ) -> Result<Canvas, CanvasError> {
+    match composite_in(canvas, stroke, contours, false)? {
+        Some(c) => Ok(c),
+        // Spade routed a new boundary through a point at the region's edge, whose neighbourhood
+        // the region does not hold: redo the stroke over the whole canvas (rare).
+        None => composite_in(canvas, stroke, contours, true)?
+            .ok_or_else(|| CanvasError::Triangulation("no region holds the stroke".into())),
+    }
+}
+
+/// Composites over the local region (or, with `whole`, over every triangle). `None` when a point
+/// whose arcs change lies on the region's ring, so the local result would be wrong.
+fn composite_in(
+    canvas: &Canvas,
+    stroke: &Stroke,
+    contours: &Contours,
+    whole: bool,
+) -> Result<Option<Canvas>, CanvasError> {
     let densified;
     let contours = if let Shape::Soft { inner_fraction } = contours.shape {
         densified = densify_soft(stroke, contours, inner_fraction, canvas.size);
@@ -76,22 +93,33 @@ pub(super) fn composite(
     // 0. The region to retriangulate (5.4): every triangle near the stroke, and the full star of
     //    each of their points, so that every point whose arcs can change keeps its whole
     //    neighbourhood inside the region.
-    let region = affected_region(canvas, contours, &field)?;
+    let region = if whole {
+        old_mesh.iter().map(|(id, t)| (id, *t)).collect()
+    } else {
+        affected_region(canvas, contours, &field)?
+    };
     let mut local_ids: Vec<u32> = region.values().flat_map(|t| t.v).collect();
     local_ids.sort_unstable();
     local_ids.dedup();
     let local_of: HashMap<u32, usize> =
         local_ids.iter().enumerate().map(|(i, &g)| (g, i)).collect();
     let mut ring: HashSet<(u32, u32)> = HashSet::new();
+    // Points on the ring inside the canvas: only part of their neighbourhood is in the region.
+    let mut partial: HashSet<u32> = HashSet::new();
     let mut constraints: BTreeSet<(u32, u32)> = BTreeSet::new();
     for t in region.values() {
         let v = t.v;
         for k in 0..3 {
             let (a, b) = (v[k], v[(k + 1) % 3]);
             let key = (a.min(b), a.max(b));
-            if !old_mesh.twin(a, b).is_some_and(|n| region.contains_key(&n)) {
+            let twin = old_mesh.twin(a, b);
+            if !twin.is_some_and(|n| region.contains_key(&n)) {
                 ring.insert(key);
                 constraints.insert(key);
+                if twin.is_some() {
+                    partial.insert(a);
+                    partial.insert(b);
+                }
             } else if old_edges.contains(&key) {
                 constraints.insert(key);
             }
@@ -180,6 +208,10 @@ pub(super) fn composite(
         }
     }
 
+    if dirty.iter().any(|&l| partial.contains(&gid(l))) {
+        return Ok(None);
+    }
+
     // 3. Colours, and the boundary edge set.
     let mut points = old_points.clone();
     let mut mesh = old_mesh.edited();
@@ -262,14 +294,14 @@ pub(super) fn composite(
             }
         }
     }
-    Ok(Canvas {
+    Ok(Some(Canvas {
         size,
         background: canvas.background,
         points,
         edges,
         arcs,
         mesh,
-    })
+    }))
 }
 
 /// The old triangles to retriangulate: every triangle that meets the stroke (its contours or
