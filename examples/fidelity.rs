@@ -35,84 +35,12 @@ use tripaint::color::Rgba;
 use tripaint::render::cpu::{RenderOptions, render};
 use tripaint::render::fidelity::{FidelityReport, compare, pixel_diff};
 use tripaint::render::image::Image;
-use tripaint::render::reference::{near_hard_edge_mask, reference_image};
-use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
+use tripaint::render::reference::reference_image;
+use tripaint::stroke::{Stroke, View};
 
-const EDGE_PX: f64 = 1.5;
-const WITHIN_3_TARGET: f64 = 0.995;
-const P99_TARGET: f64 = 8.0;
-
-/// SplitMix64 (the same generator as tests/fidelity.rs).
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
-
-    fn chance(&mut self, p: f64) -> bool {
-        self.range(0.0, 1.0) < p
-    }
-}
-
-/// A random stroke seen through `view` (identical to tests/fidelity.rs).
-fn random_stroke(rng: &mut Rng, view: View, spread: f64, soft_share: f64) -> Stroke {
-    let w = view.width as f64;
-    let h = view.height as f64;
-    let anchor = DVec2::new(rng.range(0.1 * w, 0.9 * w), rng.range(0.1 * h, 0.9 * h));
-    let n = 1 + rng.below(6);
-    let samples = (0..n)
-        .map(|_| {
-            let s = anchor + DVec2::new(rng.range(-spread, spread), rng.range(-spread, spread));
-            let p = view.to_canvas(s);
-            let pressure = if rng.chance(0.5) {
-                1.0
-            } else {
-                rng.range(0.4, 1.0)
-            };
-            Sample { pos: p, pressure }
-        })
-        .collect();
-    let kind = if rng.chance(1.0 - soft_share) {
-        BrushKind::Hard
-    } else {
-        BrushKind::Soft {
-            hardness: rng.range(0.0, 0.9),
-        }
-    };
-    let alpha = if rng.chance(0.5) {
-        1.0
-    } else {
-        rng.range(0.2, 0.9) as f32
-    };
-    let color = Rgba::new(
-        rng.range(0.0, 1.0) as f32,
-        rng.range(0.0, 1.0) as f32,
-        rng.range(0.0, 1.0) as f32,
-        alpha,
-    );
-    Stroke {
-        brush: Brush {
-            kind,
-            radius: rng.range(4.0, 40.0),
-            color,
-        },
-        view,
-        samples,
-    }
-}
+#[path = "../tests/support/fidelity_common.rs"]
+mod fidelity_common;
+use fidelity_common::*;
 
 struct Args {
     strokes: usize,
@@ -120,31 +48,6 @@ struct Args {
     size: f64,
     out: Option<PathBuf>,
     test_painting: bool,
-}
-
-/// Pixels within [`EDGE_PX`] of a hard edge, where that distance is measured in the pixels of
-/// the view each stroke was painted through: a stroke's outline is only defined to the
-/// vectorizer's half-pixel tolerance *of its own view*, so seen 100 times deeper the outline of
-/// a coarse stroke may legitimately be 50 px from the brush model's. Strokes painted at the
-/// view's zoom or deeper get exactly `EDGE_PX`.
-fn near_edges(canvas_size: DVec2, strokes: &[Stroke], view: &View) -> Vec<bool> {
-    let mut zooms: Vec<f64> = strokes.iter().map(|s| s.view.zoom).collect();
-    zooms.sort_by(f64::total_cmp);
-    zooms.dedup();
-    let mut near = near_hard_edge_mask(canvas_size, &[], view, EDGE_PX);
-    for z in zooms {
-        let group: Vec<Stroke> = strokes
-            .iter()
-            .filter(|s| s.view.zoom == z)
-            .cloned()
-            .collect();
-        let px = EDGE_PX * (view.zoom / z).max(1.0);
-        let mask = near_hard_edge_mask(canvas_size, &group, view, px);
-        for (n, m) in near.iter_mut().zip(mask) {
-            *n |= m;
-        }
-    }
-    near
 }
 
 fn args() -> Args {
