@@ -1115,3 +1115,67 @@ fn two_soft_strokes_at_zoom_1e11() {
 fn a_boundary_routed_through_the_region_ring() {
     replay_script(include_str!("regressions/soak-seed4-step1820.json"));
 }
+
+/// Soak SEED=5, step 1204, shrunk to two strokes at zoom 10^4 and 10^5: spade's splitting call
+/// failed its assertion `!previous_region.is_empty() || from == final_vertex` (also seen by the
+/// shrinker at SEED=4). The compositor now catches that and makes the call once more.
+#[test]
+fn a_deep_soft_stroke_over_a_dot_trips_spades_split() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":1000.0,"height":1000.0,"background":[1.0,1.0,1.0,1.0]},"events":[
+{"stroke":{"brush":{"kind":"soft","radius":8.055039920086815,"hardness":0.7299742544864304,"color":[0.6025018,0.5804456,0.17771624,0.0]},"view":{"center":[614.9657731857117,983.090843551607],"zoom":10000.0,"width":266,"height":472},"points":[[614.965784791536,983.0908326315684]]}},
+{"stroke":{"brush":{"kind":"soft","radius":19.519475133067942,"hardness":0.0,"color":[0.052367948,0.3944998,0.09908764,1.0]},"view":{"center":[614.9657232513933,983.0909415624448],"zoom":100000.0,"width":789,"height":751},"points":[[614.9649181831065,983.0908854198134],[614.9668457099951,983.0908300205136,0.22214295330461617]]}}]}"#,
+    );
+}
+
+/// Soak SEED=4, step 1820, as the shrinker left it (three strokes): the same spade assertion,
+/// which twice more from the same end did not get past; from the other end it does.
+#[test]
+fn three_strokes_trip_spades_split_from_one_end() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":1000.0,"height":1000.0,"background":[1.0,1.0,1.0,1.0]},"events":[
+{"stroke":{"brush":{"kind":"soft","radius":29.63254205672249,"hardness":0.0,"color":[0.46656176,0.4739576,0.40952417,0.4611686]},"view":{"center":[493.2421955544578,427.7855733261714],"zoom":1.0,"width":1081,"height":936},"points":[[430.62950077726845,472.80711406761134,0.26129097383575667],[533.0278271352659,479.8443179153504]]}},
+{"stroke":{"brush":{"kind":"soft","radius":10.039083906190426,"hardness":0.8504041512830876,"color":[0.35506687,0.5503886,0.006421914,0.0]},"view":{"center":[450.7171869766183,474.59498115554726],"zoom":100000000000.0,"width":901,"height":1055},"points":[[450.71718697730466,474.59498115490686],[450.71718697664306,474.5949811546958,0.9817462603150704],[450.7171869758714,474.5949811544017]]}},
+{"stroke":{"brush":{"kind":"soft","radius":4.755833485382137,"hardness":1.0,"color":[0.32628626,0.43982235,0.48178568,0.68415856]},"view":{"center":[450.71718697652415,474.5949811550793],"zoom":1000000000.0,"width":308,"height":591},"points":[[450.71718700017675,474.5949811100294,0.506093282405278],[450.71718687523713,474.59498117190077]]}}]}"#,
+    );
+}
+
+/// Soak SEED=2, step 6690 (the full script failed at its 16th stroke), shrunk to one thin soft
+/// stroke on a blank canvas: at its 0.5 px tip the two contours meet in a sliver whose two
+/// boundary edges at one corner are parallel to the last bit, so the check's angle rule could
+/// not place the corner; it now takes the arc that starts at the triangle's own edge there.
+#[test]
+fn a_thin_soft_tip_makes_a_sliver_between_parallel_boundaries() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":640.0,"height":480.0,"background":[1.0,1.0,1.0,1.0]},"events":[
+{"stroke":{"brush":{"kind":"soft","radius":2.420722408490172,"hardness":0.29025174949195,"color":[0.7627916,0.7421669,0.5363412,0.0]},"view":{"center":[253.6150206392636,21.386176677594012],"zoom":1.0,"width":867,"height":533},"points":[[353.2481317833847,33.17520165321831,0.20137434095480566],[226.9008648398754,2.20576956217565]]}}]}"#,
+    );
+}
+
+/// Soak SEED=5, step 13579, shrunk to two soft strokes at zoom 1: where the second stroke's
+/// contour crosses a nearly straight run of the first one's, spade's split point rounded onto
+/// the wrong side of the run and folded a sliver over (exact area -8.8e-14). The compositor now
+/// tests every new triangle with the exact predicate and retries with the contours nudged by
+/// 10^-4 of a raster step.
+#[test]
+fn a_crossing_on_a_straight_run_folds_a_sliver() {
+    replay_script(
+        r#"{"version":1,"canvas":{"width":640.0,"height":480.0,"background":[1.0,1.0,1.0,1.0]},"events":[
+{"stroke":{"brush":{"kind":"soft","radius":31.004711350475823,"hardness":0.0,"color":[0.93582004,0.769788,0.72102445,1.0]},"view":{"center":[628.3495942714466,265.66182795517625],"zoom":1.0,"width":316,"height":794},"points":[[548.4606820009741,155.70351650723276,0.3543228441061785],[590.4690924317908,155.24211067340087,0.8458379887757876],[571.7885706848161,248.22940611675892]]}},
+{"stroke":{"brush":{"kind":"soft","radius":30.664705715788454,"hardness":0.0,"color":[0.81141967,0.10007708,0.2858458,1.0]},"view":{"center":[567.7245452326454,194.45462614129264],"zoom":1.0,"width":313,"height":458},"points":[[599.3589745704896,248.62455438919105],[550.3172698073224,121.62561614477214],[547.3833125653816,275.31455950901363,0.5429672815163131],[579.6596048520433,153.3486792072908,0.39249821644698557]]}}]}"#,
+    );
+}
+
+/// More of soak SEED=5's failures, shrunk, of the two classes above: a sliver between parallel
+/// boundaries (steps 14475, 19198) and spade's split assertion (steps 26209, 27492).
+#[test]
+fn more_slivers_and_split_assertions_from_seed_5() {
+    for script in [
+        include_str!("regressions/soak-seed5-step14475.json"),
+        include_str!("regressions/soak-seed5-step19198.json"),
+        include_str!("regressions/soak-seed5-step26209.json"),
+        include_str!("regressions/soak-seed5-step27492.json"),
+    ] {
+        replay_script(script);
+    }
+}

@@ -22,6 +22,7 @@ use std::collections::{BTreeSet, HashMap};
 use glam::DVec2;
 
 use super::arcs::arc_key_towards;
+use super::triangulation::orientation;
 use super::{Canvas, ColorArcs, Edge};
 use crate::color::Rgba;
 
@@ -216,7 +217,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     for (ids, _) in tri.indexed_triangles() {
         let p = ids.map(|i| points[i as usize]);
         let a2 = (p[1] - p[0]).perp_dot(p[2] - p[0]);
-        if a2.is_nan() || a2 <= 0.0 {
+        if a2.is_nan() || orientation(p) <= 0.0 {
             return Err(CheckError::DegenerateTriangle(ids));
         }
         area += a2 * 0.5;
@@ -266,14 +267,19 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
             // Direction to the centroid, from differences only: rounding the centroid itself to
             // absolute coordinates could put it on a boundary line at extreme zoom.
             let d = ((p[(k + 1) % 3] - p[k]) + (p[(k + 2) % 3] - p[k])) / 3.0;
-            let key = arc_key_towards(
-                p[k],
-                d,
+            let around = || {
                 incident[v as usize]
                     .iter()
-                    .map(|&b| (b, points[b as usize])),
-            )
-            .ok_or(CheckError::AmbiguousCorner { tri: ids, point: v })?;
+                    .map(|&b| (b, points[b as usize]))
+            };
+            // In a sliver whose two edges at this corner are both boundaries and parallel to
+            // the last bit (a thin soft tip where the two contours meet), the direction to the
+            // centroid is numerically along one of them. The triangle then lies in the arc that
+            // starts at its own first edge, the only exact answer there is.
+            let next = ids[(k + 1) % 3];
+            let key = arc_key_towards(p[k], d, around())
+                .or_else(|| incident[v as usize].contains(&next).then_some(Some(next)))
+                .ok_or(CheckError::AmbiguousCorner { tri: ids, point: v })?;
             let arc = arcs[v as usize].color(key);
             if arc != cached[k] {
                 return Err(CheckError::CornerColor {

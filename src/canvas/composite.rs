@@ -15,6 +15,10 @@
 //!    old boundary, the triangulator splits both at an intersection point (5.3); where it would
 //!    pass within rounding distance of a point, spade routes it through that point instead, and a
 //!    new point within 10^-3 px of an old one is merged with it, so no degenerate sliver is made.
+//!    Where spade still trips over a near-degenerate crossing (an internal assertion, or a split
+//!    point rounded onto the wrong side so that a sliver folds over, which the exact orientation
+//!    predicate catches), the constraint is retried, and then the whole stroke with its contours
+//!    nudged by 10^-4 to 10^-2 of a raster step; see [`add_constraint`] and [`Outcome::Folded`].
 //! 2. **Which points change.** Every point on a new constraint, every point whose boundary
 //!    edges changed (the ends of split boundaries), and every old point inside the stroke's outer
 //!    contour.
@@ -42,13 +46,15 @@ use std::collections::hash_map::Entry;
 use std::collections::{BTreeSet, HashMap, HashSet};
 
 use glam::DVec2;
-use spade::handles::{FaceHandle, FixedFaceHandle, FixedVertexHandle, InnerTag};
+use spade::handles::{
+    FaceHandle, FixedDirectedEdgeHandle, FixedFaceHandle, FixedVertexHandle, InnerTag,
+};
 use spade::{Point2, PositionInTriangulation, Triangulation as _};
 
 use super::arcs::arc_key_towards;
-use super::mesh::Tri;
+use super::mesh::{Tri, morton};
 use super::stroke_mesh::StrokeField;
-use super::triangulation::{Cdt, sector_keys, to_dvec, to_point};
+use super::triangulation::{Cdt, orientation, sector_keys, to_dvec, to_point};
 use super::{Canvas, CanvasError, ColorArcs};
 use crate::color::Rgba;
 use crate::stroke::Stroke;
@@ -62,23 +68,97 @@ pub(super) fn composite(
     stroke: &Stroke,
     contours: &Contours,
 ) -> Result<Canvas, CanvasError> {
-    match composite_in(canvas, stroke, contours, false)? {
-        Some(c) => Ok(c),
-        // Spade routed a new boundary through a point at the region's edge, whose neighbourhood
-        // the region does not hold: redo the stroke over the whole canvas (rare).
-        None => composite_in(canvas, stroke, contours, true)?
-            .ok_or_else(|| CanvasError::Triangulation("no region holds the stroke".into())),
+    for (attempt, &amount) in NUDGES.iter().enumerate() {
+        let nudged;
+        let contours = if attempt == 0 {
+            contours
+        } else {
+            nudged = nudge(contours, amount, attempt as u64, canvas.size);
+            &nudged
+        };
+        let outcome = match composite_in(canvas, stroke, contours, false)? {
+            // Spade routed a new boundary through a point at the region's edge, whose
+            // neighbourhood the region does not hold: redo the stroke over the whole canvas
+            // (rare).
+            Outcome::RingTouched => composite_in(canvas, stroke, contours, true)?,
+            outcome => outcome,
+        };
+        match outcome {
+            Outcome::Done(c) => return Ok(*c),
+            Outcome::RingTouched => {
+                return Err(CanvasError::Triangulation(
+                    "no region holds the stroke".into(),
+                ));
+            }
+            Outcome::Folded => {}
+        }
+    }
+    Err(CanvasError::Triangulation(
+        "the stroke's boundaries fold a triangle over at every try".into(),
+    ))
+}
+
+/// What one try at compositing gave.
+enum Outcome {
+    Done(Box<Canvas>),
+    /// A point whose arcs change lies on the region's ring, so the local result would be wrong.
+    RingTouched,
+    /// A new triangle is folded over (clockwise or flat by the exact predicate): a split point
+    /// that spade computed for a crossing of two nearly parallel boundaries rounded onto the
+    /// wrong side of a third point (soak SEED=5). Invisible, but the mesh would no longer be a
+    /// tiling, and the next stroke there could not retriangulate it.
+    Folded,
+}
+
+/// How far, in raster steps, the contour points move on each try: not at all first, then by
+/// amounts far below what a viewer at the stroke's zoom can see, which moves every crossing
+/// point and so its rounding.
+const NUDGES: [f64; 4] = [0.0, 1e-4, 1e-3, 1e-2];
+
+/// `contours` with every point off the canvas border moved by `amount` raster steps in a
+/// direction drawn from its index and `seed` (deterministic).
+fn nudge(contours: &Contours, amount: f64, seed: u64, size: DVec2) -> Contours {
+    let on_border = |p: DVec2| p.x == 0.0 || p.y == 0.0 || p.x == size.x || p.y == size.y;
+    let mut i = 0u64;
+    let mut direction = || {
+        // splitmix64
+        i += 1;
+        let mut z = (i ^ (seed << 40)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        let angle = (z >> 11) as f64 / (1u64 << 53) as f64 * std::f64::consts::TAU;
+        DVec2::new(angle.cos(), angle.sin())
+    };
+    let step = contours.grid_step * amount;
+    Contours {
+        shape: contours.shape,
+        grid_step: contours.grid_step,
+        contours: contours
+            .contours
+            .iter()
+            .map(|c| Contour {
+                level: c.level,
+                points: c
+                    .points
+                    .iter()
+                    .map(|&p| {
+                        let d = direction();
+                        if on_border(p) { p } else { p + d * step }
+                    })
+                    .collect(),
+            })
+            .collect(),
     }
 }
 
-/// Composites over the local region (or, with `whole`, over every triangle). `None` when a point
-/// whose arcs change lies on the region's ring, so the local result would be wrong.
+/// Composites over the local region (or, with `whole`, over every triangle).
 fn composite_in(
     canvas: &Canvas,
     stroke: &Stroke,
     contours: &Contours,
     whole: bool,
-) -> Result<Option<Canvas>, CanvasError> {
+) -> Result<Outcome, CanvasError> {
     let densified;
     let contours = if let Shape::Soft { inner_fraction } = contours.shape {
         densified = densify_soft(stroke, contours, inner_fraction, canvas.size);
@@ -107,22 +187,23 @@ fn composite_in(
     // Points on the ring inside the canvas: only part of their neighbourhood is in the region.
     let mut partial: HashSet<u32> = HashSet::new();
     let mut constraints: BTreeSet<(u32, u32)> = BTreeSet::new();
-    for t in region.values() {
-        let v = t.v;
-        for k in 0..3 {
-            let (a, b) = (v[k], v[(k + 1) % 3]);
-            let key = (a.min(b), a.max(b));
-            let twin = old_mesh.twin(a, b);
-            if !twin.is_some_and(|n| region.contains_key(&n)) {
-                ring.insert(key);
-                constraints.insert(key);
-                if twin.is_some() {
-                    partial.insert(a);
-                    partial.insert(b);
-                }
-            } else if old_edges.contains(&key) {
-                constraints.insert(key);
+    // An edge is inside the region when the region also holds its reverse; only the ring's
+    // edges need the mesh to tell the canvas border from a neighbour outside the region.
+    let directed: HashSet<(u32, u32)> = region
+        .values()
+        .flat_map(|t| (0..3).map(move |k| (t.v[k], t.v[(k + 1) % 3])))
+        .collect();
+    for &(a, b) in &directed {
+        let key = (a.min(b), a.max(b));
+        if !directed.contains(&(b, a)) {
+            ring.insert(key);
+            constraints.insert(key);
+            if old_mesh.twin(a, b).is_some() {
+                partial.insert(a);
+                partial.insert(b);
             }
+        } else if a < b && old_edges.contains(&key) {
+            constraints.insert(key);
         }
     }
     let verts: Vec<Point2<f64>> = local_ids.iter().map(|g| to_point(old_points[g])).collect();
@@ -171,12 +252,21 @@ fn composite_in(
         }
         let segments = if n == 2 { 1 } else { n };
         for i in 0..segments {
-            let (a, b) = (handles[i], handles[(i + 1) % n]);
-            for e in cdt.add_constraint_and_split(a, b, |p| p) {
+            for e in add_constraint(&mut cdt, handles[i], handles[(i + 1) % n])? {
                 for v in cdt.directed_edge(e).vertices() {
                     on_contour.insert(v.fix().index());
                 }
             }
+        }
+    }
+    // Also the ends of every constraint edge that is not an old one (split old boundaries
+    // count: their ends' arcs change), which covers pieces added by a retried call.
+    for e in cdt.undirected_edges().filter(|e| e.is_constraint_edge()) {
+        let [a, b] = e.vertices().map(|v| v.fix().index());
+        let (ga, gb) = (gid(a), gid(b));
+        if a >= old_count || b >= old_count || !constraints.contains(&(ga.min(gb), ga.max(gb))) {
+            on_contour.insert(a);
+            on_contour.insert(b);
         }
     }
 
@@ -209,7 +299,7 @@ fn composite_in(
     }
 
     if dirty.iter().any(|&l| partial.contains(&gid(l))) {
-        return Ok(None);
+        return Ok(Outcome::RingTouched);
     }
 
     // 3. Colours, and the boundary edge set.
@@ -223,6 +313,7 @@ fn composite_in(
     let mut arcs = canvas.arcs.clone();
     let mut edges = old_edges.clone();
     let mut hint = None;
+    let brush = stroke.brush.color;
     for &v in &dirty {
         let vh = cdt.vertex(FixedVertexHandle::from_index(v));
         let (g, x) = (gid(v), to_dvec(vh.position()));
@@ -231,9 +322,14 @@ fn composite_in(
         }
         let mut color_of = |face: FaceHandle<'_, InnerTag, _, _, _, _>| {
             let probe = centroid(face.positions().map(to_dvec));
+            let coverage = field.coverage(x, probe);
+            if coverage >= 1.0 && brush.alpha() >= 1.0 {
+                // An opaque brush hides whatever was there: no need to look.
+                return brush;
+            }
             let (below, at) = old_mesh.limit(old_edges, x, probe, hint);
             hint = at;
-            over_with_coverage(&field, stroke, x, probe, below)
+            over_with_coverage(brush, coverage, below)
         };
         let mut new_arcs = Vec::new();
         for e in vh.out_edges().filter(|e| e.is_constraint_edge()) {
@@ -261,6 +357,12 @@ fn composite_in(
     // 4. Replace the region's triangles by the new ones inside the ring.
     let keys = sector_keys(&cdt);
     let inside = faces_inside_ring(&cdt, &ring, &gid, dirty.iter().copied());
+    if inside
+        .iter()
+        .any(|&f| orientation(cdt.face(f).positions().map(to_dvec)) <= 0.0)
+    {
+        return Ok(Outcome::Folded);
+    }
     let mut new_tris = Vec::with_capacity(inside.len());
     let mut locals = Vec::with_capacity(inside.len());
     for f in inside {
@@ -294,14 +396,14 @@ fn composite_in(
             }
         }
     }
-    Ok(Some(Canvas {
+    Ok(Outcome::Done(Box::new(Canvas {
         size,
         background: canvas.background,
         points,
         edges,
         arcs,
         mesh,
-    }))
+    })))
 }
 
 /// The old triangles to retriangulate: every triangle that meets the stroke (its contours or
@@ -475,6 +577,34 @@ fn faces_inside_ring(
     out
 }
 
+/// Adds the constraint `a -> b`, splitting it and the old boundaries it crosses at their
+/// intersections (5.3).
+///
+/// Spade's splitting call can fail an internal assertion on nearly degenerate crossings (a
+/// split position it moves onto an "alternative" vertex from which the rest of the constraint is
+/// blocked; seen once in about 6,000 soak strokes at zoom 10^5). The triangulation is still
+/// valid when that assertion fires, and the pieces added so far stay constraints, so the call is
+/// caught and made again (it then starts from the new split vertices), and if that fails too,
+/// twice from the other end (which meets the crossing from the other side; this resolved the
+/// SEED=4 case that the same end could not). Four failures are an error: the stroke is refused
+/// and the document kept.
+fn add_constraint(
+    cdt: &mut Cdt,
+    a: FixedVertexHandle,
+    b: FixedVertexHandle,
+) -> Result<Vec<FixedDirectedEdgeHandle>, CanvasError> {
+    let mut last = String::new();
+    for (from, to) in [(a, b), (a, b), (b, a), (b, a)] {
+        match super::guard::quietly(|| cdt.add_constraint_and_split(from, to, |p| p)) {
+            Ok(edges) => return Ok(edges),
+            Err(what) => last = what,
+        }
+    }
+    Err(CanvasError::Triangulation(format!(
+        "a boundary could not be added: {last}"
+    )))
+}
+
 /// Fraction of the stroke's raster step within which a new point merges with an existing one
 /// (paper 6.2: nearly coincident vertices make slivers). At 10^-3 px the merge is invisible at the
 /// stroke's own zoom, and it scales with the zoom, so a deep-zoom stroke keeps its detail.
@@ -506,24 +636,13 @@ fn insert_point(cdt: &mut Cdt, p: DVec2, merge: f64) -> Result<FixedVertexHandle
         .map_err(|e| CanvasError::Triangulation(format!("{e:?} at {q:?}")))
 }
 
-/// The new colour of point `x` in the arc that holds `probe`: the stroke's coverage there
-/// (see the module docs) over `below`, the old colour there.
-fn over_with_coverage(
-    field: &StrokeField<'_>,
-    stroke: &Stroke,
-    x: DVec2,
-    probe: DVec2,
-    below: Rgba,
-) -> Rgba {
-    let coverage = field.coverage(x, probe);
+/// The new colour of a point in an arc: the brush at the stroke's coverage there (see the
+/// module docs) over `below`, the old colour there.
+fn over_with_coverage(brush: Rgba, coverage: f64, below: Rgba) -> Rgba {
     if coverage <= 0.0 {
         below
     } else {
-        stroke
-            .brush
-            .color
-            .with_coverage(coverage as f32)
-            .over(below)
+        brush.with_coverage(coverage as f32).over(below)
     }
 }
 
@@ -566,9 +685,22 @@ fn refine_falloff(
     let mut added = 0;
     let (lo, hi) = stroke.bounds();
     let mut corner_cache: HashMap<usize, Option<Rgba>> = HashMap::new();
+    // The first round looks at every face; a later one only at the faces around the points the
+    // round before inserted, because every face an insertion makes has the new point as a corner.
+    let mut faces: Vec<FixedFaceHandle<InnerTag>> = cdt.inner_faces().map(|f| f.fix()).collect();
+    // Along the Z-order curve, so that each walk in the old mesh starts next to its target.
+    let size = old_mesh_size(cdt);
+    let z = |cdt: &Cdt, f: FixedFaceHandle<InnerTag>| {
+        morton(
+            centroid(cdt.face(f).positions().map(to_dvec)) - size.0,
+            size.1,
+        )
+    };
+    faces.sort_by_cached_key(|&f| z(cdt, f));
     for _round in 0..4 {
         let mut todo = Vec::new();
-        for face in cdt.inner_faces() {
+        for &f in &faces {
+            let face = cdt.face(f);
             let p = face.positions().map(to_dvec);
             let c = centroid(p);
             if c.cmplt(lo).any() || c.cmpgt(hi).any() {
@@ -602,19 +734,31 @@ fn refine_falloff(
                 todo.push(c);
             }
         }
-        if todo.is_empty() {
-            return;
-        }
+        let mut inserted = Vec::new();
         for c in todo {
             if let PositionInTriangulation::OnFace(_) = cdt.locate(to_point(c))
-                && cdt.insert(to_point(c)).is_ok()
+                && let Ok(v) = cdt.insert(to_point(c))
             {
+                inserted.push(v);
                 added += 1;
                 if added >= MAX_FALLOFF_POINTS {
                     return;
                 }
             }
         }
+        let mut next: HashSet<FixedFaceHandle<InnerTag>> = HashSet::new();
+        for v in inserted {
+            next.extend(
+                cdt.vertex(v)
+                    .out_edges()
+                    .filter_map(|e| e.face().as_inner().map(|f| f.fix())),
+            );
+        }
+        if next.is_empty() {
+            return;
+        }
+        faces = next.into_iter().collect();
+        faces.sort_by_cached_key(|&f| z(cdt, f));
     }
 }
 
@@ -674,6 +818,18 @@ fn densify_soft(
         contours: contours_out,
         grid_step: contours.grid_step,
     }
+}
+
+/// The local triangulation's bounding box as (corner, size), for Z-order keys.
+fn old_mesh_size(cdt: &Cdt) -> (DVec2, DVec2) {
+    let mut lo = DVec2::splat(f64::INFINITY);
+    let mut hi = DVec2::splat(f64::NEG_INFINITY);
+    for v in cdt.vertices() {
+        let p = to_dvec(v.position());
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    (lo, (hi - lo).max(DVec2::splat(f64::MIN_POSITIVE)))
 }
 
 fn centroid(p: [DVec2; 3]) -> DVec2 {

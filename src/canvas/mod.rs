@@ -21,6 +21,7 @@ pub mod arcs;
 pub mod check;
 mod composite;
 pub mod delta;
+pub mod guard;
 pub mod mesh;
 pub mod stroke_mesh;
 pub mod triangulation;
@@ -261,24 +262,16 @@ impl Canvas {
     /// Composites `stroke` onto this canvas and returns the new canvas; `self` is untouched.
     ///
     /// A stroke wholly outside the canvas, or too thin to cover a pixel of its view, returns an
-    /// equal canvas. Invalid input is an error, and so is the (never observed) case of the
-    /// triangulator panicking on some geometry: that panic is caught here, so the document the
-    /// caller holds is never lost.
+    /// equal canvas. Invalid input is an error, and so is the triangulator panicking on some
+    /// geometry that compositing could not work around: that panic is caught here (see
+    /// [`guard`]), so the document the caller holds is never lost.
     pub fn paint(&self, stroke: &Stroke) -> Result<Canvas, CanvasError> {
         stroke.validate()?;
         let contours = vectorize::vectorize(stroke, self.size)?;
         if contours.contours.is_empty() {
             return Ok(self.clone());
         }
-        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            composite::composite(self, stroke, &contours)
-        }))
-        .unwrap_or_else(|panic| {
-            let what = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_default();
+        guard::quietly(|| composite::composite(self, stroke, &contours)).unwrap_or_else(|what| {
             Err(CanvasError::Triangulation(format!(
                 "internal failure, stroke not applied: {what}"
             )))

@@ -130,6 +130,14 @@ pub(crate) fn sector_keys(cdt: &Cdt) -> Vec<Option<u32>> {
 }
 
 /// Barycentric coordinates of `x` in triangle `p`, computed relative to `x` for precision.
+/// Twice the signed area of the triangle `p`, with the sign exact (Shewchuk's adaptive
+/// predicate): positive when counter-clockwise. A naive cross product can get the sign of a
+/// sliver a few ulps wide wrong.
+pub(crate) fn orientation(p: [DVec2; 3]) -> f64 {
+    let c = |q: DVec2| robust::Coord { x: q.x, y: q.y };
+    robust::orient2d(c(p[0]), c(p[1]), c(p[2]))
+}
+
 pub(crate) fn barycentric(p: [DVec2; 3], x: DVec2) -> [f64; 3] {
     let [a, b, c] = p.map(|q| q - x);
     let wa = b.perp_dot(c);
