@@ -1143,7 +1143,7 @@ fn three_strokes_trip_spades_split_from_one_end() {
 /// Soak SEED=2, step 6690 (the full script failed at its 16th stroke), shrunk to one thin soft
 /// stroke on a blank canvas: at its 0.5 px tip the two contours meet in a sliver whose two
 /// boundary edges at one corner are parallel to the last bit, so the check's angle rule could
-/// not place the corner; it now takes the arc that starts at the triangle's own edge there.
+/// not place the corner; the rule is now exact (`arcs::arc_key_of_corner`).
 #[test]
 fn a_thin_soft_tip_makes_a_sliver_between_parallel_boundaries() {
     replay_script(
@@ -1166,11 +1166,13 @@ fn a_crossing_on_a_straight_run_folds_a_sliver() {
     );
 }
 
-/// More of soak SEED=5's failures, shrunk, of the two classes above: a sliver between parallel
-/// boundaries (steps 14475, 19198) and spade's split assertion (steps 26209, 27492).
+/// More soak failures, shrunk, of the two classes above: a sliver between parallel boundaries
+/// (SEED=5 steps 14475, 19198; SEED=7 step 47, where the sliver's first edge is not a boundary,
+/// which made the check's rule exact) and spade's split assertion (SEED=5 steps 26209, 27492).
 #[test]
-fn more_slivers_and_split_assertions_from_seed_5() {
+fn more_slivers_and_split_assertions() {
     for script in [
+        include_str!("regressions/soak-seed7-step47.json"),
         include_str!("regressions/soak-seed5-step14475.json"),
         include_str!("regressions/soak-seed5-step19198.json"),
         include_str!("regressions/soak-seed5-step26209.json"),

@@ -59,42 +59,99 @@ impl ColorArcs {
     }
 }
 
-/// The paper's rule: the arc whose sector contains the direction `d` from `p` starts at the
-/// boundary edge nearest clockwise of it. `None` if the direction lies exactly
-/// along a boundary edge. Angles are compared with cross products, not `atan2`, so sectors a few
-/// ulps wide at extreme zoom are still told apart.
-pub(crate) fn arc_key_towards(
+/// The paper's rule for the arc that holds a triangle corner at `p` whose edges leave towards
+/// `next` and then, counter-clockwise, towards the third corner: the arc containing the
+/// triangle's sector starts at the boundary edge nearest clockwise of the edge `p -> next`, or
+/// at that edge itself when it is a boundary. `None` when `p` has no boundary edge (one arc).
+///
+/// Every comparison is Shewchuk's exact orientation predicate on the points themselves (no
+/// angle, no direction vector rounded into existence), so a sliver a few ulps wide, whose two
+/// edges at `p` agree to the last bit of a naive cross product, still resolves to the right arc
+/// (soak SEED=2 and SEED=7 found such slivers at thin soft tips).
+pub(crate) fn arc_key_of_corner(
     p: DVec2,
-    d: DVec2,
+    next: DVec2,
     boundaries: impl Iterator<Item = (u32, DVec2)>,
-) -> Option<Option<u32>> {
-    // Half-turn index of `e` measured clockwise from `d`: 0 within (0, pi), 1 at pi, 2 beyond.
-    let half = |e: DVec2| {
-        let s = d.perp_dot(e);
-        if s < 0.0 {
-            0
-        } else if s == 0.0 {
+) -> Option<u32> {
+    let orient = |a: DVec2, b: DVec2, c: DVec2| {
+        let k = |q: DVec2| robust::Coord { x: q.x, y: q.y };
+        robust::orient2d(k(a), k(b), k(c))
+    };
+    // Where `q` lies, turning clockwise from the ray p -> next: 0 on the ray, 1 within the
+    // half-turn to the right, 2 straight behind, 3 within the half-turn to the left.
+    let class = |q: DVec2| {
+        let o = orient(p, next, q);
+        if o < 0.0 {
             1
+        } else if o > 0.0 {
+            3
+        } else if (q - p).dot(next - p) > 0.0 {
+            0
         } else {
             2
         }
     };
-    let mut best: Option<(DVec2, u32)> = None;
+    let mut best: Option<(u8, DVec2, u32)> = None;
     for (b, q) in boundaries {
-        let e = q - p;
-        if d.perp_dot(e) == 0.0 && d.dot(e) > 0.0 {
-            return None;
-        }
+        let c = class(q);
         let better = match best {
             None => true,
-            Some((cur, _)) => {
-                let (h, hc) = (half(e), half(cur));
-                h < hc || (h == hc && e.perp_dot(cur) < 0.0)
+            Some((bc, bq, bb)) => {
+                c < bc
+                    || (c == bc
+                        && match c {
+                            // Within one open half-turn: nearer clockwise means `bq` is
+                            // clockwise of `q`.
+                            1 | 3 => orient(p, q, bq) < 0.0 || (orient(p, q, bq) == 0.0 && b < bb),
+                            _ => b < bb,
+                        })
             }
         };
         if better {
-            best = Some((e, b));
+            best = Some((c, q, b));
         }
     }
-    Some(best.map(|(_, b)| b))
+    best.map(|(_, _, b)| b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(p: (f64, f64), next: (f64, f64), around: &[(u32, (f64, f64))]) -> Option<u32> {
+        arc_key_of_corner(
+            DVec2::new(p.0, p.1),
+            DVec2::new(next.0, next.1),
+            around.iter().map(|&(b, q)| (b, DVec2::new(q.0, q.1))),
+        )
+    }
+
+    #[test]
+    fn nearest_clockwise_boundary_starts_the_arc() {
+        // Boundaries to the east (1), north (2) and south-west (3) of the origin.
+        let around = [(1, (1.0, 0.0)), (2, (0.0, 1.0)), (3, (-1.0, -1.0))];
+        // A corner whose first edge points north-east: the nearest clockwise boundary is east.
+        assert_eq!(key((0.0, 0.0), (1.0, 1.0), &around), Some(1));
+        // First edge west: clockwise of it come north-west... north (2).
+        assert_eq!(key((0.0, 0.0), (-1.0, 0.2), &around), Some(2));
+        // First edge south: clockwise of it comes south-west (3).
+        assert_eq!(key((0.0, 0.0), (0.0, -1.0), &around), Some(3));
+        // First edge along a boundary: that boundary.
+        assert_eq!(key((0.0, 0.0), (0.0, 2.0), &around), Some(2));
+        // No boundary: the single arc.
+        assert_eq!(key((0.0, 0.0), (1.0, 0.0), &[]), None);
+    }
+
+    #[test]
+    fn a_sliver_between_parallel_boundaries_resolves_exactly() {
+        // Soak SEED=7: point 181 with boundary edges to 180 and 182, and a triangle
+        // [190, 180, 181] whose corner at 181 is 1.4e-16 wide; its first edge (181 -> 190)
+        // is not a boundary and lies just clockwise of 181 -> 180, so the arc is 182's.
+        let p181 = (146.41972069222254, 31.63867561594615);
+        let p180 = (143.8061220215274, 31.479774728395967);
+        let p190 = (144.2214369690399, 31.50502493781509);
+        let p182 = (148.0, 31.8);
+        assert_eq!(key(p181, p190, &[(180, p180), (182, p182)]), Some(182));
+        assert_eq!(key(p181, p180, &[(180, p180), (182, p182)]), Some(180));
+    }
 }

@@ -13,15 +13,16 @@
 //! 4. the triangles tile the canvas: each has positive area, each interior edge is shared by two
 //!    triangles in opposite directions, the others lie on the canvas border, and the areas sum to
 //!    the canvas area;
-//! 5. every triangle corner resolves to exactly one arc by the paper's geometric rule (the arc
-//!    containing the direction to the centroid, found with angles, independently of the
-//!    topological rule the cache uses) and the cached corner colour is that arc's colour.
+//! 5. every triangle corner's cached colour is the colour of its arc by the paper's geometric
+//!    rule (the arc that starts at the boundary nearest clockwise of the corner's first edge,
+//!    found with exact orientation predicates, independently of the topological rule the cache
+//!    uses).
 
 use std::collections::{BTreeSet, HashMap};
 
 use glam::DVec2;
 
-use super::arcs::arc_key_towards;
+use super::arcs::arc_key_of_corner;
 use super::triangulation::orientation;
 use super::{Canvas, ColorArcs, Edge};
 use crate::color::Rgba;
@@ -64,8 +65,6 @@ pub enum CheckError {
     Gap(Edge),
     #[error("triangle areas sum to {sum}, the canvas area is {expected}")]
     Area { sum: f64, expected: f64 },
-    #[error("triangle {tri:?}: corner {point} points along a boundary edge, not into one arc")]
-    AmbiguousCorner { tri: [u32; 3], point: u32 },
     #[error("triangle {tri:?}: corner {point} is cached as {cached:?} but its arc has {arc:?}")]
     CornerColor {
         tri: [u32; 3],
@@ -264,22 +263,13 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
         let p = ids.map(|i| points[i as usize]);
         for k in 0..3 {
             let v = ids[k];
-            // Direction to the centroid, from differences only: rounding the centroid itself to
-            // absolute coordinates could put it on a boundary line at extreme zoom.
-            let d = ((p[(k + 1) % 3] - p[k]) + (p[(k + 2) % 3] - p[k])) / 3.0;
-            let around = || {
+            let key = arc_key_of_corner(
+                p[k],
+                p[(k + 1) % 3],
                 incident[v as usize]
                     .iter()
-                    .map(|&b| (b, points[b as usize]))
-            };
-            // In a sliver whose two edges at this corner are both boundaries and parallel to
-            // the last bit (a thin soft tip where the two contours meet), the direction to the
-            // centroid is numerically along one of them. The triangle then lies in the arc that
-            // starts at its own first edge, the only exact answer there is.
-            let next = ids[(k + 1) % 3];
-            let key = arc_key_towards(p[k], d, around())
-                .or_else(|| incident[v as usize].contains(&next).then_some(Some(next)))
-                .ok_or(CheckError::AmbiguousCorner { tri: ids, point: v })?;
+                    .map(|&b| (b, points[b as usize])),
+            );
             let arc = arcs[v as usize].color(key);
             if arc != cached[k] {
                 return Err(CheckError::CornerColor {

@@ -51,7 +51,7 @@ use spade::handles::{
 };
 use spade::{Point2, PositionInTriangulation, Triangulation as _};
 
-use super::arcs::arc_key_towards;
+use super::arcs::arc_key_of_corner;
 use super::mesh::{Tri, morton};
 use super::stroke_mesh::StrokeField;
 use super::triangulation::{Cdt, orientation, sector_keys, to_dvec, to_point};
@@ -377,9 +377,8 @@ fn composite_in(
                 // Points whose whole star is local: exact topological rule.
                 keys[edges_of[k].fix().index()].map(|l| gid(l as usize))
             } else {
-                let d = ((p[(k + 1) % 3] - p[k]) + (p[(k + 2) % 3] - p[k])) / 3.0;
                 let around = arcs_k.keys().flatten().map(|b| (b, points[&b]));
-                arc_key_towards(p[k], d, around).unwrap_or(arcs_k.0[0].0)
+                arc_key_of_corner(p[k], p[(k + 1) % 3], around)
             };
             c[k] = arcs_k.color(key);
         }

@@ -33,7 +33,7 @@ use glam::DVec2;
 use imbl::{OrdMap, OrdSet, ordmap, ordset};
 use serde::{Deserialize, Serialize};
 
-use super::arcs::arc_key_towards;
+use super::arcs::arc_key_of_corner;
 use super::mesh::{Mesh, Tri, morton};
 use super::{Canvas, CheckError, ColorArcs, Edge, MAX_CANVAS_SIZE};
 use crate::color::Rgba;
@@ -702,13 +702,7 @@ impl<'a> Lookup<'a> {
     /// rule (the one [`Canvas::check`] holds the cache to).
     fn corner(&mut self, v: [u32; 3], p: [DVec2; 3], k: usize) -> Result<Rgba, CheckError> {
         let x = self.vertex(v[k])?;
-        let d = ((p[(k + 1) % 3] - p[k]) + (p[(k + 2) % 3] - p[k])) / 3.0;
-        let key = arc_key_towards(p[k], d, self.around(&x).iter().copied()).ok_or(
-            CheckError::AmbiguousCorner {
-                tri: v,
-                point: v[k],
-            },
-        )?;
+        let key = arc_key_of_corner(p[k], p[(k + 1) % 3], self.around(&x).iter().copied());
         Ok(x.arcs.color(key))
     }
 }

@@ -7,7 +7,7 @@
 //! paper's "arc containing the direction to the centroid" (no triangle crosses a boundary, so a
 //! triangle's corner lies wholly within one arc) but needs no angle arithmetic, so it is exact
 //! at any zoom. Where only part of a point's neighbourhood is at hand, the paper's geometric
-//! rule (`arcs::arc_key_towards`) is used instead, with exact-sign cross products.
+//! rule (`arcs::arc_key_of_corner`) is used instead, with exact orientation predicates.
 
 use glam::DVec2;
 use imbl::OrdMap;
