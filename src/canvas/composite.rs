@@ -259,17 +259,6 @@ fn composite_in(
             }
         }
     }
-    // Also the ends of every constraint edge that is not an old one (split old boundaries
-    // count: their ends' arcs change), which covers pieces added by a retried call.
-    for e in cdt.undirected_edges().filter(|e| e.is_constraint_edge()) {
-        let [a, b] = e.vertices().map(|v| v.fix().index());
-        let (ga, gb) = (gid(a), gid(b));
-        if a >= old_count || b >= old_count || !constraints.contains(&(ga.min(gb), ga.max(gb))) {
-            on_contour.insert(a);
-            on_contour.insert(b);
-        }
-    }
-
     if let Shape::Soft { .. } = contours.shape {
         refine_falloff(
             &mut cdt,
@@ -288,6 +277,16 @@ fn composite_in(
             if e.is_constraint_edge() {
                 dirty.insert(e.to().fix().index());
             }
+        }
+    }
+    // Also the ends of every constraint edge that is not an old one (the pieces of split old
+    // boundaries, and any piece of a new one that a retried call added without returning it).
+    for e in cdt.undirected_edges().filter(|e| e.is_constraint_edge()) {
+        let [a, b] = e.vertices().map(|v| v.fix().index());
+        let (ga, gb) = (gid(a), gid(b));
+        if a >= old_count || b >= old_count || !constraints.contains(&(ga.min(gb), ga.max(gb))) {
+            dirty.insert(a);
+            dirty.insert(b);
         }
     }
     let (lo, hi) = stroke.bounds();
