@@ -336,7 +336,7 @@ pub fn segment_distance(p: DVec2, a: DVec2, b: DVec2, ra: f64, rb: f64) -> (f64,
 }
 
 /// 1 at `d <= inner`, 0 at `d >= outer`, linear between.
-fn ramp(d: f64, inner: f64, outer: f64) -> f64 {
+pub fn ramp(d: f64, inner: f64, outer: f64) -> f64 {
     if d <= inner {
         1.0
     } else if d >= outer {

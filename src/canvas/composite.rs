@@ -364,34 +364,60 @@ fn composite_in(
     }
     let mut new_tris = Vec::with_capacity(inside.len());
     let mut locals = Vec::with_capacity(inside.len());
+    let mut is_dirty = vec![false; cdt.num_vertices()];
+    for &l in &dirty {
+        is_dirty[l] = true;
+    }
+    // Per local point: its arcs, and (for points whose star is not all local) its boundary
+    // neighbours' positions, looked up once instead of once per corner.
+    type Around<'m> = (&'m ColorArcs, Vec<(u32, DVec2)>);
+    let mut around_of: Vec<Option<Around<'_>>> = vec![None; cdt.num_vertices()];
     for f in inside {
         let face = cdt.face(f);
         let edges_of = face.adjacent_edges();
-        let v = edges_of.map(|e| gid(e.from().fix().index()));
-        let p = v.map(|g| points[&g]);
+        let local = edges_of.map(|e| e.from().fix().index());
+        let v = local.map(gid);
+        let p = face.positions().map(to_dvec);
         let mut c = [Rgba::TRANSPARENT; 3];
         for k in 0..3 {
-            let arcs_k = &arcs[&v[k]];
-            let key = if dirty.contains(&edges_of[k].from().fix().index()) {
+            let (arcs_k, around) = around_of[local[k]].get_or_insert_with(|| {
+                let a = &arcs[&v[k]];
+                let around = if is_dirty[local[k]] {
+                    Vec::new()
+                } else {
+                    a.keys().flatten().map(|b| (b, points[&b])).collect()
+                };
+                (a, around)
+            });
+            let key = if is_dirty[local[k]] {
                 // Points whose whole star is local: exact topological rule.
                 keys[edges_of[k].fix().index()].map(|l| gid(l as usize))
             } else {
-                let around = arcs_k.keys().flatten().map(|b| (b, points[&b]));
-                arc_key_of_corner(p[k], p[(k + 1) % 3], around)
+                arc_key_of_corner(p[k], p[(k + 1) % 3], around.iter().copied())
             };
             c[k] = arcs_k.color(key);
         }
         new_tris.push(Tri { v, p, c });
-        locals.push(edges_of.map(|e| e.from().fix().index()));
+        locals.push(local);
     }
     let ids = mesh.replace(&region, new_tris);
-    // Each region point gets one of its new triangles as its entry into the mesh.
-    let mut entered: HashSet<usize> = HashSet::new();
-    for (t, local) in ids.into_iter().zip(locals) {
-        for l in local {
-            if entered.insert(l) {
-                mesh.set_vertex_tri(gid(l), t);
+    // Each region point needs one of its new triangles as its entry into the mesh; an old entry
+    // that is still one of them (a triangle that kept its id) is left alone.
+    let mut first: HashMap<usize, u64> = HashMap::new();
+    let mut still: HashSet<usize> = HashSet::new();
+    for (&t, local) in ids.iter().zip(&locals) {
+        for &l in local {
+            first.entry(l).or_insert(t);
+            if l < old_count && old_mesh.vertex_tri.get(&gid(l)) == Some(&t) {
+                still.insert(l);
             }
+        }
+    }
+    let mut entries: Vec<(usize, u64)> = first.into_iter().collect();
+    entries.sort_unstable();
+    for (l, t) in entries {
+        if !still.contains(&l) {
+            mesh.set_vertex_tri(gid(l), t);
         }
     }
     Ok(Outcome::Done(Box::new(Canvas {
@@ -410,7 +436,7 @@ fn composite_in(
 fn affected_region(
     canvas: &Canvas,
     contours: &Contours,
-    field: &StrokeField<'_>,
+    field: &StrokeField,
 ) -> Result<HashMap<u64, Tri>, CanvasError> {
     let mesh = &canvas.mesh;
     let cells = StrokeCells::new(contours, field);
@@ -473,7 +499,7 @@ struct StrokeCells {
 impl StrokeCells {
     const MAX_CELLS_PER_SIDE: usize = 64;
 
-    fn new(contours: &Contours, field: &StrokeField<'_>) -> StrokeCells {
+    fn new(contours: &Contours, field: &StrokeField) -> StrokeCells {
         let mut lo = DVec2::splat(f64::INFINITY);
         let mut hi = DVec2::splat(f64::NEG_INFINITY);
         for p in contours.contours.iter().flat_map(|c| &c.points) {
@@ -663,7 +689,7 @@ const MAX_FALLOFF_POINTS: usize = 20_000;
 fn refine_falloff(
     cdt: &mut Cdt,
     stroke: &Stroke,
-    field: &StrokeField<'_>,
+    field: &StrokeField,
     old_mesh: &super::mesh::Mesh,
     merge: f64,
 ) {
@@ -673,7 +699,7 @@ fn refine_falloff(
         let t = old_mesh.locate(p, *hint)?;
         *hint = Some(t);
         let below = old_mesh.eval(t, p);
-        let c = stroke.coverage(p);
+        let c = field.model_coverage(p);
         Some(if c > 0.0 {
             brush.with_coverage(c as f32).over(below)
         } else {
@@ -704,7 +730,7 @@ fn refine_falloff(
             if c.cmplt(lo).any() || c.cmpgt(hi).any() {
                 continue;
             }
-            let cov = stroke.coverage(c);
+            let cov = field.model_coverage(c);
             if !(cov > 0.0 && cov < 1.0 && field.in_outer(c)) {
                 continue;
             }

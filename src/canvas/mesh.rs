@@ -112,17 +112,33 @@ impl Mesh {
         }
     }
 
-    /// Replaces the triangles `old` by `new` and returns the new triangles' ids. The old ids are
-    /// reused first: they sit where the stroke is, so the tree nodes a stroke copies are the ones
-    /// it had to touch anyway, and an adjacency entry whose edge survives is overwritten in place
-    /// instead of removed and added again.
+    /// Replaces the triangles `old` by `new` and returns the new triangles' ids.
+    ///
+    /// Most of a region's triangles come back with the same corners (those outside the stroke,
+    /// and under it wherever no new boundary passes): such a triangle keeps its old id, so its
+    /// three adjacency entries stay as they are and, when its colours did not change either, it
+    /// is not written at all. Each write into these persistent maps copies a path of tree nodes,
+    /// so skipping the unchanged ones is most of the cost of a large stroke. The other new
+    /// triangles take the remaining old ids first (they sit where the stroke is, so the nodes
+    /// they copy are ones the stroke had to touch anyway), then fresh ones.
     pub(crate) fn replace(
         &mut self,
         old: &std::collections::HashMap<u64, Tri>,
         new: Vec<Tri>,
     ) -> Vec<u64> {
-        let mut ids: Vec<u64> = old.keys().copied().collect();
-        ids.sort_unstable();
+        // Corners rotated so the smallest id comes first (orientation kept).
+        let canonical = |v: [u32; 3]| {
+            let k = (0..3).min_by_key(|&k| v[k]).expect("three corners");
+            [v[k], v[(k + 1) % 3], v[(k + 2) % 3]]
+        };
+        let mut by_corners: std::collections::HashMap<[u32; 3], u64> =
+            old.iter().map(|(&id, t)| (canonical(t.v), id)).collect();
+        let mut out: Vec<Option<u64>> = new
+            .iter()
+            .map(|t| by_corners.remove(&canonical(t.v)))
+            .collect();
+        let mut spare: Vec<u64> = by_corners.into_values().collect();
+        spare.sort_unstable();
         let kept: std::collections::HashSet<(u32, u32)> = new
             .iter()
             .flat_map(|t| (0..3).map(move |k| (t.v[k], t.v[(k + 1) % 3])))
@@ -135,26 +151,37 @@ impl Mesh {
                 }
             }
         }
-        let n = new.len();
-        let mut out = Vec::with_capacity(n);
-        for (i, t) in new.into_iter().enumerate() {
-            let id = match ids.get(i) {
-                Some(&id) => id,
-                None => {
-                    self.next_tri += 1;
-                    self.next_tri - 1
+        let mut spare = spare.into_iter();
+        for (slot, t) in out.iter_mut().zip(new) {
+            match *slot {
+                Some(id) => {
+                    // Same corners, same id: the adjacency is already right.
+                    if old.get(&id) != Some(&t) {
+                        self.tris.insert(id, t);
+                    }
                 }
-            };
-            for k in 0..3 {
-                self.by_edge.insert((t.v[k], t.v[(k + 1) % 3]), id);
+                None => {
+                    let id = spare.next().unwrap_or_else(|| {
+                        self.next_tri += 1;
+                        self.next_tri - 1
+                    });
+                    for k in 0..3 {
+                        let e = (t.v[k], t.v[(k + 1) % 3]);
+                        if self.by_edge.get(&e) != Some(&id) {
+                            self.by_edge.insert(e, id);
+                        }
+                    }
+                    self.tris.insert(id, t);
+                    *slot = Some(id);
+                }
             }
-            self.tris.insert(id, t);
-            out.push(id);
         }
-        for id in ids.iter().skip(n) {
-            self.tris.remove(id);
+        for id in spare {
+            self.tris.remove(&id);
         }
-        out
+        out.into_iter()
+            .map(|id| id.expect("every new triangle has an id"))
+            .collect()
     }
 
     /// The triangle on the other side of the edge `a -> b` of some triangle (the one left of

@@ -17,7 +17,7 @@
 use glam::DVec2;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation as _};
 
-use crate::stroke::Stroke;
+use crate::stroke::{Stroke, ramp, segment_distance};
 use crate::vectorize::{Contour, Contours, Level, Shape};
 
 /// One loop's segments, bucketed by rows for fast even-odd queries.
@@ -89,21 +89,100 @@ impl LoopSet {
     }
 }
 
-/// The coverage field of one vectorized stroke.
-pub struct StrokeField<'a> {
-    stroke: &'a Stroke,
-    shape: Shape,
-    outer: LoopSet,
+/// The stroke's segments bucketed in a uniform grid over its bounds, so the brush model's
+/// coverage at a point looks only at the segments that can reach it. A segment reaches exactly
+/// the points within its radius, and every such point lies in its box grown by its larger
+/// radius, so the result equals [`Stroke::coverage`] bit for bit.
+struct SegmentGrid {
+    lo: DVec2,
+    cell: DVec2,
+    n: usize,
+    cells: Vec<Vec<u32>>,
+    segments: Vec<(DVec2, DVec2, f64, f64)>,
+    hardness: f64,
 }
 
-impl<'a> StrokeField<'a> {
-    pub fn new(stroke: &'a Stroke, contours: &Contours) -> StrokeField<'a> {
+impl SegmentGrid {
+    fn new(stroke: &Stroke) -> SegmentGrid {
+        let segments: Vec<_> = stroke.segments().collect();
+        let (lo, hi) = stroke.bounds();
+        let n = ((segments.len() as f64).sqrt().ceil() as usize).clamp(1, 64);
+        let cell = ((hi - lo) / n as f64).max(DVec2::splat(f64::MIN_POSITIVE));
+        let mut grid = SegmentGrid {
+            lo,
+            cell,
+            n,
+            cells: vec![Vec::new(); n * n],
+            segments,
+            hardness: stroke.hardness(),
+        };
+        for (i, &(a, b, ra, rb)) in grid.segments.iter().enumerate() {
+            let r = DVec2::splat(ra.max(rb));
+            let (x0, y0) = grid.index(a.min(b) - r);
+            let (x1, y1) = grid.index(a.max(b) + r);
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    grid.cells[y * n + x].push(i as u32);
+                }
+            }
+        }
+        grid
+    }
+
+    fn index(&self, p: DVec2) -> (usize, usize) {
+        let q = ((p - self.lo) / self.cell).floor();
+        let clamp = |v: f64| {
+            if v.is_nan() {
+                0
+            } else {
+                (v.max(0.0) as usize).min(self.n - 1)
+            }
+        };
+        (clamp(q.x), clamp(q.y))
+    }
+
+    /// [`Stroke::coverage`] at `p`.
+    fn coverage(&self, p: DVec2) -> f64 {
+        let (x, y) = self.index(p);
+        let h = self.hardness;
+        let mut best: f64 = 0.0;
+        for &i in &self.cells[y * self.n + x] {
+            let (a, b, ra, rb) = self.segments[i as usize];
+            let (d, r) = segment_distance(p, a, b, ra, rb);
+            let c = if h >= 1.0 {
+                if d <= r { 1.0 } else { 0.0 }
+            } else {
+                ramp(d, h * r, r)
+            };
+            best = best.max(c);
+            if best >= 1.0 {
+                break;
+            }
+        }
+        best
+    }
+}
+
+/// The coverage field of one vectorized stroke.
+pub struct StrokeField {
+    shape: Shape,
+    outer: LoopSet,
+    segments: SegmentGrid,
+}
+
+impl StrokeField {
+    pub fn new(stroke: &Stroke, contours: &Contours) -> StrokeField {
         let of = |level| contours.contours.iter().filter(move |c| c.level == level);
         StrokeField {
-            stroke,
             shape: contours.shape,
             outer: LoopSet::new(of(Level::Outer)),
+            segments: SegmentGrid::new(stroke),
         }
+    }
+
+    /// The brush model's coverage at `p` ([`Stroke::coverage`], faster).
+    pub fn model_coverage(&self, p: DVec2) -> f64 {
+        self.segments.coverage(p)
     }
 
     pub fn is_hard(&self) -> bool {
@@ -123,7 +202,7 @@ impl<'a> StrokeField<'a> {
         match self.shape {
             Shape::Hard => f64::from(u8::from(self.outer.contains(probe))),
             Shape::Soft { .. } if !self.outer.contains(probe) => 0.0,
-            Shape::Soft { .. } => self.stroke.coverage(x),
+            Shape::Soft { .. } => self.model_coverage(x),
         }
     }
 }
