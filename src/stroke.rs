@@ -256,21 +256,7 @@ impl Stroke {
 
     /// Coverage with the fully opaque core at `inner_fraction` of the radius (1 = hard edge).
     pub fn coverage_with(&self, p: DVec2, inner_fraction: f64) -> f64 {
-        let h = inner_fraction;
-        let mut best: f64 = 0.0;
-        for (a, b, ra, rb) in self.segments() {
-            let (d, r) = segment_distance(p, a, b, ra, rb);
-            let c = if h >= 1.0 {
-                if d <= r { 1.0 } else { 0.0 }
-            } else {
-                ramp(d, h * r, r)
-            };
-            best = best.max(c);
-            if best >= 1.0 {
-                break;
-            }
-        }
-        best
+        max_coverage(p, self.segments(), inner_fraction)
     }
 
     /// Signed distance-like field for the contour at radius fraction `fraction` (1 for the outer
@@ -335,8 +321,33 @@ pub fn segment_distance(p: DVec2, a: DVec2, b: DVec2, ra: f64, rb: f64) -> (f64,
     ((p - c).length(), ra + (rb - ra) * t)
 }
 
+/// The brush model's coverage at `p` from `segments` (`(a, b, r_a, r_b)`, see
+/// [`Stroke::segments`]) with the opaque core at `inner_fraction` of the radius: the maximum
+/// over the segments, stopping at full coverage.
+pub fn max_coverage(
+    p: DVec2,
+    segments: impl Iterator<Item = (DVec2, DVec2, f64, f64)>,
+    inner_fraction: f64,
+) -> f64 {
+    let h = inner_fraction;
+    let mut best: f64 = 0.0;
+    for (a, b, ra, rb) in segments {
+        let (d, r) = segment_distance(p, a, b, ra, rb);
+        let c = if h >= 1.0 {
+            if d <= r { 1.0 } else { 0.0 }
+        } else {
+            ramp(d, h * r, r)
+        };
+        best = best.max(c);
+        if best >= 1.0 {
+            break;
+        }
+    }
+    best
+}
+
 /// 1 at `d <= inner`, 0 at `d >= outer`, linear between.
-pub fn ramp(d: f64, inner: f64, outer: f64) -> f64 {
+fn ramp(d: f64, inner: f64, outer: f64) -> f64 {
     if d <= inner {
         1.0
     } else if d >= outer {

@@ -17,7 +17,7 @@
 use glam::DVec2;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation as _};
 
-use crate::stroke::{Stroke, ramp, segment_distance};
+use crate::stroke::{Stroke, max_coverage};
 use crate::vectorize::{Contour, Contours, Level, Shape};
 
 /// One loop's segments, bucketed by rows for fast even-odd queries.
@@ -144,22 +144,12 @@ impl SegmentGrid {
     /// [`Stroke::coverage`] at `p`.
     fn coverage(&self, p: DVec2) -> f64 {
         let (x, y) = self.index(p);
-        let h = self.hardness;
-        let mut best: f64 = 0.0;
-        for &i in &self.cells[y * self.n + x] {
-            let (a, b, ra, rb) = self.segments[i as usize];
-            let (d, r) = segment_distance(p, a, b, ra, rb);
-            let c = if h >= 1.0 {
-                if d <= r { 1.0 } else { 0.0 }
-            } else {
-                ramp(d, h * r, r)
-            };
-            best = best.max(c);
-            if best >= 1.0 {
-                break;
-            }
-        }
-        best
+        let cell = &self.cells[y * self.n + x];
+        max_coverage(
+            p,
+            cell.iter().map(|&i| self.segments[i as usize]),
+            self.hardness,
+        )
     }
 }
 
