@@ -22,6 +22,10 @@ use tripaint::render::image::Image;
 use tripaint::render::reference::near_hard_edge_mask;
 use tripaint::stroke::{Stroke, View};
 
+#[path = "support/json_schema.rs"]
+mod json_schema;
+use json_schema::{Required, check_schema, validate};
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -333,7 +337,7 @@ fn schema_is_well_formed() {
         schema["properties"]["canvas"]["properties"]["width"]["maximum"],
         json!(tripaint::canvas::MAX_CANVAS_SIZE)
     );
-    check_schema(&schema, &schema, "#");
+    check_schema(&schema, &schema, "#", Required::All);
     // The schema rejects what the format never contains.
     let base = json!({"version": 1, "canvas": {"width": 1, "height": 1, "background": [1, 1, 1, 1]},
                       "points": [{"id": 0, "x": 0, "y": 0}], "boundary_edges": [[0, 1]],
@@ -719,160 +723,4 @@ fn streamed_png_equals_the_in_memory_render() {
         err.to_string()
             .starts_with("cannot write PNG to /nonexistent-tripaint-dir/x.png: ")
     );
-}
-
-/// Every object schema is closed and requires only properties it defines; every `$ref`
-/// resolves.
-fn check_schema(root: &Value, s: &Value, at: &str) {
-    let Some(obj) = s.as_object() else {
-        assert!(
-            s.is_boolean(),
-            "{at}: a schema must be an object or a boolean"
-        );
-        return;
-    };
-    if obj.get("type") == Some(&json!("object")) {
-        assert_eq!(
-            obj.get("additionalProperties"),
-            Some(&json!(false)),
-            "{at}: not closed"
-        );
-        let props = obj["properties"].as_object().unwrap();
-        for r in obj["required"].as_array().unwrap() {
-            assert!(
-                props.contains_key(r.as_str().unwrap()),
-                "{at}: requires undefined {r}"
-            );
-        }
-        for p in props.keys() {
-            assert!(
-                obj["required"].as_array().unwrap().contains(&json!(p)),
-                "{at}: {p} is optional, but the export always writes every field"
-            );
-        }
-    }
-    if let Some(r) = obj.get("$ref") {
-        resolve(root, r.as_str().unwrap());
-    }
-    for (key, value) in obj {
-        match key.as_str() {
-            "properties" | "$defs" => {
-                for (k, v) in value.as_object().unwrap() {
-                    check_schema(root, v, &format!("{at}/{key}/{k}"));
-                }
-            }
-            "items" => check_schema(root, value, &format!("{at}/{key}")),
-            _ => {}
-        }
-    }
-}
-
-fn resolve<'a>(root: &'a Value, reference: &str) -> &'a Value {
-    let pointer = reference
-        .strip_prefix('#')
-        .unwrap_or_else(|| panic!("non-local $ref {reference}"));
-    root.pointer(pointer)
-        .unwrap_or_else(|| panic!("unresolved $ref {reference}"))
-}
-
-/// Validates `doc` against schema `s`: draft 2020-12 semantics for exactly the keywords the mesh
-/// schema uses; any other keyword panics, so the schema cannot rely on something unchecked.
-fn validate(root: &Value, s: &Value, doc: &Value, at: &str) -> Result<(), String> {
-    let obj = match s {
-        Value::Bool(true) => return Ok(()),
-        Value::Bool(false) => return Err(format!("{at}: not allowed")),
-        Value::Object(obj) => obj,
-        _ => panic!("{at}: bad schema"),
-    };
-    let fail = |why: String| Err(format!("{at}: {why}"));
-    for (key, k) in obj {
-        match key.as_str() {
-            "$schema" | "title" | "description" | "$defs" => {}
-            "$ref" => validate(root, resolve(root, k.as_str().unwrap()), doc, at)?,
-            "type" => {
-                let types: Vec<&str> = match k {
-                    Value::String(t) => vec![t.as_str()],
-                    Value::Array(ts) => ts.iter().map(|t| t.as_str().unwrap()).collect(),
-                    _ => panic!("{at}: bad type"),
-                };
-                let ok = types.iter().any(|t| match *t {
-                    "object" => doc.is_object(),
-                    "array" => doc.is_array(),
-                    "number" => doc.is_number(),
-                    "integer" => doc.as_f64().is_some_and(|v| v.fract() == 0.0),
-                    "null" => doc.is_null(),
-                    t => panic!("{at}: type {t}"),
-                });
-                if !ok {
-                    return fail(format!("expected {k}, got {doc}"));
-                }
-            }
-            "const" => {
-                let equal = match (k.as_f64(), doc.as_f64()) {
-                    (Some(a), Some(b)) => a == b,
-                    _ => k == doc,
-                };
-                if !equal {
-                    return fail(format!("expected {k}, got {doc}"));
-                }
-            }
-            "minimum" | "maximum" | "exclusiveMinimum" => {
-                let (Some(limit), Some(v)) = (k.as_f64(), doc.as_f64()) else {
-                    continue;
-                };
-                let ok = match key.as_str() {
-                    "minimum" => v >= limit,
-                    "maximum" => v <= limit,
-                    _ => v > limit,
-                };
-                if !ok {
-                    return fail(format!("{doc} violates {key} {k}"));
-                }
-            }
-            "required" => {
-                let Some(d) = doc.as_object() else { continue };
-                for r in k.as_array().unwrap() {
-                    if !d.contains_key(r.as_str().unwrap()) {
-                        return fail(format!("missing {r}"));
-                    }
-                }
-            }
-            "properties" => {
-                let Some(d) = doc.as_object() else { continue };
-                for (name, sub) in k.as_object().unwrap() {
-                    if let Some(v) = d.get(name) {
-                        validate(root, sub, v, &format!("{at}/{name}"))?;
-                    }
-                }
-            }
-            "additionalProperties" => {
-                let Some(d) = doc.as_object() else { continue };
-                let props = obj.get("properties").and_then(Value::as_object);
-                for (name, v) in d {
-                    if !props.is_some_and(|p| p.contains_key(name)) {
-                        validate(root, k, v, &format!("{at}/{name}"))?;
-                    }
-                }
-            }
-            "items" | "minItems" | "maxItems" => {
-                let Some(d) = doc.as_array() else { continue };
-                match key.as_str() {
-                    "items" => {
-                        for (i, v) in d.iter().enumerate() {
-                            validate(root, k, v, &format!("{at}/{i}"))?;
-                        }
-                    }
-                    "minItems" if (d.len() as u64) < k.as_u64().unwrap() => {
-                        return fail(format!("{} items, fewer than {k}", d.len()));
-                    }
-                    "maxItems" if d.len() as u64 > k.as_u64().unwrap() => {
-                        return fail(format!("{} items, more than {k}", d.len()));
-                    }
-                    _ => {}
-                }
-            }
-            other => panic!("{at}: keyword {other} is not supported by this test's validator"),
-        }
-    }
-    Ok(())
 }

@@ -1,13 +1,15 @@
 //! The example scripts parse, and the JSON Schema describes the format the parser reads.
 //!
-//! No JSON Schema validator crate is available, so this file has a small one for exactly the
-//! keywords the schema uses; it rejects any other keyword, so the schema cannot quietly rely on
-//! something that is not checked here.
+//! The schema is checked with the small validator in `support/json_schema.rs`.
 
 use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
 use tripaint::script::{Event, Script};
+
+#[path = "support/json_schema.rs"]
+mod json_schema;
+use json_schema::{Required, check_schema, validate};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -136,176 +138,7 @@ fn schema_is_well_formed() {
         schema["properties"]["canvas"]["properties"]["width"]["maximum"],
         json!(tripaint::script::MAX_CANVAS_SIZE)
     );
-    check_schema(&schema, &schema, "#");
-}
-
-/// Every object schema is closed and requires only properties it defines; every `$ref`
-/// resolves.
-fn check_schema(root: &Value, s: &Value, at: &str) {
-    let Some(obj) = s.as_object() else {
-        assert!(
-            s.is_boolean(),
-            "{at}: a schema must be an object or a boolean"
-        );
-        return;
-    };
-    if obj.get("type") == Some(&json!("object")) {
-        assert_eq!(
-            obj.get("additionalProperties"),
-            Some(&json!(false)),
-            "{at}: not closed"
-        );
-        let props = obj["properties"].as_object().unwrap();
-        for r in obj["required"].as_array().unwrap() {
-            assert!(
-                props.contains_key(r.as_str().unwrap()),
-                "{at}: requires undefined {r}"
-            );
-        }
-    }
-    if let Some(r) = obj.get("$ref") {
-        resolve(root, r.as_str().unwrap());
-    }
-    for (key, value) in obj {
-        match key.as_str() {
-            "properties" | "$defs" => {
-                for (k, v) in value.as_object().unwrap() {
-                    check_schema(root, v, &format!("{at}/{key}/{k}"));
-                }
-            }
-            "oneOf" | "prefixItems" => {
-                for (i, v) in value.as_array().unwrap().iter().enumerate() {
-                    check_schema(root, v, &format!("{at}/{key}/{i}"));
-                }
-            }
-            "items" | "additionalProperties" => check_schema(root, value, &format!("{at}/{key}")),
-            _ => {}
-        }
-    }
-}
-
-fn resolve<'a>(root: &'a Value, reference: &str) -> &'a Value {
-    let pointer = reference
-        .strip_prefix('#')
-        .unwrap_or_else(|| panic!("non-local $ref {reference}"));
-    root.pointer(pointer)
-        .unwrap_or_else(|| panic!("unresolved $ref {reference}"))
-}
-
-/// Validates `doc` against schema `s` (draft 2020-12 semantics for the keywords used).
-fn validate(root: &Value, s: &Value, doc: &Value, at: &str) -> Result<(), String> {
-    let obj = match s {
-        Value::Bool(true) => return Ok(()),
-        Value::Bool(false) => return Err(format!("{at}: not allowed")),
-        Value::Object(obj) => obj,
-        _ => panic!("{at}: bad schema"),
-    };
-    let fail = |why: String| Err(format!("{at}: {why}"));
-    for (key, k) in obj {
-        match key.as_str() {
-            "$schema" | "$id" | "title" | "description" | "$defs" => {}
-            "$ref" => validate(root, resolve(root, k.as_str().unwrap()), doc, at)?,
-            "type" => {
-                let ok = match k.as_str().unwrap() {
-                    "object" => doc.is_object(),
-                    "array" => doc.is_array(),
-                    "string" => doc.is_string(),
-                    "number" => doc.is_number(),
-                    "integer" => doc.as_f64().is_some_and(|v| v.fract() == 0.0),
-                    t => panic!("{at}: type {t}"),
-                };
-                if !ok {
-                    return fail(format!("expected {k}, got {doc}"));
-                }
-            }
-            "const" => {
-                let equal = match (k.as_f64(), doc.as_f64()) {
-                    (Some(a), Some(b)) => a == b,
-                    _ => k == doc,
-                };
-                if !equal {
-                    return fail(format!("expected {k}, got {doc}"));
-                }
-            }
-            "minimum" | "maximum" | "exclusiveMinimum" => {
-                let (Some(limit), Some(v)) = (k.as_f64(), doc.as_f64()) else {
-                    continue;
-                };
-                let ok = match key.as_str() {
-                    "minimum" => v >= limit,
-                    "maximum" => v <= limit,
-                    _ => v > limit,
-                };
-                if !ok {
-                    return fail(format!("{doc} violates {key} {k}"));
-                }
-            }
-            "required" => {
-                let Some(d) = doc.as_object() else { continue };
-                for r in k.as_array().unwrap() {
-                    if !d.contains_key(r.as_str().unwrap()) {
-                        return fail(format!("missing {r}"));
-                    }
-                }
-            }
-            "properties" => {
-                let Some(d) = doc.as_object() else { continue };
-                for (name, sub) in k.as_object().unwrap() {
-                    if let Some(v) = d.get(name) {
-                        validate(root, sub, v, &format!("{at}/{name}"))?;
-                    }
-                }
-            }
-            "additionalProperties" => {
-                let Some(d) = doc.as_object() else { continue };
-                let props = obj.get("properties").and_then(Value::as_object);
-                for (name, v) in d {
-                    if !props.is_some_and(|p| p.contains_key(name)) {
-                        validate(root, k, v, &format!("{at}/{name}"))?;
-                    }
-                }
-            }
-            "prefixItems" | "items" | "minItems" | "maxItems" => {
-                let Some(d) = doc.as_array() else { continue };
-                let prefix = obj.get("prefixItems").and_then(Value::as_array);
-                match key.as_str() {
-                    "prefixItems" => {
-                        for (i, (sub, v)) in prefix.unwrap().iter().zip(d).enumerate() {
-                            validate(root, sub, v, &format!("{at}/{i}"))?;
-                        }
-                    }
-                    "items" => {
-                        let skip = prefix.map_or(0, Vec::len);
-                        for (i, v) in d.iter().enumerate().skip(skip) {
-                            validate(root, k, v, &format!("{at}/{i}"))?;
-                        }
-                    }
-                    "minItems" if (d.len() as u64) < k.as_u64().unwrap() => {
-                        return fail(format!("{} items, fewer than {k}", d.len()));
-                    }
-                    "maxItems" if d.len() as u64 > k.as_u64().unwrap() => {
-                        return fail(format!("{} items, more than {k}", d.len()));
-                    }
-                    _ => {}
-                }
-            }
-            "oneOf" => {
-                let results: Vec<_> = k
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|sub| validate(root, sub, doc, at))
-                    .collect();
-                let passed = results.iter().filter(|r| r.is_ok()).count();
-                if passed != 1 {
-                    let why: Vec<_> = results.into_iter().filter_map(Result::err).collect();
-                    return fail(format!("matches {passed} of oneOf ({})", why.join("; ")));
-                }
-            }
-            other => panic!("{at}: keyword {other} is not supported by this test's validator"),
-        }
-    }
-    Ok(())
+    check_schema(&schema, &schema, "#", Required::Some);
 }
 
 const BASE: &str = r#"{"version": 1,
