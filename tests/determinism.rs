@@ -1,40 +1,18 @@
 //! Determinism (issue 6, item 4): the same script painted twice gives byte-identical `.tri`
 //! files, in process and through two runs of the binary, and the same snapshots.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use common::Scratch;
 use glam::DVec2;
 use tripaint::canvas::Canvas;
 use tripaint::color::Rgba;
 use tripaint::history::History;
 use tripaint::script::{CanvasSpec, Event, Script};
 use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
-
-/// A scratch folder under the system temp dir, removed on drop.
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!(
-            "tripaint-determinism-{}-{name}",
-            std::process::id()
-        ));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        Scratch(dir)
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn examples() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scripts");
@@ -172,7 +150,7 @@ fn assert_same_history(name: &str, a: &History, b: &History) {
 
 #[test]
 fn painting_twice_in_process_gives_identical_files() {
-    let dir = Scratch::new("in-process");
+    let dir = Scratch::new("determinism-in-process");
     for (name, _, script) in scripts(&dir) {
         let a = paint(&script);
         let b = paint(&script);
@@ -203,7 +181,7 @@ fn painting_twice_in_process_gives_identical_files() {
 
 #[test]
 fn two_runs_of_the_binary_give_identical_files() {
-    let dir = Scratch::new("binary");
+    let dir = Scratch::new("determinism-binary");
     for (name, path, script) in scripts(&dir) {
         let mut files = Vec::new();
         for run in 0..2 {

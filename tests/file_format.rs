@@ -18,54 +18,6 @@ use tripaint::history::History;
 use tripaint::io::{self, container};
 use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
 
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-    fn f(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next() % 1_000_000) as f64 / 1e6
-    }
-}
-
-fn env(name: &str, default: u64) -> u64 {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
-/// A temporary folder, removed at the end.
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!(
-            "tripaint-file-format-{name}-{}",
-            std::process::id()
-        ));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        Scratch(dir)
-    }
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 /// Hard or soft, opaque or translucent, at zoom 1, 10^3 or 10^9 (exactness at deep zoom).
 fn random_stroke(rng: &mut Rng) -> Stroke {
     let zoom = [1.0, 1.0, 1.0, 1e3, 1e9][rng.below(5)];
@@ -174,7 +126,7 @@ fn check_all(h: &History) -> Result<(), String> {
 #[test]
 fn random_histories_round_trip_exactly() {
     let seed = env("SEED", 7);
-    let dir = Scratch::new("round-trip");
+    let dir = Scratch::new("file-format-round-trip");
     let mut branched = false;
     for case in 0..3 {
         let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (case + 1));
@@ -875,7 +827,7 @@ fn mutate_delta(d: &mut SnapshotDelta, rng: &mut Rng, other: &Canvas) {
 
 #[test]
 fn saving_never_loses_the_old_file() {
-    let dir = Scratch::new("atomic");
+    let dir = Scratch::new("file-format-atomic");
     let h = golden_history();
     let path = dir.path("painting.tri");
     io::save(&h, &path).unwrap();

@@ -12,27 +12,6 @@ use tripaint::history::History;
 use tripaint::render::cpu::{RenderOptions, render};
 use tripaint::stroke::{BrushKind, Stroke, View};
 
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn f(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next() % 1_000_000) as f64 / 1e6
-    }
-}
-
-fn env(name: &str, default: u64) -> u64 {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
 fn random_stroke(rng: &mut Rng) -> Stroke {
     let c = (rng.f(50.0, 950.0), rng.f(50.0, 950.0));
     let pts: Vec<(f64, f64)> = (0..1 + rng.next() % 6)
