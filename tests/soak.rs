@@ -1168,10 +1168,13 @@ fn a_crossing_on_a_straight_run_folds_a_sliver() {
 
 /// More soak failures, shrunk, of the two classes above: a sliver between parallel boundaries
 /// (SEED=5 steps 14475, 19198; SEED=7 step 47, where the sliver's first edge is not a boundary,
-/// which made the check's rule exact) and spade's split assertion (SEED=5 steps 26209, 27492).
+/// which made the check's rule exact; SEED=12 step 26109, a contour spike on a 10 x 10 canvas
+/// whose two boundary edges differ by 1.8e-17 in cross product, which a naive one rounded to an
+/// "empty arc") and spade's split assertion (SEED=5 steps 26209, 27492).
 #[test]
 fn more_slivers_and_split_assertions() {
     for script in [
+        include_str!("regressions/soak-seed12-step26109.json"),
         include_str!("regressions/soak-seed7-step47.json"),
         include_str!("regressions/soak-seed5-step14475.json"),
         include_str!("regressions/soak-seed5-step19198.json"),

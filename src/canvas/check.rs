@@ -144,8 +144,9 @@ fn check_point_arcs(
     let p = points[point as usize];
     for (i, &a) in boundaries.iter().enumerate() {
         for &b in &boundaries[i + 1..] {
-            let (da, db) = (points[a as usize] - p, points[b as usize] - p);
-            if da.perp_dot(db) == 0.0 && da.dot(db) > 0.0 {
+            let (qa, qb) = (points[a as usize], points[b as usize]);
+            // Exactly collinear (a naive cross product rounds a spike's 1e-17 to zero).
+            if orientation([p, qa, qb]) == 0.0 && (qa - p).dot(qb - p) > 0.0 {
                 return Err(CheckError::EmptyArc { point, a, b });
             }
         }

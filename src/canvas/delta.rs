@@ -35,6 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use super::arcs::arc_key_of_corner;
 use super::mesh::{Mesh, Tri, morton};
+use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Edge, MAX_CANVAS_SIZE};
 use crate::color::Rgba;
 
@@ -358,14 +359,11 @@ impl Canvas {
                 });
             }
             let v = look.vertex(g)?;
-            let dirs: Vec<(u32, DVec2)> = look
-                .around(&v)
-                .iter()
-                .map(|&(b, q)| (b, q - v.pos))
-                .collect();
-            for (i, &(a, da)) in dirs.iter().enumerate() {
-                for &(b, db) in &dirs[i + 1..] {
-                    if da.perp_dot(db) == 0.0 && da.dot(db) > 0.0 {
+            let around = look.around(&v);
+            for (i, &(a, qa)) in around.iter().enumerate() {
+                for &(b, qb) in &around[i + 1..] {
+                    let (da, db) = (qa - v.pos, qb - v.pos);
+                    if orientation([v.pos, qa, qb]) == 0.0 && da.dot(db) > 0.0 {
                         return Err(CheckError::EmptyArc { point: g, a, b });
                     }
                 }
@@ -411,8 +409,7 @@ impl Canvas {
                     model: n as usize,
                 })?;
             }
-            let a2 = (p[1] - p[0]).perp_dot(p[2] - p[0]);
-            if a2.is_nan() || a2 <= 0.0 {
+            if p.iter().any(|q| !q.is_finite()) || orientation(p) <= 0.0 {
                 return Err(CheckError::DegenerateTriangle(v));
             }
             let mut c = [Rgba::TRANSPARENT; 3];
