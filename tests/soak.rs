@@ -1184,3 +1184,11 @@ fn more_slivers_and_split_assertions() {
         replay_script(script);
     }
 }
+
+/// Soak SEED=13, step 31270, shrunk to two strokes at zoom 10^12: the second stroke's new
+/// triangles folded over at every try, because nudges of 10^-4..10^-2 raster steps are below one
+/// ulp there; the nudges now move points by at least 1, 2, 4 ulps.
+#[test]
+fn a_fold_at_zoom_1e12_needs_nudges_of_whole_ulps() {
+    replay_script(include_str!("regressions/soak-seed13-step31270.json"));
+}

@@ -110,14 +110,16 @@ enum Outcome {
     Folded,
 }
 
-/// How far, in raster steps, the contour points move on each try: not at all first, then by
-/// amounts far below what a viewer at the stroke's zoom can see, which moves every crossing
-/// point and so its rounding.
-const NUDGES: [f64; 4] = [0.0, 1e-4, 1e-3, 1e-2];
+/// How far the contour points move on each try, as (raster steps, ulps of the coordinates):
+/// not at all first, then by amounts far below what a viewer at the stroke's zoom can see, which
+/// moves every crossing point and so its rounding. The larger of the two applies; near the zoom
+/// limit, where a raster step is only some 16 ulps, the ulps are what moves anything at all
+/// (soak SEED=13: a stroke at zoom 10^12 folded at every try of raster-step nudges alone).
+const NUDGES: [(f64, f64); 4] = [(0.0, 0.0), (1e-4, 1.0), (1e-3, 2.0), (1e-2, 4.0)];
 
-/// `contours` with every point off the canvas border moved by `amount` raster steps in a
+/// `contours` with every point off the canvas border moved by `amount` (see [`NUDGES`]) in a
 /// direction drawn from its index and `seed` (deterministic).
-fn nudge(contours: &Contours, amount: f64, seed: u64, size: DVec2) -> Contours {
+fn nudge(contours: &Contours, amount: (f64, f64), seed: u64, size: DVec2) -> Contours {
     let on_border = |p: DVec2| p.x == 0.0 || p.y == 0.0 || p.x == size.x || p.y == size.y;
     let mut i = 0u64;
     let mut direction = || {
@@ -130,7 +132,10 @@ fn nudge(contours: &Contours, amount: f64, seed: u64, size: DVec2) -> Contours {
         let angle = (z >> 11) as f64 / (1u64 << 53) as f64 * std::f64::consts::TAU;
         DVec2::new(angle.cos(), angle.sin())
     };
-    let step = contours.grid_step * amount;
+    let step = |p: DVec2| {
+        let ulp = p.abs().max_element() * f64::EPSILON;
+        (contours.grid_step * amount.0).max(ulp * amount.1)
+    };
     Contours {
         shape: contours.shape,
         grid_step: contours.grid_step,
@@ -144,7 +149,7 @@ fn nudge(contours: &Contours, amount: f64, seed: u64, size: DVec2) -> Contours {
                     .iter()
                     .map(|&p| {
                         let d = direction();
-                        if on_border(p) { p } else { p + d * step }
+                        if on_border(p) { p } else { p + d * step(p) }
                     })
                     .collect(),
             })
