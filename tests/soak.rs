@@ -1118,7 +1118,8 @@ fn a_boundary_routed_through_the_region_ring() {
 
 /// Soak SEED=5, step 1204, shrunk to two strokes at zoom 10^4 and 10^5: spade's splitting call
 /// failed its assertion `!previous_region.is_empty() || from == final_vertex` (also seen by the
-/// shrinker at SEED=4). The compositor now catches that and makes the call once more.
+/// shrinker at SEED=4). The compositor now catches that, drops the half-edited triangulation
+/// and redoes the stroke with its contours nudged (or walked the other way).
 #[test]
 fn a_deep_soft_stroke_over_a_dot_trips_spades_split() {
     replay_script(
@@ -1129,7 +1130,7 @@ fn a_deep_soft_stroke_over_a_dot_trips_spades_split() {
 }
 
 /// Soak SEED=4, step 1820, as the shrinker left it (three strokes): the same spade assertion,
-/// which twice more from the same end did not get past; from the other end it does.
+/// which nudging alone does not get past; with the contours walked the other way it does.
 #[test]
 fn three_strokes_trip_spades_split_from_one_end() {
     replay_script(

@@ -17,8 +17,8 @@
 //!    new point within 10^-3 px of an old one is merged with it, so no degenerate sliver is made.
 //!    Where spade still trips over a near-degenerate crossing (an internal assertion, or a split
 //!    point rounded onto the wrong side so that a sliver folds over, which the exact orientation
-//!    predicate catches), the constraint is retried, and then the whole stroke with its contours
-//!    nudged by 10^-4 to 10^-2 of a raster step; see [`add_constraint`] and [`Outcome::Folded`].
+//!    predicate catches), the stroke is redone from the old canvas with its contours nudged by
+//!    far less than a pixel; see [`add_constraint`] and [`Outcome::Retry`].
 //! 2. **Which points change.** Every point on a new constraint, every point whose boundary
 //!    edges changed (the ends of split boundaries), and every old point inside the stroke's outer
 //!    contour.
@@ -90,11 +90,11 @@ pub(super) fn composite(
                     "no region holds the stroke".into(),
                 ));
             }
-            Outcome::Folded => {}
+            Outcome::Retry => {}
         }
     }
     Err(CanvasError::Triangulation(
-        "the stroke's boundaries fold a triangle over at every try".into(),
+        "the stroke's boundaries meet too degenerately to triangulate, at every try".into(),
     ))
 }
 
@@ -103,23 +103,33 @@ enum Outcome {
     Done(Box<Canvas>),
     /// A point whose arcs change lies on the region's ring, so the local result would be wrong.
     RingTouched,
-    /// A new triangle is folded over (clockwise or flat by the exact predicate): a split point
-    /// that spade computed for a crossing of two nearly parallel boundaries rounded onto the
-    /// wrong side of a third point (soak SEED=5). Invisible, but the mesh would no longer be a
-    /// tiling, and the next stroke there could not retriangulate it.
-    Folded,
+    /// The triangulator tripped over a near-degenerate crossing: its splitting call panicked
+    /// (see [`add_constraint`]), or a new triangle is folded over (clockwise or flat by the
+    /// exact predicate: a split point that spade computed for a crossing of two nearly parallel
+    /// boundaries rounded onto the wrong side of a third point, soak SEED=5; invisible, but the
+    /// mesh would no longer be a tiling, and the next stroke there could not retriangulate it).
+    /// The stroke is redone with its contours nudged.
+    Retry,
 }
 
-/// How far the contour points move on each try, as (raster steps, ulps of the coordinates):
+/// How each try moves the contour points, as (raster steps, ulps of the coordinates, reversed):
 /// not at all first, then by amounts far below what a viewer at the stroke's zoom can see, which
-/// moves every crossing point and so its rounding. The larger of the two applies; near the zoom
-/// limit, where a raster step is only some 16 ulps, the ulps are what moves anything at all
-/// (soak SEED=13: a stroke at zoom 10^12 folded at every try of raster-step nudges alone).
-const NUDGES: [(f64, f64); 4] = [(0.0, 0.0), (1e-4, 1.0), (1e-3, 2.0), (1e-2, 4.0)];
+/// moves every crossing point and so its rounding. The larger of the two distances applies; near
+/// the zoom limit, where a raster step is only some 16 ulps, the ulps are what moves anything at
+/// all (soak SEED=13: a stroke at zoom 10^12 folded at every try of raster-step nudges alone).
+/// `reversed` walks every contour the other way, so each boundary meets its crossings from the
+/// other end (soak SEED=4: one crossing spade could only take from one side).
+const NUDGES: [(f64, f64, bool); 5] = [
+    (0.0, 0.0, false),
+    (0.0, 0.0, true),
+    (1e-4, 1.0, false),
+    (1e-3, 2.0, true),
+    (1e-2, 4.0, false),
+];
 
-/// `contours` with every point off the canvas border moved by `amount` (see [`NUDGES`]) in a
-/// direction drawn from its index and `seed` (deterministic).
-fn nudge(contours: &Contours, amount: (f64, f64), seed: u64, size: DVec2) -> Contours {
+/// `contours` with every point off the canvas border moved as [`NUDGES`] says, in a direction
+/// drawn from its index and `seed` (deterministic).
+fn nudge(contours: &Contours, amount: (f64, f64, bool), seed: u64, size: DVec2) -> Contours {
     let on_border = |p: DVec2| p.x == 0.0 || p.y == 0.0 || p.x == size.x || p.y == size.y;
     let mut i = 0u64;
     let mut direction = || {
@@ -142,16 +152,22 @@ fn nudge(contours: &Contours, amount: (f64, f64), seed: u64, size: DVec2) -> Con
         contours: contours
             .contours
             .iter()
-            .map(|c| Contour {
-                level: c.level,
-                points: c
+            .map(|c| {
+                let mut points: Vec<DVec2> = c
                     .points
                     .iter()
                     .map(|&p| {
                         let d = direction();
                         if on_border(p) { p } else { p + d * step(p) }
                     })
-                    .collect(),
+                    .collect();
+                if amount.2 {
+                    points.reverse();
+                }
+                Contour {
+                    level: c.level,
+                    points,
+                }
             })
             .collect(),
     }
@@ -257,7 +273,10 @@ fn composite_in(
         }
         let segments = if n == 2 { 1 } else { n };
         for i in 0..segments {
-            for e in add_constraint(&mut cdt, handles[i], handles[(i + 1) % n])? {
+            let Some(edges) = add_constraint(&mut cdt, handles[i], handles[(i + 1) % n]) else {
+                return Ok(Outcome::Retry);
+            };
+            for e in edges {
                 for v in cdt.directed_edge(e).vertices() {
                     on_contour.insert(v.fix().index());
                 }
@@ -365,7 +384,7 @@ fn composite_in(
         .iter()
         .any(|&f| orientation(cdt.face(f).positions().map(to_dvec)) <= 0.0)
     {
-        return Ok(Outcome::Folded);
+        return Ok(Outcome::Retry);
     }
     let mut new_tris = Vec::with_capacity(inside.len());
     let mut locals = Vec::with_capacity(inside.len());
@@ -607,31 +626,20 @@ fn faces_inside_ring(
 }
 
 /// Adds the constraint `a -> b`, splitting it and the old boundaries it crosses at their
-/// intersections (5.3).
+/// intersections (5.3); `None` when spade panicked.
 ///
 /// Spade's splitting call can fail an internal assertion on nearly degenerate crossings (a
 /// split position it moves onto an "alternative" vertex from which the rest of the constraint is
-/// blocked; seen once in about 6,000 soak strokes at zoom 10^5). The triangulation is still
-/// valid when that assertion fires, and the pieces added so far stay constraints, so the call is
-/// caught and made again (it then starts from the new split vertices), and if that fails too,
-/// twice from the other end (which meets the crossing from the other side; this resolved the
-/// SEED=4 case that the same end could not). Four failures are an error: the stroke is refused
-/// and the document kept.
+/// blocked; about once in 6,000 soak strokes at deep zoom). The triangulation is then half
+/// edited: calling spade on it again once looped forever inside `add_constraint_and_split`
+/// (soak SEED=14), so it is dropped and the stroke is redone from the old canvas with its
+/// contours nudged (see [`Outcome::Retry`]).
 fn add_constraint(
     cdt: &mut Cdt,
     a: FixedVertexHandle,
     b: FixedVertexHandle,
-) -> Result<Vec<FixedDirectedEdgeHandle>, CanvasError> {
-    let mut last = String::new();
-    for (from, to) in [(a, b), (a, b), (b, a), (b, a)] {
-        match super::guard::quietly(|| cdt.add_constraint_and_split(from, to, |p| p)) {
-            Ok(edges) => return Ok(edges),
-            Err(what) => last = what,
-        }
-    }
-    Err(CanvasError::Triangulation(format!(
-        "a boundary could not be added: {last}"
-    )))
+) -> Option<Vec<FixedDirectedEdgeHandle>> {
+    super::guard::quietly(|| cdt.add_constraint_and_split(a, b, |p| p)).ok()
 }
 
 /// Fraction of the stroke's raster step within which a new point merges with an existing one
