@@ -1193,3 +1193,11 @@ fn more_slivers_and_split_assertions() {
 fn a_fold_at_zoom_1e12_needs_nudges_of_whole_ulps() {
     replay_script(include_str!("regressions/soak-seed13-step31270.json"));
 }
+
+/// Soak SEED=16, step 2108, shrunk to five strokes: a zoom-10^8 dot over strokes painted at
+/// 10^11 and 10^12 on the left border; spade's split assertion fired at every try until the
+/// contour segments were cut into 8 pieces.
+#[test]
+fn a_dot_over_much_deeper_strokes_needs_shorter_segments() {
+    replay_script(include_str!("regressions/soak-seed16-step2108.json"));
+}

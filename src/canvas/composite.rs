@@ -112,24 +112,29 @@ enum Outcome {
     Retry,
 }
 
-/// How each try moves the contour points, as (raster steps, ulps of the coordinates, reversed):
-/// not at all first, then by amounts far below what a viewer at the stroke's zoom can see, which
-/// moves every crossing point and so its rounding. The larger of the two distances applies; near
-/// the zoom limit, where a raster step is only some 16 ulps, the ulps are what moves anything at
-/// all (soak SEED=13: a stroke at zoom 10^12 folded at every try of raster-step nudges alone).
-/// `reversed` walks every contour the other way, so each boundary meets its crossings from the
-/// other end (soak SEED=4: one crossing spade could only take from one side).
-const NUDGES: [(f64, f64, bool); 5] = [
-    (0.0, 0.0, false),
-    (0.0, 0.0, true),
-    (1e-4, 1.0, false),
-    (1e-3, 2.0, true),
-    (1e-2, 4.0, false),
+/// How each try moves the contour points, as (raster steps, ulps of the coordinates, reversed,
+/// pieces): not at all first, then by amounts far below what a viewer at the stroke's zoom can
+/// see, which moves every crossing point and so its rounding. The larger of the two distances
+/// applies; near the zoom limit, where a raster step is only some 16 ulps, the ulps are what
+/// moves anything at all (soak SEED=13: a stroke at zoom 10^12 folded at every try of
+/// raster-step nudges alone). `reversed` walks every contour the other way, so each boundary
+/// meets its crossings from the other end (soak SEED=4: one crossing spade could only take from
+/// one side). `pieces` splits every contour segment, so the crossings of a segment laid over
+/// geometry from far deeper zooms are taken a few at a time (soak SEED=16: a zoom-10^8 dot over
+/// strokes at 10^11 and 10^12 needed 8).
+const NUDGES: [(f64, f64, bool, usize); 7] = [
+    (0.0, 0.0, false, 1),
+    (0.0, 0.0, true, 1),
+    (1e-4, 1.0, false, 1),
+    (1e-3, 2.0, true, 1),
+    (1e-2, 4.0, false, 1),
+    (1e-2, 4.0, true, 3),
+    (1e-1, 16.0, false, 8),
 ];
 
 /// `contours` with every point off the canvas border moved as [`NUDGES`] says, in a direction
 /// drawn from its index and `seed` (deterministic).
-fn nudge(contours: &Contours, amount: (f64, f64, bool), seed: u64, size: DVec2) -> Contours {
+fn nudge(contours: &Contours, amount: (f64, f64, bool, usize), seed: u64, size: DVec2) -> Contours {
     let on_border = |p: DVec2| p.x == 0.0 || p.y == 0.0 || p.x == size.x || p.y == size.y;
     let mut i = 0u64;
     let mut direction = || {
@@ -161,6 +166,22 @@ fn nudge(contours: &Contours, amount: (f64, f64, bool), seed: u64, size: DVec2) 
                         if on_border(p) { p } else { p + d * step(p) }
                     })
                     .collect();
+                if amount.3 > 1 {
+                    // Split every segment into `amount.3` pieces (not along the canvas border,
+                    // where the points must stay exactly on it).
+                    let n = points.len();
+                    let mut split = Vec::with_capacity(n * amount.3);
+                    for i in 0..n {
+                        let (a, b) = (points[i], points[(i + 1) % n]);
+                        split.push(a);
+                        if n > 1 && !(on_border(a) && on_border(b)) {
+                            for k in 1..amount.3 {
+                                split.push(a + (b - a) * (k as f64 / amount.3 as f64));
+                            }
+                        }
+                    }
+                    points = split;
+                }
                 if amount.2 {
                     points.reverse();
                 }
