@@ -102,7 +102,10 @@ pub(crate) fn arc_key_of_corner(
                         && match c {
                             // Within one open half-turn: nearer clockwise means `bq` is
                             // clockwise of `q`.
-                            1 | 3 => orient(p, q, bq) < 0.0 || (orient(p, q, bq) == 0.0 && b < bb),
+                            1 | 3 => {
+                                let o = orient(p, q, bq);
+                                o < 0.0 || (o == 0.0 && b < bb)
+                            }
                             _ => b < bb,
                         })
             }
