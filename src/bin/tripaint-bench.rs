@@ -220,14 +220,20 @@ fn memory(strokes: usize, keep: bool) -> Value {
     }
 }
 
-fn undo_redo_jump() -> Value {
-    let mut rng = Rng(7);
+/// A history of `strokes` zooming strokes from the generator seeded with `seed`.
+fn zooming_history(seed: u64, strokes: usize) -> History {
+    let mut rng = Rng(seed);
     let mut history = History::new(blank());
-    for _ in 0..200 {
+    for _ in 0..strokes {
         history
             .paint(random_stroke(&mut rng, true))
             .expect("stroke paints");
     }
+    history
+}
+
+fn undo_redo_jump() -> Value {
+    let mut history = zooming_history(7, 200);
     let n = 1_000_000u32;
     let t = Instant::now();
     for _ in 0..n {
@@ -247,13 +253,7 @@ fn undo_redo_jump() -> Value {
 /// history, structural (skipping shared subtrees) against a naive full comparison.
 fn diffs(strokes: usize) -> Value {
     use tripaint::diff::{diff, naive_diff};
-    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
-    let mut history = History::new(blank());
-    for _ in 0..strokes {
-        history
-            .paint(random_stroke(&mut rng, true))
-            .expect("stroke paints");
-    }
+    let history = zooming_history(0x9E37_79B9_7F4A_7C15, strokes);
     let time = |f: &mut dyn FnMut()| {
         let t = Instant::now();
         f();
@@ -296,13 +296,7 @@ fn diffs(strokes: usize) -> Value {
 /// The `.tri` file of a 1000-zooming-stroke history: its size against the final snapshot saved
 /// alone plus the stroke inputs, and save and load times (median of 5).
 fn file(strokes: usize) -> Value {
-    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
-    let mut history = History::new(blank());
-    for _ in 0..strokes {
-        history
-            .paint(random_stroke(&mut rng, true))
-            .expect("stroke paints");
-    }
+    let history = zooming_history(0x9E37_79B9_7F4A_7C15, strokes);
     let dir = std::env::temp_dir();
     let path = dir.join(format!("tripaint-bench-{}.tri", std::process::id()));
     let alone_path = dir.join(format!("tripaint-bench-{}-alone.tri", std::process::id()));
