@@ -14,6 +14,10 @@
 //! * `SOAK_SECONDS`: stop early after this much wall time (the run reports how far it got).
 //! * `SOAK_SHRINK` (default 1): on a failure, drop earlier strokes one run at a time while the
 //!   failure persists, to get a small reproduction.
+//! * `SOAK_WATCHDOG` (default 600 s; 0 turns it off): a step that takes longer is taken for a
+//!   hang: the stroke it was painting is written as a script (`seedN-stepM-hang.json`, the
+//!   document's strokes plus that stroke) and the process aborts, so a hang is reproducible
+//!   instead of a process that stops reporting.
 //!
 //! Each step is one of: a valid stroke (plain, or one of the degenerate kinds below), a stroke
 //! with a NaN or infinite value injected (it must be rejected with an error and the document
@@ -34,6 +38,8 @@
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use glam::DVec2;
@@ -544,6 +550,7 @@ struct Soak {
     trace: bool,
     last_kind: &'static str,
     failures: Vec<Failure>,
+    watch: Arc<Watch>,
     // Counters for the summary.
     strokes: usize,
     changed: usize,
@@ -577,6 +584,7 @@ impl Soak {
             trace: env_or("SOAK_TRACE", 0) != 0,
             last_kind: "",
             failures: Vec::new(),
+            watch: Arc::new(Watch::default()),
             strokes: 0,
             changed: 0,
             rejected_poison: 0,
@@ -630,7 +638,9 @@ impl Soak {
             eprintln!("  the document's strokes: {}", s.display());
         }
         if self.shrink && stroke.is_some() {
+            self.watch.shrinking.store(true, Ordering::Relaxed);
             let small = shrink(&self.spec, all);
+            self.watch.shrinking.store(false, Ordering::Relaxed);
             let name = format!("seed{}-step{}-shrunk.json", self.seed, self.step);
             if let Some(s) = write_script(&name, &self.spec, &small) {
                 eprintln!(
@@ -671,6 +681,11 @@ impl Soak {
                 Some(stroke),
             );
             return;
+        }
+        if let Ok(mut pending) = self.watch.pending.lock() {
+            let mut strokes = path_strokes(&self.history);
+            strokes.push(stroke.clone());
+            *pending = Some((self.spec.clone(), strokes));
         }
         let before = self.history.current().clone();
         match self.history.paint(stroke.clone()) {
@@ -785,6 +800,10 @@ impl Soak {
 
     fn step(&mut self) {
         self.step += 1;
+        self.watch.step.store(self.step, Ordering::Relaxed);
+        if let Ok(mut pending) = self.watch.pending.lock() {
+            *pending = None;
+        }
         if self.doc_strokes >= self.doc_limit {
             // Every document ends with a save and load.
             self.save_load();
@@ -844,16 +863,69 @@ impl Soak {
     }
 }
 
+/// What the watchdog thread sees of the run: the step in progress and, while a stroke is being
+/// painted, the script that reproduces it.
+#[derive(Default)]
+struct Watch {
+    step: AtomicU64,
+    pending: Mutex<Option<(CanvasSpec, Vec<Stroke>)>>,
+    /// Set while a failure is being shrunk (many replays in one step, not a hang).
+    shrinking: AtomicBool,
+}
+
+/// Aborts the process when one step takes longer than `limit`, after writing the stroke in
+/// progress as a script.
+fn start_watchdog(watch: Arc<Watch>, seed: u64, limit: Duration) {
+    std::thread::spawn(move || {
+        let mut seen = watch.step.load(Ordering::Relaxed);
+        let mut since = Instant::now();
+        loop {
+            std::thread::sleep(Duration::from_secs(1).min(limit));
+            let now = watch.step.load(Ordering::Relaxed);
+            if now != seen || watch.shrinking.load(Ordering::Relaxed) {
+                (seen, since) = (now, Instant::now());
+                continue;
+            }
+            if since.elapsed() < limit {
+                continue;
+            }
+            eprintln!(
+                "SOAK HANG seed {seed} step {now}: no progress for {:.0} s",
+                since.elapsed().as_secs_f64()
+            );
+            let pending = watch.pending.lock().ok().and_then(|p| p.clone());
+            match pending {
+                Some((spec, strokes)) => {
+                    let name = format!("seed{seed}-step{now}-hang.json");
+                    match write_script(&name, &spec, &strokes) {
+                        Some(path) => eprintln!("  the stroke in progress: {}", path.display()),
+                        None => eprintln!("  the script could not be written"),
+                    }
+                }
+                None => eprintln!("  (the step was not a stroke)"),
+            }
+            std::process::abort();
+        }
+    });
+}
+
 #[test]
 fn soak() {
     let seed: u64 = env_or("SEED", 1);
     let strokes: usize = env_or("STROKES", 400);
+    // Spade's assertions, caught and handled by compositing, stay silent; anything else prints
+    // one line (and the step that panicked reports it as a failure).
+    tripaint::canvas::guard::install_quiet_hook("soak");
     let limit = std::env::var("SOAK_SECONDS")
         .ok()
         .map(|s| Duration::from_secs_f64(s.parse().expect("SOAK_SECONDS")));
     let file =
         std::env::temp_dir().join(format!("tripaint-soak-{}-{seed}.tri", std::process::id()));
     let mut soak = Soak::new(seed, file.clone());
+    let watchdog: u64 = env_or("SOAK_WATCHDOG", 600);
+    if watchdog > 0 {
+        start_watchdog(soak.watch.clone(), seed, Duration::from_secs(watchdog));
+    }
     soak.new_document();
     let started = Instant::now();
     let mut last_report = Instant::now();
