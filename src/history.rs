@@ -5,7 +5,7 @@
 //! recently visited child, jump to any snapshot; each is O(1), a pointer moves, because every
 //! snapshot is a complete [`Canvas`] value that shares its structure with its parent.
 
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use crate::canvas::{Canvas, CanvasError};
 use crate::stroke::Stroke;
@@ -22,6 +22,24 @@ pub struct Node {
     pub children: Vec<SnapshotId>,
     /// The child that redo follows.
     pub redo_child: Option<SnapshotId>,
+    /// The file format's encoding of this snapshot's canvas against its parent, kept once a
+    /// save computed it or a load read it, so that the next save encodes only the snapshots
+    /// made since (see `io::v2`). A node's canvas and parent never change, so it never goes
+    /// stale.
+    pub(crate) encoded: EncodedBody,
+}
+
+/// Bytes cached by the file format for one snapshot (see [`Node`]); empty until a save or load.
+#[derive(Clone, Default)]
+pub(crate) struct EncodedBody(pub(crate) OnceLock<Arc<[u8]>>);
+
+impl std::fmt::Debug for EncodedBody {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0.get() {
+            Some(b) => write!(f, "EncodedBody({} bytes)", b.len()),
+            None => f.write_str("EncodedBody(not yet)"),
+        }
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -46,6 +64,7 @@ impl History {
             stroke: None,
             children: Vec::new(),
             redo_child: None,
+            encoded: EncodedBody::default(),
         };
         History {
             nodes: vec![root],
@@ -69,6 +88,22 @@ impl History {
 
     pub fn canvas(&self, id: SnapshotId) -> Result<&Canvas, HistoryError> {
         Ok(&self.node(id)?.canvas)
+    }
+
+    /// Seeds the file format's cache of snapshot `id` (see [`Node`]); kept if already set.
+    pub(crate) fn cache_encoded(&self, id: SnapshotId, bytes: Arc<[u8]>) {
+        if let Some(n) = self.nodes.get(id as usize) {
+            let _ = n.encoded.0.set(bytes);
+        }
+    }
+
+    /// Empties every snapshot's cached file encoding, so the next save computes them all (the
+    /// benchmark's cold save).
+    #[doc(hidden)]
+    pub fn forget_encodings(&mut self) {
+        for n in &mut self.nodes {
+            n.encoded = EncodedBody::default();
+        }
     }
 
     /// Number of snapshots, the blank canvas included.
@@ -113,6 +148,7 @@ impl History {
             stroke,
             children: Vec::new(),
             redo_child: None,
+            encoded: EncodedBody::default(),
         });
         let p = &mut self.nodes[parent as usize];
         p.children.push(id);

@@ -184,6 +184,20 @@ fn random_histories_round_trip_exactly() {
             a.identical(&b),
             "case {case}: a stroke after reloading paints differently"
         );
+        // Editing after a load (an undo changes a redo child, painting adds a branch): the
+        // next save reuses the encodings the load cached for the old snapshots and writes
+        // exactly what encoding everything afresh writes.
+        let mut edited = back.clone();
+        edited.undo();
+        edited.paint(random_stroke(&mut rng)).unwrap();
+        let warm = io::v2::encode(&edited);
+        let mut cold = edited.clone();
+        cold.forget_encodings();
+        assert!(
+            warm == io::v2::encode(&cold),
+            "case {case}: a warm save differs"
+        );
+        assert_same(&edited, &io::v2::decode(&path, &warm, |_, _| {}).unwrap());
     }
     assert!(branched, "seed {seed}: no history branched");
     let leftovers: Vec<_> = std::fs::read_dir(&dir.0)
@@ -427,6 +441,15 @@ fn golden_files_of_every_version_load() {
             // Redo children are recorded from version 2 on.
             assert_eq!(h.node(4).unwrap().redo_child, Some(5));
             assert_eq!(h.node(1).unwrap().redo_child, Some(4));
+        }
+        if version == io::FORMAT_VERSION {
+            // Saved again, a file of the current version comes back byte for byte (the save
+            // writes the snapshot bodies the load kept, behind freshly encoded headers).
+            let bytes = std::fs::read(&path).unwrap();
+            assert!(
+                io::v2::encode(&h) == bytes,
+                "v{version} saved again differs"
+            );
         }
     }
 }

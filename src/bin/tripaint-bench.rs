@@ -7,6 +7,7 @@
 //! cargo run --release --bin tripaint-bench -- memory 1000 keep|drop
 //! cargo run --release --bin tripaint-bench -- diff 1000
 //! cargo run --release --bin tripaint-bench -- file
+//! cargo run --release --bin tripaint-bench -- save OUT.tri [1000]   # the benchmark's painting, to profile load
 //! ```
 //! It lives in `src/bin` rather than `examples/` so that it builds without the test-only
 //! `imbl/small-chunks` feature (shrunk tree nodes) that dev-dependencies turn on.
@@ -178,7 +179,22 @@ fn scaling() -> Value {
             })
             .collect();
         ms.sort_by(f64::total_cmp);
-        rows.push(json!({"canvas_strokes": target, "median_ms": percentile(&ms, 0.5), "points": canvas.stats().points}));
+        // What the stroke had to touch: the points it recoloured or added and the triangles it
+        // replaced. The commit's cost follows these, so they say whether a slower commit
+        // is a bigger canvas or a denser spot under the same stroke.
+        let painted = canvas.paint(&fixed).expect("fixed stroke paints");
+        let d = painted.delta_from(&canvas).expect("a child of its parent");
+        let median = percentile(&ms, 0.5);
+        let touched = d.arcs_changed.len() + d.tris_removed.len() + d.tris_added.len();
+        rows.push(json!({
+            "canvas_strokes": target,
+            "median_ms": median,
+            "points": canvas.stats().points,
+            "points_with_new_arcs": d.arcs_changed.len(),
+            "triangles_removed": d.tris_removed.len(),
+            "triangles_added": d.tris_added.len(),
+            "us_per_touched_item": median * 1e3 / touched.max(1) as f64,
+        }));
     }
     let base = rows[0]["median_ms"].as_f64().unwrap_or(1.0);
     let worst = rows
@@ -294,7 +310,8 @@ fn diffs(strokes: usize) -> Value {
 }
 
 /// The `.tri` file of a 1000-zooming-stroke history: its size against the final snapshot saved
-/// alone plus the stroke inputs, and save and load times (median of 5).
+/// alone plus the stroke inputs, load time, and save times (median of 5 each): cold (every
+/// snapshot encoded afresh), after one more stroke and after a load (encodings kept).
 fn file(strokes: usize) -> Value {
     let history = zooming_history(0x9E37_79B9_7F4A_7C15, strokes);
     let dir = std::env::temp_dir();
@@ -304,15 +321,39 @@ fn file(strokes: usize) -> Value {
         v.sort_by(f64::total_cmp);
         percentile(&v, 0.5)
     };
+    let timed_save = |h: &History| {
+        let t = Instant::now();
+        tripaint::io::save(h, &path).expect("saves");
+        t.elapsed().as_secs_f64() * 1e3
+    };
+    // Cold: every snapshot encoded (its delta computed) afresh, as the first save of a
+    // painting session does.
     let save_ms = median(
         (0..5)
             .map(|_| {
-                let t = Instant::now();
-                tripaint::io::save(&history, &path).expect("saves");
-                t.elapsed().as_secs_f64() * 1e3
+                let mut cold = history.clone();
+                cold.forget_encodings();
+                timed_save(&cold)
             })
             .collect(),
     );
+    // Warm: what a save costs in an editor that saves as it goes, one more stroke since the
+    // last save (the other snapshots' encodings are kept from it).
+    let mut rng = Rng(0x5A7E);
+    let mut going_on = history.clone();
+    timed_save(&going_on);
+    let save_after_a_stroke_ms = median(
+        (0..5)
+            .map(|_| {
+                going_on
+                    .paint(random_stroke(&mut rng, true))
+                    .expect("stroke paints");
+                timed_save(&going_on)
+            })
+            .collect(),
+    );
+    drop(going_on);
+    tripaint::io::save(&history, &path).expect("saves");
     let mut loaded = None;
     let mut load_times = Vec::new();
     for _ in 0..5 {
@@ -323,6 +364,8 @@ fn file(strokes: usize) -> Value {
     }
     let load_ms = median(load_times);
     let loaded = loaded.expect("loaded");
+    // Opened and saved again unchanged: the load kept every snapshot's encoding.
+    let save_after_load_ms = median((0..5).map(|_| timed_save(&loaded)).collect());
     let exact = history
         .timeline()
         .zip(loaded.timeline())
@@ -364,6 +407,8 @@ fn file(strokes: usize) -> Value {
         "stroke_input_bytes": stroke_bytes,
         "ratio": file_bytes as f64 / (alone_bytes + stroke_bytes) as f64,
         "save_ms": save_ms,
+        "save_after_a_stroke_ms": save_after_a_stroke_ms,
+        "save_after_load_ms": save_after_load_ms,
         "load_ms": load_ms,
         "round_trip_exact": exact,
         "deltas_that_apply": deltas_apply,
@@ -394,6 +439,18 @@ fn main() {
         "undo" => undo_redo_jump(),
         "diff" => diffs(n(1, 1000)),
         "file" => file(n(1, 1000)),
+        "save" => {
+            let Some(path) = arg(1) else {
+                eprintln!("tripaint-bench: save needs a file name");
+                std::process::exit(2);
+            };
+            let history = zooming_history(0x9E37_79B9_7F4A_7C15, n(2, 1000));
+            if let Err(e) = tripaint::io::save(&history, std::path::Path::new(path)) {
+                eprintln!("tripaint-bench: {e}");
+                std::process::exit(1);
+            }
+            json!({"file": path, "snapshots": history.len()})
+        }
         "all" => {
             let keep = memory_in_child(1000, true);
             let drop = memory_in_child(1000, false);
@@ -410,7 +467,7 @@ fn main() {
         }
         other => {
             eprintln!(
-                "tripaint-bench: unknown benchmark `{other}` (all, commits, scaling, memory, undo, diff, file)"
+                "tripaint-bench: unknown benchmark `{other}` (all, commits, scaling, memory, undo, diff, file, save)"
             );
             std::process::exit(2);
         }

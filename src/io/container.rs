@@ -83,6 +83,25 @@ fn chunk_crc(tag: [u8; 4], len: u64, payload: &[u8]) -> u32 {
     crc32_update(crc, payload)
 }
 
+/// One chunk's bytes (tag, length, CRC, payload), the payload being the concatenation of
+/// `parts`.
+pub fn encode_chunk(tag: [u8; 4], parts: &[&[u8]]) -> Vec<u8> {
+    let len: usize = parts.iter().map(|p| p.len()).sum();
+    let mut crc = crc32_update(0, &tag);
+    crc = crc32_update(crc, &(len as u64).to_le_bytes());
+    for p in parts {
+        crc = crc32_update(crc, p);
+    }
+    let mut out = Vec::with_capacity(16 + len);
+    out.extend_from_slice(&tag);
+    out.extend_from_slice(&(len as u64).to_le_bytes());
+    out.extend_from_slice(&crc.to_le_bytes());
+    for p in parts {
+        out.extend_from_slice(p);
+    }
+    out
+}
+
 /// Builds a file in memory: header, chunks, then `END `.
 pub struct Writer {
     bytes: Vec<u8>,
@@ -97,12 +116,17 @@ impl Writer {
     }
 
     pub fn chunk(&mut self, tag: [u8; 4], payload: &[u8]) {
-        let len = payload.len() as u64;
-        self.bytes.extend_from_slice(&tag);
-        self.bytes.extend_from_slice(&len.to_le_bytes());
-        self.bytes
-            .extend_from_slice(&chunk_crc(tag, len, payload).to_le_bytes());
-        self.bytes.extend_from_slice(payload);
+        self.chunk_of_parts(tag, &[payload]);
+    }
+
+    /// A chunk whose payload is the concatenation of `parts` (written without joining them).
+    pub fn chunk_of_parts(&mut self, tag: [u8; 4], parts: &[&[u8]]) {
+        self.bytes.extend(encode_chunk(tag, parts));
+    }
+
+    /// Appends chunks encoded elsewhere with [`encode_chunk`] (on another thread, say).
+    pub fn encoded_chunks(&mut self, chunks: &[u8]) {
+        self.bytes.extend_from_slice(chunks);
     }
 
     pub fn finish(mut self) -> Vec<u8> {

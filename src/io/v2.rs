@@ -291,8 +291,28 @@ fn body(history: &History, node: &Node) -> BodyV2 {
     }
 }
 
+/// The fields of a [`SnapV2`] before its body. bincode encodes a struct as its fields in order,
+/// so a `SNAP` payload is this encoding followed by the body's (a unit test holds this).
+#[derive(Serialize, Deserialize)]
+struct SnapPrefixV2 {
+    id: u64,
+    parent: Option<u64>,
+    redo_child: Option<u64>,
+    stroke: Option<StrokeV0>,
+}
+
+/// The encoded body of `node`, computed once per node (the expensive part of a save: a
+/// structural diff of the canvas against its parent) and kept in the node's cache, where a
+/// load also leaves the bytes it read.
+fn cached_body<'a>(history: &History, node: &'a Node) -> &'a [u8] {
+    node.encoded
+        .0
+        .get_or_init(|| encode_value(&body(history, node)).into())
+}
+
 /// The whole history in format version 2. The snapshots are independent of one another here,
-/// so they are encoded on several threads.
+/// so they are encoded on several threads; a snapshot already saved or loaded once costs only
+/// a copy of its cached body.
 pub fn encode(history: &History) -> Vec<u8> {
     let root = history.canvas(0).expect("the root always exists");
     let mut w = Writer::new(MAGIC, VERSION);
@@ -305,14 +325,20 @@ pub fn encode(history: &History) -> Vec<u8> {
     };
     w.chunk(container::HEAD, &encode_value(&head));
     let nodes: Vec<(SnapshotId, &Node)> = history.timeline().collect();
-    let snap = |&(id, node): &(SnapshotId, &Node)| {
-        encode_value(&SnapV2 {
-            id,
-            parent: node.parent,
-            redo_child: node.redo_child,
-            stroke: node.stroke.as_deref().map(StrokeV0::from),
-            body: body(history, node),
-        })
+    // The chunks of a run of snapshots, back to back.
+    let encode_run = |run: &[(SnapshotId, &Node)]| {
+        let mut out = Vec::new();
+        for &(id, node) in run {
+            let prefix = encode_value(&SnapPrefixV2 {
+                id,
+                parent: node.parent,
+                redo_child: node.redo_child,
+                stroke: node.stroke.as_deref().map(StrokeV0::from),
+            });
+            let body = cached_body(history, node);
+            out.extend(container::encode_chunk(container::SNAP, &[&prefix, body]));
+        }
+        out
     };
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
@@ -320,20 +346,17 @@ pub fn encode(history: &History) -> Vec<u8> {
         .min(nodes.len() / 32)
         .max(1);
     if threads == 1 {
-        for n in &nodes {
-            w.chunk(container::SNAP, &snap(n));
-        }
+        w.encoded_chunks(&encode_run(&nodes));
     } else {
+        // Runs of similar cost: new snapshots (no cached body yet) dominate.
         let per = nodes.len().div_ceil(threads);
         std::thread::scope(|s| {
             let parts: Vec<_> = nodes
                 .chunks(per)
-                .map(|part| s.spawn(move || part.iter().map(snap).collect::<Vec<_>>()))
+                .map(|run| s.spawn(move || encode_run(run)))
                 .collect();
             for part in parts {
-                for payload in part.join().expect("encoding plain data does not panic") {
-                    w.chunk(container::SNAP, &payload);
-                }
+                w.encoded_chunks(&part.join().expect("encoding plain data does not panic"));
             }
         });
     }
@@ -362,6 +385,8 @@ enum Item {
 
 /// A `SNAP` chunk with its deltas unpacked (or why they cannot be).
 struct Decoded {
+    /// The body as stored, kept as the snapshot's cached encoding when it applies as stored.
+    body_bytes: Option<Arc<[u8]>>,
     id: u64,
     parent: Option<u64>,
     redo_child: Option<u64>,
@@ -403,7 +428,7 @@ fn read_chunks(bytes: &[u8], out: std::sync::mpsc::SyncSender<Result<Item, Strin
             }),
             container::SNAP => decode_value::<SnapV2>(&chunk).map(|s| Item::Snap {
                 name: chunk.name(),
-                snap: Box::new(decoded(s)),
+                snap: Box::new(decoded(s, body_bytes(chunk.payload))),
             }),
             _ => continue, // END, or a chunk of a later minor addition: skipped.
         };
@@ -414,8 +439,17 @@ fn read_chunks(bytes: &[u8], out: std::sync::mpsc::SyncSender<Result<Item, Strin
     }
 }
 
-fn decoded(s: SnapV2) -> Decoded {
+/// The body's bytes in a `SNAP` payload that decoded as a whole: what follows the prefix.
+fn body_bytes(payload: &[u8]) -> Option<Arc<[u8]>> {
+    let config = bincode::config::standard().with_limit::<DECODE_LIMIT>();
+    let (_, used): (SnapPrefixV2, usize) =
+        bincode::serde::decode_from_slice(payload, config).ok()?;
+    payload.get(used..).map(Arc::from)
+}
+
+fn decoded(s: SnapV2, body_bytes: Option<Arc<[u8]>>) -> Decoded {
     Decoded {
+        body_bytes,
         id: s.id,
         parent: s.parent,
         redo_child: s.redo_child,
@@ -558,9 +592,11 @@ fn add_snapshot(
                 "the root's size or background differs from the header's".into(),
             ));
         }
-        return Ok(History::new(
-            full(size, background, delta).map_err(corrupt)?,
-        ));
+        let history = History::new(full(size, background, delta).map_err(corrupt)?);
+        if let Some(bytes) = snap.body_bytes {
+            history.cache_encoded(0, bytes);
+        }
+        return Ok(history);
     };
     let parent = snap.parent.ok_or_else(|| corrupt("no parent".into()))?;
     if parent >= id {
@@ -590,6 +626,7 @@ fn add_snapshot(
     };
     // A stored canvas that does not fit is rebuilt from its stroke, which the pipeline paints
     // deterministically: only when that fails too is the snapshot lost, and then so is the load.
+    let as_stored = stored.is_ok();
     let canvas = match stored {
         Ok(canvas) => canvas,
         Err(why) => base.paint(&stroke).map_err(|error| match why.is_empty() {
@@ -602,6 +639,74 @@ fn add_snapshot(
         })?,
     };
     history.jump(parent).map_err(|e| corrupt(e.to_string()))?;
-    history.push(canvas, Some(Arc::new(stroke)));
+    let id = history.push(canvas, Some(Arc::new(stroke)));
+    // A body that applied as stored is a valid encoding of this snapshot against its parent;
+    // one that fell back to a replay is not, and the next save encodes it afresh.
+    if let (true, Some(bytes)) = (as_stored, snap.body_bytes) {
+        history.cache_encoded(id, bytes);
+    }
     Ok(history)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stroke::{Brush, BrushKind, Sample, View};
+
+    /// The save writes a `SNAP` payload as the prefix's encoding followed by the body's; that
+    /// must be exactly the encoding of the whole [`SnapV2`], which readers decode.
+    #[test]
+    fn a_snap_payload_is_its_prefix_then_its_body() {
+        let blank = Canvas::blank(100.0, 100.0, Rgba::WHITE).unwrap();
+        let stroke = Stroke {
+            brush: Brush {
+                kind: BrushKind::Soft { hardness: 0.3 },
+                radius: 7.0,
+                color: Rgba::new(0.2, 0.4, 0.6, 0.5),
+            },
+            view: View {
+                center: DVec2::new(50.0, 50.0),
+                zoom: 1.0,
+                width: 100,
+                height: 100,
+            },
+            samples: vec![Sample::new(30.0, 40.0), Sample::new(60.0, 55.0)],
+        };
+        let mut history = History::new(blank);
+        history.paint(stroke.clone()).unwrap();
+        history.undo();
+        let node = history.node(1).unwrap();
+        let body = body(&history, node);
+        assert!(matches!(body, BodyV2::Delta(_)));
+        for (id, parent, redo_child, stroke) in [
+            (1, Some(0), None, Some(StrokeV0::from(&stroke))),
+            (0, None, Some(1), None),
+            (
+                u64::MAX,
+                Some(u64::MAX - 1),
+                Some(7),
+                Some(StrokeV0::from(&stroke)),
+            ),
+        ] {
+            let whole = encode_value(&SnapV2 {
+                id,
+                parent,
+                redo_child,
+                stroke: stroke.clone(),
+                body: body.clone(),
+            });
+            let mut parts = encode_value(&SnapPrefixV2 {
+                id,
+                parent,
+                redo_child,
+                stroke,
+            });
+            parts.extend(encode_value(&body));
+            assert_eq!(whole, parts);
+            assert_eq!(
+                body_bytes(&whole).as_deref(),
+                Some(&encode_value(&body)[..])
+            );
+        }
+    }
 }
