@@ -130,9 +130,39 @@ fn commits(strokes: usize, zooming: bool) -> Value {
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
     let st = history.current().stats();
+    // The ten slowest commits and what they had to do, to see what the tail is made of.
+    let mut order: Vec<usize> = (0..times.len()).collect();
+    order.sort_by(|&a, &b| times[b].total_cmp(&times[a]));
+    let slowest: Vec<Value> = order
+        .iter()
+        .take(10)
+        .map(|&i| {
+            let id = i as u64 + 1;
+            let node = history.node(id).expect("painted");
+            let parent = history.canvas(id - 1).expect("its parent");
+            let d = node
+                .canvas
+                .delta_from(parent)
+                .expect("a child of its parent");
+            let s = node.stroke.as_deref().expect("painted");
+            json!({
+                "stroke": i,
+                "ms": times[i],
+                "soft": matches!(s.brush.kind, BrushKind::Soft { .. }),
+                "radius_px": s.brush.radius,
+                "zoom": s.view.zoom,
+                "alpha": s.brush.color.0[3],
+                "points_added": d.points_added.len(),
+                "points_with_new_arcs": d.arcs_changed.len(),
+                "triangles_removed": d.tris_removed.len(),
+                "triangles_added": d.tris_added.len(),
+            })
+        })
+        .collect();
     json!({
         "strokes": strokes,
         "mode": if zooming { "zooming" } else { "flat" },
+        "slowest": slowest,
         "commit": summary(times),
         "points": st.points,
         "boundary_edges": st.boundary_edges,

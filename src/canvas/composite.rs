@@ -477,7 +477,7 @@ fn composite_in(
 
 /// The old triangles to retriangulate: every triangle that meets the stroke (its contours or
 /// the area they enclose, on a coarse grid of cells), found by a flood fill from the triangle
-/// under the first point of each outer contour, plus the star of each of their points.
+/// under the first point of each outer contour, plus the stars of the corners on its ring.
 fn affected_region(
     canvas: &Canvas,
     contours: &Contours,
@@ -498,13 +498,21 @@ fn affected_region(
         }
     }
     let mut rejected: HashSet<u64> = HashSet::new();
+    // Corners on an edge between a triangle that meets the stroke and one that does not: the
+    // only corners whose star is not already wholly in `near` (around any other corner, every
+    // triangle is in `near`, or a neighbouring pair of them would straddle such an edge).
+    let mut ring: Vec<u32> = Vec::new();
     while let Some(t) = queue.pop() {
         let v = near[&t].v;
         for k in 0..3 {
             let Some(n) = mesh.twin(v[k], v[(k + 1) % 3]) else {
                 continue;
             };
-            if near.contains_key(&n) || rejected.contains(&n) {
+            if near.contains_key(&n) {
+                continue;
+            }
+            if rejected.contains(&n) {
+                ring.extend([v[k], v[(k + 1) % 3]]);
                 continue;
             }
             let tri = mesh.tris[&n];
@@ -513,10 +521,11 @@ fn affected_region(
                 queue.push(n);
             } else {
                 rejected.insert(n);
+                ring.extend([v[k], v[(k + 1) % 3]]);
             }
         }
     }
-    let mut corners: Vec<u32> = near.values().flat_map(|t| t.v).collect();
+    let mut corners = ring;
     corners.sort_unstable();
     corners.dedup();
     let mut region = near;
