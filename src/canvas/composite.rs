@@ -42,8 +42,8 @@
 //!    correct where several intersection points are adjacent.
 //! 4. **The new triangles** replace the region's in the persistent mesh, reusing their ids.
 
+use std::collections::BTreeSet;
 use std::collections::hash_map::Entry;
-use std::collections::{BTreeSet, HashMap, HashSet};
 
 use glam::DVec2;
 use spade::handles::{
@@ -52,7 +52,8 @@ use spade::handles::{
 use spade::{Point2, PositionInTriangulation, Triangulation as _};
 
 use super::arcs::arc_key_of_corner;
-use super::mesh::{Tri, morton};
+use super::fxhash::{FxMap, FxSet};
+use super::mesh::{Mesh, Tri, Walk, eval, limit, locate, morton};
 use super::stroke_mesh::StrokeField;
 use super::triangulation::{Cdt, orientation, sector_keys, to_dvec, to_point};
 use super::{Canvas, CanvasError, ColorArcs};
@@ -223,21 +224,22 @@ fn composite_in(
     let mut local_ids: Vec<u32> = region.values().flat_map(|t| t.v).collect();
     local_ids.sort_unstable();
     local_ids.dedup();
-    let local_of: HashMap<u32, usize> =
-        local_ids.iter().enumerate().map(|(i, &g)| (g, i)).collect();
-    let mut ring: HashSet<(u32, u32)> = HashSet::new();
+    let local_of: FxMap<u32, usize> = local_ids.iter().enumerate().map(|(i, &g)| (g, i)).collect();
+    let mut ring: FxSet<(u32, u32)> = FxSet::default();
     // Points on the ring inside the canvas: only part of their neighbourhood is in the region.
-    let mut partial: HashSet<u32> = HashSet::new();
+    let mut partial: FxSet<u32> = FxSet::default();
     let mut constraints: BTreeSet<(u32, u32)> = BTreeSet::new();
     // An edge is inside the region when the region also holds its reverse; only the ring's
     // edges need the mesh to tell the canvas border from a neighbour outside the region.
-    let directed: HashSet<(u32, u32)> = region
-        .values()
-        .flat_map(|t| (0..3).map(move |k| (t.v[k], t.v[(k + 1) % 3])))
+    // Directed edge -> the region's triangle on its left: the region's own adjacency.
+    let directed: FxMap<(u32, u32), u64> = region
+        .iter()
+        .flat_map(|(&id, t)| (0..3).map(move |k| ((t.v[k], t.v[(k + 1) % 3]), id)))
         .collect();
-    for &(a, b) in &directed {
+    let mut boundaries_inside: FxSet<(u32, u32)> = FxSet::default();
+    for &(a, b) in directed.keys() {
         let key = (a.min(b), a.max(b));
-        if !directed.contains(&(b, a)) {
+        if !directed.contains_key(&(b, a)) {
             ring.insert(key);
             constraints.insert(key);
             if old_mesh.twin(a, b).is_some() {
@@ -246,8 +248,17 @@ fn composite_in(
             }
         } else if a < b && old_edges.contains(&key) {
             constraints.insert(key);
+            boundaries_inside.insert(key);
         }
     }
+    // Walks in the old mesh (colours under new points, the falloff's refinement) stay almost
+    // entirely inside the region: this view answers them from the local maps.
+    let view = RegionView {
+        mesh: old_mesh,
+        tris: &region,
+        left_of: &directed,
+        boundaries_inside: &boundaries_inside,
+    };
     let verts: Vec<Point2<f64>> = local_ids.iter().map(|g| to_point(old_points[g])).collect();
     let cons: Vec<[usize; 2]> = constraints
         .iter()
@@ -305,13 +316,7 @@ fn composite_in(
         }
     }
     if let Shape::Soft { .. } = contours.shape {
-        refine_falloff(
-            &mut cdt,
-            stroke,
-            &field,
-            old_mesh,
-            contours.grid_step * 0.25,
-        );
+        refine_falloff(&mut cdt, stroke, &field, &view, contours.grid_step * 0.25);
     }
 
     // 2. Which points change (local indices).
@@ -371,7 +376,7 @@ fn composite_in(
                 // An opaque brush hides whatever was there: no need to look.
                 return brush;
             }
-            let (below, at) = old_mesh.limit(old_edges, x, probe, hint);
+            let (below, at) = limit(&view, old_edges, x, probe, hint);
             hint = at;
             over_with_coverage(brush, coverage, below)
         };
@@ -447,21 +452,25 @@ fn composite_in(
     }
     let ids = mesh.replace(&region, new_tris);
     // Each region point needs one of its new triangles as its entry into the mesh; an old entry
-    // that is still one of them (a triangle that kept its id) is left alone.
-    let mut first: HashMap<usize, u64> = HashMap::new();
-    let mut still: HashSet<usize> = HashSet::new();
+    // that is still one of them (a triangle that kept its id) is left alone. One lookup of the
+    // old entry per point.
+    let corners_of: FxMap<u64, [usize; 3]> =
+        ids.iter().copied().zip(locals.iter().copied()).collect();
+    let mut first: Vec<Option<u64>> = vec![None; cdt.num_vertices()];
     for (&t, local) in ids.iter().zip(&locals) {
         for &l in local {
-            first.entry(l).or_insert(t);
-            if l < old_count && old_mesh.vertex_tri.get(&gid(l)) == Some(&t) {
-                still.insert(l);
-            }
+            first[l].get_or_insert(t);
         }
     }
-    let mut entries: Vec<(usize, u64)> = first.into_iter().collect();
-    entries.sort_unstable();
-    for (l, t) in entries {
-        if !still.contains(&l) {
+    for (l, t) in first.into_iter().enumerate() {
+        let Some(t) = t else { continue };
+        let still = l < old_count
+            && old_mesh
+                .vertex_tri
+                .get(&gid(l))
+                .and_then(|old| corners_of.get(old))
+                .is_some_and(|c| c.contains(&l));
+        if !still {
             mesh.set_vertex_tri(gid(l), t);
         }
     }
@@ -475,6 +484,41 @@ fn composite_in(
     })))
 }
 
+/// The old mesh as seen from inside the region: the region's triangles and adjacency from local
+/// hash maps (a lookup there is a fraction of one in the persistent maps), the mesh for
+/// anything outside. The answers are the mesh's own, so walks take the same steps.
+pub(crate) struct RegionView<'a> {
+    mesh: &'a Mesh,
+    tris: &'a FxMap<u64, Tri>,
+    /// Directed edge -> the region's triangle on its left.
+    left_of: &'a FxMap<(u32, u32), u64>,
+    /// The old boundary edges with the region on both sides.
+    boundaries_inside: &'a FxSet<(u32, u32)>,
+}
+
+impl Walk for RegionView<'_> {
+    fn mesh(&self) -> &Mesh {
+        self.mesh
+    }
+    fn tri(&self, t: u64) -> Option<&Tri> {
+        self.tris.get(&t).or_else(|| self.mesh.tris.get(&t))
+    }
+    fn twin(&self, a: u32, b: u32) -> Option<u64> {
+        match self.left_of.get(&(b, a)) {
+            Some(&t) => Some(t),
+            // On the ring or outside the region: the mesh knows.
+            None => self.mesh.twin(a, b),
+        }
+    }
+    fn is_boundary(&self, edges: &imbl::OrdSet<(u32, u32)>, e: (u32, u32)) -> bool {
+        if self.left_of.contains_key(&e) && self.left_of.contains_key(&(e.1, e.0)) {
+            self.boundaries_inside.contains(&e)
+        } else {
+            edges.contains(&e)
+        }
+    }
+}
+
 /// The old triangles to retriangulate: every triangle that meets the stroke (its contours or
 /// the area they enclose, on a coarse grid of cells), found by a flood fill from the triangle
 /// under the first point of each outer contour, plus the stars of the corners on its ring.
@@ -482,10 +526,10 @@ fn affected_region(
     canvas: &Canvas,
     contours: &Contours,
     field: &StrokeField,
-) -> Result<HashMap<u64, Tri>, CanvasError> {
+) -> Result<FxMap<u64, Tri>, CanvasError> {
     let mesh = &canvas.mesh;
     let cells = StrokeCells::new(contours, field);
-    let mut near: HashMap<u64, Tri> = HashMap::new();
+    let mut near: FxMap<u64, Tri> = FxMap::default();
     let mut queue = Vec::new();
     for c in contours.contours.iter().filter(|c| c.level == Level::Outer) {
         let first = c.points[0];
@@ -497,7 +541,7 @@ fn affected_region(
             queue.push(seed);
         }
     }
-    let mut rejected: HashSet<u64> = HashSet::new();
+    let mut rejected: FxSet<u64> = FxSet::default();
     // Corners on an edge between a triangle that meets the stroke and one that does not: the
     // only corners whose star is not already wholly in `near` (around any other corner, every
     // triangle is in `near`, or a neighbouring pair of them would straddle such an edge).
@@ -619,11 +663,11 @@ impl StrokeCells {
 /// so every seed starts its own fill.
 fn faces_inside_ring(
     cdt: &Cdt,
-    ring: &HashSet<(u32, u32)>,
+    ring: &FxSet<(u32, u32)>,
     gid: &impl Fn(usize) -> u32,
     seeds: impl Iterator<Item = usize>,
 ) -> Vec<FixedFaceHandle<InnerTag>> {
-    let mut seen: HashSet<FixedFaceHandle<InnerTag>> = HashSet::new();
+    let mut seen: FxSet<FixedFaceHandle<InnerTag>> = FxSet::default();
     let mut queue = Vec::new();
     for seed in seeds {
         let start = cdt
@@ -733,15 +777,15 @@ fn refine_falloff(
     cdt: &mut Cdt,
     stroke: &Stroke,
     field: &StrokeField,
-    old_mesh: &super::mesh::Mesh,
+    old_mesh: &RegionView<'_>,
     merge: f64,
 ) {
     let brush = stroke.brush.color;
     let mut hint = None;
     let painted = |p: DVec2, hint: &mut Option<u64>| -> Option<Rgba> {
-        let t = old_mesh.locate(p, *hint)?;
+        let t = locate(old_mesh, p, *hint)?;
         *hint = Some(t);
-        let below = old_mesh.eval(t, p);
+        let below = eval(old_mesh, t, p);
         let c = field.model_coverage(p);
         Some(if c > 0.0 {
             brush.with_coverage(c as f32).over(below)
@@ -751,7 +795,7 @@ fn refine_falloff(
     };
     let mut added = 0;
     let (lo, hi) = stroke.bounds();
-    let mut corner_cache: HashMap<usize, Option<Rgba>> = HashMap::new();
+    let mut corner_cache: FxMap<usize, Option<Rgba>> = FxMap::default();
     // The first round looks at every face; a later one only at the faces around the points the
     // round before inserted, because every face an insertion makes has the new point as a corner.
     let mut faces: Vec<FixedFaceHandle<InnerTag>> = cdt.inner_faces().map(|f| f.fix()).collect();
@@ -813,7 +857,7 @@ fn refine_falloff(
                 }
             }
         }
-        let mut next: HashSet<FixedFaceHandle<InnerTag>> = HashSet::new();
+        let mut next: FxSet<FixedFaceHandle<InnerTag>> = FxSet::default();
         for v in inserted {
             next.extend(
                 cdt.vertex(v)

@@ -26,14 +26,14 @@
 //! * boundary edges stay edges of the triangulation, every point keeps a live entry triangle,
 //!   and the corners of untouched triangles at recoloured points still match their arcs.
 
-use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
-use std::hash::{BuildHasherDefault, Hasher};
+use std::collections::{BTreeMap, BTreeSet};
 
 use glam::DVec2;
 use imbl::{OrdMap, OrdSet, ordmap, ordset};
 use serde::{Deserialize, Serialize};
 
 use super::arcs::arc_key_of_corner;
+use super::fxhash::{FxMap, FxSet};
 use super::mesh::{Mesh, Tri, morton};
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Edge, MAX_CANVAS_SIZE};
@@ -579,33 +579,6 @@ impl Canvas {
         })
     }
 }
-
-/// A fast hasher for the small integer keys of the local maps (FxHash's mixing step).
-#[derive(Clone, Copy, Default)]
-struct Fx(u64);
-
-impl Hasher for Fx {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(u64::from(b));
-        }
-    }
-    fn write_u32(&mut self, i: u32) {
-        self.write_u64(u64::from(i));
-    }
-    fn write_u64(&mut self, i: u64) {
-        self.0 = (self.0.rotate_left(5) ^ i).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-    fn write_usize(&mut self, i: usize) {
-        self.write_u64(i as u64);
-    }
-}
-
-type FxMap<K, V> = HashMap<K, V, BuildHasherDefault<Fx>>;
-type FxSet<K> = HashSet<K, BuildHasherDefault<Fx>>;
 
 /// What a corner colour needs to know about a point of the child, looked up once.
 #[derive(Clone, Copy)]

@@ -22,6 +22,7 @@ use glam::DVec2;
 use imbl::{OrdMap, OrdSet};
 
 use super::Edge;
+use super::fxhash::{FxMap, FxSet};
 use super::triangulation::{RenderTri, barycentric, segments_cross};
 use crate::color::Rgba;
 
@@ -121,17 +122,13 @@ impl Mesh {
     /// so skipping the unchanged ones is most of the cost of a large stroke. The other new
     /// triangles take the remaining old ids first (they sit where the stroke is, so the nodes
     /// they copy are ones the stroke had to touch anyway), then fresh ones.
-    pub(crate) fn replace(
-        &mut self,
-        old: &std::collections::HashMap<u64, Tri>,
-        new: Vec<Tri>,
-    ) -> Vec<u64> {
+    pub(crate) fn replace(&mut self, old: &FxMap<u64, Tri>, new: Vec<Tri>) -> Vec<u64> {
         // Corners rotated so the smallest id comes first (orientation kept).
         let canonical = |v: [u32; 3]| {
             let k = (0..3).min_by_key(|&k| v[k]).expect("three corners");
             [v[k], v[(k + 1) % 3], v[(k + 2) % 3]]
         };
-        let mut by_corners: std::collections::HashMap<[u32; 3], u64> =
+        let mut by_corners: FxMap<[u32; 3], u64> =
             old.iter().map(|(&id, t)| (canonical(t.v), id)).collect();
         let mut out: Vec<Option<u64>> = new
             .iter()
@@ -139,7 +136,7 @@ impl Mesh {
             .collect();
         let mut spare: Vec<u64> = by_corners.into_values().collect();
         spare.sort_unstable();
-        let kept: std::collections::HashSet<(u32, u32)> = new
+        let kept: FxSet<(u32, u32)> = new
             .iter()
             .flat_map(|t| (0..3).map(move |k| (t.v[k], t.v[(k + 1) % 3])))
             .collect();
@@ -204,36 +201,15 @@ impl Mesh {
     /// The triangle containing `p` (on its boundary counts), by a visibility walk from `hint`;
     /// `None` outside the mesh.
     pub(crate) fn locate(&self, p: DVec2, hint: Option<u64>) -> Option<u64> {
-        let mut t = hint
-            .filter(|h| self.tris.contains_key(h))
-            .or_else(|| self.tris.keys().next().copied())?;
-        for step in 0..MAX_WALK {
-            let tri = &self.tris[&t];
-            let q = tri.p.map(|c| c - p);
-            // Edges whose line has p strictly on the outer side.
-            let mut outside = [false; 3];
-            for k in 0..3 {
-                outside[k] = q[k].perp_dot(q[(k + 1) % 3]) < 0.0;
-            }
-            let n_out = outside.iter().filter(|&&o| o).count();
-            if n_out == 0 {
-                return Some(t);
-            }
-            // With two candidate edges, alternate the choice: this stochastic-style visibility
-            // walk cannot cycle forever in a non-Delaunay triangulation.
-            let pick = if n_out == 2 { step % 2 } else { 0 };
-            let k = (0..3)
-                .filter(|&k| outside[k])
-                .nth(pick)
-                .expect("counted above");
-            match self.twin(tri.v[k], tri.v[(k + 1) % 3]) {
-                Some(next) => t = next,
-                None => return None,
-            }
-        }
-        self.scan(p)
+        locate(self, p, hint)
     }
 
+    /// Triangle `t`'s linear colour at `x` (see [`eval`]).
+    pub(crate) fn eval(&self, t: u64, x: DVec2) -> Rgba {
+        eval(self, t, x)
+    }
+
+    /// The triangle containing `p`, by looking at every one: a walk's last resort.
     fn scan(&self, p: DVec2) -> Option<u64> {
         self.tris.iter().find_map(|(&id, t)| {
             let q = t.p.map(|c| c - p);
@@ -241,68 +217,6 @@ impl Mesh {
                 .all(|k| q[k].perp_dot(q[(k + 1) % 3]) >= 0.0)
                 .then_some(id)
         })
-    }
-
-    /// The colour field at `x` as seen from `probe`, walking from the triangle containing
-    /// `probe` towards `x` without crossing a boundary edge (see compositing).
-    pub(crate) fn limit(
-        &self,
-        edges: &OrdSet<Edge>,
-        x: DVec2,
-        probe: DVec2,
-        hint: Option<u64>,
-    ) -> (Rgba, Option<u64>) {
-        let Some(mut t) = self.locate(probe, hint) else {
-            return (Rgba::TRANSPARENT, hint);
-        };
-        for _ in 0..MAX_WALK {
-            let tri = &self.tris[&t];
-            let pts = tri.p;
-            let bary = barycentric(pts, x);
-            if bary.iter().all(|&b| b >= -1e-12) {
-                break;
-            }
-            // Barycentric i < 0 means x is beyond the edge opposite corner i.
-            let mut exit = None;
-            for i in 0..3 {
-                if bary[i] < 0.0 && segments_cross(probe, x, pts[(i + 1) % 3], pts[(i + 2) % 3]) {
-                    exit = Some(i);
-                    break;
-                }
-            }
-            let i = exit.unwrap_or_else(|| {
-                (0..3)
-                    .min_by(|&a, &b| bary[a].total_cmp(&bary[b]))
-                    .expect("three corners")
-            });
-            let (a, b) = (tri.v[(i + 1) % 3], tri.v[(i + 2) % 3]);
-            if edges.contains(&(a.min(b), a.max(b))) {
-                break;
-            }
-            match self.twin(a, b) {
-                Some(next) => t = next,
-                None => break,
-            }
-        }
-        (self.eval(t, x), Some(t))
-    }
-
-    /// Triangle `t`'s linear colour at `x`, clamped into the triangle; exactly a corner's colour
-    /// at that corner, so colours that do not change never drift.
-    pub(crate) fn eval(&self, t: u64, x: DVec2) -> Rgba {
-        let tri = &self.tris[&t];
-        let pts = tri.p;
-        if let Some(i) = pts.iter().position(|&p| p == x) {
-            return tri.c[i];
-        }
-        let mut w = barycentric(pts, x).map(|b| b.max(0.0));
-        let sum: f64 = w.iter().sum();
-        w = if sum > 0.0 && sum.is_finite() {
-            w.map(|b| b / sum)
-        } else {
-            [1.0 / 3.0; 3]
-        };
-        Rgba::mix(&tri.c, &w)
     }
 
     /// Every triangle incident to point `v`, found by turning around it from `start`.
@@ -350,4 +264,126 @@ impl Mesh {
             }
         }
     }
+}
+
+/// What a walk through the triangulation reads: the mesh itself, or a faster view of part of it
+/// (compositing's region, held in a local hash map) that falls back to the mesh outside that
+/// part. Both give the same answers, so a walk takes the same steps either way.
+pub(crate) trait Walk {
+    fn mesh(&self) -> &Mesh;
+    fn tri(&self, t: u64) -> Option<&Tri> {
+        self.mesh().tris.get(&t)
+    }
+    /// The triangle on the other side of the edge `a -> b` of some triangle.
+    fn twin(&self, a: u32, b: u32) -> Option<u64> {
+        self.mesh().twin(a, b)
+    }
+    /// Whether the edge `e` (smaller id first) is a boundary edge of `edges`.
+    fn is_boundary(&self, edges: &OrdSet<Edge>, e: Edge) -> bool {
+        edges.contains(&e)
+    }
+}
+
+impl Walk for Mesh {
+    fn mesh(&self) -> &Mesh {
+        self
+    }
+}
+
+/// The triangle containing `p` (on its boundary counts), by a visibility walk from `hint`;
+/// `None` outside the mesh.
+pub(crate) fn locate<W: Walk + ?Sized>(w: &W, p: DVec2, hint: Option<u64>) -> Option<u64> {
+    let mut t = hint
+        .filter(|&h| w.tri(h).is_some())
+        .or_else(|| w.mesh().tris.keys().next().copied())?;
+    for step in 0..MAX_WALK {
+        let tri = w.tri(t)?;
+        let q = tri.p.map(|c| c - p);
+        // Edges whose line has p strictly on the outer side.
+        let mut outside = [false; 3];
+        for k in 0..3 {
+            outside[k] = q[k].perp_dot(q[(k + 1) % 3]) < 0.0;
+        }
+        let n_out = outside.iter().filter(|&&o| o).count();
+        if n_out == 0 {
+            return Some(t);
+        }
+        // With two candidate edges, alternate the choice: this stochastic-style visibility
+        // walk cannot cycle forever in a non-Delaunay triangulation.
+        let pick = if n_out == 2 { step % 2 } else { 0 };
+        let k = (0..3)
+            .filter(|&k| outside[k])
+            .nth(pick)
+            .expect("counted above");
+        match w.twin(tri.v[k], tri.v[(k + 1) % 3]) {
+            Some(next) => t = next,
+            None => return None,
+        }
+    }
+    w.mesh().scan(p)
+}
+
+/// The colour field at `x` as seen from `probe`, walking from the triangle containing `probe`
+/// towards `x` without crossing a boundary edge (see compositing).
+pub(crate) fn limit<W: Walk + ?Sized>(
+    w: &W,
+    edges: &OrdSet<Edge>,
+    x: DVec2,
+    probe: DVec2,
+    hint: Option<u64>,
+) -> (Rgba, Option<u64>) {
+    let Some(mut t) = locate(w, probe, hint) else {
+        return (Rgba::TRANSPARENT, hint);
+    };
+    for _ in 0..MAX_WALK {
+        let Some(tri) = w.tri(t) else { break };
+        let pts = tri.p;
+        let bary = barycentric(pts, x);
+        if bary.iter().all(|&b| b >= -1e-12) {
+            break;
+        }
+        // Barycentric i < 0 means x is beyond the edge opposite corner i.
+        let mut exit = None;
+        for i in 0..3 {
+            if bary[i] < 0.0 && segments_cross(probe, x, pts[(i + 1) % 3], pts[(i + 2) % 3]) {
+                exit = Some(i);
+                break;
+            }
+        }
+        let i = exit.unwrap_or_else(|| {
+            (0..3)
+                .min_by(|&a, &b| bary[a].total_cmp(&bary[b]))
+                .expect("three corners")
+        });
+        let (a, b) = (tri.v[(i + 1) % 3], tri.v[(i + 2) % 3]);
+        if w.is_boundary(edges, (a.min(b), a.max(b))) {
+            break;
+        }
+        match w.twin(a, b) {
+            Some(next) => t = next,
+            None => break,
+        }
+    }
+    (eval(w, t, x), Some(t))
+}
+
+/// Triangle `t`'s linear colour at `x`, clamped into the triangle; exactly a corner's colour at
+/// that corner, so colours that do not change never drift. Transparent for a triangle that is
+/// not there (a walk never asks for one).
+pub(crate) fn eval<W: Walk + ?Sized>(w: &W, t: u64, x: DVec2) -> Rgba {
+    let Some(tri) = w.tri(t) else {
+        return Rgba::TRANSPARENT;
+    };
+    let pts = tri.p;
+    if let Some(i) = pts.iter().position(|&p| p == x) {
+        return tri.c[i];
+    }
+    let mut w = barycentric(pts, x).map(|b| b.max(0.0));
+    let sum: f64 = w.iter().sum();
+    w = if sum > 0.0 && sum.is_finite() {
+        w.map(|b| b / sum)
+    } else {
+        [1.0 / 3.0; 3]
+    };
+    Rgba::mix(&tri.c, &w)
 }

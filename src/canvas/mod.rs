@@ -21,6 +21,7 @@ pub mod arcs;
 pub mod check;
 mod composite;
 pub mod delta;
+pub(crate) mod fxhash;
 pub mod guard;
 pub mod mesh;
 pub mod stroke_mesh;
