@@ -546,9 +546,19 @@ fn affected_region(
     // only corners whose star is not already wholly in `near` (around any other corner, every
     // triangle is in `near`, or a neighbouring pair of them would straddle such an edge).
     let mut ring: Vec<u32> = Vec::new();
+    // The directed edges of the triangles in `near`: an edge whose reverse is here leads to a
+    // triangle already found, without asking the persistent adjacency map (each interior edge
+    // is met from both sides, so this halves those lookups).
+    let mut near_edges: FxSet<(u32, u32)> = FxSet::default();
+    for t in near.values() {
+        near_edges.extend((0..3).map(|k| (t.v[k], t.v[(k + 1) % 3])));
+    }
     while let Some(t) = queue.pop() {
         let v = near[&t].v;
         for k in 0..3 {
+            if near_edges.contains(&(v[(k + 1) % 3], v[k])) {
+                continue;
+            }
             let Some(n) = mesh.twin(v[k], v[(k + 1) % 3]) else {
                 continue;
             };
@@ -561,6 +571,7 @@ fn affected_region(
             }
             let tri = mesh.tris[&n];
             if cells.meets(tri.p) {
+                near_edges.extend((0..3).map(|k| (tri.v[k], tri.v[(k + 1) % 3])));
                 near.insert(n, tri);
                 queue.push(n);
             } else {
