@@ -140,21 +140,25 @@ impl Mesh {
             .iter()
             .flat_map(|t| (0..3).map(move |k| (t.v[k], t.v[(k + 1) % 3])))
             .collect();
+        // The writes are collected and made in key order: consecutive writes then land in the
+        // same tree nodes, which the first of them already copied.
+        let mut edge_writes: Vec<((u32, u32), Option<u64>)> = Vec::new();
         for t in old.values() {
             for k in 0..3 {
                 let e = (t.v[k], t.v[(k + 1) % 3]);
                 if !kept.contains(&e) {
-                    self.by_edge.remove(&e);
+                    edge_writes.push((e, None));
                 }
             }
         }
+        let mut tri_writes: Vec<(u64, Tri)> = Vec::new();
         let mut spare = spare.into_iter();
         for (slot, t) in out.iter_mut().zip(new) {
             match *slot {
                 Some(id) => {
                     // Same corners, same id: the adjacency is already right.
                     if old.get(&id) != Some(&t) {
-                        self.tris.insert(id, t);
+                        tri_writes.push((id, t));
                     }
                 }
                 None => {
@@ -163,15 +167,30 @@ impl Mesh {
                         self.next_tri - 1
                     });
                     for k in 0..3 {
-                        let e = (t.v[k], t.v[(k + 1) % 3]);
-                        if self.by_edge.get(&e) != Some(&id) {
-                            self.by_edge.insert(e, id);
-                        }
+                        edge_writes.push(((t.v[k], t.v[(k + 1) % 3]), Some(id)));
                     }
-                    self.tris.insert(id, t);
+                    tri_writes.push((id, t));
                     *slot = Some(id);
                 }
             }
+        }
+        // Removed and written edges are different keys (a removed one is on no new triangle).
+        edge_writes.sort_unstable_by_key(|w| w.0);
+        for (e, id) in edge_writes {
+            match id {
+                Some(id) => {
+                    if self.by_edge.get(&e) != Some(&id) {
+                        self.by_edge.insert(e, id);
+                    }
+                }
+                None => {
+                    self.by_edge.remove(&e);
+                }
+            }
+        }
+        tri_writes.sort_unstable_by_key(|w| w.0);
+        for (id, t) in tri_writes {
+            self.tris.insert(id, t);
         }
         for id in spare {
             self.tris.remove(&id);
