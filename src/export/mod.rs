@@ -19,11 +19,11 @@ pub mod pdf;
 pub mod png;
 pub mod svg;
 
-use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
 use crate::canvas::Canvas;
+pub(crate) use crate::io::atomic::AtomicFile;
 
 /// The formats `tripaint export` writes, chosen by the output file's extension.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -84,54 +84,6 @@ pub fn export(
     file.commit().map_err(io)
 }
 
-/// Writes `path` by way of a temporary file beside it: [`AtomicFile::commit`] flushes, syncs
-/// and renames it over `path`; dropping it uncommitted removes the temporary file.
-pub(crate) struct AtomicFile {
-    path: PathBuf,
-    tmp: PathBuf,
-    file: Option<BufWriter<File>>,
-}
-
-impl AtomicFile {
-    pub(crate) fn create(path: &Path) -> io::Result<AtomicFile> {
-        let dir = path
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-        let file = File::create(&tmp)?;
-        Ok(AtomicFile {
-            path: path.to_path_buf(),
-            tmp,
-            file: Some(BufWriter::with_capacity(1 << 20, file)),
-        })
-    }
-
-    pub(crate) fn writer(&mut self) -> &mut BufWriter<File> {
-        self.file.as_mut().expect("an uncommitted file is open")
-    }
-
-    pub(crate) fn commit(mut self) -> io::Result<()> {
-        let file = self.file.take().expect("an uncommitted file is open");
-        let file = file.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        drop(file);
-        std::fs::rename(&self.tmp, &self.path)
-    }
-}
-
-impl Drop for AtomicFile {
-    fn drop(&mut self) {
-        if self.file.take().is_some() {
-            let _ = std::fs::remove_file(&self.tmp);
-        }
-    }
-}
-
 /// A writer that counts the bytes written through it (for the PDF cross-reference table).
 pub(crate) struct Counting<W> {
     pub(crate) inner: W,
@@ -161,25 +113,5 @@ mod tests {
         assert_eq!(Format::from_path(Path::new("b.Svg")), Some(Format::Svg));
         assert_eq!(Format::from_path(Path::new("b.png")), None);
         assert_eq!(Format::from_path(Path::new("json")), None);
-    }
-
-    #[test]
-    fn a_failed_export_leaves_nothing_behind() {
-        let dir =
-            std::env::temp_dir().join(format!("tripaint-export-atomic-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("x.json");
-        {
-            let mut f = AtomicFile::create(&path).unwrap();
-            f.writer().write_all(b"partial").unwrap();
-            // Dropped without commit.
-        }
-        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
-        let mut f = AtomicFile::create(&path).unwrap();
-        f.writer().write_all(b"whole").unwrap();
-        f.commit().unwrap();
-        assert_eq!(std::fs::read(&path).unwrap(), b"whole");
-        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
-        std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -17,16 +17,14 @@
 //! and renamed over the old one. A truncated, corrupted or foreign file is a one-line error
 //! naming the file and what is wrong with it, never a panic, and loading never writes.
 
+pub mod atomic;
 pub mod container;
 pub mod v0;
 pub mod v1;
 pub mod v2;
 
-use std::fs::File;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::canvas::{Canvas, CanvasError, CheckError};
 use crate::color::Rgba;
@@ -99,46 +97,13 @@ pub fn encode_version(history: &History, version: u32) -> Option<Vec<u8>> {
     Some(bytes)
 }
 
-/// Distinguishes the temporary files of saves running at once in one process.
-static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
-
-/// Writes `bytes` to a temporary file beside `path`, syncs it and renames it over `path` (then
-/// syncs the folder, where the platform allows). An existing file keeps its permissions.
+/// Writes `bytes` to a temporary file beside `path`, syncs it and renames it over `path` (see
+/// [`atomic`]): on any error the file on disk is left as it was.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
-    let io = |error| FileError::Io {
+    atomic::write(path, bytes).map_err(|error| FileError::Io {
         path: path.into(),
         error,
-    };
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let n = TEMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-    let tmp = dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()));
-    let result = (|| {
-        let mut f = File::create(&tmp)?;
-        if let Ok(meta) = std::fs::metadata(path) {
-            f.set_permissions(meta.permissions())?;
-        }
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        drop(f);
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(io)?;
-    // Make the rename itself durable; not every platform can open a folder, so this is best
-    // effort (the file is complete either way).
-    if let Ok(d) = File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
+    })
 }
 
 /// Reads a history of any readable version; `on_snapshot(done, total)` reports progress.
