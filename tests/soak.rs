@@ -1273,3 +1273,11 @@ fn a_fold_at_zoom_1e12_needs_nudges_of_whole_ulps() {
 fn a_dot_over_much_deeper_strokes_needs_shorter_segments() {
     replay_script(include_str!("regressions/soak-seed16-step2108.json"));
 }
+
+/// Soak SEED=21, step 30168: a soft stroke over a hard one at zoom 1, where spade's point
+/// location walked in circles in a valid triangulation during the falloff's refinement and
+/// gave up with a panic (the stroke was refused).
+#[test]
+fn spades_point_location_giving_up_during_refinement() {
+    replay_script(include_str!("regressions/soak-seed21-step30168.json"));
+}

@@ -53,6 +53,7 @@ use spade::{Point2, PositionInTriangulation, Triangulation as _};
 
 use super::arcs::arc_key_of_corner;
 use super::fxhash::{FxMap, FxSet};
+use super::guard;
 use super::mesh::{Mesh, Tri, Walk, eval, limit, locate, morton};
 use super::stroke_mesh::StrokeField;
 use super::triangulation::{Cdt, orientation, sector_keys, to_dvec, to_point};
@@ -69,6 +70,17 @@ pub(super) fn composite(
     stroke: &Stroke,
     contours: &Contours,
 ) -> Result<Canvas, CanvasError> {
+    let mut last_panic = None;
+    // A panic anywhere in the triangulator (an assertion in its splitting call, a point location
+    // that walks in circles in a triangulation that rounding bent, soak SEED=21) is a retry:
+    // the local triangulation it was editing is dropped with the try, and nothing else was
+    // written (the new maps are clones of the old canvas's).
+    let mut try_in = |contours: &Contours, whole: bool| {
+        guard::quietly(|| composite_in(canvas, stroke, contours, whole)).unwrap_or_else(|what| {
+            last_panic = Some(what);
+            Ok(Outcome::Retry)
+        })
+    };
     for (attempt, &amount) in NUDGES.iter().enumerate() {
         let nudged;
         let contours = if attempt == 0 {
@@ -77,11 +89,11 @@ pub(super) fn composite(
             nudged = nudge(contours, amount, attempt as u64, canvas.size);
             &nudged
         };
-        let outcome = match composite_in(canvas, stroke, contours, false)? {
+        let outcome = match try_in(contours, false)? {
             // Spade routed a new boundary through a point at the region's edge, whose
             // neighbourhood the region does not hold: redo the stroke over the whole canvas
             // (rare).
-            Outcome::RingTouched => composite_in(canvas, stroke, contours, true)?,
+            Outcome::RingTouched => try_in(contours, true)?,
             outcome => outcome,
         };
         match outcome {
@@ -94,9 +106,12 @@ pub(super) fn composite(
             Outcome::Retry => {}
         }
     }
-    Err(CanvasError::Triangulation(
-        "the stroke's boundaries meet too degenerately to triangulate, at every try".into(),
-    ))
+    Err(CanvasError::Triangulation(match last_panic {
+        Some(what) => format!(
+            "the stroke's boundaries meet too degenerately to triangulate, at every try (last: {what})"
+        ),
+        None => "the stroke's boundaries meet too degenerately to triangulate, at every try".into(),
+    }))
 }
 
 /// What one try at compositing gave.
@@ -853,13 +868,20 @@ fn refine_falloff(
             };
             let guess = Rgba::mix(&corners, &[1.0 / 3.0; 3]);
             if guess.max_diff_255(truth) > REFINE_TOLERANCE_255 {
-                todo.push(c);
+                todo.push((c, vs[0].fix()));
             }
         }
         let mut inserted = Vec::new();
-        for c in todo {
-            if let PositionInTriangulation::OnFace(_) = cdt.locate(to_point(c))
-                && let Ok(v) = cdt.insert(to_point(c))
+        // Each walk starts at a corner of the face the centroid came from (still beside it after
+        // the round's earlier insertions), which keeps walks short. Spade's point location can
+        // still walk in circles in a constrained triangulation and give up with a panic (soak
+        // SEED=21: a valid triangulation, no face folded, after 674 refinement points): it only
+        // reads, so that centroid is skipped, and the insertion, which repeats the very same
+        // walk from the same hint, only runs after it succeeded.
+        for (c, near) in todo {
+            let at = guard::quietly(|| cdt.locate_with_hint(to_point(c), near));
+            if let Ok(PositionInTriangulation::OnFace(_)) = at
+                && let Ok(v) = cdt.insert_with_hint(to_point(c), near)
             {
                 inserted.push(v);
                 added += 1;
