@@ -17,8 +17,9 @@
 //!    new point within 10^-3 px of an old one is merged with it, so no degenerate sliver is made.
 //!    Where spade still trips over a near-degenerate crossing (an internal assertion, or a split
 //!    point rounded onto the wrong side so that a sliver folds over, which the exact orientation
-//!    predicate catches), the stroke is redone from the old canvas with its contours nudged by
-//!    far less than a pixel; see [`add_constraint`] and [`Outcome::Retry`].
+//!    predicate catches), or panics anywhere else in a try (its point location can give up, soak
+//!    SEED=21), the stroke is redone from the old canvas with its contours nudged by far less
+//!    than a pixel; see [`add_constraint`] and [`Outcome::Retry`].
 //! 2. **Which points change.** Every point on a new constraint, every point whose boundary
 //!    edges changed (the ends of split boundaries), and every old point inside the stroke's outer
 //!    contour.
@@ -71,10 +72,10 @@ pub(super) fn composite(
     contours: &Contours,
 ) -> Result<Canvas, CanvasError> {
     let mut last_panic = None;
-    // A panic anywhere in the triangulator (an assertion in its splitting call, a point location
-    // that walks in circles in a triangulation that rounding bent, soak SEED=21) is a retry:
-    // the local triangulation it was editing is dropped with the try, and nothing else was
-    // written (the new maps are clones of the old canvas's).
+    // A panic anywhere in a try (an assertion in spade's splitting call, its point location
+    // giving up after walking in circles, soak SEED=21) is a retry: the local triangulation it
+    // was editing is dropped with the try, and nothing else was written (the new maps are
+    // clones of the old canvas's).
     let mut try_in = |contours: &Contours, whole: bool| {
         guard::quietly(|| composite_in(canvas, stroke, contours, whole)).unwrap_or_else(|what| {
             last_panic = Some(what);
@@ -124,7 +125,8 @@ enum Outcome {
     /// exact predicate: a split point that spade computed for a crossing of two nearly parallel
     /// boundaries rounded onto the wrong side of a third point, soak SEED=5; invisible, but the
     /// mesh would no longer be a tiling, and the next stroke there could not retriangulate it).
-    /// The stroke is redone with its contours nudged.
+    /// Any other panic during a try counts as this too (see [`composite`]). The stroke is redone
+    /// with its contours nudged.
     Retry,
 }
 
