@@ -761,17 +761,9 @@ impl serde_json::ser::Formatter for ScriptFormatter {
 mod tests {
     use super::*;
 
-    const PROMPT_EXAMPLE: &str = r#"{"version": 1,
- "canvas": {"width": 1000.0, "height": 1000.0, "background": [1, 1, 1, 1]},
- "events": [
-   {"stroke": {"brush": {"kind": "hard", "radius": 6.0, "color": [0.9, 0.1, 0.1, 0.6]},
-               "view": {"center": [500.0, 500.0], "zoom": 1.0, "width": 1000, "height": 1000},
-               "points": [[100.0, 100.0], [180.5, 120.0, 0.8]]}},
-   {"stroke": {"brush": {"kind": "soft", "radius": 40.0, "hardness": 0.3, "color": [0.2, 0.4, 0.9, 1.0]},
-               "view": {"center": [500.0, 500.0], "zoom": 1.0, "width": 1000, "height": 1000},
-               "points": [[300.0, 300.0], [700.0, 320.0]]}},
-   {"undo": 1}, {"redo": 1}, {"jump": 3}
- ]}"#;
+    /// The format's example (the README's, ending with a jump to snapshot 3), shared with
+    /// `tests/script_examples.rs`.
+    const PROMPT_EXAMPLE: &str = include_str!("../tests/support/script-example.json");
 
     fn view() -> View {
         View {
