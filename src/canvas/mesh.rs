@@ -397,12 +397,12 @@ pub(crate) fn eval<W: Walk + ?Sized>(w: &W, t: u64, x: DVec2) -> Rgba {
     if let Some(i) = pts.iter().position(|&p| p == x) {
         return tri.c[i];
     }
-    let mut w = barycentric(pts, x).map(|b| b.max(0.0));
-    let sum: f64 = w.iter().sum();
-    w = if sum > 0.0 && sum.is_finite() {
-        w.map(|b| b / sum)
+    let mut weights = barycentric(pts, x).map(|b| b.max(0.0));
+    let sum: f64 = weights.iter().sum();
+    weights = if sum > 0.0 && sum.is_finite() {
+        weights.map(|b| b / sum)
     } else {
         [1.0 / 3.0; 3]
     };
-    Rgba::mix(&tri.c, &w)
+    Rgba::mix(&tri.c, &weights)
 }
