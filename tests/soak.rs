@@ -437,14 +437,14 @@ struct Failure {
     script: Option<PathBuf>,
 }
 
-/// The strokes from the blank canvas to the current snapshot.
-fn path_strokes(history: &History) -> Vec<Stroke> {
+/// The strokes from the blank canvas to the current snapshot, shared with the history.
+fn path_arcs(history: &History) -> Vec<Arc<Stroke>> {
     let mut id = history.current_id();
     let mut out = Vec::new();
     while let Ok(node) = history.node(id) {
         match (node.parent, &node.stroke) {
             (Some(p), Some(s)) => {
-                out.push(Stroke::clone(s));
+                out.push(Arc::clone(s));
                 id = p;
             }
             _ => break,
@@ -452,6 +452,14 @@ fn path_strokes(history: &History) -> Vec<Stroke> {
     }
     out.reverse();
     out
+}
+
+/// The strokes from the blank canvas to the current snapshot.
+fn path_strokes(history: &History) -> Vec<Stroke> {
+    path_arcs(history)
+        .iter()
+        .map(|s| Stroke::clone(s))
+        .collect()
 }
 
 fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
@@ -683,8 +691,9 @@ impl Soak {
             return;
         }
         if let Ok(mut pending) = self.watch.pending.lock() {
-            let mut strokes = path_strokes(&self.history);
-            strokes.push(stroke.clone());
+            // Shared with the history, not copied: this runs before every stroke.
+            let mut strokes = path_arcs(&self.history);
+            strokes.push(Arc::new(stroke.clone()));
             *pending = Some((self.spec.clone(), strokes));
         }
         let before = self.history.current().clone();
@@ -868,7 +877,7 @@ impl Soak {
 #[derive(Default)]
 struct Watch {
     step: AtomicU64,
-    pending: Mutex<Option<(CanvasSpec, Vec<Stroke>)>>,
+    pending: Mutex<Option<(CanvasSpec, Vec<Arc<Stroke>>)>>,
     /// Set while a failure is being shrunk (many replays in one step, not a hang).
     shrinking: AtomicBool,
 }
@@ -897,6 +906,7 @@ fn start_watchdog(watch: Arc<Watch>, seed: u64, limit: Duration) {
             match pending {
                 Some((spec, strokes)) => {
                     let name = format!("seed{seed}-step{now}-hang.json");
+                    let strokes: Vec<Stroke> = strokes.iter().map(|s| Stroke::clone(s)).collect();
                     match write_script(&name, &spec, &strokes) {
                         Some(path) => eprintln!("  the stroke in progress: {}", path.display()),
                         None => eprintln!("  the script could not be written"),

@@ -19,7 +19,7 @@
 //!    point rounded onto the wrong side so that a sliver folds over, which the exact orientation
 //!    predicate catches), or panics anywhere else in a try (its point location can give up, soak
 //!    SEED=21), the stroke is redone from the old canvas with its contours nudged by far less
-//!    than a pixel; see [`add_constraint`] and [`Outcome::Retry`].
+//!    than a pixel; see [`Outcome::Retry`].
 //! 2. **Which points change.** Every point on a new constraint, every point whose boundary
 //!    edges changed (the ends of split boundaries), and every old point inside the stroke's outer
 //!    contour.
@@ -47,9 +47,7 @@ use std::collections::BTreeSet;
 use std::collections::hash_map::Entry;
 
 use glam::DVec2;
-use spade::handles::{
-    FaceHandle, FixedDirectedEdgeHandle, FixedFaceHandle, FixedVertexHandle, InnerTag,
-};
+use spade::handles::{FaceHandle, FixedFaceHandle, FixedVertexHandle, InnerTag};
 use spade::{Point2, PositionInTriangulation, Triangulation as _};
 
 use super::arcs::arc_key_of_corner;
@@ -121,7 +119,7 @@ enum Outcome {
     /// A point whose arcs change lies on the region's ring, so the local result would be wrong.
     RingTouched,
     /// The triangulator tripped over a near-degenerate crossing: its splitting call panicked
-    /// (see [`add_constraint`]), or a new triangle is folded over (clockwise or flat by the
+    /// (caught by [`composite`]), or a new triangle is folded over (clockwise or flat by the
     /// exact predicate: a split point that spade computed for a crossing of two nearly parallel
     /// boundaries rounded onto the wrong side of a third point, soak SEED=5; invisible, but the
     /// mesh would no longer be a tiling, and the next stroke there could not retriangulate it).
@@ -322,10 +320,14 @@ fn composite_in(
         }
         let segments = if n == 2 { 1 } else { n };
         for i in 0..segments {
-            let Some(edges) = add_constraint(&mut cdt, handles[i], handles[(i + 1) % n]) else {
-                return Ok(Outcome::Retry);
-            };
-            for e in edges {
+            // Splits the new segment and the old boundaries it crosses at their intersections
+            // (5.3). On nearly degenerate crossings spade's splitting call can fail an internal
+            // assertion (a split position it moves onto an "alternative" vertex from which the
+            // rest of the constraint is blocked; about once in 6,000 soak strokes at deep zoom).
+            // The triangulation is then half edited, and calling spade on it again once looped
+            // forever (soak SEED=14): the panic ends this try, which `composite` turns into a
+            // retry from the old canvas.
+            for e in cdt.add_constraint_and_split(handles[i], handles[(i + 1) % n], |p| p) {
                 for v in cdt.directed_edge(e).vertices() {
                     on_contour.insert(v.fix().index());
                 }
@@ -576,12 +578,10 @@ fn affected_region(
             if near_edges.contains(&(v[(k + 1) % 3], v[k])) {
                 continue;
             }
+            // Not in `near` (its edge back to `t` would be in `near_edges`).
             let Some(n) = mesh.twin(v[k], v[(k + 1) % 3]) else {
                 continue;
             };
-            if near.contains_key(&n) {
-                continue;
-            }
             if rejected.contains(&n) {
                 ring.extend([v[k], v[(k + 1) % 3]]);
                 continue;
@@ -725,23 +725,6 @@ fn faces_inside_ring(
     }
     out.sort_unstable_by_key(|f| f.index());
     out
-}
-
-/// Adds the constraint `a -> b`, splitting it and the old boundaries it crosses at their
-/// intersections (5.3); `None` when spade panicked.
-///
-/// Spade's splitting call can fail an internal assertion on nearly degenerate crossings (a
-/// split position it moves onto an "alternative" vertex from which the rest of the constraint is
-/// blocked; about once in 6,000 soak strokes at deep zoom). The triangulation is then half
-/// edited: calling spade on it again once looped forever inside `add_constraint_and_split`
-/// (soak SEED=14), so it is dropped and the stroke is redone from the old canvas with its
-/// contours nudged (see [`Outcome::Retry`]).
-fn add_constraint(
-    cdt: &mut Cdt,
-    a: FixedVertexHandle,
-    b: FixedVertexHandle,
-) -> Option<Vec<FixedDirectedEdgeHandle>> {
-    super::guard::quietly(|| cdt.add_constraint_and_split(a, b, |p| p)).ok()
 }
 
 /// Fraction of the stroke's raster step within which a new point merges with an existing one

@@ -77,21 +77,18 @@ pub fn crc32(bytes: &[u8]) -> u32 {
     crc32_update(0, bytes)
 }
 
-fn chunk_crc(tag: [u8; 4], len: u64, payload: &[u8]) -> u32 {
+/// A chunk's CRC: over its tag, its length and its payload (given in `parts`, in order).
+fn chunk_crc(tag: [u8; 4], len: u64, parts: &[&[u8]]) -> u32 {
     let crc = crc32_update(0, &tag);
     let crc = crc32_update(crc, &len.to_le_bytes());
-    crc32_update(crc, payload)
+    parts.iter().fold(crc, |crc, p| crc32_update(crc, p))
 }
 
 /// One chunk's bytes (tag, length, CRC, payload), the payload being the concatenation of
 /// `parts`.
 pub fn encode_chunk(tag: [u8; 4], parts: &[&[u8]]) -> Vec<u8> {
     let len: usize = parts.iter().map(|p| p.len()).sum();
-    let mut crc = crc32_update(0, &tag);
-    crc = crc32_update(crc, &(len as u64).to_le_bytes());
-    for p in parts {
-        crc = crc32_update(crc, p);
-    }
+    let crc = chunk_crc(tag, len as u64, parts);
     let mut out = Vec::with_capacity(16 + len);
     out.extend_from_slice(&tag);
     out.extend_from_slice(&(len as u64).to_le_bytes());
@@ -116,12 +113,7 @@ impl Writer {
     }
 
     pub fn chunk(&mut self, tag: [u8; 4], payload: &[u8]) {
-        self.chunk_of_parts(tag, &[payload]);
-    }
-
-    /// A chunk whose payload is the concatenation of `parts` (written without joining them).
-    pub fn chunk_of_parts(&mut self, tag: [u8; 4], parts: &[&[u8]]) {
-        self.bytes.extend(encode_chunk(tag, parts));
+        self.bytes.extend(encode_chunk(tag, &[payload]));
     }
 
     /// Appends chunks encoded elsewhere with [`encode_chunk`] (on another thread, say).
@@ -222,7 +214,7 @@ impl<'a> Reader<'a> {
             ));
         }
         let payload = &rest[CHUNK_HEADER_BYTES..CHUNK_HEADER_BYTES + len as usize];
-        if chunk_crc(tag, len, payload) != crc {
+        if chunk_crc(tag, len, &[payload]) != crc {
             return Err(format!("{what}: checksum mismatch"));
         }
         self.at = offset + CHUNK_HEADER_BYTES + len as usize;
