@@ -8,7 +8,7 @@
 //!    arcs are aligned with boundary edges, disjoint and cover 2 pi by construction), or a single
 //!    unkeyed arc when it has none; no two of a point's boundary edges leave in the same direction
 //!    (that would be an empty arc); every colour is valid;
-//! 3. the cached triangulation's adjacency agrees with its triangles and every point is a corner;
+//! 3. the cached triangulation's adjacency (each triangle's neighbours) agrees with its triangles and every point is a corner;
 //!    every boundary edge is an edge of the triangles, so no triangle crosses one;
 //! 4. the triangles tile the canvas: each has positive area, each interior edge is shared by two
 //!    triangles in opposite directions, the others lie on the canvas border, and the areas sum to
@@ -177,6 +177,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     // The cached triangulation: adjacency agrees with the triangles, every point is used.
     let mesh = &canvas.mesh;
     let mut used = vec![false; points.len()];
+    let mut left_of: HashMap<(u32, u32), u64> = HashMap::with_capacity(3 * mesh.tris.len());
     for (&id, t) in mesh.tris.iter() {
         for k in 0..3 {
             let v = t.v[k] as usize;
@@ -187,13 +188,20 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
                 });
             }
             used[v] = true;
-            if mesh.by_edge.get(&(t.v[k], t.v[(k + 1) % 3])) != Some(&id) {
+            if left_of.insert(t.edge(k), id).is_some() {
                 return Err(CheckError::Adjacency(id));
             }
         }
     }
-    if mesh.by_edge.len() != 3 * mesh.tris.len() {
-        return Err(CheckError::Adjacency(u64::MAX));
+    // Each triangle's neighbour across an edge is the one with that edge reversed (none on the
+    // hull).
+    for (&id, t) in mesh.tris.iter() {
+        for k in 0..3 {
+            let (a, b) = t.edge(k);
+            if t.neighbour(k) != left_of.get(&(b, a)).copied() {
+                return Err(CheckError::Adjacency(id));
+            }
+        }
     }
     if let Some(v) = used.iter().position(|&u| !u) {
         return Err(CheckError::UnusedPoint(v as u32));

@@ -249,21 +249,24 @@ fn composite_in(
     // Directed edge -> the region's triangle on its left: the region's own adjacency.
     let directed: FxMap<(u32, u32), u64> = region
         .iter()
-        .flat_map(|(&id, t)| (0..3).map(move |k| ((t.v[k], t.v[(k + 1) % 3]), id)))
+        .flat_map(|(&id, t)| (0..3).map(move |k| (t.edge(k), id)))
         .collect();
     let mut boundaries_inside: FxSet<(u32, u32)> = FxSet::default();
-    for &(a, b) in directed.keys() {
-        let key = (a.min(b), a.max(b));
-        if !directed.contains_key(&(b, a)) {
-            ring.insert(key);
-            constraints.insert(key);
-            if old_mesh.twin(a, b).is_some() {
-                partial.insert(a);
-                partial.insert(b);
+    for t in region.values() {
+        for k in 0..3 {
+            let (a, b) = t.edge(k);
+            let key = (a.min(b), a.max(b));
+            if !directed.contains_key(&(b, a)) {
+                ring.insert(key);
+                constraints.insert(key);
+                if t.neighbour(k).is_some() {
+                    partial.insert(a);
+                    partial.insert(b);
+                }
+            } else if a < b && old_edges.contains(&key) {
+                constraints.insert(key);
+                boundaries_inside.insert(key);
             }
-        } else if a < b && old_edges.contains(&key) {
-            constraints.insert(key);
-            boundaries_inside.insert(key);
         }
     }
     // Walks in the old mesh (colours under new points, the falloff's refinement) stay almost
@@ -466,7 +469,7 @@ fn composite_in(
             };
             c[k] = arcs_k.color(key);
         }
-        new_tris.push(Tri { v, p, c });
+        new_tris.push(Tri::unlinked(v, p, c));
         locals.push(local);
     }
     let ids = mesh.replace(&region, new_tris);
@@ -522,13 +525,6 @@ impl Walk for RegionView<'_> {
     fn tri(&self, t: u64) -> Option<&Tri> {
         self.tris.get(&t).or_else(|| self.mesh.tris.get(&t))
     }
-    fn twin(&self, a: u32, b: u32) -> Option<u64> {
-        match self.left_of.get(&(b, a)) {
-            Some(&t) => Some(t),
-            // On the ring or outside the region: the mesh knows.
-            None => self.mesh.twin(a, b),
-        }
-    }
     fn is_boundary(&self, edges: &imbl::OrdSet<(u32, u32)>, e: (u32, u32)) -> bool {
         if self.left_of.contains_key(&e) && self.left_of.contains_key(&(e.1, e.0)) {
             self.boundaries_inside.contains(&e)
@@ -565,35 +561,26 @@ fn affected_region(
     // only corners whose star is not already wholly in `near` (around any other corner, every
     // triangle is in `near`, or a neighbouring pair of them would straddle such an edge).
     let mut ring: Vec<u32> = Vec::new();
-    // The directed edges of the triangles in `near`: an edge whose reverse is here leads to a
-    // triangle already found, without asking the persistent adjacency map (each interior edge
-    // is met from both sides, so this halves those lookups).
-    let mut near_edges: FxSet<(u32, u32)> = FxSet::default();
-    for t in near.values() {
-        near_edges.extend((0..3).map(|k| (t.v[k], t.v[(k + 1) % 3])));
-    }
     while let Some(t) = queue.pop() {
-        let v = near[&t].v;
+        let tri = near[&t];
         for k in 0..3 {
-            if near_edges.contains(&(v[(k + 1) % 3], v[k])) {
-                continue;
-            }
-            // Not in `near` (its edge back to `t` would be in `near_edges`).
-            let Some(n) = mesh.twin(v[k], v[(k + 1) % 3]) else {
+            let Some(n) = tri.neighbour(k) else {
                 continue;
             };
-            if rejected.contains(&n) {
-                ring.extend([v[k], v[(k + 1) % 3]]);
+            if near.contains_key(&n) {
                 continue;
             }
-            let tri = mesh.tris[&n];
-            if cells.meets(tri.p) {
-                near_edges.extend((0..3).map(|k| (tri.v[k], tri.v[(k + 1) % 3])));
-                near.insert(n, tri);
+            if rejected.contains(&n) {
+                ring.extend([tri.v[k], tri.v[(k + 1) % 3]]);
+                continue;
+            }
+            let next = mesh.tris[&n];
+            if cells.meets(next.p) {
+                near.insert(n, next);
                 queue.push(n);
             } else {
                 rejected.insert(n);
-                ring.extend([v[k], v[(k + 1) % 3]]);
+                ring.extend([tri.v[k], tri.v[(k + 1) % 3]]);
             }
         }
     }
@@ -604,7 +591,9 @@ fn affected_region(
     let mut star = Vec::new();
     for v in corners {
         star.clear();
-        mesh.star(v, &mut star);
+        mesh.star(v, &mut star).ok_or_else(|| {
+            CanvasError::Triangulation(format!("the triangles around point {v} do not close up"))
+        })?;
         for &t in &star {
             region.entry(t).or_insert_with(|| mesh.tris[&t]);
         }

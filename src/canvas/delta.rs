@@ -7,9 +7,11 @@
 //! clones of the parent's maps, so the rebuilt snapshot shares its structure with its parent just
 //! as the painted one did.
 //!
-//! Triangles are stored by their corner ids only: a corner's position is its point's and its
+//! Triangles are stored by their corner ids only: a corner's position is its point's, its
 //! colour is the colour of the arc that the paper's geometric rule picks (the rule that
-//! [`Canvas::check`] verifies the cache against), so a delta cannot carry a stale cache.
+//! [`Canvas::check`] verifies the cache against), and its neighbours are the triangles on the
+//! other side of its edges, so a delta cannot carry a stale cache. A triangle whose neighbours
+//! alone changed (it borders the region a stroke replaced) is not in the delta at all.
 //!
 //! # Validation
 //! A delta read from a file may be anything, so [`Canvas::apply_delta`] checks it against the
@@ -38,6 +40,7 @@ use super::mesh::{Mesh, Tri, morton};
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Edge, MAX_CANVAS_SIZE};
 use crate::color::Rgba;
+use std::collections::hash_map::Entry;
 
 /// The difference between a snapshot and its parent. Every list is sorted by id, strictly
 /// increasing (as [`Canvas::delta_from`] produces it and [`Canvas::apply_delta`] requires).
@@ -149,6 +152,12 @@ impl Canvas {
         for item in parent.mesh.tris.diff(&self.mesh.tris) {
             match item {
                 ordmap::DiffItem::Add(&id, t) => d.tris_added.push((id, t.v)),
+                // Only its neighbours changed (one across the region's ring was replaced): they
+                // follow from the other triangles.
+                ordmap::DiffItem::Update {
+                    old: (_, was),
+                    new: (_, t),
+                } if was.v == t.v && was.c == t.c => {}
                 ordmap::DiffItem::Update {
                     old: (&id, _),
                     new: (_, t),
@@ -221,7 +230,6 @@ impl Canvas {
         self == other
             && a.next_tri == b.next_tri
             && a.tris == b.tris
-            && a.by_edge == b.by_edge
             && a.vertex_tri == b.vertex_tri
             && a.spatial == b.spatial
     }
@@ -379,21 +387,21 @@ impl Canvas {
                 d.next_tri, self.mesh.next_tri
             )));
         }
-        let mut removed: FxMap<u64, [u32; 3]> = FxMap::default();
-        // Directed edge -> the removed triangle on its left (what `by_edge` held).
+        // The removed triangles as the parent has them (with their neighbours).
+        let mut removed: FxMap<u64, Tri> = FxMap::default();
+        removed.reserve(d.tris_removed.len());
+        // Directed edge -> the removed triangle on its left.
         let mut gone: FxMap<(u32, u32), u64> = FxMap::default();
         for &id in &d.tris_removed {
-            let t = mesh.tris.remove(&id).ok_or_else(|| {
+            let t = *self.mesh.tris.get(&id).ok_or_else(|| {
                 bad(format!(
                     "removes triangle {id}, which the parent does not have"
                 ))
             })?;
-            removed.insert(id, t.v);
-            for k in 0..3 {
-                gone.insert((t.v[k], t.v[(k + 1) % 3]), id);
-            }
+            removed.insert(id, t);
+            gone.extend((0..3).map(|k| (t.edge(k), id)));
         }
-        let mut added: FxMap<u64, [u32; 3]> = FxMap::default();
+        let mut added: Vec<(u64, Tri)> = Vec::with_capacity(d.tris_added.len());
         let mut new_edges: FxMap<(u32, u32), u64> = FxMap::default();
         for &(id, v) in &d.tris_added {
             if id >= d.next_tri {
@@ -401,6 +409,9 @@ impl Canvas {
                     "adds triangle {id}, not below the next id {}",
                     d.next_tri
                 )));
+            }
+            if !removed.contains_key(&id) && self.mesh.tris.contains_key(&id) {
+                return Err(bad(format!("adds triangle {id}, which already exists")));
             }
             let mut p = [DVec2::ZERO; 3];
             for k in 0..3 {
@@ -416,46 +427,68 @@ impl Canvas {
             for (k, ck) in c.iter_mut().enumerate() {
                 *ck = look.corner(v, p, k)?;
             }
-            if mesh.tris.insert(id, Tri { v, p, c }).is_some() {
-                return Err(bad(format!("adds triangle {id}, which already exists")));
-            }
-            added.insert(id, v);
+            let t = Tri::unlinked(v, p, c);
             for k in 0..3 {
-                let e = (v[k], v[(k + 1) % 3]);
+                let e = t.edge(k);
                 if new_edges.insert(e, id).is_some() {
                     return Err(CheckError::Overlap((e.0.min(e.1), e.0.max(e.1))));
                 }
             }
+            added.push((id, t));
         }
-        // Adjacency: the net change, written in key order (neighbouring keys share tree nodes).
-        let mut writes: Vec<((u32, u32), Option<u64>)> =
-            Vec::with_capacity(new_edges.len() + gone.len());
-        for (&e, &id) in &new_edges {
-            if gone.get(&e) != Some(&id) {
-                writes.push((e, Some(id))); // Else the same entry, kept in place.
+        // Neighbours: another added triangle, or across the region's ring the removed
+        // triangle's neighbour outside (which now borders the added one), or none on the hull.
+        // Where the two regions' rings differ, the tiling check below rejects the delta.
+        let mut outer: FxMap<u64, Tri> = FxMap::default();
+        for (id, t) in added.iter_mut() {
+            for k in 0..3 {
+                let (a, b) = t.edge(k);
+                if let Some(&m) = new_edges.get(&(b, a)) {
+                    t.n[k] = m;
+                    continue;
+                }
+                let o = gone.get(&(a, b)).and_then(|r| {
+                    let r = &removed[r];
+                    r.neighbour(r.edge_index(a, b)?)
+                });
+                let Some(o) = o.filter(|o| !removed.contains_key(o)) else {
+                    continue;
+                };
+                t.n[k] = o;
+                let tri = match outer.entry(o) {
+                    Entry::Occupied(e) => e.into_mut(),
+                    Entry::Vacant(e) => {
+                        e.insert(*self.mesh.tris.get(&o).ok_or(CheckError::Adjacency(o))?)
+                    }
+                };
+                let j = tri.edge_index(b, a).ok_or(CheckError::Adjacency(o))?;
+                tri.n[j] = *id;
             }
         }
-        writes.extend(
-            gone.keys()
-                .filter(|e| !new_edges.contains_key(e))
-                .map(|&e| (e, None)),
-        );
+        // One write per changed triangle, in key order (neighbouring keys share tree nodes).
+        let mut writes: Vec<(u64, Option<Tri>)> = added
+            .iter()
+            .map(|&(id, t)| (id, Some(t)))
+            .chain(outer.into_iter().map(|(id, t)| (id, Some(t))))
+            .chain(
+                d.tris_removed
+                    .iter()
+                    .filter(|&&id| d.tris_added.binary_search_by_key(&id, |&(i, _)| i).is_err())
+                    .map(|&id| (id, None)),
+            )
+            .collect();
         writes.sort_unstable_by_key(|w| w.0);
-        for (e, id) in writes {
-            match id {
-                Some(id) => {
-                    // Overwriting is fine only where a removed triangle was.
-                    if let Some(old) = mesh.by_edge.insert(e, id)
-                        && gone.get(&e) != Some(&old)
-                    {
-                        return Err(CheckError::Overlap((e.0.min(e.1), e.0.max(e.1))));
-                    }
+        for (id, t) in writes {
+            match t {
+                Some(t) => {
+                    mesh.tris.insert(id, t);
                 }
                 None => {
-                    mesh.by_edge.remove(&e);
+                    mesh.tris.remove(&id);
                 }
             }
         }
+        let added: FxMap<u64, [u32; 3]> = added.into_iter().map(|(id, t)| (id, t.v)).collect();
         mesh.next_tri = d.next_tri;
 
         // The added triangles tile exactly the region of the removed ones: same boundary.
@@ -495,10 +528,8 @@ impl Canvas {
             if !look.arcs(a).is_some_and(|x| x.keys().any(|k| k == Some(b))) {
                 continue; // Not a boundary edge.
             }
-            let present = |e: (u32, u32)| {
-                new_edges.contains_key(&e)
-                    || (!gone.contains_key(&e) && mesh.by_edge.contains_key(&e))
-            };
+            let present =
+                |e: (u32, u32)| new_edges.contains_key(&e) || self.keeps_edge(&removed, &gone, e);
             if !present((a, b)) && !present((b, a)) {
                 return Err(CheckError::EdgeNotConstrained((a.min(b), a.max(b))));
             }
@@ -510,7 +541,7 @@ impl Canvas {
             "entry triangles",
         )?;
         let entries: FxMap<u32, u64> = d.vertex_tri.iter().copied().collect();
-        let mut must: FxSet<u32> = removed.values().flatten().copied().collect();
+        let mut must: FxSet<u32> = removed.values().flat_map(|t| t.v).collect();
         must.extend(n0..n);
         must.extend(entries.keys().copied());
         for &v in &must {
@@ -543,13 +574,15 @@ impl Canvas {
         // that is a corner of a removed triangle but on no edge of the removed region's boundary
         // had all its triangles replaced, so only the others need a walk.
         let ring: FxSet<u32> = before.iter().flat_map(|&(a, b)| [a, b]).collect();
-        let in_region: FxSet<u32> = removed.values().flatten().copied().collect();
+        let in_region: FxSet<u32> = removed.values().flat_map(|t| t.v).collect();
         let mut star = Vec::new();
         for (g, _) in d.arcs_changed.iter().filter(|(g, _)| *g < n0) {
             if in_region.contains(g) && !ring.contains(g) {
                 continue;
             }
-            star_of(&mesh, *g, &mut star).ok_or(CheckError::Adjacency(u64::MAX))?;
+            star.clear();
+            mesh.star(*g, &mut star)
+                .ok_or(CheckError::Adjacency(u64::MAX))?;
             for t in star.iter().filter(|t| !added.contains_key(t)) {
                 let tri = mesh.tris.get(t).ok_or(CheckError::Adjacency(*t))?;
                 let k = tri
@@ -577,6 +610,39 @@ impl Canvas {
             arcs,
             mesh,
         })
+    }
+}
+
+impl Canvas {
+    /// Whether a triangle of this (parent) canvas that a delta keeps has the directed edge `e`,
+    /// given the triangles the delta removes and their directed edges.
+    fn keeps_edge(
+        &self,
+        removed: &FxMap<u64, Tri>,
+        gone: &FxMap<(u32, u32), u64>,
+        (a, b): (u32, u32),
+    ) -> bool {
+        if gone.contains_key(&(a, b)) {
+            return false; // The parent's only triangle with this edge goes.
+        }
+        if let Some(r) = gone.get(&(b, a)) {
+            // The removed triangle on the other side knows its neighbour across.
+            let r = &removed[r];
+            return r
+                .edge_index(b, a)
+                .and_then(|k| r.neighbour(k))
+                .is_some_and(|o| !removed.contains_key(&o));
+        }
+        let mut star = Vec::new();
+        self.mesh.star(a, &mut star).is_some()
+            && star.iter().any(|t| {
+                !removed.contains_key(t)
+                    && self
+                        .mesh
+                        .tris
+                        .get(t)
+                        .is_some_and(|x| x.edge_index(a, b).is_some())
+            })
     }
 }
 
@@ -717,48 +783,4 @@ fn border_chain(
         }
     }
     Some(out)
-}
-
-/// Every triangle incident to `v`, turning around it from its entry triangle; `None` if the
-/// adjacency does not close up as it must in a valid mesh (never loops, never panics).
-fn star_of(mesh: &Mesh, v: u32, out: &mut Vec<u64>) -> Option<()> {
-    out.clear();
-    let start = *mesh.vertex_tri.get(&v)?;
-    let limit = mesh.tris.len() + 1;
-    // The corners of triangle `t` after `v`: (next, previous).
-    let others = |t: u64| {
-        let tri = mesh.tris.get(&t)?;
-        let k = tri.v.iter().position(|&i| i == v)?;
-        Some((tri.v[(k + 1) % 3], tri.v[(k + 2) % 3]))
-    };
-    // Counter-clockwise: across the edge (previous corner -> v).
-    let mut t = start;
-    loop {
-        out.push(t);
-        let (_, prev) = others(t)?;
-        match mesh.twin(prev, v) {
-            Some(n) if n == start => return Some(()),
-            Some(n) => t = n,
-            None => break,
-        }
-        if out.len() > limit {
-            return None;
-        }
-    }
-    // The hull: clockwise from the start as well.
-    let mut t = start;
-    loop {
-        let (next, _) = others(t)?;
-        match mesh.twin(v, next) {
-            Some(n) if n == start => return Some(()),
-            Some(n) => {
-                out.push(n);
-                t = n;
-            }
-            None => return Some(()),
-        }
-        if out.len() > limit {
-            return None;
-        }
-    }
 }

@@ -7,8 +7,11 @@
 //!   colour of each corner. Ids are handed out in creation order, so the triangles one stroke
 //!   creates sit side by side in the tree and the stroke copies only the few tree nodes along
 //!   that run, plus the nodes of the older triangles it replaces.
-//! * `by_edge`: directed edge `a -> b` -> the triangle on its left. This is the adjacency that
-//!   walks use (point location, and the side-aware colour limit of compositing).
+//!   Each triangle also holds its three neighbours' ids, so a walk (point location, the
+//!   side-aware colour limit of compositing, the region flood) steps from triangle to triangle
+//!   with one lookup per step. A separate map from directed edges to triangles would cost three
+//!   more persistent writes per new triangle; neighbours in the triangle cost a write only to
+//!   the old triangles just outside a stroke's region, whose neighbour across the ring changed.
 //! * `vertex_tri`: point id -> one triangle incident to it.
 //! * `spatial`: the points ordered along a Z-order (Morton) curve of their quantised positions.
 //!   It is the spatial index: it has every scale at once, so a stroke at zoom 10^12 finds its
@@ -22,12 +25,15 @@ use glam::DVec2;
 use imbl::{OrdMap, OrdSet};
 
 use super::Edge;
-use super::fxhash::{FxMap, FxSet};
+use super::fxhash::FxMap;
 use super::triangulation::{RenderTri, barycentric, segments_cross};
 use crate::color::Rgba;
 
 /// Most triangles a walk visits before point location falls back to a scan of every triangle.
 const MAX_WALK: usize = 1 << 16;
+
+/// The id that [`Tri::n`] holds across a hull edge (there is no triangle on the other side).
+pub const NO_TRI: u64 = u64::MAX;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Tri {
@@ -36,12 +42,62 @@ pub struct Tri {
     /// them without a lookup per corner.
     pub p: [DVec2; 3],
     pub c: [Rgba; 3],
+    /// `n[k]`: the triangle on the other side of the edge `v[k] -> v[k + 1]`, or [`NO_TRI`].
+    /// Derived from the corners of all triangles; kept current by every edit of the mesh.
+    pub n: [u64; 3],
+}
+
+impl Tri {
+    /// A triangle whose neighbours are yet to be linked.
+    pub(crate) fn unlinked(v: [u32; 3], p: [DVec2; 3], c: [Rgba; 3]) -> Tri {
+        Tri {
+            v,
+            p,
+            c,
+            n: [NO_TRI; 3],
+        }
+    }
+
+    /// The neighbour across edge `k` (`v[k] -> v[k + 1]`), if any.
+    pub fn neighbour(&self, k: usize) -> Option<u64> {
+        (self.n[k] != NO_TRI).then_some(self.n[k])
+    }
+
+    /// The directed edge `k`.
+    pub fn edge(&self, k: usize) -> (u32, u32) {
+        (self.v[k], self.v[(k + 1) % 3])
+    }
+
+    /// Which edge of this triangle is the directed edge `a -> b`.
+    pub(crate) fn edge_index(&self, a: u32, b: u32) -> Option<usize> {
+        (0..3).find(|&k| self.edge(k) == (a, b))
+    }
+}
+
+/// Links the neighbours of `tris` among themselves (a complete triangulation: every edge without
+/// a twin in the set is a hull edge). Returns `None` if a directed edge occurs twice.
+pub(crate) fn link_all(tris: &mut [(u64, Tri)]) -> Option<()> {
+    let mut left_of: FxMap<(u32, u32), u64> = FxMap::default();
+    left_of.reserve(3 * tris.len());
+    for (id, t) in tris.iter() {
+        for k in 0..3 {
+            if left_of.insert(t.edge(k), *id).is_some() {
+                return None;
+            }
+        }
+    }
+    for (_, t) in tris.iter_mut() {
+        for k in 0..3 {
+            let (a, b) = t.edge(k);
+            t.n[k] = left_of.get(&(b, a)).copied().unwrap_or(NO_TRI);
+        }
+    }
+    Some(())
 }
 
 #[derive(Clone, Debug, Default)]
 pub struct Mesh {
     pub(crate) tris: OrdMap<u64, Tri>,
-    pub(crate) by_edge: OrdMap<(u32, u32), u64>,
     pub(crate) vertex_tri: OrdMap<u32, u64>,
     /// (Z-order key, point id): the id keeps two points whose quantised keys coincide (a deep
     /// zoom's sub-ulp neighbours) apart.
@@ -95,16 +151,24 @@ impl Mesh {
         self.spatial.insert((morton(p, size), id), ());
     }
 
-    /// Adds a triangle (counter-clockwise point ids) and its adjacency. The caller keeps
-    /// `vertex_tri` current with [`Mesh::set_vertex_tri`] (once per point, not per corner).
-    pub(crate) fn insert(&mut self, v: [u32; 3], p: [DVec2; 3], c: [Rgba; 3]) -> u64 {
-        let id = self.next_tri;
-        self.next_tri += 1;
-        self.tris.insert(id, Tri { v, p, c });
-        for k in 0..3 {
-            self.by_edge.insert((v[k], v[(k + 1) % 3]), id);
+    /// The mesh of a complete triangulation: `tris` get ids `0, 1, 2, ...` in order, their
+    /// neighbours are linked, and every point's entry is the last triangle listing it. `None` if
+    /// a directed edge occurs twice (not a triangulation).
+    pub(crate) fn with_triangles(mut self, tris: Vec<Tri>) -> Option<Mesh> {
+        let mut tris: Vec<(u64, Tri)> = tris
+            .into_iter()
+            .enumerate()
+            .map(|(i, t)| (self.next_tri + i as u64, t))
+            .collect();
+        link_all(&mut tris)?;
+        self.next_tri += tris.len() as u64;
+        for (id, t) in tris {
+            for v in t.v {
+                self.set_vertex_tri(v, id);
+            }
+            self.tris.insert(id, t);
         }
-        id
+        Some(self)
     }
 
     pub(crate) fn set_vertex_tri(&mut self, v: u32, t: u64) {
@@ -113,16 +177,18 @@ impl Mesh {
         }
     }
 
-    /// Replaces the triangles `old` by `new` and returns the new triangles' ids.
+    /// Replaces the triangles `old` (a region of this mesh) by `new`, which tile the same area
+    /// (their neighbours need not be linked), and returns the new triangles' ids.
     ///
     /// Most of a region's triangles come back with the same corners (those outside the stroke,
-    /// and under it wherever no new boundary passes): such a triangle keeps its old id, so its
-    /// three adjacency entries stay as they are and, when its colours did not change either, it
-    /// is not written at all. Each write into these persistent maps copies a path of tree nodes,
-    /// so skipping the unchanged ones is most of the cost of a large stroke. The other new
-    /// triangles take the remaining old ids first (they sit where the stroke is, so the nodes
-    /// they copy are ones the stroke had to touch anyway), then fresh ones.
-    pub(crate) fn replace(&mut self, old: &FxMap<u64, Tri>, new: Vec<Tri>) -> Vec<u64> {
+    /// and under it wherever no new boundary passes): such a triangle keeps its old id, and when
+    /// its colours and neighbours did not change either, it is not written at all. Each write
+    /// into these persistent maps copies a path of tree nodes, so skipping the unchanged ones is
+    /// most of the cost of a large stroke. The other new triangles take the remaining old ids
+    /// first (they sit where the stroke is, so the nodes they copy are ones the stroke had to
+    /// touch anyway), then fresh ones. The triangles just outside the region are rewritten only
+    /// where their neighbour across the region's ring got another id.
+    pub(crate) fn replace(&mut self, old: &FxMap<u64, Tri>, mut new: Vec<Tri>) -> Vec<u64> {
         // Corners rotated so the smallest id comes first (orientation kept).
         let canonical = |v: [u32; 3]| {
             let k = (0..3).min_by_key(|&k| v[k]).expect("three corners");
@@ -130,80 +196,78 @@ impl Mesh {
         };
         let mut by_corners: FxMap<[u32; 3], u64> =
             old.iter().map(|(&id, t)| (canonical(t.v), id)).collect();
-        let mut out: Vec<Option<u64>> = new
+        let kept: Vec<Option<u64>> = new
             .iter()
             .map(|t| by_corners.remove(&canonical(t.v)))
             .collect();
         let mut spare: Vec<u64> = by_corners.into_values().collect();
         spare.sort_unstable();
-        let kept: FxSet<(u32, u32)> = new
-            .iter()
-            .flat_map(|t| (0..3).map(move |k| (t.v[k], t.v[(k + 1) % 3])))
+        let mut spare = spare.into_iter();
+        let ids: Vec<u64> = kept
+            .into_iter()
+            .map(|id| {
+                id.or_else(|| spare.next()).unwrap_or_else(|| {
+                    self.next_tri += 1;
+                    self.next_tri - 1
+                })
+            })
             .collect();
+
+        // Neighbours: inside the new set, or across the ring the old region's outer neighbour
+        // (none across the hull, whose edges a stroke at the canvas border may split).
+        let mut left_of: FxMap<(u32, u32), u64> = FxMap::default();
+        left_of.reserve(3 * new.len());
+        for (t, &id) in new.iter().zip(&ids) {
+            left_of.extend((0..3).map(|k| (t.edge(k), id)));
+        }
+        // Ring edge (as the region sees it) -> (old triangle inside, triangle outside).
+        let mut across_ring: FxMap<(u32, u32), (u64, u64)> = FxMap::default();
+        for (&id, t) in old {
+            for k in 0..3 {
+                if let Some(o) = t.neighbour(k).filter(|o| !old.contains_key(o)) {
+                    across_ring.insert(t.edge(k), (id, o));
+                }
+            }
+        }
+        let mut outer: FxMap<u64, Tri> = FxMap::default();
+        for (t, &id) in new.iter_mut().zip(&ids) {
+            for k in 0..3 {
+                let (a, b) = t.edge(k);
+                t.n[k] = match left_of.get(&(b, a)) {
+                    Some(&n) => n,
+                    None => match across_ring.get(&(a, b)) {
+                        Some(&(was, o)) => {
+                            if was != id {
+                                let tri = outer.entry(o).or_insert_with(|| self.tris[&o]);
+                                if let Some(j) = tri.edge_index(b, a) {
+                                    tri.n[j] = id;
+                                }
+                            }
+                            o
+                        }
+                        None => NO_TRI,
+                    },
+                };
+            }
+        }
+
         // The writes are collected and made in key order: consecutive writes then land in the
         // same tree nodes, which the first of them already copied.
-        let mut edge_writes: Vec<((u32, u32), Option<u64>)> = Vec::new();
-        for t in old.values() {
-            for k in 0..3 {
-                let e = (t.v[k], t.v[(k + 1) % 3]);
-                if !kept.contains(&e) {
-                    edge_writes.push((e, None));
-                }
-            }
-        }
-        let mut tri_writes: Vec<(u64, Tri)> = Vec::new();
-        let mut spare = spare.into_iter();
-        for (slot, t) in out.iter_mut().zip(new) {
-            match *slot {
-                Some(id) => {
-                    // Same corners, same id: the adjacency is already right.
-                    if old.get(&id) != Some(&t) {
-                        tri_writes.push((id, t));
-                    }
-                }
-                None => {
-                    let id = spare.next().unwrap_or_else(|| {
-                        self.next_tri += 1;
-                        self.next_tri - 1
-                    });
-                    for k in 0..3 {
-                        edge_writes.push(((t.v[k], t.v[(k + 1) % 3]), Some(id)));
-                    }
-                    tri_writes.push((id, t));
-                    *slot = Some(id);
-                }
-            }
-        }
-        // Removed and written edges are different keys (a removed one is on no new triangle).
-        edge_writes.sort_unstable_by_key(|w| w.0);
-        for (e, id) in edge_writes {
-            match id {
-                Some(id) => {
-                    if self.by_edge.get(&e) != Some(&id) {
-                        self.by_edge.insert(e, id);
-                    }
-                }
-                None => {
-                    self.by_edge.remove(&e);
-                }
-            }
-        }
-        tri_writes.sort_unstable_by_key(|w| w.0);
-        for (id, t) in tri_writes {
+        let mut writes: Vec<(u64, Tri)> = ids
+            .iter()
+            .copied()
+            .zip(new)
+            .filter(|(id, t)| old.get(id) != Some(t))
+            .chain(outer)
+            .collect();
+        writes.sort_unstable_by_key(|w| w.0);
+        for (id, t) in writes {
             self.tris.insert(id, t);
         }
         for id in spare {
             self.tris.remove(&id);
         }
-        out.into_iter()
-            .map(|id| id.expect("every new triangle has an id"))
-            .collect()
-    }
-
-    /// The triangle on the other side of the edge `a -> b` of some triangle (the one left of
-    /// `b -> a`), if any.
-    pub(crate) fn twin(&self, a: u32, b: u32) -> Option<u64> {
-        self.by_edge.get(&(b, a)).copied()
+        ids
     }
 
     /// A triangle near `p`, to start a walk from: one incident to the point nearest to `p`
@@ -238,48 +302,44 @@ impl Mesh {
         })
     }
 
-    /// Every triangle incident to point `v`, found by turning around it from `start`.
-    pub(crate) fn star(&self, v: u32, out: &mut Vec<u64>) {
-        let Some(&start) = self.vertex_tri.get(&v) else {
-            return;
+    /// Every triangle incident to point `v`, found by turning around it from its entry
+    /// triangle; `None` if the adjacency does not close up as it must in a valid mesh (never
+    /// loops, never panics).
+    pub(crate) fn star(&self, v: u32, out: &mut Vec<u64>) -> Option<()> {
+        let start = *self.vertex_tri.get(&v)?;
+        let limit = out.len() + self.tris.len() + 1;
+        let corner = |t: u64| {
+            let tri = self.tris.get(&t)?;
+            Some((tri, tri.v.iter().position(|&i| i == v)?))
         };
-        if !self.tris.contains_key(&start) {
-            return;
-        }
-        // Counter-clockwise: across the edge (prev corner -> v).
+        // Counter-clockwise: across the edge (previous corner -> v).
         let mut t = start;
         loop {
+            let (tri, k) = corner(t)?;
             out.push(t);
-            let tri = &self.tris[&t];
-            let k = tri
-                .v
-                .iter()
-                .position(|&i| i == v)
-                .expect("star of a corner");
-            let prev = tri.v[(k + 2) % 3];
-            match self.twin(prev, v) {
-                Some(n) if n == start => return,
+            match tri.neighbour((k + 2) % 3) {
+                Some(n) if n == start => return Some(()),
                 Some(n) => t = n,
                 None => break,
+            }
+            if out.len() > limit {
+                return None;
             }
         }
         // Hit the hull: go clockwise from the start as well.
         let mut t = start;
         loop {
-            let tri = &self.tris[&t];
-            let k = tri
-                .v
-                .iter()
-                .position(|&i| i == v)
-                .expect("star of a corner");
-            let next = tri.v[(k + 1) % 3];
-            match self.twin(v, next) {
-                Some(n) if n == start => return,
+            let (tri, k) = corner(t)?;
+            match tri.neighbour(k) {
+                Some(n) if n == start => return Some(()),
                 Some(n) => {
                     out.push(n);
                     t = n;
                 }
-                None => return,
+                None => return Some(()),
+            }
+            if out.len() > limit {
+                return None;
             }
         }
     }
@@ -292,10 +352,6 @@ pub(crate) trait Walk {
     fn mesh(&self) -> &Mesh;
     fn tri(&self, t: u64) -> Option<&Tri> {
         self.mesh().tris.get(&t)
-    }
-    /// The triangle on the other side of the edge `a -> b` of some triangle.
-    fn twin(&self, a: u32, b: u32) -> Option<u64> {
-        self.mesh().twin(a, b)
     }
     /// Whether the edge `e` (smaller id first) is a boundary edge of `edges`.
     fn is_boundary(&self, edges: &OrdSet<Edge>, e: Edge) -> bool {
@@ -334,10 +390,7 @@ pub(crate) fn locate<W: Walk + ?Sized>(w: &W, p: DVec2, hint: Option<u64>) -> Op
             .filter(|&k| outside[k])
             .nth(pick)
             .expect("counted above");
-        match w.twin(tri.v[k], tri.v[(k + 1) % 3]) {
-            Some(next) => t = next,
-            None => return None,
-        }
+        t = tri.neighbour(k)?;
     }
     w.mesh().scan(p)
 }
@@ -374,11 +427,11 @@ pub(crate) fn limit<W: Walk + ?Sized>(
                 .min_by(|&a, &b| bary[a].total_cmp(&bary[b]))
                 .expect("three corners")
         });
-        let (a, b) = (tri.v[(i + 1) % 3], tri.v[(i + 2) % 3]);
+        let (a, b) = tri.edge((i + 1) % 3);
         if w.is_boundary(edges, (a.min(b), a.max(b))) {
             break;
         }
-        match w.twin(a, b) {
+        match tri.neighbour((i + 1) % 3) {
             Some(next) => t = next,
             None => break,
         }

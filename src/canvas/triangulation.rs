@@ -15,7 +15,7 @@ use spade::handles::FixedDirectedEdgeHandle;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation as _};
 
 use super::arcs::ColorArcs;
-use super::mesh::Mesh;
+use super::mesh::{Mesh, Tri};
 use crate::color::Rgba;
 
 pub(crate) type Cdt = ConstrainedDelaunayTriangulation<Point2<f64>>;
@@ -83,22 +83,23 @@ pub(crate) fn mesh_from_cdt(cdt: &Cdt, arcs: &OrdMap<u32, ColorArcs>, size: DVec
     for v in cdt.vertices() {
         mesh.add_point(v.fix().index() as u32, to_dvec(v.position()), size);
     }
-    for face in cdt.inner_faces() {
-        let mut c = [Rgba::TRANSPARENT; 3];
-        let mut ids = [0u32; 3];
-        for (i, e) in face.adjacent_edges().iter().enumerate() {
-            let v = e.from().fix().index() as u32;
-            ids[i] = v;
-            c[i] = arcs
-                .get(&v)
-                .map_or(Rgba::TRANSPARENT, |a| a.color(keys[e.fix().index()]));
-        }
-        let t = mesh.insert(ids, face.positions().map(to_dvec), c);
-        for v in ids {
-            mesh.set_vertex_tri(v, t);
-        }
-    }
-    mesh
+    let tris = cdt
+        .inner_faces()
+        .map(|face| {
+            let mut c = [Rgba::TRANSPARENT; 3];
+            let mut ids = [0u32; 3];
+            for (i, e) in face.adjacent_edges().iter().enumerate() {
+                let v = e.from().fix().index() as u32;
+                ids[i] = v;
+                c[i] = arcs
+                    .get(&v)
+                    .map_or(Rgba::TRANSPARENT, |a| a.color(keys[e.fix().index()]));
+            }
+            Tri::unlinked(ids, face.positions().map(to_dvec), c)
+        })
+        .collect();
+    mesh.with_triangles(tris)
+        .expect("a spade triangulation has every directed edge once")
 }
 
 /// For every directed edge, the key of the colour arc its left face's corner at the edge's origin
