@@ -111,14 +111,19 @@ pub struct Mesh {
 /// 64 bits of its fraction of the canvas side, bits interleaved.
 pub(crate) fn morton(p: DVec2, size: DVec2) -> u128 {
     let q = |v: f64, s: f64| ((v / s).clamp(0.0, 1.0) * (u64::MAX as f64)) as u64;
-    let spread = |x: u64| {
-        let mut r = 0u128;
-        for bit in 0..64 {
-            r |= (((x >> bit) & 1) as u128) << (2 * bit);
-        }
-        r
-    };
     spread(q(p.x, size.x)) | (spread(q(p.y, size.y)) << 1)
+}
+
+/// Bit `i` of `x` moved to bit `2 i` (the classic halving masks: six steps, not 64).
+fn spread(x: u64) -> u128 {
+    let mut r = x as u128;
+    r = (r | (r << 32)) & 0x0000_0000_FFFF_FFFF_0000_0000_FFFF_FFFF;
+    r = (r | (r << 16)) & 0x0000_FFFF_0000_FFFF_0000_FFFF_0000_FFFF;
+    r = (r | (r << 8)) & 0x00FF_00FF_00FF_00FF_00FF_00FF_00FF_00FF;
+    r = (r | (r << 4)) & 0x0F0F_0F0F_0F0F_0F0F_0F0F_0F0F_0F0F_0F0F;
+    r = (r | (r << 2)) & 0x3333_3333_3333_3333_3333_3333_3333_3333;
+    r = (r | (r << 1)) & 0x5555_5555_5555_5555_5555_5555_5555_5555;
+    r
 }
 
 impl Mesh {
@@ -458,4 +463,26 @@ pub(crate) fn eval<W: Walk + ?Sized>(w: &W, t: u64, x: DVec2) -> Rgba {
         [1.0 / 3.0; 3]
     };
     Rgba::mix(&tri.c, &weights)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::spread;
+
+    #[test]
+    fn spread_moves_every_bit_to_twice_its_position() {
+        let by_bits = |x: u64| {
+            (0..64).fold(0u128, |r, bit| r | ((((x >> bit) & 1) as u128) << (2 * bit)))
+        };
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        for _ in 0..1000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            assert_eq!(spread(x), by_bits(x), "{x:#x}");
+        }
+        for x in [0, 1, u64::MAX, 1 << 63] {
+            assert_eq!(spread(x), by_bits(x), "{x:#x}");
+        }
+    }
 }
