@@ -273,6 +273,7 @@ fn composite_in(
     // entirely inside the region: this view answers them from the local maps.
     let view = RegionView {
         mesh: old_mesh,
+        size,
         tris: &region,
         left_of: &directed,
         boundaries_inside: &boundaries_inside,
@@ -511,6 +512,7 @@ fn composite_in(
 /// anything outside. The answers are the mesh's own, so walks take the same steps.
 pub(crate) struct RegionView<'a> {
     mesh: &'a Mesh,
+    size: DVec2,
     tris: &'a FxMap<u64, Tri>,
     /// Directed edge -> the region's triangle on its left.
     left_of: &'a FxMap<(u32, u32), u64>,
@@ -524,6 +526,11 @@ impl Walk for RegionView<'_> {
     }
     fn tri(&self, t: u64) -> Option<&Tri> {
         self.tris.get(&t).or_else(|| self.mesh.tris.get(&t))
+    }
+    /// Beside the point nearest to `p` on the spatial index (the first triangle of the mesh,
+    /// which the default takes, can be a canvas away).
+    fn start(&self, p: DVec2) -> Option<u64> {
+        self.mesh.hint(p, self.size)
     }
     fn is_boundary(&self, edges: &imbl::OrdSet<(u32, u32)>, e: (u32, u32)) -> bool {
         if self.left_of.contains_key(&e) && self.left_of.contains_key(&(e.1, e.0)) {

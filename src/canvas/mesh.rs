@@ -355,6 +355,10 @@ impl Mesh {
 /// part. Both give the same answers, so a walk takes the same steps either way.
 pub(crate) trait Walk {
     fn mesh(&self) -> &Mesh;
+    /// Where a walk to `p` without a hint starts.
+    fn start(&self, _p: DVec2) -> Option<u64> {
+        self.mesh().tris.keys().next().copied()
+    }
     fn tri(&self, t: u64) -> Option<&Tri> {
         self.mesh().tris.get(&t)
     }
@@ -375,7 +379,7 @@ impl Walk for Mesh {
 pub(crate) fn locate<W: Walk + ?Sized>(w: &W, p: DVec2, hint: Option<u64>) -> Option<u64> {
     let mut t = hint
         .filter(|&h| w.tri(h).is_some())
-        .or_else(|| w.mesh().tris.keys().next().copied())?;
+        .or_else(|| w.start(p))?;
     for step in 0..MAX_WALK {
         let tri = w.tri(t)?;
         let q = tri.p.map(|c| c - p);
@@ -472,7 +476,9 @@ mod tests {
     #[test]
     fn spread_moves_every_bit_to_twice_its_position() {
         let by_bits = |x: u64| {
-            (0..64).fold(0u128, |r, bit| r | ((((x >> bit) & 1) as u128) << (2 * bit)))
+            (0..64).fold(0u128, |r, bit| {
+                r | ((((x >> bit) & 1) as u128) << (2 * bit))
+            })
         };
         let mut x = 0x9E37_79B9_7F4A_7C15u64;
         for _ in 0..1000 {
