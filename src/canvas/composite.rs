@@ -392,9 +392,10 @@ fn composite_in(
         if let Some(&t) = old_mesh.vertex_tri.get(&g) {
             hint = Some(t);
         }
+        let mut model = None;
         let mut color_of = |face: FaceHandle<'_, InnerTag, _, _, _, _>| {
             let probe = centroid(face.positions().map(to_dvec));
-            let coverage = field.coverage(x, probe);
+            let coverage = field.coverage_at(x, probe, &mut model);
             if coverage >= 1.0 && brush.alpha() >= 1.0 {
                 // An opaque brush hides whatever was there: no need to look.
                 return brush;
@@ -789,17 +790,18 @@ fn refine_falloff(
 ) {
     let brush = stroke.brush.color;
     let mut hint = None;
-    let painted = |p: DVec2, hint: &mut Option<u64>| -> Option<Rgba> {
+    // The painted colour at `p`, whose model coverage is `c`.
+    let painted_with = |p: DVec2, c: f64, hint: &mut Option<u64>| -> Option<Rgba> {
         let t = locate(old_mesh, p, *hint)?;
         *hint = Some(t);
         let below = eval(old_mesh, t, p);
-        let c = field.model_coverage(p);
         Some(if c > 0.0 {
             brush.with_coverage(c as f32).over(below)
         } else {
             below
         })
     };
+    let painted = |p: DVec2, hint: &mut Option<u64>| painted_with(p, field.model_coverage(p), hint);
     let mut added = 0;
     let (lo, hi) = stroke.bounds();
     let mut corner_cache: FxMap<usize, Option<Rgba>> = FxMap::default();
@@ -844,7 +846,7 @@ fn refine_falloff(
                     None => known = false,
                 }
             }
-            let Some(truth) = painted(c, &mut hint).filter(|_| known) else {
+            let Some(truth) = painted_with(c, cov, &mut hint).filter(|_| known) else {
                 continue;
             };
             let guess = Rgba::mix(&corners, &[1.0 / 3.0; 3]);

@@ -189,10 +189,16 @@ impl StrokeField {
     /// coverage is 0, even where pruning left a chord a fraction of a pixel inside the model's
     /// zero line; inside, a soft stroke has the brush model's coverage at `x`.
     pub fn coverage(&self, x: DVec2, probe: DVec2) -> f64 {
+        self.coverage_at(x, probe, &mut None)
+    }
+
+    /// [`StrokeField::coverage`] for several probes around the same `x`: `model` keeps the
+    /// model's coverage at `x` once computed.
+    pub fn coverage_at(&self, x: DVec2, probe: DVec2, model: &mut Option<f64>) -> f64 {
         match self.shape {
             Shape::Hard => f64::from(u8::from(self.outer.contains(probe))),
             Shape::Soft { .. } if !self.outer.contains(probe) => 0.0,
-            Shape::Soft { .. } => self.model_coverage(x),
+            Shape::Soft { .. } => *model.get_or_insert_with(|| self.model_coverage(x)),
         }
     }
 }
