@@ -392,6 +392,7 @@ impl Canvas {
         removed.reserve(d.tris_removed.len());
         // Directed edge -> the removed triangle on its left.
         let mut gone: FxMap<(u32, u32), u64> = FxMap::default();
+        gone.reserve(3 * d.tris_removed.len());
         for &id in &d.tris_removed {
             let t = *self.mesh.tris.get(&id).ok_or_else(|| {
                 bad(format!(
@@ -403,6 +404,7 @@ impl Canvas {
         }
         let mut added: Vec<(u64, Tri)> = Vec::with_capacity(d.tris_added.len());
         let mut new_edges: FxMap<(u32, u32), u64> = FxMap::default();
+        new_edges.reserve(3 * d.tris_added.len());
         for &(id, v) in &d.tris_added {
             if id >= d.next_tri {
                 return Err(bad(format!(
@@ -410,7 +412,11 @@ impl Canvas {
                     d.next_tri
                 )));
             }
-            if !removed.contains_key(&id) && self.mesh.tris.contains_key(&id) {
+            // Ids from the parent's next one on are fresh; an older one must have been removed.
+            if id < self.mesh.next_tri
+                && !removed.contains_key(&id)
+                && self.mesh.tris.contains_key(&id)
+            {
                 return Err(bad(format!("adds triangle {id}, which already exists")));
             }
             let mut p = [DVec2::ZERO; 3];
@@ -465,28 +471,20 @@ impl Canvas {
                 tri.n[j] = *id;
             }
         }
-        // One write per changed triangle, in key order (neighbouring keys share tree nodes).
-        let mut writes: Vec<(u64, Option<Tri>)> = added
-            .iter()
-            .map(|&(id, t)| (id, Some(t)))
-            .chain(outer.into_iter().map(|(id, t)| (id, Some(t))))
-            .chain(
-                d.tris_removed
-                    .iter()
-                    .filter(|&&id| d.tris_added.binary_search_by_key(&id, |&(i, _)| i).is_err())
-                    .map(|&id| (id, None)),
-            )
-            .collect();
-        writes.sort_unstable_by_key(|w| w.0);
-        for (id, t) in writes {
-            match t {
-                Some(t) => {
-                    mesh.tris.insert(id, t);
-                }
-                None => {
-                    mesh.tris.remove(&id);
-                }
+        // One write per changed triangle. Each list is in key order (neighbouring keys share
+        // tree nodes, and a node the first write copied is the child's own for the next).
+        for &id in &d.tris_removed {
+            if d.tris_added.binary_search_by_key(&id, |&(i, _)| i).is_err() {
+                mesh.tris.remove(&id);
             }
+        }
+        for &(id, t) in &added {
+            mesh.tris.insert(id, t);
+        }
+        let mut outer: Vec<(u64, Tri)> = outer.into_iter().collect();
+        outer.sort_unstable_by_key(|w| w.0);
+        for (id, t) in outer {
+            mesh.tris.insert(id, t);
         }
         let added: FxMap<u64, [u32; 3]> = added.into_iter().map(|(id, t)| (id, t.v)).collect();
         mesh.next_tri = d.next_tri;
