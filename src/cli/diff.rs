@@ -56,17 +56,13 @@ enum Mode {
     Difference,
 }
 
-pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<History>) -> Result<()> {
+pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<&'static History>) -> Result<()> {
     if !(0.0..=1.0).contains(&args.opacity) {
         bail!("--opacity {} must be within [0, 1]", args.opacity);
     }
     let same_file = args.a == args.b;
     let ha = load(&args.a)?;
-    let hb = if same_file {
-        ha.clone()
-    } else {
-        load(&args.b)?
-    };
+    let hb = if same_file { ha } else { load(&args.b)? };
     let ia = args.at_a.unwrap_or(ha.current_id());
     let ib = args.at_b.unwrap_or(hb.current_id());
     let (ca, cb) = (ha.canvas(ia)?, hb.canvas(ib)?);
@@ -83,17 +79,17 @@ pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<History>) -> Result<()
 
     // The strokes in between: through the common ancestor, within one history or across two.
     let (undone, applied, common) = if same_file {
-        let p = stroke_path(&ha, ia, ib);
+        let p = stroke_path(ha, ia, ib);
         (
             p.undone,
             p.applied,
             Some((p.common_ancestor, p.common_ancestor)),
         )
     } else {
-        match common_snapshot(&ha, &hb, ib) {
+        match common_snapshot(ha, hb, ib) {
             Some((ca_id, cb_id)) => {
-                let up = stroke_path(&ha, ia, ca_id);
-                let down = stroke_path(&hb, cb_id, ib);
+                let up = stroke_path(ha, ia, ca_id);
+                let down = stroke_path(hb, cb_id, ib);
                 // Only meaningful when A's snapshot descends from the shared one.
                 (up.undone, down.applied, Some((ca_id, cb_id)))
             }
@@ -115,8 +111,8 @@ pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<History>) -> Result<()
             .collect()
     };
     let regions = if common.is_some() && !(undone.is_empty() && applied.is_empty()) {
-        let mut boxes = stroke_bounds(&ha, &undone);
-        boxes.extend(stroke_bounds(&hb, &applied));
+        let mut boxes = stroke_bounds(ha, &undone);
+        boxes.extend(stroke_bounds(hb, &applied));
         merge_boxes(boxes)
     } else {
         d.regions(ca, cb, 0.005 * ca.size().length())
@@ -152,7 +148,7 @@ pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<History>) -> Result<()
             "common": common.map(|(x, y)| json!({"a": x, "b": y})),
             "identical": d.is_empty(),
             "counts": d.counts(),
-            "strokes": {"undone": summary(&ha, &undone), "applied": summary(&hb, &applied)},
+            "strokes": {"undone": summary(ha, &undone), "applied": summary(hb, &applied)},
             "regions": regions,
         });
         println!("{}", serde_json::to_string_pretty(&v)?);

@@ -215,14 +215,17 @@ fn progress(len: usize, what: &str) -> ProgressBar {
     bar
 }
 
-fn load(path: &Path) -> Result<History> {
+/// Loads a painting for the rest of this run. It is never dropped: the process exits right
+/// after the command, and the system takes the memory back at once, where dropping a long
+/// history node by node takes a noticeable fraction of the load time.
+fn load(path: &Path) -> Result<&'static History> {
     let bar = progress(0, "loading");
     let history = tripaint::io::load(path, |done, total| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     })?;
     bar.finish_and_clear();
-    Ok(history)
+    Ok(Box::leak(Box::new(history)))
 }
 
 fn snapshot(history: &History, at: Option<SnapshotId>) -> Result<&Canvas> {
@@ -314,7 +317,7 @@ fn render(
     at: Option<SnapshotId>,
 ) -> Result<()> {
     let history = load(file)?;
-    let canvas = snapshot(&history, at)?;
+    let canvas = snapshot(history, at)?;
     let view = View {
         center: DVec2::new(cx, cy),
         zoom,
@@ -341,7 +344,7 @@ fn export(file: &Path, output: &Path, at: Option<SnapshotId>) -> Result<()> {
         path: output.to_path_buf(),
     })?;
     let history = load(file)?;
-    let canvas = snapshot(&history, at)?;
+    let canvas = snapshot(history, at)?;
     let bar = progress(canvas.stats().triangles, "exporting");
     let result = tripaint::export::export(canvas, output, format, |done, total| {
         bar.set_length(total);
@@ -383,9 +386,9 @@ fn is_hull(canvas: &Canvas, a: DVec2, b: DVec2) -> bool {
 fn stats(file: &Path, json: bool, at: Option<SnapshotId>) -> Result<()> {
     let history = load(file)?;
     let id = at.unwrap_or(history.current_id());
-    let canvas = snapshot(&history, Some(id))?;
+    let canvas = snapshot(history, Some(id))?;
     let s = canvas.stats();
-    let strokes = path_to_root(&history, id).len();
+    let strokes = path_to_root(history, id).len();
     if json {
         let v = serde_json::json!({
             "points": s.points,
@@ -432,7 +435,7 @@ fn check(file: &Path, at: Option<SnapshotId>, all: bool) -> Result<()> {
     };
     let bar = progress(ids.len(), "checking");
     for &id in &ids {
-        let canvas = snapshot(&history, Some(id))?;
+        let canvas = snapshot(history, Some(id))?;
         if let Err(e) = canvas.check() {
             bar.finish_and_clear();
             bail!(Violation(format!("snapshot {id}: {e}")));
@@ -483,7 +486,7 @@ fn history(file: &Path, json: bool) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         for (id, node) in history.timeline() {
-            let depth = path_to_root(&history, id).len();
+            let depth = path_to_root(history, id).len();
             let mark = if id == history.current_id() { "*" } else { " " };
             let what = match &node.stroke {
                 None => "blank canvas".to_string(),
