@@ -773,6 +773,41 @@ fn damaged_deltas_are_rejected_or_valid() {
     eprintln!("{} rejected, {} valid", outcomes[0], outcomes[1]);
 }
 
+/// A delta that lays a second triangle over one that the parent keeps (a copy under a fresh id,
+/// or the same id twice) is rejected: the tiling would overlap. Triangles hold their neighbours,
+/// so this is the tiling check's to catch, not a map of directed edges.
+#[test]
+fn a_delta_adding_a_triangle_over_a_kept_one_is_rejected() {
+    let mut rng = Rng(env("SEED", 5));
+    let h = random_history(&mut rng, 4);
+    let mut tried = 0;
+    for (_, node) in h.timeline().skip(1) {
+        let parent = h.canvas(node.parent.unwrap()).unwrap();
+        let delta = node.canvas.delta_from(parent).unwrap();
+        let before: Vec<[u32; 3]> = parent
+            .triangulation()
+            .indexed_triangles()
+            .map(|(v, _)| v)
+            .collect();
+        let after: std::collections::HashSet<[u32; 3]> = node
+            .canvas
+            .triangulation()
+            .indexed_triangles()
+            .map(|(v, _)| v)
+            .collect();
+        // Triangles of the parent that the child still has.
+        for v in before.into_iter().filter(|v| after.contains(v)).take(3) {
+            let mut d = delta.clone();
+            d.tris_added.push((d.next_tri, v));
+            d.next_tri += 1;
+            let r = parent.apply_delta(&d);
+            assert!(r.is_err(), "a copy of triangle {v:?} was accepted");
+            tried += 1;
+        }
+    }
+    assert!(tried > 0);
+}
+
 /// One small damage: an item dropped, duplicated or changed in one of the lists.
 fn mutate_delta(d: &mut SnapshotDelta, rng: &mut Rng, other: &Canvas) {
     fn drop_one<T>(v: &mut Vec<T>, rng: &mut Rng) {

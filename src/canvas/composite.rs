@@ -245,18 +245,17 @@ fn composite_in(
     let mut partial: FxSet<u32> = FxSet::default();
     let mut constraints: BTreeSet<(u32, u32)> = BTreeSet::new();
     // An edge is inside the region when the region also holds its reverse; only the ring's
-    // edges need the mesh to tell the canvas border from a neighbour outside the region.
-    // Directed edge -> the region's triangle on its left: the region's own adjacency.
-    let directed: FxMap<(u32, u32), u64> = region
-        .iter()
-        .flat_map(|(&id, t)| (0..3).map(move |k| (t.edge(k), id)))
+    // edges need a triangle's neighbour to tell the canvas border from the mesh outside.
+    let directed: FxSet<(u32, u32)> = region
+        .values()
+        .flat_map(|t| (0..3).map(move |k| t.edge(k)))
         .collect();
     let mut boundaries_inside: FxSet<(u32, u32)> = FxSet::default();
     for t in region.values() {
         for k in 0..3 {
             let (a, b) = t.edge(k);
             let key = (a.min(b), a.max(b));
-            if !directed.contains_key(&(b, a)) {
+            if !directed.contains(&(b, a)) {
                 ring.insert(key);
                 constraints.insert(key);
                 if t.neighbour(k).is_some() {
@@ -275,7 +274,7 @@ fn composite_in(
         mesh: old_mesh,
         size,
         tris: &region,
-        left_of: &directed,
+        directed: &directed,
         boundaries_inside: &boundaries_inside,
     };
     let verts: Vec<Point2<f64>> = local_ids.iter().map(|g| to_point(old_points[g])).collect();
@@ -508,15 +507,15 @@ fn composite_in(
     })))
 }
 
-/// The old mesh as seen from inside the region: the region's triangles and adjacency from local
-/// hash maps (a lookup there is a fraction of one in the persistent maps), the mesh for
-/// anything outside. The answers are the mesh's own, so walks take the same steps.
+/// The old mesh as seen from inside the region: the region's triangles and the old boundaries
+/// inside it from local hash maps (a lookup there is a fraction of one in the persistent maps),
+/// the mesh for anything outside. The answers are the mesh's own, so walks take the same steps.
 pub(crate) struct RegionView<'a> {
     mesh: &'a Mesh,
     size: DVec2,
     tris: &'a FxMap<u64, Tri>,
-    /// Directed edge -> the region's triangle on its left.
-    left_of: &'a FxMap<(u32, u32), u64>,
+    /// The directed edges of the region's triangles.
+    directed: &'a FxSet<(u32, u32)>,
     /// The old boundary edges with the region on both sides.
     boundaries_inside: &'a FxSet<(u32, u32)>,
 }
@@ -534,7 +533,7 @@ impl Walk for RegionView<'_> {
         self.mesh.hint(p, self.size)
     }
     fn is_boundary(&self, edges: &imbl::OrdSet<(u32, u32)>, e: (u32, u32)) -> bool {
-        if self.left_of.contains_key(&e) && self.left_of.contains_key(&(e.1, e.0)) {
+        if self.directed.contains(&e) && self.directed.contains(&(e.1, e.0)) {
             self.boundaries_inside.contains(&e)
         } else {
             edges.contains(&e)
