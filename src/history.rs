@@ -5,9 +5,9 @@
 //! recently visited child, jump to any snapshot; each is O(1), a pointer moves, because every
 //! snapshot is a complete [`Canvas`] value that shares its structure with its parent.
 
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 
-use crate::canvas::{Canvas, CanvasError};
+use crate::canvas::{Canvas, CanvasError, SnapshotDelta};
 use crate::stroke::Stroke;
 
 pub type SnapshotId = u64;
@@ -27,6 +27,44 @@ pub struct Node {
     /// made since (see `io::v2`). A node's canvas and parent never change, so it never goes
     /// stale.
     pub(crate) encoded: EncodedBody,
+    /// The delta against the parent that compositing recorded while painting this snapshot,
+    /// until a save encodes it (a save would otherwise find it with a structural diff).
+    pub(crate) recorded: RecordedDelta,
+}
+
+/// A painted snapshot's delta, kept for the first save that encodes it; see [`Node`]. Each
+/// clone of a history holds its own (sharing the data).
+#[derive(Default)]
+pub(crate) struct RecordedDelta(Mutex<Option<Arc<SnapshotDelta>>>);
+
+impl RecordedDelta {
+    fn new(delta: SnapshotDelta) -> RecordedDelta {
+        RecordedDelta(Mutex::new(Some(Arc::new(delta))))
+    }
+
+    /// The delta, once: its encoding takes its place.
+    pub(crate) fn take(&self) -> Option<Arc<SnapshotDelta>> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).take()
+    }
+
+    fn get(&self) -> Option<Arc<SnapshotDelta>> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+}
+
+impl Clone for RecordedDelta {
+    fn clone(&self) -> RecordedDelta {
+        RecordedDelta(Mutex::new(self.get()))
+    }
+}
+
+impl std::fmt::Debug for RecordedDelta {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.get() {
+            Some(d) => write!(f, "RecordedDelta({} items)", d.len()),
+            None => f.write_str("RecordedDelta(none)"),
+        }
+    }
 }
 
 /// Bytes cached by the file format for one snapshot (see [`Node`]); empty until a save or load.
@@ -65,6 +103,7 @@ impl History {
             children: Vec::new(),
             redo_child: None,
             encoded: EncodedBody::default(),
+            recorded: RecordedDelta::default(),
         };
         History {
             nodes: vec![root],
@@ -98,11 +137,21 @@ impl History {
     }
 
     /// Empties every snapshot's cached file encoding, so the next save computes them all (the
-    /// benchmark's cold save).
+    /// benchmark's cold save; deltas recorded while painting are kept, as in a painting never
+    /// saved).
     #[doc(hidden)]
     pub fn forget_encodings(&mut self) {
         for n in &mut self.nodes {
             n.encoded = EncodedBody::default();
+        }
+    }
+
+    /// Drops the deltas recorded while painting, so the next save finds every delta by a
+    /// structural diff (for tests comparing the two).
+    #[doc(hidden)]
+    pub fn forget_recorded_deltas(&mut self) {
+        for n in &mut self.nodes {
+            n.recorded = RecordedDelta::default();
         }
     }
 
@@ -134,8 +183,10 @@ impl History {
     /// Paints `stroke` on the current snapshot; the result becomes a new child and current.
     /// On error nothing changes.
     pub fn paint(&mut self, stroke: Stroke) -> Result<SnapshotId, HistoryError> {
-        let canvas = self.current().paint(&stroke)?;
-        Ok(self.push(canvas, Some(Arc::new(stroke))))
+        let (canvas, delta) = self.current().paint_with_delta(&stroke)?;
+        let id = self.push(canvas, Some(Arc::new(stroke)));
+        self.nodes[id as usize].recorded = RecordedDelta::new(delta);
+        Ok(id)
     }
 
     /// Adds an already computed snapshot as a child of the current one (used by file loading).
@@ -149,6 +200,7 @@ impl History {
             children: Vec::new(),
             redo_child: None,
             encoded: EncodedBody::default(),
+            recorded: RecordedDelta::default(),
         });
         let p = &mut self.nodes[parent as usize];
         p.children.push(id);

@@ -200,7 +200,7 @@ fn check_mesh_json(doc: &Value, canvas: &Canvas, stats: &Value) {
         let list = entry["arcs"].as_array().unwrap();
         assert_eq!(list.len(), model.len());
         let mut keys = BTreeSet::new();
-        for (a, &(key, c)) in list.iter().zip(&model.0) {
+        for (a, &(key, c)) in list.iter().zip(model.0.iter()) {
             let from = a["from"].as_u64().map(|k| k as u32);
             assert_eq!(from, key, "point {point}");
             assert_eq!(color(&a["color"]), c.0, "point {point} arc {key:?}");

@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 
 use common::*;
 use glam::DVec2;
-use tripaint::canvas::Canvas;
 use tripaint::canvas::delta::SnapshotDelta;
+use tripaint::canvas::{Canvas, ColorArcs};
 use tripaint::color::Rgba;
 use tripaint::history::History;
 use tripaint::io::{self, container};
@@ -773,6 +773,35 @@ fn damaged_deltas_are_rejected_or_valid() {
     eprintln!("{} rejected, {} valid", outcomes[0], outcomes[1]);
 }
 
+/// The delta compositing records while it paints is exactly the one the structural diff finds
+/// afterwards (saves use the recorded one), for every stroke of random histories.
+#[test]
+fn recorded_deltas_are_the_structural_diff() {
+    for seed in [env("SEED", 31), 32, 33] {
+        let mut rng = Rng(seed);
+        let h = random_history(&mut rng, 25);
+        for (id, node) in h.timeline().skip(1) {
+            let parent = h.canvas(node.parent.unwrap()).unwrap();
+            let stroke = node.stroke.as_deref().unwrap();
+            let (canvas, recorded) = parent.paint_with_delta(stroke).unwrap();
+            assert!(canvas.identical(&node.canvas), "seed {seed} snapshot {id}");
+            assert_eq!(
+                recorded,
+                canvas.delta_from(parent).unwrap(),
+                "seed {seed} snapshot {id}"
+            );
+        }
+        // And a save from the recorded deltas is the save from diffs, byte for byte.
+        let mut diffed = h.clone();
+        diffed.forget_encodings();
+        diffed.forget_recorded_deltas();
+        assert!(
+            io::encode_version(&h, 2) == io::encode_version(&diffed, 2),
+            "seed {seed}"
+        );
+    }
+}
+
 /// A delta that lays a second triangle over one that the parent keeps (a copy under a fresh id,
 /// or the same id twice) is rejected: the tiling would overlap. Triangles hold their neighbours,
 /// so this is the tiling check's to catch, not a map of directed edges.
@@ -852,12 +881,13 @@ fn mutate_delta(d: &mut SnapshotDelta, rng: &mut Rng, other: &Canvas) {
         10 => {
             if !d.arcs_changed.is_empty() {
                 let i = rng.below(d.arcs_changed.len());
-                let a = &mut d.arcs_changed[i].1.0;
+                let mut a = d.arcs_changed[i].1.0.to_vec();
                 match rng.below(3) {
                     0 if !a.is_empty() => a[0].1 = Rgba::new(0.5, 0.5, 0.5, 0.5),
                     1 if !a.is_empty() => a[0].0 = a[0].0.map(|k| bump(k, rng)),
                     _ => a.reverse(),
                 }
+                d.arcs_changed[i].1 = ColorArcs::new(a);
             }
         }
         11 => {

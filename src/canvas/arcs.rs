@@ -20,19 +20,27 @@
 //!              d
 //! ```
 
+use std::sync::Arc;
+
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::color::Rgba;
 
-/// The colour arcs of one point: `(key, colour)` pairs, at most one per key.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, bincode::Encode, bincode::Decode)]
-pub struct ColorArcs(pub Vec<(Option<u32>, Rgba)>);
+/// The colour arcs of one point: `(key, colour)` pairs, at most one per key. Shared, not
+/// copied, when cloned: a snapshot's map, the delta recorded for it and a loaded file's delta
+/// hold the same list.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ColorArcs(pub Arc<[(Option<u32>, Rgba)]>);
 
 impl ColorArcs {
+    pub fn new(arcs: Vec<(Option<u32>, Rgba)>) -> ColorArcs {
+        ColorArcs(arcs.into())
+    }
+
     /// One arc covering the full turn.
     pub fn single(color: Rgba) -> ColorArcs {
-        ColorArcs(vec![(None, color)])
+        ColorArcs::new(vec![(None, color)])
     }
 
     /// The colour of the sector keyed `key`. A missing key cannot happen in a checked canvas;

@@ -51,6 +51,7 @@ use spade::handles::{FaceHandle, FixedFaceHandle, FixedVertexHandle, InnerTag};
 use spade::{Point2, PositionInTriangulation, Triangulation as _};
 
 use super::arcs::arc_key_of_corner;
+use super::delta::SnapshotDelta;
 use super::fxhash::{FxMap, FxSet};
 use super::guard;
 use super::mesh::{Mesh, Tri, Walk, eval, limit, locate, morton};
@@ -68,7 +69,7 @@ pub(super) fn composite(
     canvas: &Canvas,
     stroke: &Stroke,
     contours: &Contours,
-) -> Result<Canvas, CanvasError> {
+) -> Result<(Canvas, SnapshotDelta), CanvasError> {
     let mut last_panic = None;
     // A panic anywhere in a try (an assertion in spade's splitting call, its point location
     // giving up after walking in circles, soak SEED=21) is a retry: the local triangulation it
@@ -115,7 +116,8 @@ pub(super) fn composite(
 
 /// What one try at compositing gave.
 enum Outcome {
-    Done(Box<Canvas>),
+    /// The new canvas and its delta against the old one.
+    Done(Box<(Canvas, SnapshotDelta)>),
     /// A point whose arcs change lies on the region's ring, so the local result would be wrong.
     RingTouched,
     /// The triangulator tripped over a near-degenerate crossing: its splitting call panicked
@@ -376,11 +378,16 @@ fn composite_in(
     // 3. Colours, and the boundary edge set.
     let mut points = old_points.clone();
     let mut mesh = old_mesh.edited();
+    // The delta against the old canvas, recorded as it is made (what `Canvas::delta_from`
+    // would find, without the structural diff a save would otherwise run).
+    let mut delta = SnapshotDelta::default();
     for v in cdt.vertices().skip(old_count) {
         let (g, p) = (gid(v.fix().index()), to_dvec(v.position()));
         points.insert(g, p);
         mesh.add_point(g, p, size);
+        delta.points_added.push((g, p));
     }
+    let mut edges_changed: Vec<(u32, u32)> = Vec::new();
     let mut arcs = canvas.arcs.clone();
     let mut edges = old_edges.clone();
     let mut hint = None;
@@ -412,18 +419,33 @@ fn composite_in(
             let face = vh.out_edges().find_map(|e| e.face().as_inner());
             new_arcs.push((None, face.map_or(Rgba::TRANSPARENT, &mut color_of)));
         }
-        let was: BTreeSet<u32> = canvas
-            .arcs
-            .get(&g)
-            .map_or_else(BTreeSet::new, |a| a.keys().flatten().collect());
+        let old_arcs = canvas.arcs.get(&g);
+        let was: BTreeSet<u32> =
+            old_arcs.map_or_else(BTreeSet::new, |a| a.keys().flatten().collect());
         let now: BTreeSet<u32> = new_arcs.iter().filter_map(|(k, _)| *k).collect();
         for &u in was.difference(&now) {
             edges.remove(&(g.min(u), g.max(u)));
+            edges_changed.push((g.min(u), g.max(u)));
         }
         for &u in now.difference(&was) {
             edges.insert((g.min(u), g.max(u)));
+            edges_changed.push((g.min(u), g.max(u)));
         }
-        arcs.insert(g, ColorArcs(new_arcs));
+        let new_arcs = ColorArcs::new(new_arcs);
+        if old_arcs != Some(&new_arcs) {
+            delta.arcs_changed.push((g, new_arcs.clone()));
+        }
+        arcs.insert(g, new_arcs);
+    }
+    // Both ends of a changed boundary edge see it; only the net change counts.
+    edges_changed.sort_unstable();
+    edges_changed.dedup();
+    for e in edges_changed {
+        match (old_edges.contains(&e), edges.contains(&e)) {
+            (true, false) => delta.edges_removed.push(e),
+            (false, true) => delta.edges_added.push(e),
+            _ => {}
+        }
     }
 
     // 4. Replace the region's triangles by the new ones inside the ring.
@@ -473,7 +495,10 @@ fn composite_in(
         new_tris.push(Tri::unlinked(v, p, c));
         locals.push(local);
     }
-    let ids = mesh.replace(&region, new_tris);
+    let replaced = mesh.replace(&region, new_tris);
+    let ids = replaced.ids;
+    delta.tris_removed = replaced.removed;
+    delta.tris_added = replaced.added;
     // Each region point needs one of its new triangles as its entry into the mesh; an old entry
     // that is still one of them (a triangle that kept its id) is left alone. One lookup of the
     // old entry per point.
@@ -487,24 +512,32 @@ fn composite_in(
     }
     for (l, t) in first.into_iter().enumerate() {
         let Some(t) = t else { continue };
-        let still = l < old_count
-            && old_mesh
-                .vertex_tri
-                .get(&gid(l))
-                .and_then(|old| corners_of.get(old))
-                .is_some_and(|c| c.contains(&l));
-        if !still {
-            mesh.set_vertex_tri(gid(l), t);
+        let g = gid(l);
+        let old = if l < old_count {
+            old_mesh.vertex_tri.get(&g).copied()
+        } else {
+            None
+        };
+        let still = old
+            .and_then(|old| corners_of.get(&old))
+            .is_some_and(|c| c.contains(&l));
+        if !still && old != Some(t) {
+            mesh.vertex_tri.insert(g, t);
+            delta.vertex_tri.push((g, t));
         }
     }
-    Ok(Outcome::Done(Box::new(Canvas {
-        size,
-        background: canvas.background,
-        points,
-        edges,
-        arcs,
-        mesh,
-    })))
+    delta.next_tri = mesh.next_tri;
+    Ok(Outcome::Done(Box::new((
+        Canvas {
+            size,
+            background: canvas.background,
+            points,
+            edges,
+            arcs,
+            mesh,
+        },
+        delta,
+    ))))
 }
 
 /// The old mesh as seen from inside the region: the region's triangles and the old boundaries

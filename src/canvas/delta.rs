@@ -145,7 +145,7 @@ impl Canvas {
                 // Arcs are never removed (points are not); an empty list keeps the count right
                 // and is rejected when applied, like any other impossible change.
                 ordmap::DiffItem::Remove(&id, _) => {
-                    d.arcs_changed.push((id, ColorArcs(Vec::new())))
+                    d.arcs_changed.push((id, ColorArcs::new(Vec::new())))
                 }
             }
         }

@@ -74,6 +74,16 @@ impl Tri {
     }
 }
 
+/// What [`Mesh::replace`] did.
+pub(crate) struct Replaced {
+    /// The new triangles' ids, in the order they were given.
+    pub ids: Vec<u64>,
+    /// Triangles gone or changed (corners or colours), by id, sorted.
+    pub removed: Vec<u64>,
+    /// Triangles new or changed, with their corners, sorted by id.
+    pub added: Vec<(u64, [u32; 3])>,
+}
+
 /// Links the neighbours of `tris` among themselves (a complete triangulation: every edge without
 /// a twin in the set is a hull edge). Returns `None` if a directed edge occurs twice.
 pub(crate) fn link_all(tris: &mut [(u64, Tri)]) -> Option<()> {
@@ -183,7 +193,8 @@ impl Mesh {
     }
 
     /// Replaces the triangles `old` (a region of this mesh) by `new`, which tile the same area
-    /// (their neighbours need not be linked), and returns the new triangles' ids.
+    /// (their neighbours need not be linked), and returns the new triangles' ids with the
+    /// change as a snapshot delta sees it (see [`Replaced`]).
     ///
     /// Most of a region's triangles come back with the same corners (those outside the stroke,
     /// and under it wherever no new boundary passes): such a triangle keeps its old id, and when
@@ -193,7 +204,7 @@ impl Mesh {
     /// first (they sit where the stroke is, so the nodes they copy are ones the stroke had to
     /// touch anyway), then fresh ones. The triangles just outside the region are rewritten only
     /// where their neighbour across the region's ring got another id.
-    pub(crate) fn replace(&mut self, old: &FxMap<u64, Tri>, mut new: Vec<Tri>) -> Vec<u64> {
+    pub(crate) fn replace(&mut self, old: &FxMap<u64, Tri>, mut new: Vec<Tri>) -> Replaced {
         // Corners rotated so the smallest id comes first (orientation kept).
         let canonical = |v: [u32; 3]| {
             let k = (0..3).min_by_key(|&k| v[k]).expect("three corners");
@@ -256,6 +267,22 @@ impl Mesh {
             }
         }
 
+        // What a delta lists: a triangle whose corners or colours changed is removed and added
+        // again, one whose neighbours alone changed is not listed (see `delta`).
+        let mut removed: Vec<u64> = spare.clone().collect();
+        let mut added: Vec<(u64, [u32; 3])> = Vec::new();
+        for (t, &id) in new.iter().zip(&ids) {
+            match old.get(&id) {
+                Some(was) if was.v == t.v && was.c == t.c => {}
+                Some(_) => {
+                    removed.push(id);
+                    added.push((id, t.v));
+                }
+                None => added.push((id, t.v)),
+            }
+        }
+        removed.sort_unstable();
+        added.sort_unstable_by_key(|a| a.0);
         // The writes are collected and made in key order: consecutive writes then land in the
         // same tree nodes, which the first of them already copied.
         let mut writes: Vec<(u64, Tri)> = ids
@@ -272,7 +299,11 @@ impl Mesh {
         for id in spare {
             self.tris.remove(&id);
         }
-        ids
+        Replaced {
+            ids,
+            removed,
+            added,
+        }
     }
 
     /// A triangle near `p`, to start a walk from: one incident to the point nearest to `p`

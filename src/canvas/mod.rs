@@ -37,6 +37,7 @@ use crate::vectorize;
 use crate::vectorize::VectorizeError;
 pub use arcs::ColorArcs;
 pub use check::CheckError;
+pub use delta::SnapshotDelta;
 use mesh::Mesh;
 pub use stroke_mesh::StrokeMesh;
 use triangulation::{Cdt, mesh_from_cdt, to_point};
@@ -136,7 +137,7 @@ impl Canvas {
             // canvas interior (the border runs counter-clockwise); from `prev` it goes outside.
             arcs.insert(
                 i,
-                ColorArcs(vec![
+                ColorArcs::new(vec![
                     (Some(next), background),
                     (Some(prev), Rgba::TRANSPARENT),
                 ]),
@@ -267,10 +268,24 @@ impl Canvas {
     /// geometry that compositing could not work around: that panic is caught here (see
     /// [`guard`]), so the document the caller holds is never lost.
     pub fn paint(&self, stroke: &Stroke) -> Result<Canvas, CanvasError> {
+        self.paint_with_delta(stroke).map(|(canvas, _)| canvas)
+    }
+
+    /// [`Canvas::paint`], also returning the new canvas's delta against this one, exactly what
+    /// [`Canvas::delta_from`] would compute, recorded while compositing instead of found by a
+    /// structural diff afterwards (the history keeps it for the next save).
+    pub fn paint_with_delta(
+        &self,
+        stroke: &Stroke,
+    ) -> Result<(Canvas, SnapshotDelta), CanvasError> {
         stroke.validate()?;
         let contours = vectorize::vectorize(stroke, self.size)?;
         if contours.contours.is_empty() {
-            return Ok(self.clone());
+            let unchanged = SnapshotDelta {
+                next_tri: self.mesh.next_tri,
+                ..SnapshotDelta::default()
+            };
+            return Ok((self.clone(), unchanged));
         }
         guard::quietly(|| composite::composite(self, stroke, &contours)).unwrap_or_else(|what| {
             Err(CanvasError::Triangulation(format!(

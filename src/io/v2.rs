@@ -230,7 +230,7 @@ impl DeltaV2 {
                 })?;
                 a.push((key.map(|k| unrel(k, id)), Rgba(*c)));
             }
-            arcs_changed.push((id, ColorArcs(a)));
+            arcs_changed.push((id, ColorArcs::new(a)));
         }
         let mut g = Gaps(None);
         let tris_removed = self.tris_removed.iter().map(|&gap| g.take(gap)).collect();
@@ -279,6 +279,12 @@ fn encode_value(value: &impl Serialize) -> Vec<u8> {
 /// pipeline does deterministically.
 fn body(history: &History, node: &Node) -> BodyV2 {
     let parent = node.parent.and_then(|p| history.canvas(p).ok());
+    if parent.is_some()
+        && let Some(delta) = node.recorded.take()
+    {
+        // Recorded by compositing when the snapshot was painted: no diff needed.
+        return BodyV2::Delta(DeltaV2::of(&delta));
+    }
     if let Some(delta) = parent.and_then(|p| node.canvas.delta_from(p).ok()) {
         return BodyV2::Delta(DeltaV2::of(&delta));
     }
@@ -301,9 +307,9 @@ struct SnapPrefixV2 {
     stroke: Option<StrokeV0>,
 }
 
-/// The encoded body of `node`, computed once per node (the expensive part of a save: a
-/// structural diff of the canvas against its parent) and kept in the node's cache, where a
-/// load also leaves the bytes it read.
+/// The encoded body of `node`, computed once per node and kept in the node's cache, where a
+/// load also leaves the bytes it read. A painted snapshot's delta was recorded when it was
+/// painted; any other's is found by a structural diff against its parent (the expensive part).
 fn cached_body<'a>(history: &History, node: &'a Node) -> &'a [u8] {
     node.encoded
         .0
