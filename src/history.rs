@@ -38,7 +38,14 @@ pub struct Node {
 pub(crate) struct RecordedDelta(Mutex<Option<Arc<SnapshotDelta>>>);
 
 impl RecordedDelta {
-    fn new(delta: SnapshotDelta) -> RecordedDelta {
+    fn new(mut delta: SnapshotDelta) -> RecordedDelta {
+        delta.points_added.shrink_to_fit();
+        delta.edges_removed.shrink_to_fit();
+        delta.edges_added.shrink_to_fit();
+        delta.arcs_changed.shrink_to_fit();
+        delta.tris_removed.shrink_to_fit();
+        delta.tris_added.shrink_to_fit();
+        delta.vertex_tri.shrink_to_fit();
         RecordedDelta(Mutex::new(Some(Arc::new(delta))))
     }
 
