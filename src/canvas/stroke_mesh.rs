@@ -188,12 +188,8 @@ impl StrokeField {
     /// contour between them). The outer contour is where the stroke ends, so outside it the
     /// coverage is 0, even where pruning left a chord a fraction of a pixel inside the model's
     /// zero line; inside, a soft stroke has the brush model's coverage at `x`.
-    pub fn coverage(&self, x: DVec2, probe: DVec2) -> f64 {
-        self.coverage_at(x, probe, &mut None)
-    }
-
-    /// [`StrokeField::coverage`] for several probes around the same `x`: `model` keeps the
-    /// model's coverage at `x` once computed.
+    /// `model` keeps the model's coverage at `x` once computed, for the next probe around the
+    /// same `x`.
     pub fn coverage_at(&self, x: DVec2, probe: DVec2, model: &mut Option<f64>) -> f64 {
         match self.shape {
             Shape::Hard => f64::from(u8::from(self.outer.contains(probe))),
