@@ -8,8 +8,9 @@
 //!    arcs are aligned with boundary edges, disjoint and cover 2 pi by construction), or a single
 //!    unkeyed arc when it has none; no two of a point's boundary edges leave in the same direction
 //!    (that would be an empty arc); every colour is valid;
-//! 3. the cached triangulation's adjacency (each triangle's neighbours) agrees with its triangles and every point is a corner;
-//!    every boundary edge is an edge of the triangles, so no triangle crosses one;
+//! 3. the cached triangulation's adjacency (each triangle's neighbours) agrees with its
+//!    triangles and every point is a corner; every boundary edge is an edge of the triangles,
+//!    so no triangle crosses one;
 //! 4. the triangles tile the canvas: each has positive area, each interior edge is shared by two
 //!    triangles in opposite directions, the others lie on the canvas border, and the areas sum to
 //!    the canvas area;

@@ -495,7 +495,11 @@ fn composite_in(
         new_tris.push(Tri::unlinked(v, p, c));
         locals.push(local);
     }
-    let replaced = mesh.replace(&region, new_tris);
+    // The new triangles overlapping, or not meeting the mesh along the ring, would be a bug
+    // in the local triangulation; like the folds above, the stroke is redone.
+    let Some(replaced) = mesh.replace(&region, new_tris) else {
+        return Ok(Outcome::Retry);
+    };
     let ids = replaced.ids;
     delta.tris_removed = replaced.removed;
     delta.tris_added = replaced.added;
@@ -610,8 +614,9 @@ fn affected_region(
             if near.contains_key(&n) {
                 continue;
             }
+            let (a, b) = tri.edge(k);
             if rejected.contains(&n) {
-                ring.extend([tri.v[k], tri.v[(k + 1) % 3]]);
+                ring.extend([a, b]);
                 continue;
             }
             let next = mesh.tris[&n];
@@ -620,7 +625,7 @@ fn affected_region(
                 queue.push(n);
             } else {
                 rejected.insert(n);
-                ring.extend([tri.v[k], tri.v[(k + 1) % 3]]);
+                ring.extend([a, b]);
             }
         }
     }

@@ -36,11 +36,10 @@ use serde::{Deserialize, Serialize};
 
 use super::arcs::arc_key_of_corner;
 use super::fxhash::{FxMap, FxSet};
-use super::mesh::{Mesh, Tri, morton};
+use super::mesh::{Mesh, Tri, directed_edges, link_replacement, morton};
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Edge, MAX_CANVAS_SIZE};
 use crate::color::Rgba;
-use std::collections::hash_map::Entry;
 
 /// The difference between a snapshot and its parent. Every list is sorted by id, strictly
 /// increasing (as [`Canvas::delta_from`] produces it and [`Canvas::apply_delta`] requires).
@@ -77,6 +76,17 @@ impl SnapshotDelta {
 
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// Drops every list's spare capacity, for a delta that is kept.
+    pub fn shrink_to_fit(&mut self) {
+        self.points_added.shrink_to_fit();
+        self.edges_removed.shrink_to_fit();
+        self.edges_added.shrink_to_fit();
+        self.arcs_changed.shrink_to_fit();
+        self.tris_removed.shrink_to_fit();
+        self.tris_added.shrink_to_fit();
+        self.vertex_tri.shrink_to_fit();
     }
 }
 
@@ -403,8 +413,6 @@ impl Canvas {
             gone.extend((0..3).map(|k| (t.edge(k), id)));
         }
         let mut added: Vec<(u64, Tri)> = Vec::with_capacity(d.tris_added.len());
-        let mut new_edges: FxMap<(u32, u32), u64> = FxMap::default();
-        new_edges.reserve(3 * d.tris_added.len());
         for &(id, v) in &d.tris_added {
             if id >= d.next_tri {
                 return Err(bad(format!(
@@ -433,44 +441,14 @@ impl Canvas {
             for (k, ck) in c.iter_mut().enumerate() {
                 *ck = look.corner(v, p, k)?;
             }
-            let t = Tri::unlinked(v, p, c);
-            for k in 0..3 {
-                let e = t.edge(k);
-                if new_edges.insert(e, id).is_some() {
-                    return Err(CheckError::Overlap((e.0.min(e.1), e.0.max(e.1))));
-                }
-            }
-            added.push((id, t));
+            added.push((id, Tri::unlinked(v, p, c)));
         }
-        // Neighbours: another added triangle, or across the region's ring the removed
-        // triangle's neighbour outside (which now borders the added one), or none on the hull.
-        // Where the two regions' rings differ, the tiling check below rejects the delta.
-        let mut outer: FxMap<u64, Tri> = FxMap::default();
-        for (id, t) in added.iter_mut() {
-            for k in 0..3 {
-                let (a, b) = t.edge(k);
-                if let Some(&m) = new_edges.get(&(b, a)) {
-                    t.n[k] = m;
-                    continue;
-                }
-                let o = gone.get(&(a, b)).and_then(|r| {
-                    let r = &removed[r];
-                    r.neighbour(r.edge_index(a, b)?)
-                });
-                let Some(o) = o.filter(|o| !removed.contains_key(o)) else {
-                    continue;
-                };
-                t.n[k] = o;
-                let tri = match outer.entry(o) {
-                    Entry::Occupied(e) => e.into_mut(),
-                    Entry::Vacant(e) => {
-                        e.insert(*self.mesh.tris.get(&o).ok_or(CheckError::Adjacency(o))?)
-                    }
-                };
-                let j = tri.edge_index(b, a).ok_or(CheckError::Adjacency(o))?;
-                tri.n[j] = *id;
-            }
-        }
+        let new_edges =
+            directed_edges(&added).map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
+        // Neighbours, as compositing links them. Where the two regions' rings differ, the
+        // tiling check below rejects the delta.
+        let outer = link_replacement(&self.mesh.tris, &removed, &new_edges, &mut added)
+            .map_err(CheckError::Adjacency)?;
         // One write per changed triangle. Each list is in key order (neighbouring keys share
         // tree nodes, and a node the first write copied is the child's own for the next).
         for &id in &d.tris_removed {

@@ -19,6 +19,7 @@
 //!   stroke adds land in neighbouring tree nodes. A query takes the nearest key along the
 //!   curve as the start of a walk, which then reaches the target in a few steps.
 
+use std::collections::hash_map::Entry;
 use std::sync::{Arc, OnceLock};
 
 use glam::DVec2;
@@ -84,25 +85,66 @@ pub(crate) struct Replaced {
     pub added: Vec<(u64, [u32; 3])>,
 }
 
-/// Links the neighbours of `tris` among themselves (a complete triangulation: every edge without
-/// a twin in the set is a hull edge). Returns `None` if a directed edge occurs twice.
-pub(crate) fn link_all(tris: &mut [(u64, Tri)]) -> Option<()> {
+/// The directed edges of `tris`, each to the triangle on its left; `Err` names an edge that
+/// occurs twice (the triangles overlap).
+pub(crate) fn directed_edges(tris: &[(u64, Tri)]) -> Result<FxMap<(u32, u32), u64>, (u32, u32)> {
     let mut left_of: FxMap<(u32, u32), u64> = FxMap::default();
     left_of.reserve(3 * tris.len());
-    for (id, t) in tris.iter() {
+    for (id, t) in tris {
         for k in 0..3 {
             if left_of.insert(t.edge(k), *id).is_some() {
-                return None;
+                return Err(t.edge(k));
             }
         }
     }
-    for (_, t) in tris.iter_mut() {
+    Ok(left_of)
+}
+
+/// Links the neighbours of `added` (triangles with their ids, whose directed edges are
+/// `left_of`), which replace the triangles `removed` of `tris` and tile the same area: across
+/// each edge lies another added triangle, or, across the removed region's ring, the removed
+/// triangle's neighbour outside, or nothing (the hull, whose edges a stroke at the canvas border
+/// may split). Returns the triangles outside whose neighbour across the ring got another id,
+/// updated to point back; `Err` names one of them that is missing or lacks the ring edge (not
+/// possible when `tris` is a valid mesh).
+pub(crate) fn link_replacement(
+    tris: &OrdMap<u64, Tri>,
+    removed: &FxMap<u64, Tri>,
+    left_of: &FxMap<(u32, u32), u64>,
+    added: &mut [(u64, Tri)],
+) -> Result<FxMap<u64, Tri>, u64> {
+    // Ring edge (as the removed region sees it) -> (removed triangle, triangle outside).
+    let mut across_ring: FxMap<(u32, u32), (u64, u64)> = FxMap::default();
+    for (&id, t) in removed {
         for k in 0..3 {
-            let (a, b) = t.edge(k);
-            t.n[k] = left_of.get(&(b, a)).copied().unwrap_or(NO_TRI);
+            if let Some(o) = t.neighbour(k).filter(|o| !removed.contains_key(o)) {
+                across_ring.insert(t.edge(k), (id, o));
+            }
         }
     }
-    Some(())
+    let mut outer: FxMap<u64, Tri> = FxMap::default();
+    for (id, t) in added.iter_mut() {
+        for k in 0..3 {
+            let (a, b) = t.edge(k);
+            t.n[k] = if let Some(&m) = left_of.get(&(b, a)) {
+                m
+            } else if let Some(&(was, o)) = across_ring.get(&(a, b)) {
+                // An added triangle that took the removed one's id needs no write outside.
+                if was != *id {
+                    let tri = match outer.entry(o) {
+                        Entry::Occupied(e) => e.into_mut(),
+                        Entry::Vacant(e) => e.insert(*tris.get(&o).ok_or(o)?),
+                    };
+                    let j = tri.edge_index(b, a).ok_or(o)?;
+                    tri.n[j] = *id;
+                }
+                o
+            } else {
+                NO_TRI
+            };
+        }
+    }
+    Ok(outer)
 }
 
 #[derive(Clone, Debug, Default)]
@@ -175,7 +217,8 @@ impl Mesh {
             .enumerate()
             .map(|(i, t)| (self.next_tri + i as u64, t))
             .collect();
-        link_all(&mut tris)?;
+        let left_of = directed_edges(&tris).ok()?;
+        link_replacement(&self.tris, &FxMap::default(), &left_of, &mut tris).ok()?;
         self.next_tri += tris.len() as u64;
         for (id, t) in tris {
             for v in t.v {
@@ -194,7 +237,8 @@ impl Mesh {
 
     /// Replaces the triangles `old` (a region of this mesh) by `new`, which tile the same area
     /// (their neighbours need not be linked), and returns the new triangles' ids with the
-    /// change as a snapshot delta sees it (see [`Replaced`]).
+    /// change as a snapshot delta sees it (see [`Replaced`]); `None`, with nothing written,
+    /// when `new` overlaps itself or the region's ring does not match the mesh around it.
     ///
     /// Most of a region's triangles come back with the same corners (those outside the stroke,
     /// and under it wherever no new boundary passes): such a triangle keeps its old id, and when
@@ -204,7 +248,7 @@ impl Mesh {
     /// first (they sit where the stroke is, so the nodes they copy are ones the stroke had to
     /// touch anyway), then fresh ones. The triangles just outside the region are rewritten only
     /// where their neighbour across the region's ring got another id.
-    pub(crate) fn replace(&mut self, old: &FxMap<u64, Tri>, mut new: Vec<Tri>) -> Replaced {
+    pub(crate) fn replace(&mut self, old: &FxMap<u64, Tri>, new: Vec<Tri>) -> Option<Replaced> {
         // Corners rotated so the smallest id comes first (orientation kept).
         let canonical = |v: [u32; 3]| {
             let k = (0..3).min_by_key(|&k| v[k]).expect("three corners");
@@ -219,60 +263,30 @@ impl Mesh {
         let mut spare: Vec<u64> = by_corners.into_values().collect();
         spare.sort_unstable();
         let mut spare = spare.into_iter();
+        let mut next_tri = self.next_tri;
         let ids: Vec<u64> = kept
             .into_iter()
             .map(|id| {
                 id.or_else(|| spare.next()).unwrap_or_else(|| {
-                    self.next_tri += 1;
-                    self.next_tri - 1
+                    next_tri += 1;
+                    next_tri - 1
                 })
             })
             .collect();
 
-        // Neighbours: inside the new set, or across the ring the old region's outer neighbour
-        // (none across the hull, whose edges a stroke at the canvas border may split).
-        let mut left_of: FxMap<(u32, u32), u64> = FxMap::default();
-        left_of.reserve(3 * new.len());
-        for (t, &id) in new.iter().zip(&ids) {
-            left_of.extend((0..3).map(|k| (t.edge(k), id)));
-        }
-        // Ring edge (as the region sees it) -> (old triangle inside, triangle outside).
-        let mut across_ring: FxMap<(u32, u32), (u64, u64)> = FxMap::default();
-        for (&id, t) in old {
-            for k in 0..3 {
-                if let Some(o) = t.neighbour(k).filter(|o| !old.contains_key(o)) {
-                    across_ring.insert(t.edge(k), (id, o));
-                }
-            }
-        }
-        let mut outer: FxMap<u64, Tri> = FxMap::default();
-        for (t, &id) in new.iter_mut().zip(&ids) {
-            for k in 0..3 {
-                let (a, b) = t.edge(k);
-                t.n[k] = match left_of.get(&(b, a)) {
-                    Some(&n) => n,
-                    None => match across_ring.get(&(a, b)) {
-                        Some(&(was, o)) => {
-                            if was != id {
-                                let tri = outer.entry(o).or_insert_with(|| self.tris[&o]);
-                                if let Some(j) = tri.edge_index(b, a) {
-                                    tri.n[j] = id;
-                                }
-                            }
-                            o
-                        }
-                        None => NO_TRI,
-                    },
-                };
-            }
-        }
+        let mut new: Vec<(u64, Tri)> = ids.iter().copied().zip(new).collect();
+        let left_of = directed_edges(&new).ok()?;
+        let outer = link_replacement(&self.tris, old, &left_of, &mut new).ok()?;
 
-        // What a delta lists: a triangle whose corners or colours changed is removed and added
-        // again, one whose neighbours alone changed is not listed (see `delta`).
+        // One pass over the new triangles for both the writes and what a delta lists: a
+        // triangle whose corners or colours changed is removed and added again, one whose
+        // neighbours alone changed is written but not listed (see `delta`).
         let mut removed: Vec<u64> = spare.clone().collect();
         let mut added: Vec<(u64, [u32; 3])> = Vec::new();
-        for (t, &id) in new.iter().zip(&ids) {
+        let mut writes: Vec<(u64, Tri)> = Vec::with_capacity(new.len() + outer.len());
+        for (id, t) in new {
             match old.get(&id) {
+                Some(was) if *was == t => continue,
                 Some(was) if was.v == t.v && was.c == t.c => {}
                 Some(_) => {
                     removed.push(id);
@@ -280,18 +294,13 @@ impl Mesh {
                 }
                 None => added.push((id, t.v)),
             }
+            writes.push((id, t));
         }
         removed.sort_unstable();
         added.sort_unstable_by_key(|a| a.0);
-        // The writes are collected and made in key order: consecutive writes then land in the
-        // same tree nodes, which the first of them already copied.
-        let mut writes: Vec<(u64, Tri)> = ids
-            .iter()
-            .copied()
-            .zip(new)
-            .filter(|(id, t)| old.get(id) != Some(t))
-            .chain(outer)
-            .collect();
+        // The writes are made in key order: consecutive writes then land in the same tree
+        // nodes, which the first of them already copied.
+        writes.extend(outer);
         writes.sort_unstable_by_key(|w| w.0);
         for (id, t) in writes {
             self.tris.insert(id, t);
@@ -299,11 +308,12 @@ impl Mesh {
         for id in spare {
             self.tris.remove(&id);
         }
-        Replaced {
+        self.next_tri = next_tri;
+        Some(Replaced {
             ids,
             removed,
             added,
-        }
+        })
     }
 
     /// A triangle near `p`, to start a walk from: one incident to the point nearest to `p`

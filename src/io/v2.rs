@@ -278,13 +278,11 @@ fn encode_value(value: &impl Serialize) -> Vec<u8> {
 /// a delta that does not apply when loading falls back to replaying the stroke, which the
 /// pipeline does deterministically.
 fn body(history: &History, node: &Node) -> BodyV2 {
-    let parent = node.parent.and_then(|p| history.canvas(p).ok());
-    if parent.is_some()
-        && let Some(delta) = node.recorded.take()
-    {
-        // Recorded by compositing when the snapshot was painted: no diff needed.
+    if let Some(delta) = node.recorded.take() {
+        // Recorded by compositing when the snapshot was painted on its parent: no diff needed.
         return BodyV2::Delta(DeltaV2::of(&delta));
     }
+    let parent = node.parent.and_then(|p| history.canvas(p).ok());
     if let Some(delta) = parent.and_then(|p| node.canvas.delta_from(p).ok()) {
         return BodyV2::Delta(DeltaV2::of(&delta));
     }
