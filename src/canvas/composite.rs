@@ -340,7 +340,8 @@ fn composite_in(
         }
     }
     if let Shape::Soft { .. } = contours.shape {
-        refine_falloff(&mut cdt, stroke, &field, &view, contours.grid_step * 0.25);
+        let merge = contours.grid_step * 0.25;
+        refine_falloff(&mut cdt, stroke, &field, &view, old_edges, merge);
     }
 
     // 2. Which points change (local indices).
@@ -815,14 +816,18 @@ const MAX_FALLOFF_POINTS: usize = 20_000;
 /// always: round caps and loops are radial, a hole in the opaque core dips, and a gradient
 /// composited over an old gradient multiplies two linear functions. So for every triangle inside
 /// the stroke, the composited colour at its centroid (brush model over the old canvas) is compared
-/// with what its corners would interpolate; where they differ by more than 1.5/255 the centroid
-/// becomes a point. Up to four rounds; a soft stroke over flat paint along a straight path needs
-/// none, and at most [`MAX_FALLOFF_POINTS`] are added.
+/// with what its corners would interpolate; where they differ by more than
+/// [`REFINE_TOLERANCE_255`] the centroid becomes a point. A corner's colour is read from the
+/// tested face's side: at a corner on a boundary (old, new, or an intersection of both) each
+/// side has its own, and the one seen across the boundary would make the test arbitrary. Up to
+/// four rounds; a soft stroke over flat paint along a straight path needs none, and at most
+/// [`MAX_FALLOFF_POINTS`] are added.
 fn refine_falloff(
     cdt: &mut Cdt,
     stroke: &Stroke,
     field: &StrokeField,
     old_mesh: &RegionView<'_>,
+    old_edges: &imbl::OrdSet<(u32, u32)>,
     merge: f64,
 ) {
     let brush = stroke.brush.color;
@@ -841,7 +846,11 @@ fn refine_falloff(
     let painted = |p: DVec2, hint: &mut Option<u64>| painted_with(p, field.model_coverage(p), hint);
     let mut added = 0;
     let (lo, hi) = stroke.bounds();
-    let mut corner_cache: FxMap<usize, Option<Rgba>> = FxMap::default();
+    // A corner's colour, by (vertex, the boundary its sector starts at): a corner on a boundary
+    // (an old one, a new contour, or both at an intersection point) has one colour per side,
+    // read from the side of the face being tested, so every side's is well defined.
+    let mut corner_cache: FxMap<(usize, Option<usize>), Option<Rgba>> = FxMap::default();
+    let mut outs = Vec::new();
     // The first round looks at every face; a later one only at the faces around the points the
     // round before inserted, because every face an insertion makes has the new point as a corner.
     let mut faces: Vec<FixedFaceHandle<InnerTag>> = cdt.inner_faces().map(|f| f.fix()).collect();
@@ -871,13 +880,25 @@ fn refine_falloff(
                 continue;
             }
             let vs = face.vertices();
+            let edges_of = face.adjacent_edges();
             let mut corners = [Rgba::TRANSPARENT; 3];
             let mut known = true;
             for k in 0..3 {
-                let key = vs[k].fix().index();
-                let col = *corner_cache
-                    .entry(key)
-                    .or_insert_with(|| painted(p[k], &mut hint));
+                let side = sector_of(cdt, edges_of[k].fix(), &mut outs);
+                let key = (vs[k].fix().index(), side);
+                let col = *corner_cache.entry(key).or_insert_with(|| {
+                    if side.is_none() {
+                        return painted(p[k], &mut hint);
+                    }
+                    let (below, at) = limit(old_mesh, old_edges, p[k], c, hint);
+                    hint = at;
+                    let cov = field.model_coverage(p[k]);
+                    Some(if cov > 0.0 {
+                        brush.with_coverage(cov as f32).over(below)
+                    } else {
+                        below
+                    })
+                });
                 match col {
                     Some(col) => corners[k] = col,
                     None => known = false,
@@ -924,6 +945,24 @@ fn refine_falloff(
         faces = next.into_iter().collect();
         faces.sort_by_cached_key(|&f| z(cdt, f));
     }
+}
+
+/// The sector of `e`'s origin that `e`'s left face lies in, named by the nearest constraint edge
+/// at or clockwise of `e` around the origin (as [`sector_keys`] names it): its index among the
+/// origin's out-edges' far ends. `None` when no constraint edge meets the origin.
+fn sector_of(
+    cdt: &Cdt,
+    e: spade::handles::FixedDirectedEdgeHandle,
+    outs: &mut Vec<spade::handles::FixedDirectedEdgeHandle>,
+) -> Option<usize> {
+    outs.clear();
+    outs.extend(cdt.directed_edge(e).from().out_edges().map(|o| o.fix()));
+    let n = outs.len();
+    let at = outs.iter().position(|&o| o == e)?;
+    (0..n)
+        .map(|k| outs[(at + n - k) % n])
+        .find(|o| cdt.is_constraint_edge(o.as_undirected()))
+        .map(|o| cdt.directed_edge(o).to().fix().index())
 }
 
 /// Splits the contour segments of a soft stroke and puts the new points on the true contour.
