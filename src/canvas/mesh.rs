@@ -6,7 +6,12 @@
 //! * `tris`: triangle id -> the three point ids (counter-clockwise in (x, y)) and the resolved
 //!   colour of each corner. Ids are handed out in creation order, so the triangles one stroke
 //!   creates sit side by side in the tree and the stroke copies only the few tree nodes along
-//!   that run, plus the nodes of the older triangles it replaces.
+//!   that run, plus the nodes of the older triangles it replaces (whose ids its new triangles
+//!   take first, see `Mesh::replace`). Keys that follow space were measured and lost: fresh
+//!   triangles keyed by the Z-order cell of their centroid (2^20 cells a side, a serial within
+//!   each) made the 1000-stroke benchmark's p95 commit 9.5 -> 13.8 ms and p99 24 -> 40 ms,
+//!   because a stroke's new triangles then land in thousands of leaves among older ones instead
+//!   of one appended run, which costs far more than the replaced triangles being spread by age.
 //!   Each triangle also holds its three neighbours' ids, so a walk (point location, the
 //!   side-aware colour limit of compositing, the region flood) steps from triangle to triangle
 //!   with one lookup per step. A separate map from directed edges to triangles would cost three

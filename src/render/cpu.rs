@@ -7,7 +7,7 @@
 //! * coverage by stratified supersampling: `n x n` samples per pixel at
 //!   `(x + (i + 0.5) / n, y + (j + 0.5) / n)`, averaged in premultiplied space;
 //! * inside tests are exact orientation tests on the f64 pixel coordinates
-//!   ([`super::exact`]); a sample exactly on an edge belongs to the triangle on the side the
+//!   (`render::exact`); a sample exactly on an edge belongs to the triangle on the side the
 //!   sample would fall if moved by an infinitesimal `(e, e^2)`. So in a tiling every sample is
 //!   counted by exactly one triangle: shared edges show no seam and no double coverage;
 //! * each triangle is rasterized only over its pixel bounding box clipped to the window, row by

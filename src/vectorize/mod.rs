@@ -139,7 +139,7 @@ fn shape_for(stroke: &Stroke, h: f64) -> Shape {
     }
 }
 
-/// `canvas_size` = (width, height): the canvas is the rectangle [0,width] x [0,height].
+/// `canvas_size` = (width, height): the canvas is the rectangle `[0, width] x [0, height]`.
 ///
 /// A stroke wholly outside the canvas, or too small to cover any sample, gives no contours.
 pub fn vectorize(stroke: &Stroke, canvas_size: DVec2) -> Result<Contours, VectorizeError> {
