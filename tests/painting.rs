@@ -222,3 +222,57 @@ fn nearly_coincident_points_merge_instead_of_making_slivers() {
     assert_eq!(color(&again, 500.0, 500.0), BLUE);
     assert_eq!(color(&again, 530.0, 500.0), Rgba::WHITE);
 }
+
+/// A soft stroke across an old hard edge needs no refinement points away from its round ends:
+/// over flat paint on either side, a straight falloff is exactly linear. Its corners on the old
+/// edge have one colour per side, and the refinement must compare each face with its own side's
+/// (it once read whichever side a walk ended in, and refined along the edge for nothing).
+#[test]
+fn a_soft_stroke_across_an_old_edge_is_refined_only_at_its_ends() {
+    // Black on the left of x = 550 (a straight capsule side), white on the right.
+    let black = Rgba::new(0.0, 0.0, 0.0, 1.0);
+    let base = paint(
+        &blank(),
+        &hard(300.0, black, &[(250.0, -200.0), (250.0, 1200.0)]),
+    );
+    let (x0, x1, r) = (400.0, 700.0, 30.0);
+    let s = soft(
+        r,
+        0.3,
+        Rgba::new(1.0, 0.2, 0.1, 0.6),
+        &[(x0, 500.0), (x1, 500.0)],
+    );
+    let c = paint(&base, &s);
+    let d = c.delta_from(&base).expect("a child of its parent");
+    // Refinement points are the new points on no boundary.
+    let interior: Vec<DVec2> = d
+        .points_added
+        .iter()
+        .filter(|(id, _)| !c.edges().iter().any(|&(a, b)| a == *id || b == *id))
+        .map(|&(_, p)| p)
+        .collect();
+    let misplaced: Vec<&DVec2> = interior
+        .iter()
+        .filter(|p| (p.x - x0).abs() > 1.5 * r && (p.x - x1).abs() > 1.5 * r)
+        .collect();
+    assert!(
+        misplaced.is_empty(),
+        "{} of {} refinement points away from the ends, e.g. {:?}",
+        misplaced.len(),
+        interior.len(),
+        misplaced.first()
+    );
+    // The colours on both sides of the old edge, mid-falloff: the stroke over black and over
+    // white (coverage 0.5 halfway down the falloff, 19.5 px from the axis).
+    let brush = Rgba::new(1.0, 0.2, 0.1, 0.6);
+    assert_close(
+        color(&c, 530.0, 519.5),
+        brush.with_coverage(0.5).over(black),
+        7.0,
+    );
+    assert_close(
+        color(&c, 570.0, 519.5),
+        brush.with_coverage(0.5).over(Rgba::WHITE),
+        7.0,
+    );
+}
