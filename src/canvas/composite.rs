@@ -304,7 +304,7 @@ fn composite_in(
 
     // 1. Points and boundaries.
     // Points on a new constraint (local indices).
-    let mut on_contour: BTreeSet<usize> = BTreeSet::new();
+    let mut on_contour: Vec<usize> = Vec::new();
     for contour in &contours.contours {
         let mut handles: Vec<FixedVertexHandle> = Vec::with_capacity(contour.points.len());
         for &p in &contour.points {
@@ -333,24 +333,26 @@ fn composite_in(
             // forever (soak SEED=14): the panic ends this try, which `composite` turns into a
             // retry from the old canvas.
             for e in cdt.add_constraint_and_split(handles[i], handles[(i + 1) % n], |p| p) {
-                for v in cdt.directed_edge(e).vertices() {
-                    on_contour.insert(v.fix().index());
-                }
+                on_contour.extend(cdt.directed_edge(e).vertices().map(|v| v.fix().index()));
             }
         }
     }
-    if let Shape::Soft { .. } = contours.shape {
-        let merge = contours.grid_step * 0.25;
-        refine_falloff(&mut cdt, stroke, &field, &view, old_edges, merge);
-    }
+    let refined = match contours.shape {
+        Shape::Soft { .. } => {
+            let merge = contours.grid_step * 0.25;
+            refine_falloff(&mut cdt, stroke, &field, &view, old_edges, merge)
+        }
+        Shape::Hard => FxMap::default(),
+    };
 
     // 2. Which points change (local indices).
-    let mut dirty: BTreeSet<usize> = on_contour.clone();
-    dirty.extend(old_count..cdt.num_vertices());
+    let mut is_dirty = vec![false; cdt.num_vertices()];
+    is_dirty[old_count..].fill(true);
     for &v in &on_contour {
+        is_dirty[v] = true;
         for e in cdt.vertex(FixedVertexHandle::from_index(v)).out_edges() {
             if e.is_constraint_edge() {
-                dirty.insert(e.to().fix().index());
+                is_dirty[e.to().fix().index()] = true;
             }
         }
     }
@@ -360,17 +362,19 @@ fn composite_in(
         let [a, b] = e.vertices().map(|v| v.fix().index());
         let (ga, gb) = (gid(a), gid(b));
         if a >= old_count || b >= old_count || !constraints.contains(&(ga.min(gb), ga.max(gb))) {
-            dirty.insert(a);
-            dirty.insert(b);
+            is_dirty[a] = true;
+            is_dirty[b] = true;
         }
     }
     let (lo, hi) = stroke.bounds();
-    for (l, g) in local_ids.iter().enumerate() {
-        let p = old_points[g];
+    for (l, dirty) in is_dirty.iter_mut().enumerate().take(old_count) {
+        // The old points' positions, as loaded into the triangulation.
+        let p = to_dvec(cdt.vertex(FixedVertexHandle::from_index(l)).position());
         if p.cmpge(lo).all() && p.cmple(hi).all() && field.in_outer(p) {
-            dirty.insert(l);
+            *dirty = true;
         }
     }
+    let dirty: Vec<usize> = (0..is_dirty.len()).filter(|&l| is_dirty[l]).collect();
 
     if dirty.iter().any(|&l| partial.contains(&gid(l))) {
         return Ok(Outcome::RingTouched);
@@ -396,7 +400,9 @@ fn composite_in(
     for &v in &dirty {
         let vh = cdt.vertex(FixedVertexHandle::from_index(v));
         let (g, x) = (gid(v), to_dvec(vh.position()));
-        if let Some(&t) = old_mesh.vertex_tri.get(&g) {
+        // Only old points have old arcs and an entry into the old mesh.
+        let is_old = v < old_count;
+        if is_old && let Some(&t) = old_mesh.vertex_tri.get(&g) {
             hint = Some(t);
         }
         let mut model = None;
@@ -417,18 +423,22 @@ fn composite_in(
             new_arcs.push((Some(gid(e.to().fix().index())), color));
         }
         if new_arcs.is_empty() {
-            let face = vh.out_edges().find_map(|e| e.face().as_inner());
-            new_arcs.push((None, face.map_or(Rgba::TRANSPARENT, &mut color_of)));
+            // A refinement point's colour was computed as it was placed.
+            let color = refined.get(&v).copied().unwrap_or_else(|| {
+                let face = vh.out_edges().find_map(|e| e.face().as_inner());
+                face.map_or(Rgba::TRANSPARENT, &mut color_of)
+            });
+            new_arcs.push((None, color));
         }
-        let old_arcs = canvas.arcs.get(&g);
-        let was: BTreeSet<u32> =
-            old_arcs.map_or_else(BTreeSet::new, |a| a.keys().flatten().collect());
-        let now: BTreeSet<u32> = new_arcs.iter().filter_map(|(k, _)| *k).collect();
-        for &u in was.difference(&now) {
+        let old_arcs = if is_old { canvas.arcs.get(&g) } else { None };
+        // The boundary neighbours before and after (a handful: linear scans beat sets).
+        let was: Vec<u32> = old_arcs.map_or_else(Vec::new, |a| a.keys().flatten().collect());
+        let now: Vec<u32> = new_arcs.iter().filter_map(|(k, _)| *k).collect();
+        for &u in was.iter().filter(|u| !now.contains(u)) {
             edges.remove(&(g.min(u), g.max(u)));
             edges_changed.push((g.min(u), g.max(u)));
         }
-        for &u in now.difference(&was) {
+        for &u in now.iter().filter(|u| !was.contains(u)) {
             edges.insert((g.min(u), g.max(u)));
             edges_changed.push((g.min(u), g.max(u)));
         }
@@ -460,10 +470,6 @@ fn composite_in(
     }
     let mut new_tris = Vec::with_capacity(inside.len());
     let mut locals = Vec::with_capacity(inside.len());
-    let mut is_dirty = vec![false; cdt.num_vertices()];
-    for &l in &dirty {
-        is_dirty[l] = true;
-    }
     // Per local point: its arcs, and (for points whose star is not all local) its boundary
     // neighbours' positions, looked up once instead of once per corner.
     type Around<'m> = (&'m ColorArcs, Vec<(u32, DVec2)>);
@@ -829,8 +835,11 @@ fn refine_falloff(
     old_mesh: &RegionView<'_>,
     old_edges: &imbl::OrdSet<(u32, u32)>,
     merge: f64,
-) {
+) -> FxMap<usize, Rgba> {
     let brush = stroke.brush.color;
+    // The painted colour of every point inserted, by local index: it is the colour the compositor
+    // gives such a point (one arc, no boundary), computed here already.
+    let mut refined: FxMap<usize, Rgba> = FxMap::default();
     let mut hint = None;
     // The painted colour at `p`, whose model coverage is `c`.
     let painted_with = |p: DVec2, c: f64, hint: &mut Option<u64>| -> Option<Rgba> {
@@ -863,7 +872,7 @@ fn refine_falloff(
         )
     };
     faces.sort_by_cached_key(|&f| z(cdt, f));
-    for _round in 0..4 {
+    for round in 0..4 {
         let mut todo = Vec::new();
         for &f in &faces {
             let face = cdt.face(f);
@@ -873,7 +882,9 @@ fn refine_falloff(
                 continue;
             }
             let cov = field.model_coverage(c);
-            if !(cov > 0.0 && cov < 1.0 && field.in_outer(c)) {
+            // After the first round every face has an inserted point as a corner, which is inside
+            // the outer contour, and no face crosses a contour: so the face is inside too.
+            if !(cov > 0.0 && cov < 1.0 && (round > 0 || field.in_outer(c))) {
                 continue;
             }
             if p.iter().any(|q| q.distance(c) <= merge) {
@@ -909,7 +920,7 @@ fn refine_falloff(
             };
             let guess = Rgba::mix(&corners, &[1.0 / 3.0; 3]);
             if guess.max_diff_255(truth) > REFINE_TOLERANCE_255 {
-                todo.push((c, vs[0].fix()));
+                todo.push((c, vs[0].fix(), truth));
             }
         }
         let mut inserted = Vec::new();
@@ -919,37 +930,45 @@ fn refine_falloff(
         // SEED=21: a valid triangulation, no face folded, after 674 refinement points): it only
         // reads, so that centroid is skipped, and the insertion, which repeats the very same
         // walk from the same hint, only runs after it succeeded.
-        for (c, near) in todo {
+        for (c, near, truth) in todo {
             let at = guard::quietly(|| cdt.locate_with_hint(to_point(c), near));
             if let Ok(PositionInTriangulation::OnFace(_)) = at
                 && let Ok(v) = cdt.insert_with_hint(to_point(c), near)
             {
                 inserted.push(v);
+                refined.insert(v.index(), truth);
+                corner_cache.insert((v.index(), None), Some(truth));
                 added += 1;
                 if added >= MAX_FALLOFF_POINTS {
-                    return;
+                    return refined;
                 }
             }
         }
-        let mut next: FxSet<FixedFaceHandle<InnerTag>> = FxSet::default();
+        // The faces around the inserted points, in the order of the points: that is already the
+        // Z-order of the faces they came from, so the walks stay short without sorting again.
+        let mut seen: FxSet<FixedFaceHandle<InnerTag>> = FxSet::default();
+        faces.clear();
         for v in inserted {
-            next.extend(
-                cdt.vertex(v)
-                    .out_edges()
-                    .filter_map(|e| e.face().as_inner().map(|f| f.fix())),
-            );
+            for e in cdt.vertex(v).out_edges() {
+                if let Some(f) = e.face().as_inner().map(|f| f.fix())
+                    && seen.insert(f)
+                {
+                    faces.push(f);
+                }
+            }
         }
-        if next.is_empty() {
-            return;
+        if faces.is_empty() {
+            return refined;
         }
-        faces = next.into_iter().collect();
-        faces.sort_by_cached_key(|&f| z(cdt, f));
     }
+    refined
 }
 
-/// The sector of `e`'s origin that `e`'s left face lies in, named by the nearest constraint edge
-/// at or clockwise of `e` around the origin (as [`sector_keys`] names it): its index among the
-/// origin's out-edges' far ends. `None` when no constraint edge meets the origin.
+/// The sector of `e`'s origin that `e`'s left face lies in, named as [`sector_keys`] names it:
+/// by the far end (a local vertex index) of the nearest constraint edge at or clockwise of `e`
+/// around the origin. `None` when no constraint edge meets the origin (one sector). The
+/// refinement only inserts points inside faces, never on edges, so a sector's name stays valid
+/// while it runs.
 fn sector_of(
     cdt: &Cdt,
     e: spade::handles::FixedDirectedEdgeHandle,

@@ -42,7 +42,8 @@ impl LoopSet {
             y0 = y0.min(a.y.min(b.y));
             y1 = y1.max(a.y.max(b.y));
         }
-        let nrows = ((edges.len() as f64).sqrt().ceil() as usize).clamp(1, 4096);
+        // About two edges per row: a query then tests a handful of edges.
+        let nrows = (edges.len() / 2).clamp(1, 4096);
         let row_height = if y1 > y0 {
             (y1 - y0) / nrows as f64
         } else {
