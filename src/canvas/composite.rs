@@ -736,7 +736,7 @@ fn faces_inside_ring(
     gid: &impl Fn(usize) -> u32,
     seeds: impl Iterator<Item = usize>,
 ) -> Vec<FixedFaceHandle<InnerTag>> {
-    let mut seen: FxSet<FixedFaceHandle<InnerTag>> = FxSet::default();
+    let mut seen = vec![false; cdt.num_all_faces()];
     let mut queue = Vec::new();
     for seed in seeds {
         let start = cdt
@@ -744,7 +744,7 @@ fn faces_inside_ring(
             .out_edges()
             .find_map(|e| e.face().as_inner());
         if let Some(f) = start
-            && seen.insert(f.fix())
+            && !std::mem::replace(&mut seen[f.fix().index()], true)
         {
             queue.push(f.fix());
         }
@@ -753,12 +753,15 @@ fn faces_inside_ring(
     while let Some(f) = queue.pop() {
         out.push(f);
         for e in cdt.face(f).adjacent_edges() {
-            let (a, b) = (gid(e.from().fix().index()), gid(e.to().fix().index()));
-            if ring.contains(&(a.min(b), a.max(b))) {
-                continue;
+            // Ring edges are constraints; only those need the lookup.
+            if e.is_constraint_edge() {
+                let (a, b) = (gid(e.from().fix().index()), gid(e.to().fix().index()));
+                if ring.contains(&(a.min(b), a.max(b))) {
+                    continue;
+                }
             }
             if let Some(n) = e.rev().face().as_inner()
-                && seen.insert(n.fix())
+                && !std::mem::replace(&mut seen[n.fix().index()], true)
             {
                 queue.push(n.fix());
             }
