@@ -1291,3 +1291,24 @@ fn a_dot_over_much_deeper_strokes_needs_shorter_segments() {
 fn spades_point_location_giving_up_during_refinement() {
     replay_script(include_str!("regressions/soak-seed21-step30168.json"));
 }
+
+/// Soak SEED=38, step 25157, shrunk to two strokes: a soft stroke at zoom 4.4 * 10^10 over one
+/// at 10^9 along the bottom border. In the second try spade split an old boundary a few ulps
+/// from the new segment's own end, a sliver folded over, and spade's tracing of the next segment
+/// rotated around a vertex forever, with no panic to catch. A try now runs on a worker thread
+/// and is given up after its time limit (30 s here), and the stroke is redone nudged. The replay
+/// runs on its own thread too, so that a regression fails this test instead of hanging the
+/// suite.
+#[test]
+fn a_try_that_never_finishes_is_given_up_and_redone() {
+    let (done, finished) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        replay_script(include_str!("regressions/soak-seed38-step25157.json"));
+        let _ = done.send(());
+    });
+    match finished.recv_timeout(std::time::Duration::from_secs(180)) {
+        Ok(()) => {}
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => panic!("the replay hangs"),
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => panic!("the replay failed"),
+    }
+}

@@ -45,6 +45,7 @@
 
 use std::collections::BTreeSet;
 use std::collections::hash_map::Entry;
+use std::time::Duration;
 
 use glam::DVec2;
 use spade::handles::{FaceHandle, FixedFaceHandle, FixedVertexHandle, InnerTag};
@@ -71,17 +72,36 @@ pub(super) fn composite(
     contours: &Contours,
 ) -> Result<(Canvas, SnapshotDelta), CanvasError> {
     let mut last_panic = None;
+    let hung = std::cell::Cell::new(0);
+    // How long a try may run: far beyond what one takes (milliseconds; a redo over the whole of
+    // a million-triangle canvas, seconds).
+    let limit = TRY_LIMIT + TRY_LIMIT_PER_TRIANGLE * canvas.mesh.num_triangles() as u32;
     // A panic anywhere in a try (an assertion in spade's splitting call, its point location
     // giving up after walking in circles, soak SEED=21) is a retry: the local triangulation it
     // was editing is dropped with the try, and nothing else was written (the new maps are
-    // clones of the old canvas's).
+    // clones of the old canvas's). So is a try that does not finish in time (spade looping
+    // forever, soak SEED=38), which is left behind on its worker thread.
     let mut try_in = |contours: &Contours, whole: bool| {
-        guard::quietly(|| composite_in(canvas, stroke, contours, whole)).unwrap_or_else(|what| {
-            last_panic = Some(what);
-            Ok(Outcome::Retry)
-        })
+        let (canvas, stroke, contours) = (canvas.clone(), stroke.clone(), contours.clone());
+        let run = move || guard::quietly(|| composite_in(&canvas, &stroke, &contours, whole));
+        match guard::within(limit, run) {
+            Some(Ok(outcome)) => outcome,
+            Some(Err(what)) => {
+                last_panic = Some(what);
+                Ok(Outcome::Retry)
+            }
+            None => {
+                hung.set(hung.get() + 1);
+                last_panic = Some(format!("a try did not finish in {} s", limit.as_secs()));
+                Ok(Outcome::Retry)
+            }
+        }
     };
     for (attempt, &amount) in NUDGES.iter().enumerate() {
+        // Each hung try keeps a core busy for good: after two, the stroke is refused.
+        if hung.get() >= 2 {
+            break;
+        }
         let nudged;
         let contours = if attempt == 0 {
             contours
@@ -113,6 +133,11 @@ pub(super) fn composite(
         None => "the stroke's boundaries meet too degenerately to triangulate, at every try".into(),
     }))
 }
+
+/// The least time a try at compositing may take before it counts as hung ...
+const TRY_LIMIT: Duration = Duration::from_secs(30);
+/// ... and what each triangle of the canvas adds (a try over the whole canvas visits them all).
+const TRY_LIMIT_PER_TRIANGLE: Duration = Duration::from_micros(20);
 
 /// What one try at compositing gave.
 enum Outcome {
