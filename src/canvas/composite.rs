@@ -79,12 +79,21 @@ pub(super) fn composite(
     // A panic anywhere in a try (an assertion in spade's splitting call, its point location
     // giving up after walking in circles, soak SEED=21) is a retry: the local triangulation it
     // was editing is dropped with the try, and nothing else was written (the new maps are
-    // clones of the old canvas's). So is a try that does not finish in time (spade looping
-    // forever, soak SEED=38), which is left behind on its worker thread.
-    let mut try_in = |contours: &Contours, whole: bool| {
-        let (canvas, stroke, contours) = (canvas.clone(), stroke.clone(), contours.clone());
-        let run = move || guard::quietly(|| composite_in(&canvas, &stroke, &contours, whole));
-        match guard::within(limit, run) {
+    // clones of the old canvas's). So is a retry that does not finish in time (spade looping
+    // forever, soak SEED=38), which is left behind on its worker thread. The first try runs
+    // here: on this 2-vCPU machine a try on another thread ran 12-35% slower (0-4% with both
+    // threads pinned to one CPU), and retries are where the degenerate geometry is.
+    let mut try_in = |contours: &Contours, whole: bool, first: bool| {
+        let outcome = if first {
+            Some(guard::quietly(|| {
+                composite_in(canvas, stroke, contours, whole)
+            }))
+        } else {
+            let (canvas, stroke, contours) = (canvas.clone(), stroke.clone(), contours.clone());
+            let run = move || guard::quietly(|| composite_in(&canvas, &stroke, &contours, whole));
+            guard::within(limit, run)
+        };
+        match outcome {
             Some(Ok(outcome)) => outcome,
             Some(Err(what)) => {
                 last_panic = Some(what);
@@ -109,11 +118,12 @@ pub(super) fn composite(
             nudged = nudge(contours, amount, attempt as u64, canvas.size);
             &nudged
         };
-        let outcome = match try_in(contours, false)? {
+        let first = attempt == 0;
+        let outcome = match try_in(contours, false, first)? {
             // Spade routed a new boundary through a point at the region's edge, whose
             // neighbourhood the region does not hold: redo the stroke over the whole canvas
             // (rare).
-            Outcome::RingTouched => try_in(contours, true)?,
+            Outcome::RingTouched => try_in(contours, true, first)?,
             outcome => outcome,
         };
         match outcome {
