@@ -305,10 +305,14 @@ impl Mesh {
         added.sort_unstable_by_key(|a| a.0);
         // The writes are made in key order: consecutive writes then land in the same tree
         // nodes, which the first of them already copied.
+        // (Sorted by key alone: moving the triangles themselves around costs more than the
+        // sort.)
         writes.extend(outer);
-        writes.sort_unstable_by_key(|w| w.0);
-        for (id, t) in writes {
-            self.tris.insert(id, t);
+        let mut order: Vec<(u64, u32)> =
+            (0..writes.len()).map(|i| (writes[i].0, i as u32)).collect();
+        order.sort_unstable();
+        for (id, i) in order {
+            self.tris.insert(id, writes[i as usize].1);
         }
         for id in spare {
             self.tris.remove(&id);
