@@ -288,6 +288,13 @@ fn composite_in(
         .flat_map(|t| (0..3).map(move |k| t.edge(k)))
         .collect();
     let mut boundaries_inside: FxSet<(u32, u32)> = FxSet::default();
+    // The region's points' old arcs, looked up once: their keys are the points' boundary
+    // neighbours, which tells the old boundaries inside the region without a lookup per edge.
+    let old_arcs_of: Vec<Option<&ColorArcs>> =
+        local_ids.iter().map(|g| canvas.arcs.get(g)).collect();
+    let is_boundary = |a: u32, b: u32| {
+        old_arcs_of[local_of[&a]].is_some_and(|arcs| arcs.keys().flatten().any(|u| u == b))
+    };
     for t in region.values() {
         for k in 0..3 {
             let (a, b) = t.edge(k);
@@ -299,7 +306,7 @@ fn composite_in(
                     partial.insert(a);
                     partial.insert(b);
                 }
-            } else if a < b && old_edges.contains(&key) {
+            } else if a < b && is_boundary(a, b) {
                 constraints.insert(key);
                 boundaries_inside.insert(key);
             }
@@ -465,7 +472,7 @@ fn composite_in(
             });
             new_arcs.push((None, color));
         }
-        let old_arcs = if is_old { canvas.arcs.get(&g) } else { None };
+        let old_arcs = if is_old { old_arcs_of[v] } else { None };
         // The boundary neighbours before and after (a handful: linear scans beat sets).
         let was: Vec<u32> = old_arcs.map_or_else(Vec::new, |a| a.keys().flatten().collect());
         let now: Vec<u32> = new_arcs.iter().filter_map(|(k, _)| *k).collect();
