@@ -439,12 +439,18 @@ fn composite_in(
     let mut edges = old_edges.clone();
     let mut hint = None;
     let brush = stroke.brush.color;
+    // The old points' entries into the old mesh, looked up once: walk hints here, and below
+    // whether an entry is still valid.
+    let old_entry: Vec<Option<u64>> = local_ids
+        .iter()
+        .map(|g| old_mesh.vertex_tri.get(g).copied())
+        .collect();
     for &v in &dirty {
         let vh = cdt.vertex(FixedVertexHandle::from_index(v));
         let (g, x) = (gid(v), to_dvec(vh.position()));
         // Only old points have old arcs and an entry into the old mesh.
         let is_old = v < old_count;
-        if is_old && let Some(&t) = old_mesh.vertex_tri.get(&g) {
+        if is_old && let Some(t) = old_entry[v] {
             hint = Some(t);
         }
         let mut model = None;
@@ -566,11 +572,7 @@ fn composite_in(
     for (l, t) in first.into_iter().enumerate() {
         let Some(t) = t else { continue };
         let g = gid(l);
-        let old = if l < old_count {
-            old_mesh.vertex_tri.get(&g).copied()
-        } else {
-            None
-        };
+        let old = if l < old_count { old_entry[l] } else { None };
         let still = old
             .and_then(|old| corners_of.get(&old))
             .is_some_and(|c| c.contains(&l));
