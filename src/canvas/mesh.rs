@@ -286,34 +286,58 @@ impl Mesh {
         // One pass over the new triangles for both the writes and what a delta lists: a
         // triangle whose corners or colours changed is removed and added again, one whose
         // neighbours alone changed is written but not listed (see `delta`).
-        let mut removed: Vec<u64> = spare.clone().collect();
-        let mut added: Vec<(u64, [u32; 3])> = Vec::new();
-        let mut writes: Vec<(u64, Tri)> = Vec::with_capacity(new.len() + outer.len());
-        for (id, t) in new {
-            match old.get(&id) {
-                Some(was) if *was == t => continue,
-                Some(was) if was.v == t.v && was.c == t.c => {}
-                Some(_) => {
-                    removed.push(id);
-                    added.push((id, t.v));
-                }
-                None => added.push((id, t.v)),
-            }
-            writes.push((id, t));
+        // Listed in `added` (and, when `changed`, in `removed` too) or written for its
+        // neighbours alone.
+        #[derive(Clone, Copy, PartialEq)]
+        enum Kind {
+            Relinked,
+            Changed,
+            New,
         }
-        removed.sort_unstable();
-        added.sort_unstable_by_key(|a| a.0);
+        let mut writes: Vec<(u64, Tri, Kind)> = Vec::with_capacity(new.len() + outer.len());
+        for (id, t) in new {
+            let kind = match old.get(&id) {
+                Some(was) if *was == t => continue,
+                Some(was) if was.v == t.v && was.c == t.c => Kind::Relinked,
+                Some(_) => Kind::Changed,
+                None => Kind::New,
+            };
+            writes.push((id, t, kind));
+        }
+        writes.extend(outer.into_iter().map(|(id, t)| (id, t, Kind::Relinked)));
         // The writes are made in key order: consecutive writes then land in the same tree
-        // nodes, which the first of them already copied.
-        // (Sorted by key alone: moving the triangles themselves around costs more than the
-        // sort.)
-        writes.extend(outer);
+        // nodes, which the first of them already copied. Sorted by key alone (moving the
+        // triangles themselves around costs more than the sort), and the delta's lists come
+        // out of the same pass already sorted.
         let mut order: Vec<(u64, u32)> =
             (0..writes.len()).map(|i| (writes[i].0, i as u32)).collect();
         order.sort_unstable();
+        let mut changed: Vec<u64> = Vec::new();
+        let mut added: Vec<(u64, [u32; 3])> = Vec::new();
         for (id, i) in order {
-            self.tris.insert(id, writes[i as usize].1);
+            let (_, t, kind) = writes[i as usize];
+            if kind == Kind::Changed {
+                changed.push(id);
+            }
+            if kind != Kind::Relinked {
+                added.push((id, t.v));
+            }
+            self.tris.insert(id, t);
         }
+        // Gone: the spare ids left over and the changed ones, both sorted and disjoint.
+        let mut removed: Vec<u64> = Vec::with_capacity(changed.len() + spare.len());
+        let (mut a, mut b) = (spare.clone().peekable(), changed.into_iter().peekable());
+        while let (Some(&x), Some(&y)) = (a.peek(), b.peek()) {
+            if x < y {
+                removed.push(x);
+                a.next();
+            } else {
+                removed.push(y);
+                b.next();
+            }
+        }
+        removed.extend(a);
+        removed.extend(b);
         for id in spare {
             self.tris.remove(&id);
         }
