@@ -75,7 +75,8 @@ pub(super) fn composite(
     let hung = std::cell::Cell::new(0);
     // How long a try may run: far beyond what one takes (milliseconds; a redo over the whole of
     // a million-triangle canvas, seconds).
-    let limit = TRY_LIMIT + TRY_LIMIT_PER_TRIANGLE * canvas.mesh.num_triangles() as u32;
+    let triangles = u32::try_from(canvas.mesh.num_triangles()).unwrap_or(u32::MAX);
+    let limit = TRY_LIMIT + TRY_LIMIT_PER_TRIANGLE * triangles;
     // A panic anywhere in a try (an assertion in spade's splitting call, its point location
     // giving up after walking in circles, soak SEED=21) is a retry: the local triangulation it
     // was editing is dropped with the try, and nothing else was written (the new maps are
