@@ -236,12 +236,8 @@ fn a_soft_stroke_across_an_old_edge_is_refined_only_at_its_ends() {
         &hard(300.0, black, &[(250.0, -200.0), (250.0, 1200.0)]),
     );
     let (x0, x1, r) = (400.0, 700.0, 30.0);
-    let s = soft(
-        r,
-        0.3,
-        Rgba::new(1.0, 0.2, 0.1, 0.6),
-        &[(x0, 500.0), (x1, 500.0)],
-    );
+    let brush = Rgba::new(1.0, 0.2, 0.1, 0.6);
+    let s = soft(r, 0.3, brush, &[(x0, 500.0), (x1, 500.0)]);
     let c = paint(&base, &s);
     let d = c.delta_from(&base).expect("a child of its parent");
     // Refinement points are the new points on no boundary.
@@ -264,7 +260,6 @@ fn a_soft_stroke_across_an_old_edge_is_refined_only_at_its_ends() {
     );
     // The colours on both sides of the old edge, mid-falloff: the stroke over black and over
     // white (coverage 0.5 halfway down the falloff, 19.5 px from the axis).
-    let brush = Rgba::new(1.0, 0.2, 0.1, 0.6);
     assert_close(
         color(&c, 530.0, 519.5),
         brush.with_coverage(0.5).over(black),

@@ -1295,7 +1295,7 @@ fn spades_point_location_giving_up_during_refinement() {
 /// Soak SEED=38, step 25157, shrunk to two strokes: a soft stroke at zoom 4.4 * 10^10 over one
 /// at 10^9 along the bottom border. In the second try spade split an old boundary a few ulps
 /// from the new segment's own end, a sliver folded over, and spade's tracing of the next segment
-/// rotated around a vertex forever, with no panic to catch. A try now runs on a worker thread
+/// rotated around a vertex forever, with no panic to catch. A retry now runs on a worker thread
 /// and is given up after its time limit (30 s here), and the stroke is redone nudged. The replay
 /// runs on its own thread too, so that a regression fails this test instead of hanging the
 /// suite.

@@ -48,8 +48,10 @@ use std::collections::hash_map::Entry;
 use std::time::Duration;
 
 use glam::DVec2;
-use spade::handles::{FaceHandle, FixedFaceHandle, FixedVertexHandle, InnerTag};
-use spade::{Point2, PositionInTriangulation, Triangulation as _};
+use spade::handles::{
+    DirectedEdgeHandle, FaceHandle, FixedFaceHandle, FixedVertexHandle, InnerTag,
+};
+use spade::{CdtEdge, Point2, PositionInTriangulation, Triangulation as _};
 
 use super::arcs::arc_key_of_corner;
 use super::delta::SnapshotDelta;
@@ -889,16 +891,19 @@ fn refine_falloff(
     // gives such a point (one arc, no boundary), computed here already.
     let mut refined: FxMap<usize, Rgba> = FxMap::default();
     let mut hint = None;
+    // The brush at model coverage `c` over the old colour `below`.
+    let over = |c: f64, below: Rgba| {
+        if c > 0.0 {
+            brush.with_coverage(c as f32).over(below)
+        } else {
+            below
+        }
+    };
     // The painted colour at `p`, whose model coverage is `c`.
     let painted_with = |p: DVec2, c: f64, hint: &mut Option<u64>| -> Option<Rgba> {
         let t = locate(old_mesh, p, *hint)?;
         *hint = Some(t);
-        let below = eval(old_mesh, t, p);
-        Some(if c > 0.0 {
-            brush.with_coverage(c as f32).over(below)
-        } else {
-            below
-        })
+        Some(over(c, eval(old_mesh, t, p)))
     };
     let painted = |p: DVec2, hint: &mut Option<u64>| painted_with(p, field.model_coverage(p), hint);
     let mut added = 0;
@@ -907,7 +912,6 @@ fn refine_falloff(
     // (an old one, a new contour, or both at an intersection point) has one colour per side,
     // read from the side of the face being tested, so every side's is well defined.
     let mut corner_cache: FxMap<(usize, Option<usize>), Option<Rgba>> = FxMap::default();
-    let mut outs = Vec::new();
     // The first round looks at every face; a later one only at the faces around the points the
     // round before inserted, because every face an insertion makes has the new point as a corner.
     let mut faces: Vec<FixedFaceHandle<InnerTag>> = cdt.inner_faces().map(|f| f.fix()).collect();
@@ -943,7 +947,7 @@ fn refine_falloff(
             let mut corners = [Rgba::TRANSPARENT; 3];
             let mut known = true;
             for k in 0..3 {
-                let side = sector_of(cdt, edges_of[k].fix(), &mut outs);
+                let side = sector_of(edges_of[k]);
                 let key = (vs[k].fix().index(), side);
                 let col = *corner_cache.entry(key).or_insert_with(|| {
                     if side.is_none() {
@@ -951,12 +955,7 @@ fn refine_falloff(
                     }
                     let (below, at) = limit(old_mesh, old_edges, p[k], c, hint);
                     hint = at;
-                    let cov = field.model_coverage(p[k]);
-                    Some(if cov > 0.0 {
-                        brush.with_coverage(cov as f32).over(below)
-                    } else {
-                        below
-                    })
+                    Some(over(field.model_coverage(p[k]), below))
                 });
                 match col {
                     Some(col) => corners[k] = col,
@@ -1017,19 +1016,17 @@ fn refine_falloff(
 /// around the origin. `None` when no constraint edge meets the origin (one sector). The
 /// refinement only inserts points inside faces, never on edges, so a sector's name stays valid
 /// while it runs.
-fn sector_of(
-    cdt: &Cdt,
-    e: spade::handles::FixedDirectedEdgeHandle,
-    outs: &mut Vec<spade::handles::FixedDirectedEdgeHandle>,
-) -> Option<usize> {
-    outs.clear();
-    outs.extend(cdt.directed_edge(e).from().out_edges().map(|o| o.fix()));
-    let n = outs.len();
-    let at = outs.iter().position(|&o| o == e)?;
-    (0..n)
-        .map(|k| outs[(at + n - k) % n])
-        .find(|o| cdt.is_constraint_edge(o.as_undirected()))
-        .map(|o| cdt.directed_edge(o).to().fix().index())
+fn sector_of(e: DirectedEdgeHandle<'_, Point2<f64>, (), CdtEdge<()>, ()>) -> Option<usize> {
+    let mut o = e;
+    loop {
+        if o.is_constraint_edge() {
+            return Some(o.to().fix().index());
+        }
+        o = o.cw();
+        if o == e {
+            return None;
+        }
+    }
 }
 
 /// Splits the contour segments of a soft stroke and puts the new points on the true contour.

@@ -33,8 +33,8 @@ pub fn quietly<T>(f: impl FnOnce() -> T) -> Result<T, String> {
 }
 
 /// Runs `f` on this thread's worker thread and waits for it at most `limit`: `None` when it did
-/// not finish in time (or panicked: wrap `f` in [`quietly`] to get the message instead). A worker cannot be stopped from outside, so one that did not finish is
-/// left to itself (a triangulator caught in an endless loop keeps one core busy until the
+/// not finish in time (or panicked: wrap `f` in [`quietly`] to get the message instead). A
+/// worker cannot be stopped from outside, so one that did not finish is left to itself (a triangulator caught in an endless loop keeps one core busy until the
 /// process ends, the price of the document staying usable) and the next call starts a fresh
 /// one. The worker lives as long as the calling thread and is reused, so a call costs two
 /// thread wake-ups, not a thread start. If no thread can be started, `f` runs here.
@@ -150,9 +150,17 @@ mod tests {
             1
         });
         assert_eq!(slow, None);
-        // A panic on the worker is the worker's: nothing comes back, and nothing hangs.
+        // A panic on the worker gives nothing back at once (no wait for the limit); caught
+        // there, it gives its message. The next call still finds a worker.
+        let start = std::time::Instant::now();
+        assert_eq!(
+            within(Duration::from_secs(10), || -> u8 { panic!("raw") }),
+            None
+        );
+        assert!(start.elapsed() < Duration::from_secs(5));
         let quiet = within(Duration::from_secs(10), || quietly(|| panic!("inside")));
         assert_eq!(quiet, Some(Err("inside".to_string())));
+        assert_eq!(within(Duration::from_secs(10), || 1 + 1), Some(2));
     }
 
     #[test]

@@ -286,8 +286,6 @@ impl Mesh {
         // One pass over the new triangles for both the writes and what a delta lists: a
         // triangle whose corners or colours changed is removed and added again, one whose
         // neighbours alone changed is written but not listed (see `delta`).
-        // Listed in `added` (and, when `changed`, in `removed` too) or written for its
-        // neighbours alone.
         #[derive(Clone, Copy, PartialEq)]
         enum Kind {
             Relinked,
@@ -324,20 +322,9 @@ impl Mesh {
             }
             self.tris.insert(id, t);
         }
-        // Gone: the spare ids left over and the changed ones, both sorted and disjoint.
-        let mut removed: Vec<u64> = Vec::with_capacity(changed.len() + spare.len());
-        let (mut a, mut b) = (spare.clone().peekable(), changed.into_iter().peekable());
-        while let (Some(&x), Some(&y)) = (a.peek(), b.peek()) {
-            if x < y {
-                removed.push(x);
-                a.next();
-            } else {
-                removed.push(y);
-                b.next();
-            }
-        }
-        removed.extend(a);
-        removed.extend(b);
+        // Gone: the spare ids left over and the changed ones.
+        let mut removed: Vec<u64> = spare.clone().chain(changed).collect();
+        removed.sort_unstable();
         for id in spare {
             self.tris.remove(&id);
         }
