@@ -9,7 +9,11 @@
 //!    the old boundaries inside it become constraints of a small spade triangulation; everything
 //!    outside the ring is reused as it is. Taking whole stars means every point whose arcs can
 //!    change has its entire neighbourhood inside the region, so its arcs are computed exactly
-//!    from the local triangulation.
+//!    from the local triangulation. Deep inside a hard stroke, where no contour comes within a
+//!    raster step, the old triangles are not triangulated again but recoloured where they are
+//!    (see `Interior`): the stroke's colour over theirs is what the full path gives them too.
+//!    A soft stroke always takes the full path: its coverage varies (inside its core as well,
+//!    where the vectorized core contour only approximates the model's).
 //! 1. **Points and boundaries** (5.1). The stroke's contour points are added to the local
 //!    triangulation and its contour segments become constraints. Where a new segment crosses an
 //!    old boundary, the triangulator splits both at an intersection point (5.3); where it would
@@ -57,7 +61,7 @@ use super::arcs::arc_key_of_corner;
 use super::delta::SnapshotDelta;
 use super::fxhash::{FxMap, FxSet};
 use super::guard;
-use super::mesh::{Mesh, Tri, Walk, eval, limit, locate, morton};
+use super::mesh::{Mesh, NO_TRI, Tri, Walk, eval, limit, locate, morton};
 use super::stroke_mesh::StrokeField;
 use super::triangulation::{Cdt, orientation, sector_keys, to_dvec, to_point};
 use super::{Canvas, CanvasError, ColorArcs};
@@ -271,10 +275,11 @@ fn composite_in(
     // 0. The region to retriangulate (5.4): every triangle near the stroke, and the full star of
     //    each of their points, so that every point whose arcs can change keeps its whole
     //    neighbourhood inside the region.
-    let region = if whole {
-        old_mesh.iter().map(|(id, t)| (id, *t)).collect()
+    let (region, interior) = if whole {
+        let all = old_mesh.iter().map(|(id, t)| (id, *t)).collect();
+        (all, Interior::default())
     } else {
-        affected_region(canvas, contours, &field)?
+        affected_region(canvas, contours, field.is_hard())?
     };
     let mut local_ids: Vec<u32> = region.values().flat_map(|t| t.v).collect();
     local_ids.sort_unstable();
@@ -411,6 +416,16 @@ fn composite_in(
             is_dirty[b] = true;
         }
     }
+    // The interior's points on the ring are recoloured in place (below): no new boundary can
+    // have come near them, or they would not be held.
+    let in_place: Vec<usize> = interior
+        .points
+        .iter()
+        .filter_map(|g| local_of.get(g).copied())
+        .collect();
+    if in_place.iter().any(|&l| is_dirty[l]) {
+        return Ok(Outcome::RingTouched);
+    }
     let (lo, hi) = stroke.bounds();
     for (l, dirty) in is_dirty.iter_mut().enumerate().take(old_count) {
         // The old points' positions, as loaded into the triangulation.
@@ -418,6 +433,9 @@ fn composite_in(
         if p.cmpge(lo).all() && p.cmple(hi).all() && field.in_outer(p) {
             *dirty = true;
         }
+    }
+    for &l in &in_place {
+        is_dirty[l] = false;
     }
     let dirty: Vec<usize> = (0..is_dirty.len()).filter(|&l| is_dirty[l]).collect();
 
@@ -499,6 +517,30 @@ fn composite_in(
         }
         arcs.insert(g, new_arcs);
     }
+    // The interior's points: every arc takes the stroke's colour over its own, as a covered
+    // old point's arcs do above. Its boundaries stay.
+    let paint_over = |below: Rgba| {
+        if brush.alpha() >= 1.0 {
+            brush
+        } else {
+            over_with_coverage(brush, 1.0, below)
+        }
+    };
+    if !interior.points.is_empty() {
+        for &g in &interior.points {
+            let Some(old) = canvas.arcs.get(&g) else {
+                return Err(CanvasError::Triangulation(format!(
+                    "point {g} has no colour arcs"
+                )));
+            };
+            let new = ColorArcs::new(old.0.iter().map(|&(k, c)| (k, paint_over(c))).collect());
+            if *old != new {
+                delta.arcs_changed.push((g, new.clone()));
+            }
+            arcs.insert(g, new);
+        }
+        delta.arcs_changed.sort_unstable_by_key(|(g, _)| *g);
+    }
     // Both ends of a changed boundary edge see it; only the net change counts.
     edges_changed.sort_unstable();
     edges_changed.dedup();
@@ -553,6 +595,13 @@ fn composite_in(
         new_tris.push(Tri::unlinked(v, p, c));
         locals.push(local);
     }
+    // The interior keeps its triangles (ids, corners, neighbours), recoloured like its points'
+    // arcs, before the region's new triangles are linked to them.
+    let mut interior_ids: Vec<u64> = interior.tris.keys().copied().collect();
+    interior_ids.sort_unstable();
+    let Some(recoloured) = mesh.recolour(&interior_ids, paint_over) else {
+        return Ok(Outcome::Retry);
+    };
     // The new triangles overlapping, or not meeting the mesh along the ring, would be a bug
     // in the local triangulation; like the folds above, the stroke is redone.
     let Some(replaced) = mesh.replace(&region, new_tris) else {
@@ -561,6 +610,15 @@ fn composite_in(
     let ids = replaced.ids;
     delta.tris_removed = replaced.removed;
     delta.tris_added = replaced.added;
+    if !recoloured.is_empty() {
+        // A recoloured triangle is removed and added again (as `Canvas::delta_from` sees it).
+        delta.tris_removed.extend_from_slice(&recoloured);
+        delta.tris_removed.sort_unstable();
+        delta
+            .tris_added
+            .extend(recoloured.iter().map(|id| (*id, interior.tris[id].v)));
+        delta.tris_added.sort_unstable_by_key(|(id, _)| *id);
+    }
     // Each region point needs one of its new triangles as its entry into the mesh; an old entry
     // that is still one of them (a triangle that kept its id) is left alone. One lookup of the
     // old entry per point.
@@ -576,9 +634,9 @@ fn composite_in(
         let Some(t) = t else { continue };
         let g = gid(l);
         let old = if l < old_count { old_entry[l] } else { None };
-        let still = old
-            .and_then(|old| corners_of.get(&old))
-            .is_some_and(|c| c.contains(&l));
+        let still = old.is_some_and(|old| {
+            interior.tris.contains_key(&old) || corners_of.get(&old).is_some_and(|c| c.contains(&l))
+        });
         if !still && old != Some(t) {
             mesh.vertex_tri.insert(g, t);
             delta.vertex_tri.push((g, t));
@@ -635,13 +693,14 @@ impl Walk for RegionView<'_> {
 /// The old triangles to retriangulate: every triangle that meets the stroke (its contours or
 /// the area they enclose, on a coarse grid of cells), found by a flood fill from the triangle
 /// under the first point of each outer contour, plus the stars of the corners on its ring.
+/// With `interior`, the part of it deep inside the stroke is split off (see [`Interior`]).
 fn affected_region(
     canvas: &Canvas,
     contours: &Contours,
-    field: &StrokeField,
-) -> Result<FxMap<u64, Tri>, CanvasError> {
+    interior: bool,
+) -> Result<(FxMap<u64, Tri>, Interior), CanvasError> {
     let mesh = &canvas.mesh;
-    let cells = StrokeCells::new(contours, field);
+    let cells = StrokeCells::new(contours);
     let mut near: FxMap<u64, Tri> = FxMap::default();
     let mut queue = Vec::new();
     for c in contours.contours.iter().filter(|c| c.level == Level::Outer) {
@@ -697,57 +756,168 @@ fn affected_region(
             region.entry(t).or_insert_with(|| mesh.tris[&t]);
         }
     }
-    Ok(region)
+    let interior = if interior {
+        Interior::split_off(&mut region, &cells)
+    } else {
+        Interior::default()
+    };
+    Ok((region, interior))
 }
 
-/// The cells of a coarse grid over the stroke that its contour segments touch or that lie
-/// inside it: a cheap, conservative "does this triangle meet the stroke" test, much tighter than
-/// the stroke's bounding box for long diagonal or curved strokes.
+/// The old triangles deep inside a hard stroke, which keep their shape and only take the
+/// stroke's colour (`brush over old`, the colour the full path gives an old point wholly
+/// covered by the stroke). Nothing of the stroke's geometry comes near them, so triangulating
+/// them again would only find them again: on a large stroke over dense old geometry that is
+/// most of the region (the zooming benchmark's slowest stroke, 36 px over dense paint: 11,038
+/// of its 16,383 triangles), and recolouring them in place costs a fraction of it (that stroke
+/// 230 M -> 156 M instructions, with the finer grid of [`StrokeCells`]).
+///
+/// A triangle is held when its bounding box lies in [`Cell::Inside`] cells and it is not on the
+/// canvas border; a point is held when every triangle around it is (its whole star is in the
+/// region: it is a corner of a triangle that meets the stroke); the interior is the held
+/// triangles whose three corners are held. The rest of the region keeps the held points on its
+/// ring: their arcs change here, and the local triangulation reads them there like any other
+/// point's outside the stroke.
+#[derive(Default)]
+struct Interior {
+    tris: FxMap<u64, Tri>,
+    /// The held points, sorted.
+    points: Vec<u32>,
+}
+
+impl Interior {
+    fn split_off(region: &mut FxMap<u64, Tri>, cells: &StrokeCells) -> Interior {
+        let held: FxSet<u64> = region
+            .iter()
+            .filter(|(_, t)| t.n.iter().all(|&n| n != NO_TRI) && cells.holds(t.p))
+            .map(|(&id, _)| id)
+            .collect();
+        if held.is_empty() {
+            return Interior::default();
+        }
+        // Per corner: (triangles around it, held ones among them).
+        let mut count: FxMap<u32, (u32, u32)> = FxMap::default();
+        for (id, t) in region.iter() {
+            let h = u32::from(held.contains(id));
+            for v in t.v {
+                let c = count.entry(v).or_default();
+                c.0 += 1;
+                c.1 += h;
+            }
+        }
+        let is_held = |v: &u32| count.get(v).is_some_and(|&(all, h)| all == h);
+        let mut tris = FxMap::default();
+        for id in held {
+            if region[&id].v.iter().all(is_held) {
+                tris.insert(id, region.remove(&id).expect("a region triangle"));
+            }
+        }
+        let mut points: Vec<u32> = tris.values().flat_map(|t| t.v).collect();
+        points.sort_unstable();
+        points.dedup();
+        Interior { tris, points }
+    }
+}
+
+/// The cells of a grid over the stroke that its contour segments come near, or that lie inside
+/// it: a cheap, conservative "does this triangle meet the stroke" test, much tighter than the
+/// stroke's bounding box for long diagonal or curved strokes, and (with [`Cell::Inside`]) a
+/// "does the stroke cover all of this triangle, with no contour near" test.
 struct StrokeCells {
     lo: DVec2,
     cell: DVec2,
     n: usize,
-    marked: Vec<bool>,
+    state: Vec<Cell>,
+}
+
+/// What a cell of [`StrokeCells`] holds of the stroke.
+#[derive(Clone, Copy, PartialEq)]
+enum Cell {
+    Outside,
+    /// A contour segment comes within a raster step of the cell.
+    Contour,
+    /// Wholly inside the stroke's outer contours, no contour near: on one side of every
+    /// boundary the stroke makes.
+    Inside,
 }
 
 impl StrokeCells {
-    const MAX_CELLS_PER_SIDE: usize = 64;
+    /// Cells per side: finer cells make a tighter region and a larger interior; the grid is
+    /// filled row by row, so its cost is its size, a few microseconds.
+    const MAX_CELLS_PER_SIDE: usize = 128;
 
-    fn new(contours: &Contours, field: &StrokeField) -> StrokeCells {
+    fn new(contours: &Contours) -> StrokeCells {
         let mut lo = DVec2::splat(f64::INFINITY);
         let mut hi = DVec2::splat(f64::NEG_INFINITY);
         for p in contours.contours.iter().flat_map(|c| &c.points) {
             lo = lo.min(*p);
             hi = hi.max(*p);
         }
-        let pad = DVec2::splat(contours.grid_step);
-        let (lo, hi) = (lo - pad, hi + pad);
+        let pad = contours.grid_step;
+        let (lo, hi) = (lo - DVec2::splat(pad), hi + DVec2::splat(pad));
         let n = Self::MAX_CELLS_PER_SIDE;
         let cell = ((hi - lo) / n as f64).max(DVec2::splat(f64::MIN_POSITIVE));
         let mut cells = StrokeCells {
             lo,
             cell,
             n,
-            marked: vec![false; n * n],
+            state: vec![Cell::Outside; n * n],
         };
-        for c in &contours.contours {
+        let centre = |x: usize, y: usize| lo + (DVec2::new(x as f64, y as f64) + 0.5) * cell;
+        // Inside: by the even-odd rule of the outer contours (as `StrokeField::in_outer`) at
+        // each cell's centre, from where they cross the row's centre line.
+        let mut crossings: Vec<Vec<f64>> = vec![Vec::new(); n];
+        for c in contours.contours.iter().filter(|c| c.level == Level::Outer) {
             let m = c.points.len();
             for i in 0..m {
                 let (a, b) = (c.points[i], c.points[(i + 1) % m]);
-                let (x0, y0) = cells.index(a.min(b) - pad);
-                let (x1, y1) = cells.index(a.max(b) + pad);
-                for y in y0..=y1 {
-                    for x in x0..=x1 {
-                        cells.marked[y * n + x] = true;
+                if a.y == b.y {
+                    continue;
+                }
+                // Rows whose centre line lies in [min y, max y) of the segment.
+                let (y0, y1) = (a.y.min(b.y), a.y.max(b.y));
+                let first = ((y0 - lo.y) / cell.y - 0.5).ceil().max(0.0) as usize;
+                for (row, cross) in crossings.iter_mut().enumerate().skip(first) {
+                    let yc = centre(0, row).y;
+                    if yc >= y1 {
+                        break;
+                    }
+                    if yc >= y0 {
+                        cross.push(a.x + (b.x - a.x) * ((yc - a.y) / (b.y - a.y)));
                     }
                 }
             }
         }
-        for y in 0..n {
-            for x in 0..n {
-                let centre = lo + (DVec2::new(x as f64, y as f64) + 0.5) * cell;
-                if !cells.marked[y * n + x] && field.in_outer(centre) {
-                    cells.marked[y * n + x] = true;
+        for (y, cross) in crossings.iter_mut().enumerate() {
+            cross.sort_unstable_by(f64::total_cmp);
+            for pair in cross.chunks_exact(2) {
+                // The cells whose centre lies strictly between the two crossings.
+                let from = ((pair[0] - lo.x) / cell.x - 0.5).floor() + 1.0;
+                let to = ((pair[1] - lo.x) / cell.x - 0.5).ceil() - 1.0;
+                let (from, to) = (from.max(0.0) as usize, to.min(n as f64 - 1.0));
+                if to >= from as f64 {
+                    cells.state[y * n + from..=y * n + to as usize].fill(Cell::Inside);
+                }
+            }
+        }
+        // Near a segment: the segment meets the cell grown by `pad` (their bounding boxes
+        // overlap, and the grown cell's corners are not all on one side of the segment's line:
+        // the separating-axis test of a segment and a box).
+        let half = cell * 0.5 + DVec2::splat(pad);
+        for c in &contours.contours {
+            let m = c.points.len();
+            for i in 0..m {
+                let (a, b) = (c.points[i], c.points[(i + 1) % m]);
+                let (x0, y0) = cells.index(a.min(b) - DVec2::splat(pad));
+                let (x1, y1) = cells.index(a.max(b) + DVec2::splat(pad));
+                let normal = (b - a).perp();
+                let reach = normal.abs().dot(half);
+                for y in y0..=y1 {
+                    for x in x0..=x1 {
+                        if normal.dot(centre(x, y) - a).abs() <= reach {
+                            cells.state[y * n + x] = Cell::Contour;
+                        }
+                    }
                 }
             }
         }
@@ -760,16 +930,36 @@ impl StrokeCells {
         (clamp(q.x), clamp(q.y))
     }
 
-    /// Whether the bounding box of triangle `p` overlaps a marked cell.
+    /// Whether the bounding box of triangle `p` overlaps a cell the stroke covers or comes
+    /// near.
     fn meets(&self, p: [DVec2; 3]) -> bool {
         let (tl, th) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
         let hi = self.lo + self.cell * self.n as f64;
         if tl.cmpgt(hi).any() || th.cmplt(self.lo).any() {
             return false;
         }
-        let (x0, y0) = self.index(tl);
-        let (x1, y1) = self.index(th);
-        (y0..=y1).any(|y| (x0..=x1).any(|x| self.marked[y * self.n + x]))
+        let ((x0, y0), (x1, y1)) = (self.index(tl), self.index(th));
+        (y0..=y1).any(|y| {
+            self.state[y * self.n + x0..=y * self.n + x1]
+                .iter()
+                .any(|&c| c != Cell::Outside)
+        })
+    }
+
+    /// Whether the bounding box of triangle `p` lies in [`Cell::Inside`] cells alone: the
+    /// stroke covers the whole triangle and no contour comes near it.
+    fn holds(&self, p: [DVec2; 3]) -> bool {
+        let (tl, th) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
+        let hi = self.lo + self.cell * self.n as f64;
+        if tl.cmplt(self.lo).any() || th.cmpge(hi).any() {
+            return false;
+        }
+        let ((x0, y0), (x1, y1)) = (self.index(tl), self.index(th));
+        (y0..=y1).all(|y| {
+            self.state[y * self.n + x0..=y * self.n + x1]
+                .iter()
+                .all(|&c| c == Cell::Inside)
+        })
     }
 }
 
@@ -1102,4 +1292,143 @@ fn old_mesh_size(cdt: &Cdt) -> (DVec2, DVec2) {
 fn centroid(p: [DVec2; 3]) -> DVec2 {
     // Relative to the first corner, so the centroid of a 1e-12-sized triangle near 500 is exact.
     p[0] + ((p[1] - p[0]) + (p[2] - p[0])) / 3.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stroke::{Brush, BrushKind, Sample, View};
+    use crate::vectorize::vectorize;
+
+    fn hard(radius: f64, color: Rgba, at: &[(f64, f64)]) -> Stroke {
+        Stroke {
+            brush: Brush {
+                kind: BrushKind::Hard,
+                radius,
+                color,
+            },
+            view: View {
+                center: DVec2::new(500.0, 500.0),
+                zoom: 1.0,
+                width: 1000,
+                height: 1000,
+            },
+            samples: at.iter().map(|&(x, y)| Sample::new(x, y)).collect(),
+        }
+    }
+
+    fn done(outcome: Result<Outcome, CanvasError>) -> Canvas {
+        match outcome {
+            Ok(Outcome::Done(done)) => done.0,
+            Ok(Outcome::Retry) => panic!("a retry"),
+            Ok(Outcome::RingTouched) => panic!("the ring was touched"),
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    type Arcs = Vec<(Option<u32>, [u32; 4])>;
+
+    /// Each point's arcs as a sorted list (the two paths may list a point's arcs in another
+    /// order).
+    fn sorted_arcs(c: &Canvas) -> Vec<(u32, Arcs)> {
+        c.arcs
+            .iter()
+            .map(|(&id, a)| {
+                let mut l: Vec<_> =
+                    a.0.iter()
+                        .map(|&(k, c)| (k, c.0.map(f32::to_bits)))
+                        .collect();
+                l.sort_unstable();
+                (id, l)
+            })
+            .collect()
+    }
+
+    /// Old geometry deep inside a hard stroke keeps its triangles and takes the colour the full
+    /// path gives it: the same points, boundaries and arcs, the same colour everywhere.
+    #[test]
+    fn a_hard_stroke_recolours_its_interior_in_place_as_the_full_path_colours_it() {
+        let mut base = Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
+        // Dense old geometry: a grid of small dots in two colours.
+        for i in 0..8 {
+            for j in 0..8 {
+                let color = match (i + j) % 2 {
+                    0 => Rgba::new(1.0, 0.0, 0.0, 1.0),
+                    _ => Rgba::new(0.0, 0.0, 1.0, 0.7),
+                };
+                let at = (430.0 + 20.0 * i as f64, 430.0 + 20.0 * j as f64);
+                base = base.paint(&hard(6.0, color, &[at])).unwrap();
+            }
+        }
+        let brush = Rgba::new(0.1, 0.8, 0.2, 0.5);
+        let stroke = hard(90.0, brush, &[(500.0, 490.0), (505.0, 510.0)]);
+        let contours = vectorize(&stroke, base.size).unwrap();
+        let (region, interior) = affected_region(&base, &contours, true).unwrap();
+        // Most of the dots lie deep inside: their triangles are the interior.
+        assert!(
+            interior.tris.len() > region.len(),
+            "interior {} of {} triangles",
+            interior.tris.len() + region.len(),
+            region.len()
+        );
+        let local = done(composite_in(&base, &stroke, &contours, false));
+        let full = done(composite_in(&base, &stroke, &contours, true));
+        local.check().unwrap();
+        full.check().unwrap();
+        assert_eq!(local.points, full.points);
+        assert_eq!(local.edges, full.edges);
+        assert_eq!(sorted_arcs(&local), sorted_arcs(&full));
+        // The interior's triangles are the old ones, recoloured.
+        for (id, t) in &interior.tris {
+            let now = local.mesh.tris[id];
+            assert_eq!(now.v, t.v);
+            assert_eq!(now.c, t.c.map(|c| brush.with_coverage(1.0).over(c)));
+        }
+        for y in (400..=600).step_by(7) {
+            for x in (400..=600).step_by(7) {
+                let p = DVec2::new(x as f64, y as f64);
+                let (a, b) = (local.color_at(p).unwrap(), full.color_at(p).unwrap());
+                assert!(a.max_diff_255(b) < 1e-3, "{p}: {a:?} vs {b:?}");
+            }
+        }
+    }
+
+    /// The grid's cells: inside, near the contour, outside; and the two triangle tests.
+    #[test]
+    fn stroke_cells_tell_inside_from_near_the_contour() {
+        let square = |lo: f64, hi: f64| Contour {
+            level: Level::Outer,
+            points: vec![
+                DVec2::new(lo, lo),
+                DVec2::new(hi, lo),
+                DVec2::new(hi, hi),
+                DVec2::new(lo, hi),
+            ],
+        };
+        // A square ring: 0..128 with a hole 48..80 (the hole runs the other way round).
+        let mut hole = square(48.0, 80.0);
+        hole.points.reverse();
+        let contours = Contours {
+            shape: Shape::Hard,
+            grid_step: 1.0,
+            contours: vec![square(0.0, 128.0), hole],
+        };
+        let cells = StrokeCells::new(&contours);
+        let tri =
+            |x: f64, y: f64, s: f64| [DVec2::new(x, y), DVec2::new(x + s, y), DVec2::new(x, y + s)];
+        assert!(cells.holds(tri(10.0, 10.0, 20.0)));
+        assert!(cells.holds(tri(84.0, 60.0, 10.0)));
+        assert!(cells.meets(tri(10.0, 10.0, 20.0)));
+        // Within a raster step of the outer contour, of the hole's, across it, inside the hole.
+        assert!(!cells.holds(tri(0.5, 10.0, 5.0)));
+        assert!(cells.holds(tri(2.5, 10.0, 5.0)));
+        assert!(cells.meets(tri(0.5, 10.0, 5.0)));
+        assert!(!cells.holds(tri(40.0, 60.0, 8.5)));
+        assert!(cells.meets(tri(40.0, 60.0, 8.5)));
+        assert!(!cells.holds(tri(50.0, 60.0, 10.0)));
+        assert!(!cells.meets(tri(50.0, 60.0, 10.0)));
+        // Outside the stroke altogether.
+        assert!(!cells.meets(tri(140.0, 10.0, 5.0)));
+        assert!(!cells.holds(tri(140.0, 10.0, 5.0)));
+    }
 }

@@ -336,6 +336,26 @@ impl Mesh {
         })
     }
 
+    /// Gives the triangles `ids` (sorted, all in the mesh) the corner colours `paint` makes of
+    /// their old ones, in place: same corners, same neighbours, same ids. Returns the ids of those
+    /// whose colours changed (as sorted), or `None` if an id is missing.
+    pub(crate) fn recolour(
+        &mut self,
+        ids: &[u64],
+        paint: impl Fn(Rgba) -> Rgba,
+    ) -> Option<Vec<u64>> {
+        let mut changed = Vec::new();
+        for &id in ids {
+            let t = self.tris.get_mut(&id)?;
+            let c = t.c.map(&paint);
+            if c != t.c {
+                t.c = c;
+                changed.push(id);
+            }
+        }
+        Some(changed)
+    }
+
     /// A triangle near `p`, to start a walk from: one incident to the point nearest to `p`
     /// along the Z-order curve.
     pub(crate) fn hint(&self, p: DVec2, size: DVec2) -> Option<u64> {
