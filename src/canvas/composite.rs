@@ -9,11 +9,10 @@
 //!    the old boundaries inside it become constraints of a small spade triangulation; everything
 //!    outside the ring is reused as it is. Taking whole stars means every point whose arcs can
 //!    change has its entire neighbourhood inside the region, so its arcs are computed exactly
-//!    from the local triangulation. Deep inside a hard stroke, where no contour comes within a
-//!    raster step, the old triangles are not triangulated again but recoloured where they are
-//!    (see `Interior`): the stroke's colour over theirs is what the full path gives them too.
-//!    A soft stroke always takes the full path: its coverage varies (inside its core as well,
-//!    where the vectorized core contour only approximates the model's).
+//!    from the local triangulation. Where the stroke covers the old paint fully and no contour
+//!    comes within a raster step (inside a hard stroke, inside a soft stroke's core), the old
+//!    triangles are not triangulated again but recoloured where they are (see `Interior`): the
+//!    stroke's colour over theirs is what the full path gives them too.
 //! 1. **Points and boundaries** (5.1). The stroke's contour points are added to the local
 //!    triangulation and its contour segments become constraints. Where a new segment crosses an
 //!    old boundary, the triangulator splits both at an intersection point (5.3); where it would
@@ -279,7 +278,7 @@ fn composite_in(
         let all = old_mesh.iter().map(|(id, t)| (id, *t)).collect();
         (all, Interior::default())
     } else {
-        affected_region(canvas, contours, field.is_hard())?
+        affected_region(canvas, contours, Some(&field))?
     };
     let mut local_ids: Vec<u32> = region.values().flat_map(|t| t.v).collect();
     local_ids.sort_unstable();
@@ -697,7 +696,7 @@ impl Walk for RegionView<'_> {
 fn affected_region(
     canvas: &Canvas,
     contours: &Contours,
-    interior: bool,
+    interior: Option<&StrokeField>,
 ) -> Result<(FxMap<u64, Tri>, Interior), CanvasError> {
     let mesh = &canvas.mesh;
     let cells = StrokeCells::new(contours);
@@ -756,17 +755,16 @@ fn affected_region(
             region.entry(t).or_insert_with(|| mesh.tris[&t]);
         }
     }
-    let interior = if interior {
-        Interior::split_off(&mut region, &cells)
-    } else {
-        Interior::default()
+    let interior = match interior {
+        Some(field) => Interior::split_off(&mut region, &cells, field),
+        None => Interior::default(),
     };
     Ok((region, interior))
 }
 
-/// The old triangles deep inside a hard stroke, which keep their shape and only take the
-/// stroke's colour (`brush over old`, the colour the full path gives an old point wholly
-/// covered by the stroke). Nothing of the stroke's geometry comes near them, so triangulating
+/// The old triangles deep inside a hard stroke (or a soft stroke's core), which keep their
+/// shape and only take the stroke's colour (`brush over old`, the colour the full path gives an
+/// old point wholly covered by the stroke). Nothing of the stroke's geometry comes near them, so triangulating
 /// them again would only find them again: on a large stroke over dense old geometry that is
 /// most of the region (the zooming benchmark's slowest stroke, 36 px over dense paint: 11,038
 /// of its 16,383 triangles), and recolouring them in place costs a fraction of it (that stroke
@@ -774,8 +772,9 @@ fn affected_region(
 ///
 /// A triangle is held when its bounding box lies in [`Cell::Inside`] cells and it is not on the
 /// canvas border; a point is held when every triangle around it is (its whole star is in the
-/// region: it is a corner of a triangle that meets the stroke); the interior is the held
-/// triangles whose three corners are held. The rest of the region keeps the held points on its
+/// region: it is a corner of a triangle that meets the stroke) and the brush model covers it
+/// fully (a soft core's contour only follows the model's to within its pruning); the interior
+/// is the held triangles whose three corners are held. The rest of the region keeps the held points on its
 /// ring: their arcs change here, and the local triangulation reads them there like any other
 /// point's outside the stroke.
 #[derive(Default)]
@@ -786,7 +785,11 @@ struct Interior {
 }
 
 impl Interior {
-    fn split_off(region: &mut FxMap<u64, Tri>, cells: &StrokeCells) -> Interior {
+    fn split_off(
+        region: &mut FxMap<u64, Tri>,
+        cells: &StrokeCells,
+        field: &StrokeField,
+    ) -> Interior {
         let held: FxSet<u64> = region
             .iter()
             .filter(|(_, t)| t.n.iter().all(|&n| n != NO_TRI) && cells.holds(t.p))
@@ -795,17 +798,21 @@ impl Interior {
         if held.is_empty() {
             return Interior::default();
         }
-        // Per corner: (triangles around it, held ones among them).
-        let mut count: FxMap<u32, (u32, u32)> = FxMap::default();
+        // Per corner: (triangles around it, held ones among them, position).
+        let mut count: FxMap<u32, (u32, u32, DVec2)> = FxMap::default();
         for (id, t) in region.iter() {
             let h = u32::from(held.contains(id));
-            for v in t.v {
-                let c = count.entry(v).or_default();
+            for (&v, &p) in t.v.iter().zip(&t.p) {
+                let c = count.entry(v).or_insert((0, 0, p));
                 c.0 += 1;
                 c.1 += h;
             }
         }
-        let is_held = |v: &u32| count.get(v).is_some_and(|&(all, h)| all == h);
+        // A soft stroke's core contour follows the model's to within its pruning: each point
+        // must have the model's full cover, as the full path would compute it.
+        let full = |p: DVec2| field.is_hard() || field.model_coverage(p) >= 1.0;
+        count.retain(|_, &mut (all, h, p)| all == h && full(p));
+        let is_held = |v: &u32| count.contains_key(v);
         let mut tris = FxMap::default();
         for id in held {
             if region[&id].v.iter().all(is_held) {
@@ -836,8 +843,10 @@ enum Cell {
     Outside,
     /// A contour segment comes within a raster step of the cell.
     Contour,
-    /// Wholly inside the stroke's outer contours, no contour near: on one side of every
-    /// boundary the stroke makes.
+    /// Inside a soft stroke's outer contours, outside its core, no contour near.
+    Covered,
+    /// Where the stroke covers fully (inside a hard stroke's outer contours, a soft one's
+    /// inner ones), no contour near: on one side of every boundary the stroke makes.
     Inside,
 }
 
@@ -864,40 +873,14 @@ impl StrokeCells {
             state: vec![Cell::Outside; n * n],
         };
         let centre = |x: usize, y: usize| lo + (DVec2::new(x as f64, y as f64) + 0.5) * cell;
-        // Inside: by the even-odd rule of the outer contours (as `StrokeField::in_outer`) at
-        // each cell's centre, from where they cross the row's centre line.
-        let mut crossings: Vec<Vec<f64>> = vec![Vec::new(); n];
-        for c in contours.contours.iter().filter(|c| c.level == Level::Outer) {
-            let m = c.points.len();
-            for i in 0..m {
-                let (a, b) = (c.points[i], c.points[(i + 1) % m]);
-                if a.y == b.y {
-                    continue;
-                }
-                // Rows whose centre line lies in [min y, max y) of the segment.
-                let (y0, y1) = (a.y.min(b.y), a.y.max(b.y));
-                let first = ((y0 - lo.y) / cell.y - 0.5).ceil().max(0.0) as usize;
-                for (row, cross) in crossings.iter_mut().enumerate().skip(first) {
-                    let yc = centre(0, row).y;
-                    if yc >= y1 {
-                        break;
-                    }
-                    if yc >= y0 {
-                        cross.push(a.x + (b.x - a.x) * ((yc - a.y) / (b.y - a.y)));
-                    }
-                }
-            }
-        }
-        for (y, cross) in crossings.iter_mut().enumerate() {
-            cross.sort_unstable_by(f64::total_cmp);
-            for pair in cross.chunks_exact(2) {
-                // The cells whose centre lies strictly between the two crossings.
-                let from = ((pair[0] - lo.x) / cell.x - 0.5).floor() + 1.0;
-                let to = ((pair[1] - lo.x) / cell.x - 0.5).ceil() - 1.0;
-                let (from, to) = (from.max(0.0) as usize, to.min(n as f64 - 1.0));
-                if to >= from as f64 {
-                    cells.state[y * n + from..=y * n + to as usize].fill(Cell::Inside);
-                }
+        // Covered: by the even-odd rule of the outer contours (as `StrokeField::in_outer`) at
+        // each cell's centre. A hard stroke's cover is full everywhere inside; a soft one's only
+        // inside its core, the inner contours.
+        match contours.shape {
+            Shape::Hard => cells.fill(contours, Level::Outer, Cell::Inside),
+            Shape::Soft { .. } => {
+                cells.fill(contours, Level::Outer, Cell::Covered);
+                cells.fill(contours, Level::Inner, Cell::Inside);
             }
         }
         // Near a segment: the segment meets the cell grown by `pad` (their bounding boxes
@@ -922,6 +905,47 @@ impl StrokeCells {
             }
         }
         cells
+    }
+
+    /// Gives `state` to the cells whose centre lies inside the contours of `level` (even-odd),
+    /// from where they cross each row's centre line.
+    fn fill(&mut self, contours: &Contours, level: Level, state: Cell) {
+        let (lo, cell, n) = (self.lo, self.cell, self.n);
+        let row_y = |row: usize| lo.y + (row as f64 + 0.5) * cell.y;
+        let mut crossings: Vec<Vec<f64>> = vec![Vec::new(); n];
+        for c in contours.contours.iter().filter(|c| c.level == level) {
+            let m = c.points.len();
+            for i in 0..m {
+                let (a, b) = (c.points[i], c.points[(i + 1) % m]);
+                if a.y == b.y {
+                    continue;
+                }
+                // Rows whose centre line lies in [min y, max y) of the segment.
+                let (y0, y1) = (a.y.min(b.y), a.y.max(b.y));
+                let first = ((y0 - lo.y) / cell.y - 0.5).ceil().max(0.0) as usize;
+                for (row, cross) in crossings.iter_mut().enumerate().skip(first) {
+                    let yc = row_y(row);
+                    if yc >= y1 {
+                        break;
+                    }
+                    if yc >= y0 {
+                        cross.push(a.x + (b.x - a.x) * ((yc - a.y) / (b.y - a.y)));
+                    }
+                }
+            }
+        }
+        for (y, cross) in crossings.iter_mut().enumerate() {
+            cross.sort_unstable_by(f64::total_cmp);
+            for pair in cross.chunks_exact(2) {
+                // The cells whose centre lies strictly between the two crossings.
+                let from = ((pair[0] - lo.x) / cell.x - 0.5).floor() + 1.0;
+                let to = ((pair[1] - lo.x) / cell.x - 0.5).ceil() - 1.0;
+                let (from, to) = (from.max(0.0) as usize, to.min(n as f64 - 1.0));
+                if to >= from as f64 {
+                    self.state[y * n + from..=y * n + to as usize].fill(state);
+                }
+            }
+        }
     }
 
     fn index(&self, p: DVec2) -> (usize, usize) {
@@ -1363,7 +1387,8 @@ mod tests {
         let brush = Rgba::new(0.1, 0.8, 0.2, 0.5);
         let stroke = hard(90.0, brush, &[(500.0, 490.0), (505.0, 510.0)]);
         let contours = vectorize(&stroke, base.size).unwrap();
-        let (region, interior) = affected_region(&base, &contours, true).unwrap();
+        let field = StrokeField::new(&stroke, &contours);
+        let (region, interior) = affected_region(&base, &contours, Some(&field)).unwrap();
         // Most of the dots lie deep inside: their triangles are the interior.
         assert!(
             interior.tris.len() > region.len(),
@@ -1389,6 +1414,45 @@ mod tests {
                 let p = DVec2::new(x as f64, y as f64);
                 let (a, b) = (local.color_at(p).unwrap(), full.color_at(p).unwrap());
                 assert!(a.max_diff_255(b) < 1e-3, "{p}: {a:?} vs {b:?}");
+            }
+        }
+    }
+
+    /// Inside a soft stroke's core the cover is full too: the old triangles there are kept and
+    /// recoloured, and the canvas looks as the full path paints it.
+    #[test]
+    fn a_soft_stroke_recolours_the_interior_of_its_core_in_place() {
+        let mut base = Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
+        for i in 0..6 {
+            for j in 0..6 {
+                let color = Rgba::new(0.2 * (i % 3) as f32, 0.5, 0.15 * j as f32, 1.0);
+                let at = (450.0 + 20.0 * i as f64, 450.0 + 20.0 * j as f64);
+                base = base.paint(&hard(6.0, color, &[at])).unwrap();
+            }
+        }
+        let brush = Rgba::new(0.9, 0.1, 0.3, 0.6);
+        let mut stroke = hard(150.0, brush, &[(500.0, 500.0), (505.0, 505.0)]);
+        stroke.brush.kind = BrushKind::Soft { hardness: 0.8 };
+        let contours = vectorize(&stroke, base.size).unwrap();
+        let field = StrokeField::new(&stroke, &contours);
+        let (region, interior) = affected_region(&base, &contours, Some(&field)).unwrap();
+        assert!(
+            interior.tris.len() > 200,
+            "interior {} of {} triangles",
+            interior.tris.len(),
+            interior.tris.len() + region.len()
+        );
+        let local = done(composite_in(&base, &stroke, &contours, false));
+        let full = done(composite_in(&base, &stroke, &contours, true));
+        local.check().unwrap();
+        for (id, t) in &interior.tris {
+            assert_eq!(local.mesh.tris[id].c, t.c.map(|c| brush.over(c)));
+        }
+        for y in (350..=650).step_by(9) {
+            for x in (350..=650).step_by(9) {
+                let p = DVec2::new(x as f64, y as f64);
+                let (a, b) = (local.color_at(p).unwrap(), full.color_at(p).unwrap());
+                assert!(a.max_diff_255(b) <= 1.0, "{p}: {a:?} vs {b:?}");
             }
         }
     }
