@@ -764,23 +764,23 @@ fn affected_region(
 
 /// The old triangles deep inside a hard stroke (or a soft stroke's core), which keep their
 /// shape and only take the stroke's colour (`brush over old`, the colour the full path gives an
-/// old point wholly covered by the stroke). Nothing of the stroke's geometry comes near them, so triangulating
-/// them again would only find them again: on a large stroke over dense old geometry that is
-/// most of the region (the zooming benchmark's slowest stroke, 36 px over dense paint: 11,038
-/// of its 16,383 triangles), and recolouring them in place costs a fraction of it (that stroke
-/// 230 M -> 156 M instructions, with the finer grid of [`StrokeCells`]).
+/// old point wholly covered by the stroke). Nothing of the stroke's geometry comes near them,
+/// so triangulating them again would only find them again: on a large stroke over dense old
+/// geometry that is most of the region (the zooming benchmark's slowest stroke, 36 px over dense
+/// paint: 11,038 of its 16,383 triangles), and recolouring them in place costs a fraction of it
+/// (that stroke 230 M -> 156 M instructions, with the finer grid of [`StrokeCells`]).
 ///
 /// A triangle is held when its bounding box lies in [`Cell::Inside`] cells and it is not on the
 /// canvas border; a point is held when every triangle around it is (its whole star is in the
 /// region: it is a corner of a triangle that meets the stroke) and the brush model covers it
 /// fully (a soft core's contour only follows the model's to within its pruning); the interior
-/// is the held triangles whose three corners are held. The rest of the region keeps the held points on its
-/// ring: their arcs change here, and the local triangulation reads them there like any other
-/// point's outside the stroke.
+/// is the held triangles whose three corners are held. The rest of the region keeps the
+/// interior's points on its ring: their arcs change here, and the local triangulation reads
+/// them there like any other point's outside the stroke.
 #[derive(Default)]
 struct Interior {
     tris: FxMap<u64, Tri>,
-    /// The held points, sorted.
+    /// The corners of `tris`, sorted.
     points: Vec<u32>,
 }
 
