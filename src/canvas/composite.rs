@@ -517,14 +517,8 @@ fn composite_in(
         arcs.insert(g, new_arcs);
     }
     // The interior's points: every arc takes the stroke's colour over its own, as a covered
-    // old point's arcs do above. Its boundaries stay.
-    let paint_over = |below: Rgba| {
-        if brush.alpha() >= 1.0 {
-            brush
-        } else {
-            over_with_coverage(brush, 1.0, below)
-        }
-    };
+    // old point's arcs do above (an opaque brush gives itself). Its boundaries stay.
+    let paint_over = |below: Rgba| over_with_coverage(brush, 1.0, below);
     if !interior.points.is_empty() {
         for &g in &interior.points {
             let Some(old) = canvas.arcs.get(&g) else {
@@ -955,35 +949,32 @@ impl StrokeCells {
         (clamp(q.x), clamp(q.y))
     }
 
-    /// Whether the bounding box of triangle `p` overlaps a cell the stroke covers or comes
-    /// near.
-    fn meets(&self, p: [DVec2; 3]) -> bool {
+    /// The rows of cells under the bounding box of triangle `p` (clipped to the grid), and
+    /// whether the box lies on the grid whole; `None` when it misses the grid.
+    fn under(&self, p: [DVec2; 3]) -> Option<(bool, impl Iterator<Item = &[Cell]>)> {
         let (tl, th) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
         let hi = self.lo + self.cell * self.n as f64;
         if tl.cmpgt(hi).any() || th.cmplt(self.lo).any() {
-            return false;
+            return None;
         }
+        let whole = tl.cmpge(self.lo).all() && th.cmplt(hi).all();
         let ((x0, y0), (x1, y1)) = (self.index(tl), self.index(th));
-        (y0..=y1).any(|y| {
-            self.state[y * self.n + x0..=y * self.n + x1]
-                .iter()
-                .any(|&c| c != Cell::Outside)
-        })
+        let rows = (y0..=y1).map(move |y| &self.state[y * self.n + x0..=y * self.n + x1]);
+        Some((whole, rows))
+    }
+
+    /// Whether the bounding box of triangle `p` overlaps a cell the stroke covers or comes
+    /// near.
+    fn meets(&self, p: [DVec2; 3]) -> bool {
+        self.under(p)
+            .is_some_and(|(_, mut rows)| rows.any(|row| row.iter().any(|&c| c != Cell::Outside)))
     }
 
     /// Whether the bounding box of triangle `p` lies in [`Cell::Inside`] cells alone: the
     /// stroke covers the whole triangle and no contour comes near it.
     fn holds(&self, p: [DVec2; 3]) -> bool {
-        let (tl, th) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
-        let hi = self.lo + self.cell * self.n as f64;
-        if tl.cmplt(self.lo).any() || th.cmpge(hi).any() {
-            return false;
-        }
-        let ((x0, y0), (x1, y1)) = (self.index(tl), self.index(th));
-        (y0..=y1).all(|y| {
-            self.state[y * self.n + x0..=y * self.n + x1]
-                .iter()
-                .all(|&c| c == Cell::Inside)
+        self.under(p).is_some_and(|(whole, mut rows)| {
+            whole && rows.all(|row| row.iter().all(|&c| c == Cell::Inside))
         })
     }
 }
@@ -1106,19 +1097,11 @@ fn refine_falloff(
     // gives such a point (one arc, no boundary), computed here already.
     let mut refined: FxMap<usize, Rgba> = FxMap::default();
     let mut hint = None;
-    // The brush at model coverage `c` over the old colour `below`.
-    let over = |c: f64, below: Rgba| {
-        if c > 0.0 {
-            brush.with_coverage(c as f32).over(below)
-        } else {
-            below
-        }
-    };
     // The painted colour at `p`, whose model coverage is `c`.
     let painted_with = |p: DVec2, c: f64, hint: &mut Option<u64>| -> Option<Rgba> {
         let t = locate(old_mesh, p, *hint)?;
         *hint = Some(t);
-        Some(over(c, eval(old_mesh, t, p)))
+        Some(over_with_coverage(brush, c, eval(old_mesh, t, p)))
     };
     let painted = |p: DVec2, hint: &mut Option<u64>| painted_with(p, field.model_coverage(p), hint);
     let mut added = 0;
@@ -1170,7 +1153,7 @@ fn refine_falloff(
                     }
                     let (below, at) = limit(old_mesh, old_edges, p[k], c, hint);
                     hint = at;
-                    Some(over(field.model_coverage(p[k]), below))
+                    Some(over_with_coverage(brush, field.model_coverage(p[k]), below))
                 });
                 match col {
                     Some(col) => corners[k] = col,
@@ -1394,8 +1377,8 @@ mod tests {
         assert!(
             interior.tris.len() > region.len(),
             "interior {} of {} triangles",
-            interior.tris.len() + region.len(),
-            region.len()
+            interior.tris.len(),
+            interior.tris.len() + region.len()
         );
         let local = done(composite_in(&base, &stroke, &contours, false));
         let full = done(composite_in(&base, &stroke, &contours, true));
