@@ -702,8 +702,7 @@ fn affected_region(
             .locate(first, mesh.hint(first, canvas.size))
             .ok_or_else(|| CanvasError::Triangulation("stroke point outside the mesh".into()))?;
         if let Entry::Vacant(e) = near.entry(seed) {
-            e.insert(mesh.tris[&seed]);
-            queue.push(seed);
+            queue.push(*e.insert(mesh.tris[&seed]));
         }
     }
     let mut rejected: FxSet<u64> = FxSet::default();
@@ -711,8 +710,7 @@ fn affected_region(
     // only corners whose star is not already wholly in `near` (around any other corner, every
     // triangle is in `near`, or a neighbouring pair of them would straddle such an edge).
     let mut ring: Vec<u32> = Vec::new();
-    while let Some(t) = queue.pop() {
-        let tri = near[&t];
+    while let Some(tri) = queue.pop() {
         for k in 0..3 {
             let Some(n) = tri.neighbour(k) else {
                 continue;
@@ -728,7 +726,7 @@ fn affected_region(
             let next = mesh.tris[&n];
             if cells.meets(next.p) {
                 near.insert(n, next);
-                queue.push(n);
+                queue.push(next);
             } else {
                 rejected.insert(n);
                 ring.extend([a, b]);
@@ -784,32 +782,31 @@ impl Interior {
         cells: &StrokeCells,
         field: &StrokeField,
     ) -> Interior {
-        let held: FxSet<u64> = region
-            .iter()
-            .filter(|(_, t)| t.n.iter().all(|&n| n != NO_TRI) && cells.holds(t.p))
-            .map(|(&id, _)| id)
-            .collect();
+        // A point is not held when it is a corner of a triangle that is not.
+        let mut held: Vec<u64> = Vec::new();
+        let mut not_held: FxSet<u32> = FxSet::default();
+        for (&id, t) in region.iter() {
+            if t.n.iter().all(|&n| n != NO_TRI) && cells.holds(t.p) {
+                held.push(id);
+            } else {
+                not_held.extend(t.v);
+            }
+        }
         if held.is_empty() {
             return Interior::default();
         }
-        // Per corner: (triangles around it, held ones among them, position).
-        let mut count: FxMap<u32, (u32, u32, DVec2)> = FxMap::default();
-        for (id, t) in region.iter() {
-            let h = u32::from(held.contains(id));
-            for (&v, &p) in t.v.iter().zip(&t.p) {
-                let c = count.entry(v).or_insert((0, 0, p));
-                c.0 += 1;
-                c.1 += h;
-            }
-        }
         // A soft stroke's core contour follows the model's to within its pruning: each point
         // must have the model's full cover, as the full path would compute it.
-        let full = |p: DVec2| field.is_hard() || field.model_coverage(p) >= 1.0;
-        count.retain(|_, &mut (all, h, p)| all == h && full(p));
-        let is_held = |v: &u32| count.contains_key(v);
+        let mut verdict: FxMap<u32, bool> = FxMap::default();
+        let mut is_held = |v: u32, p: DVec2| {
+            *verdict.entry(v).or_insert_with(|| {
+                !not_held.contains(&v) && (field.is_hard() || field.model_coverage(p) >= 1.0)
+            })
+        };
         let mut tris = FxMap::default();
         for id in held {
-            if region[&id].v.iter().all(is_held) {
+            let t = &region[&id];
+            if (0..3).all(|k| is_held(t.v[k], t.p[k])) {
                 tris.insert(id, region.remove(&id).expect("a region triangle"));
             }
         }
