@@ -1,17 +1,17 @@
 //! Compositing a vectorized stroke onto a canvas (paper section 5).
 //!
-//! 0. **The region** (5.4). The paper marks the cells of a static grid that the stroke covers;
-//!    a static grid cannot serve strokes twelve decades of scale apart (one cell would hold a
-//!    whole zoomed-in painting, or a stroke would cover millions of cells). Instead a flood fill
-//!    over the persistent mesh's adjacency, started under the stroke, collects the triangles that
-//!    meet the stroke (tested against a 64 x 64 grid fitted to the stroke itself, so it adapts to
-//!    any scale), and adds the full star of each of their points. The region's outer ring and
-//!    the old boundaries inside it become constraints of a small spade triangulation; everything
-//!    outside the ring is reused as it is. Taking whole stars means every point whose arcs can
-//!    change has its entire neighbourhood inside the region, so its arcs are computed exactly
-//!    from the local triangulation. Where the stroke covers the old paint fully and no contour
-//!    comes within a raster step (inside a hard stroke, inside a soft stroke's core), the old
-//!    triangles are not triangulated again but recoloured where they are (see `Interior`): the
+//! 0. **The region** (5.4). The paper marks the cells of a static grid that the stroke covers; a
+//!    static grid cannot serve strokes twelve decades of scale apart (one cell would hold a whole
+//!    zoomed-in painting, or a stroke would cover millions of cells). Instead a flood fill over the
+//!    persistent mesh's adjacency, started under the stroke, collects the triangles that meet the
+//!    stroke (tested against a grid of up to 128 x 128 cells fitted to the stroke itself, so it
+//!    adapts to any scale), and adds the full star of each of their points. The region's outer ring
+//!    and the old boundaries inside it become constraints of a small spade triangulation;
+//!    everything outside the ring is reused as it is. Taking whole stars means every point whose
+//!    arcs can change has its entire neighbourhood inside the region, so its arcs are computed
+//!    exactly from the local triangulation. Where the stroke covers the old paint fully and no
+//!    contour comes within a raster step (inside a hard stroke, inside a soft stroke's core), the
+//!    old triangles are not triangulated again but recoloured where they are (see `Interior`): the
 //!    stroke's colour over theirs is what the full path gives them too.
 //! 1. **Points and boundaries** (5.1). The stroke's contour points are added to the local
 //!    triangulation and its contour segments become constraints. Where a new segment crosses an
@@ -62,7 +62,7 @@ use super::fxhash::{FxMap, FxSet};
 use super::guard;
 use super::mesh::{Mesh, NO_TRI, Tri, Walk, eval, limit, locate, morton};
 use super::stroke_mesh::StrokeField;
-use super::triangulation::{Cdt, orientation, sector_keys, to_dvec, to_point};
+use super::triangulation::{Cdt, barycentric, orientation, sector_keys, to_dvec, to_point};
 use super::{Canvas, CanvasError, ColorArcs};
 use crate::color::Rgba;
 use crate::stroke::Stroke;
@@ -1081,6 +1081,14 @@ const MAX_FALLOFF_POINTS: usize = 20_000;
 /// side has its own, and the one seen across the boundary would make the test arbitrary. Up to
 /// four rounds; a soft stroke over flat paint along a straight path needs none, and at most
 /// [`MAX_FALLOFF_POINTS`] are added.
+///
+/// Within a round the centroids are inserted worst miss first, and each is tested again in the
+/// face that holds it by then (the corners' interpolation at the centroid itself): faces that
+/// fail together are neighbours, and one new point often brings its neighbours' centroids
+/// within the tolerance too. Every face an insertion changes has the new point as a corner, so
+/// it is tested in the next round like any other. On the zooming benchmark this adds 15% fewer
+/// points in all (305,250 against 358,745 over 1000 strokes) for the same tolerance; the
+/// fidelity test's share of pixels within 3/255 at zoom 1 moved from 99.74% to 99.70%.
 fn refine_falloff(
     cdt: &mut Cdt,
     stroke: &Stroke,
@@ -1119,6 +1127,32 @@ fn refine_falloff(
         )
     };
     faces.sort_by_cached_key(|&f| z(cdt, f));
+    // The colours of a face's corners as seen from inside it (from `probe`, a point of the
+    // face), or `None` where the old canvas cannot be read.
+    let corners_of = |cdt: &Cdt,
+                      f: FixedFaceHandle<InnerTag>,
+                      probe: DVec2,
+                      cache: &mut FxMap<(usize, Option<usize>), Option<Rgba>>,
+                      hint: &mut Option<u64>| {
+        let face = cdt.face(f);
+        let p = face.positions().map(to_dvec);
+        let vs = face.vertices();
+        let edges_of = face.adjacent_edges();
+        let mut corners = [Rgba::TRANSPARENT; 3];
+        for k in 0..3 {
+            let side = sector_of(edges_of[k]);
+            let key = (vs[k].fix().index(), side);
+            corners[k] = (*cache.entry(key).or_insert_with(|| {
+                if side.is_none() {
+                    return painted(p[k], hint);
+                }
+                let (below, at) = limit(old_mesh, old_edges, p[k], probe, *hint);
+                *hint = at;
+                Some(over_with_coverage(brush, field.model_coverage(p[k]), below))
+            }))?;
+        }
+        Some(corners)
+    };
     for round in 0..4 {
         let mut todo = Vec::new();
         for &f in &faces {
@@ -1137,47 +1171,61 @@ fn refine_falloff(
             if p.iter().any(|q| q.distance(c) <= merge) {
                 continue;
             }
-            let vs = face.vertices();
-            let edges_of = face.adjacent_edges();
-            let mut corners = [Rgba::TRANSPARENT; 3];
-            let mut known = true;
-            for k in 0..3 {
-                let side = sector_of(edges_of[k]);
-                let key = (vs[k].fix().index(), side);
-                let col = *corner_cache.entry(key).or_insert_with(|| {
-                    if side.is_none() {
-                        return painted(p[k], &mut hint);
-                    }
-                    let (below, at) = limit(old_mesh, old_edges, p[k], c, hint);
-                    hint = at;
-                    Some(over_with_coverage(brush, field.model_coverage(p[k]), below))
-                });
-                match col {
-                    Some(col) => corners[k] = col,
-                    None => known = false,
-                }
-            }
-            let Some(truth) = painted_with(c, cov, &mut hint).filter(|_| known) else {
+            let corners = corners_of(cdt, f, c, &mut corner_cache, &mut hint);
+            let Some((corners, truth)) = corners.zip(painted_with(c, cov, &mut hint)) else {
                 continue;
             };
             let guess = Rgba::mix(&corners, &[1.0 / 3.0; 3]);
-            if guess.max_diff_255(truth) > REFINE_TOLERANCE_255 {
-                todo.push((c, vs[0].fix(), truth));
+            let err = guess.max_diff_255(truth);
+            if err > REFINE_TOLERANCE_255 {
+                let rank = todo.len();
+                todo.push(Miss {
+                    at: c,
+                    face: corners_key(cdt, f),
+                    truth,
+                    err,
+                    rank,
+                });
             }
         }
+        // Worst first: the point that fixes the largest miss often fixes its neighbours' too.
+        todo.sort_by(|a, b| b.err.total_cmp(&a.err));
         let mut inserted = Vec::new();
         // Each walk starts at a corner of the face the centroid came from (still beside it after
         // the round's earlier insertions), which keeps walks short. Spade's point location can
         // still walk in circles in a constrained triangulation and give up with a panic (soak
         // SEED=21: a valid triangulation, no face folded, after 674 refinement points): it only
         // reads, so that centroid is skipped, and the insertion, which repeats the very same
-        // walk from the same hint, only runs after it succeeded.
-        for (c, near, truth) in todo {
+        // walk from the same hint, only runs after it succeeded. A centroid whose face an
+        // insertion before it in this round already changed is inserted only if the face that
+        // holds it now still misses its colour there: neighbouring faces of one round fail
+        // together, and one new point often fixes both.
+        for Miss {
+            at: c,
+            face: was,
+            truth,
+            rank,
+            ..
+        } in todo
+        {
+            let near = FixedVertexHandle::from_index(was[0]);
             let at = guard::quietly(|| cdt.locate_with_hint(to_point(c), near));
-            if let Ok(PositionInTriangulation::OnFace(_)) = at
-                && let Ok(v) = cdt.insert_with_hint(to_point(c), near)
-            {
-                inserted.push(v);
+            let Ok(PositionInTriangulation::OnFace(f)) = at else {
+                continue;
+            };
+            // A face no insertion changed still fails as it did.
+            if corners_key(cdt, f) != was {
+                let p = cdt.face(f).positions().map(to_dvec);
+                let corners = corners_of(cdt, f, c, &mut corner_cache, &mut hint);
+                if let Some(corners) = corners {
+                    let guess = Rgba::mix(&corners, &barycentric(p, c));
+                    if guess.max_diff_255(truth) <= REFINE_TOLERANCE_255 {
+                        continue;
+                    }
+                }
+            }
+            if let Ok(v) = cdt.insert_with_hint(to_point(c), near) {
+                inserted.push((rank, v));
                 refined.insert(v.index(), truth);
                 corner_cache.insert((v.index(), None), Some(truth));
                 added += 1;
@@ -1186,11 +1234,12 @@ fn refine_falloff(
                 }
             }
         }
-        // The faces around the inserted points, in the order of the points: that is already the
-        // Z-order of the faces they came from, so the walks stay short without sorting again.
+        // The faces around the inserted points, in the order of the points' faces, which is the
+        // Z-order of the round's faces (the points came worst first): walks stay short.
+        inserted.sort_unstable();
         let mut seen: FxSet<FixedFaceHandle<InnerTag>> = FxSet::default();
         faces.clear();
-        for v in inserted {
+        for (_, v) in inserted {
             for e in cdt.vertex(v).out_edges() {
                 if let Some(f) = e.face().as_inner().map(|f| f.fix())
                     && seen.insert(f)
@@ -1204,6 +1253,27 @@ fn refine_falloff(
         }
     }
     refined
+}
+
+/// A face of the falloff refinement whose corners miss the painted colour at its centroid.
+struct Miss {
+    /// The centroid.
+    at: DVec2,
+    /// The face, by [`corners_key`].
+    face: [usize; 3],
+    /// The painted colour at the centroid.
+    truth: Rgba,
+    /// By how much the corners' interpolation misses it, in 1/255.
+    err: f32,
+    /// The face's place in its round's Z-ordered list.
+    rank: usize,
+}
+
+/// A face's corners (local vertex indices), sorted: the same triple names the same face.
+fn corners_key(cdt: &Cdt, f: FixedFaceHandle<InnerTag>) -> [usize; 3] {
+    let mut v = cdt.face(f).vertices().map(|v| v.fix().index());
+    v.sort_unstable();
+    v
 }
 
 /// The sector of `e`'s origin that `e`'s left face lies in, named as [`sector_keys`] names it:
