@@ -24,6 +24,7 @@ use std::collections::{BTreeSet, HashMap};
 use glam::DVec2;
 
 use super::arcs::arc_key_of_corner;
+use super::mesh::{SPATIAL_STRIDE, indexed as indexed_id, morton};
 use super::triangulation::orientation;
 use super::{Canvas, ColorArcs, Edge};
 use crate::color::Rgba;
@@ -40,6 +41,10 @@ pub enum CheckError {
     TriangulationPoints { tri: usize, model: usize },
     #[error("two points share one position")]
     DuplicatePoints,
+    #[error(
+        "the spatial index holds {held} entries, not the {expected} points due, each under its key"
+    )]
+    SpatialIndex { held: usize, expected: usize },
     #[error(
         "point {point}: colour arcs keyed {keys:?} do not match its boundary edges to {boundaries:?}"
     )]
@@ -212,10 +217,19 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
             return Err(CheckError::UnusedPoint(v));
         }
     }
-    if mesh.spatial.len() != points.len() {
-        return Err(CheckError::TriangulationPoints {
-            tri: mesh.spatial.len(),
-            model: points.len(),
+    // The index holds the points whose ids are multiples of the stride, each under its key.
+    let indexed = points.len().div_ceil(SPATIAL_STRIDE as usize);
+    if mesh.spatial.len() != indexed
+        || mesh.spatial.keys().any(|&(key, id)| {
+            !indexed_id(id)
+                || points
+                    .get(id as usize)
+                    .is_none_or(|&p| morton(p, canvas.size) != key)
+        })
+    {
+        return Err(CheckError::SpatialIndex {
+            held: mesh.spatial.len(),
+            expected: indexed,
         });
     }
     let tri = canvas.triangulation();

@@ -1510,6 +1510,56 @@ mod tests {
 
     /// The grid's cells: inside, near the contour, outside; and the two triangle tests.
     #[test]
+    fn the_spatial_index_holds_every_eighth_point_under_its_key() {
+        use super::super::check::CheckError;
+        use super::super::mesh::SPATIAL_STRIDE;
+        use super::super::triangulation::barycentric;
+        let stroke = hard(
+            20.0,
+            Rgba::new(0.2, 0.4, 0.8, 0.7),
+            &[(200.0, 300.0), (500.0, 600.0), (800.0, 400.0)],
+        );
+        let blank = Canvas::blank(1000.0, 1000.0, Rgba::WHITE).expect("a canvas");
+        let canvas = blank.paint(&stroke).expect("paints");
+        let n = canvas.points.len() as u32;
+        assert!(n > 3 * SPATIAL_STRIDE, "{n} points");
+        let want: Vec<(u128, u32)> = (0..n)
+            .step_by(SPATIAL_STRIDE as usize)
+            .map(|id| (morton(canvas.points[&id], canvas.size), id))
+            .collect();
+        let mut have: Vec<(u128, u32)> = canvas.mesh.spatial.keys().copied().collect();
+        have.sort_unstable_by_key(|&(_, id)| id);
+        assert_eq!(have, want);
+        canvas.check().expect("valid");
+        // Every point is found from the index: the walk from the hint reaches its triangle.
+        for (&id, &p) in canvas.points.iter() {
+            let t = canvas.mesh.locate(p, canvas.mesh.hint(p, canvas.size));
+            let t = t.unwrap_or_else(|| panic!("point {id} not located"));
+            let w = barycentric(canvas.mesh.tris[&t].p, p);
+            assert!(w.iter().all(|&w| w >= -1e-9), "point {id}: {w:?}");
+        }
+        // A missing or misplaced entry is caught.
+        let mut broken = canvas.clone();
+        let first = *broken.mesh.spatial.keys().next().expect("an entry");
+        broken.mesh.spatial.remove(&first);
+        assert!(matches!(
+            broken.check(),
+            Err(CheckError::SpatialIndex { .. })
+        ));
+        broken.mesh.spatial.insert((first.0 ^ 1, first.1), ());
+        assert!(matches!(
+            broken.check(),
+            Err(CheckError::SpatialIndex { .. })
+        ));
+        let mut broken = canvas.clone();
+        broken.mesh.spatial.insert((first.0, 1), ());
+        assert!(matches!(
+            broken.check(),
+            Err(CheckError::SpatialIndex { .. })
+        ));
+    }
+
+    #[test]
     fn stroke_cells_tell_inside_from_near_the_contour() {
         let square = |lo: f64, hi: f64| Contour {
             level: Level::Outer,

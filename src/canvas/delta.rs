@@ -36,7 +36,7 @@ use serde::{Deserialize, Serialize};
 
 use super::arcs::arc_key_of_corner;
 use super::fxhash::{FxMap, FxSet};
-use super::mesh::{Mesh, Tri, directed_edges, link_replacement, morton};
+use super::mesh::{Mesh, Tri, directed_edges, indexed, link_replacement, morton};
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Edge, MAX_CANVAS_SIZE};
 use crate::color::Rgba;
@@ -275,7 +275,9 @@ impl Canvas {
                 return Err(CheckError::BadPoint(id));
             }
             points.insert(id, p);
-            keys.push((morton(p, size), id));
+            if indexed(id) {
+                keys.push((morton(p, size), id));
+            }
         }
         // What `Mesh::add_point` does, in key order, with the duplicate test folded in.
         keys.sort_unstable();

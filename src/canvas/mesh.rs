@@ -18,11 +18,16 @@
 //!   more persistent writes per new triangle; neighbours in the triangle cost a write only to
 //!   the old triangles just outside a stroke's region, whose neighbour across the ring changed.
 //! * `vertex_tri`: point id -> one triangle incident to it.
-//! * `spatial`: the points ordered along a Z-order (Morton) curve of their quantised positions.
-//!   It is the spatial index: it has every scale at once, so a stroke at zoom 10^12 finds its
-//!   neighbours as quickly as one at zoom 1, and keys that follow space mean the points a
-//!   stroke adds land in neighbouring tree nodes. A query takes the nearest key along the
-//!   curve as the start of a walk, which then reaches the target in a few steps.
+//! * `spatial`: every eighth point (the ids divisible by [`SPATIAL_STRIDE`]) ordered along a
+//!   Z-order (Morton) curve of their quantised positions. It is the spatial index: it has every
+//!   scale at once, so a stroke at zoom 10^12 finds its neighbours as quickly as one at zoom 1,
+//!   and keys that follow space mean the points a stroke adds land in neighbouring tree nodes. A
+//!   query takes the nearest key along the curve as the start of a walk, which then reaches the
+//!   target in a few steps. A point's id says whether it is indexed, so a snapshot rebuilt from
+//!   a file has the same index. Point ids are handed out in runs (a stroke's points are
+//!   consecutive), so every stroke of eight points or more has some of its own points indexed,
+//!   and a walk starts at most a few triangles farther than from the nearest point of all; one
+//!   write in eight is what a stroke's new points cost the index.
 
 use std::collections::hash_map::Entry;
 use std::sync::{Arc, OnceLock};
@@ -37,6 +42,14 @@ use crate::color::Rgba;
 
 /// Most triangles a walk visits before point location falls back to a scan of every triangle.
 const MAX_WALK: usize = 1 << 16;
+
+/// One point in this many (by id) is in the spatial index.
+pub(crate) const SPATIAL_STRIDE: u32 = 8;
+
+/// Whether point `id` is in the spatial index.
+pub(crate) fn indexed(id: u32) -> bool {
+    id.is_multiple_of(SPATIAL_STRIDE)
+}
 
 /// The id that [`Tri::n`] holds across a hull edge (there is no triangle on the other side).
 pub const NO_TRI: u64 = u64::MAX;
@@ -210,7 +223,9 @@ impl Mesh {
     }
 
     pub(crate) fn add_point(&mut self, id: u32, p: DVec2, size: DVec2) {
-        self.spatial.insert((morton(p, size), id), ());
+        if indexed(id) {
+            self.spatial.insert((morton(p, size), id), ());
+        }
     }
 
     /// The mesh of a complete triangulation: `tris` get ids `0, 1, 2, ...` in order, their
