@@ -282,14 +282,8 @@ impl Stroke {
         for _ in 0..2 {
             let mut best: Option<(f64, DVec2, f64)> = None;
             for (a, b, ra, rb) in self.segments() {
-                let ab = b - a;
-                let len2 = ab.length_squared();
-                let t = if len2 > 0.0 {
-                    ((q - a).dot(ab) / len2).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                let c = a + ab * t;
+                let t = nearest_on_segment(q, a, b);
+                let c = a + (b - a) * t;
                 let r = ra + (rb - ra) * t;
                 let value = fraction * r - (q - c).length();
                 if best.is_none_or(|(v, _, _)| value > v) {
@@ -308,16 +302,29 @@ impl Stroke {
     }
 }
 
-/// Distance from `p` to the segment `a -> b`, and the interpolated radius at the nearest point.
-pub fn segment_distance(p: DVec2, a: DVec2, b: DVec2, ra: f64, rb: f64) -> (f64, f64) {
+/// The parameter `t` in `[0, 1]` of the point of the segment `a -> b` nearest to `p` (0 for a
+/// segment of length 0).
+#[inline]
+pub fn nearest_on_segment(p: DVec2, a: DVec2, b: DVec2) -> f64 {
     let ab = b - a;
     let len2 = ab.length_squared();
-    let t = if len2 > 0.0 {
+    if len2 > 0.0 {
         ((p - a).dot(ab) / len2).clamp(0.0, 1.0)
     } else {
         0.0
-    };
-    let c = a + ab * t;
+    }
+}
+
+/// Distance from `p` to the segment `a -> b`.
+#[inline]
+pub fn distance_to_segment(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+    (p - a.lerp(b, nearest_on_segment(p, a, b))).length()
+}
+
+/// Distance from `p` to the segment `a -> b`, and the interpolated radius at the nearest point.
+pub fn segment_distance(p: DVec2, a: DVec2, b: DVec2, ra: f64, rb: f64) -> (f64, f64) {
+    let t = nearest_on_segment(p, a, b);
+    let c = a + (b - a) * t;
     ((p - c).length(), ra + (rb - ra) * t)
 }
 

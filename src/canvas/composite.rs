@@ -510,11 +510,12 @@ fn composite_in(
             edges.insert((g.min(u), g.max(u)));
             edges_changed.push((g.min(u), g.max(u)));
         }
+        // An unchanged point is not written: the write would copy its tree path for nothing.
         let new_arcs = ColorArcs::new(new_arcs);
         if old_arcs != Some(&new_arcs) {
             delta.arcs_changed.push((g, new_arcs.clone()));
+            arcs.insert(g, new_arcs);
         }
-        arcs.insert(g, new_arcs);
     }
     // The interior's points: every arc takes the stroke's colour over its own, as a covered
     // old point's arcs do above (an opaque brush gives itself). Its boundaries stay.
@@ -529,8 +530,8 @@ fn composite_in(
             let new = ColorArcs::new(old.0.iter().map(|&(k, c)| (k, paint_over(c))).collect());
             if *old != new {
                 delta.arcs_changed.push((g, new.clone()));
+                arcs.insert(g, new);
             }
-            arcs.insert(g, new);
         }
         delta.arcs_changed.sort_unstable_by_key(|(g, _)| *g);
     }

@@ -25,7 +25,7 @@ use super::RenderTri;
 use super::exact::{CCW_ERRBOUND_A, orient2d_exact, orient2d_sign};
 use super::image::Image;
 use crate::color::Rgba;
-use crate::stroke::View;
+use crate::stroke::{View, distance_to_segment};
 
 /// Default supersampling: 4 x 4 samples per pixel.
 pub const DEFAULT_SAMPLES_PER_AXIS: u32 = 4;
@@ -458,7 +458,7 @@ impl WireGeometry {
                 let px0 = ((xa.min(xb) - 1.5).floor() as i64).max(0);
                 let px1 = ((xa.max(xb) + 0.5).ceil() as i64).min(w - 1);
                 for px in px0..=px1 {
-                    let dist = segment_distance(DVec2::new(px as f64 + 0.5, yc), a, b);
+                    let dist = distance_to_segment(DVec2::new(px as f64 + 0.5, yc), a, b);
                     plot(px, py, 1.0 - dist, c);
                 }
             }
@@ -477,18 +477,6 @@ impl WireGeometry {
             }
         }
     }
-}
-
-/// Distance from `p` to the segment `a -> b`.
-fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
-    let ab = b - a;
-    let len2 = ab.length_squared();
-    let t = if len2 > 0.0 {
-        ((p - a).dot(ab) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (p - (a + ab * t)).length()
 }
 
 /// Liang-Barsky clip of the segment `a -> b` to the rectangle `[lo, hi]`.

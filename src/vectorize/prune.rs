@@ -17,6 +17,8 @@
 
 use glam::DVec2;
 
+use crate::stroke::distance_to_segment;
+
 use super::Level;
 
 /// Vertex-to-chord tolerance, in grid steps (the paper's 0.5 pixel).
@@ -73,18 +75,6 @@ fn may_touch(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> bool {
 /// Whether segments s->t and s->u, which share `s`, may overlap beyond it.
 fn may_overlap(s: DVec2, t: DVec2, u: DVec2) -> bool {
     orient(s, t, u).is_none() && (t - s).dot(u - s) > 0.0
-}
-
-/// Distance from `p` to segment `ab`.
-fn dist_to_segment(p: DVec2, a: DVec2, b: DVec2) -> f64 {
-    let ab = b - a;
-    let len2 = ab.length_squared();
-    let t = if len2 > 0.0 {
-        ((p - a).dot(ab) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (p - (a + ab * t)).length()
 }
 
 /// Signed shoelace area of a loop, in the units of `scale * (p - p0)`.
@@ -247,7 +237,7 @@ impl Pruner {
         let b = self.local(j, pa);
         for &m in &self.chain[1..k] {
             if self.pinned[m as usize]
-                || dist_to_segment(self.local(m, pa), DVec2::ZERO, b) > self.tol
+                || distance_to_segment(self.local(m, pa), DVec2::ZERO, b) > self.tol
             {
                 return false;
             }
@@ -299,7 +289,8 @@ impl Pruner {
         // Nothing may lie in the sliver between the chain and the chord.
         for n in 0..self.points.len() {
             let x = self.local(self.points[n], pa);
-            if dist_to_segment(x, DVec2::ZERO, b) <= self.tol * 1.01 && self.in_chain_polygon(x, pa)
+            if distance_to_segment(x, DVec2::ZERO, b) <= self.tol * 1.01
+                && self.in_chain_polygon(x, pa)
             {
                 return false;
             }
