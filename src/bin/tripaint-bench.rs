@@ -323,12 +323,17 @@ fn diffs(strokes: usize) -> Value {
         history.canvas(0).expect("root"),
         history.canvas(n - 1).expect("last"),
     );
-    let whole_fast = time(&mut || drop(diff(first, last)));
-    let whole_naive = time(&mut || drop(naive_diff(first, last)));
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         percentile(&v, 0.5)
     };
+    // Five of each, alternating, so that neither always runs on the caches the other warmed.
+    let (mut whole_fast, mut whole_naive) = (Vec::new(), Vec::new());
+    for _ in 0..5 {
+        whole_fast.push(time(&mut || drop(diff(first, last))));
+        whole_naive.push(time(&mut || drop(naive_diff(first, last))));
+    }
+    let (whole_fast, whole_naive) = (median(whole_fast), median(whole_naive));
     let (mf, mn) = (median(fast), median(naive));
     json!({
         "adjacent_median_ms": mf,
