@@ -18,7 +18,7 @@
 //!   more persistent writes per new triangle; neighbours in the triangle cost a write only to
 //!   the old triangles just outside a stroke's region, whose neighbour across the ring changed.
 //! * `vertex_tri`: point id -> one triangle incident to it.
-//! * `spatial`: every eighth point (the ids divisible by [`SPATIAL_STRIDE`]) ordered along a
+//! * `spatial`: every eighth point (the ids divisible by `SPATIAL_STRIDE`) ordered along a
 //!   Z-order (Morton) curve of their quantised positions. It is the spatial index: it has every
 //!   scale at once, so a stroke at zoom 10^12 finds its neighbours as quickly as one at zoom 1,
 //!   and keys that follow space mean the points a stroke adds land in neighbouring tree nodes. A
