@@ -26,8 +26,9 @@
 //!   target in a few steps. A point's id says whether it is indexed, so a snapshot rebuilt from
 //!   a file has the same index. Point ids are handed out in runs (a stroke's points are
 //!   consecutive), so every stroke of eight points or more has some of its own points indexed,
-//!   and a walk starts at most a few triangles farther than from the nearest point of all; one
-//!   write in eight is what a stroke's new points cost the index.
+//!   and a walk typically starts a few triangles farther than from the nearest point of all
+//!   (the output of the benchmarks did not change); one write in eight is what a stroke's new
+//!   points cost the index.
 
 use std::collections::hash_map::Entry;
 use std::sync::{Arc, OnceLock};
