@@ -87,10 +87,13 @@ pub(super) fn composite(
     // was editing is dropped with the try, and nothing else was written (the new maps are
     // clones of the old canvas's). So is a retry that does not finish in time (spade looping
     // forever, soak SEED=38), which is left behind on its worker thread. The first try runs
-    // here: on this 2-vCPU machine a try on another thread ran 12-35% slower (0-4% with both
-    // threads pinned to one CPU), and retries are where the degenerate geometry is.
+    // here (on the 2-vCPU development machine a try on another thread ran 12-35% slower: a
+    // thread there seems to get the other core only after milliseconds), unless the stroke was
+    // painted at [`GUARDED_ZOOM`] or deeper, where coordinates are a few ulps per pixel and
+    // the near-degenerate splits behind the endless loop come from.
+    let guarded = |first: bool| !first || stroke.view.zoom >= GUARDED_ZOOM;
     let mut try_in = |contours: &Contours, whole: bool, first: bool| {
-        let outcome = if first {
+        let outcome = if !guarded(first) {
             Some(guard::quietly(|| {
                 composite_in(canvas, stroke, contours, whole)
             }))
@@ -154,6 +157,9 @@ pub(super) fn composite(
 const TRY_LIMIT: Duration = Duration::from_secs(30);
 /// ... and what each triangle of the canvas adds (a try over the whole canvas visits them all).
 const TRY_LIMIT_PER_TRIANGLE: Duration = Duration::from_micros(20);
+/// From this zoom on, the first try too runs on a worker thread under the time limit (soak
+/// SEED=38 looped at zoom 4.4 * 10^10; the benchmarks' strokes, at most 10^4, stay inline).
+const GUARDED_ZOOM: f64 = 1e6;
 
 /// What one try at compositing gave.
 enum Outcome {

@@ -10,8 +10,8 @@
 //!
 //! A triangulator that loops instead of panicking (spade 2.15.1 tracing a segment through a
 //! folded sliver rotates around one vertex forever, soak SEED=38) cannot be caught that way:
-//! [`within`] runs a job (compositing's retries) on a worker thread and gives up waiting after
-//! a time limit.
+//! [`within`] runs a job (compositing's retries, and the first try of a deep-zoom stroke) on a
+//! worker thread and gives up waiting after a time limit.
 
 use std::cell::{Cell, RefCell};
 use std::panic::{AssertUnwindSafe, catch_unwind};
