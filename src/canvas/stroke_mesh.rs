@@ -107,7 +107,12 @@ impl SegmentGrid {
     fn new(stroke: &Stroke) -> SegmentGrid {
         let segments: Vec<_> = stroke.segments().collect();
         let (lo, hi) = stroke.bounds();
-        let n = ((segments.len() as f64).sqrt().ceil() as usize).clamp(1, 64);
+        // Cells about a radius wide (each segment then lists itself in a few of them, and a
+        // cell holds only the segments that can reach it), but not more than a few per segment.
+        let r_max = segments.iter().map(|s| s.2.max(s.3)).fold(0.0, f64::max);
+        let by_radius = (hi - lo).max_element() / r_max;
+        let by_count = 4.0 * (segments.len() as f64).sqrt();
+        let n = (by_radius.min(by_count).ceil() as usize).clamp(1, 256);
         let cell = ((hi - lo) / n as f64).max(DVec2::splat(f64::MIN_POSITIVE));
         let mut grid = SegmentGrid {
             lo,
@@ -255,6 +260,83 @@ impl StrokeMesh {
             points,
             triangles,
             boundaries,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::color::Rgba;
+    use crate::stroke::{Brush, BrushKind, Sample, View};
+
+    fn stroke(kind: BrushKind, radius: f64, zoom: f64, samples: Vec<Sample>) -> Stroke {
+        Stroke {
+            brush: Brush {
+                kind,
+                radius,
+                color: Rgba::BLACK,
+            },
+            view: View {
+                center: DVec2::new(500.0, 500.0),
+                zoom,
+                width: 1000,
+                height: 1000,
+            },
+            samples,
+        }
+    }
+
+    /// The grid's coverage is the brush model's, exactly, wherever the grid's cell size lands:
+    /// a random walk with jumping pressure, a dot far wider than its samples' box, samples at
+    /// pressure 0, a hard brush, and a deep zoom.
+    #[test]
+    fn the_segment_grid_gives_the_brush_models_coverage() {
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let soft = BrushKind::Soft { hardness: 0.4 };
+        let walk = |next: &mut dyn FnMut() -> f64, n: usize, step: f64, zoom: f64| {
+            let mut p = DVec2::new(500.0, 500.0);
+            (0..n)
+                .map(|_| {
+                    p += DVec2::new(next() - 0.5, next() - 0.5) * step / zoom;
+                    Sample::with_pressure(p.x, p.y, 0.5 + 0.5 * next())
+                })
+                .collect::<Vec<_>>()
+        };
+        let strokes = [
+            stroke(soft, 20.0, 1.0, walk(&mut next, 60, 12.0, 1.0)),
+            stroke(
+                soft,
+                300.0,
+                1.0,
+                vec![Sample::new(500.0, 500.0), Sample::new(501.0, 500.5)],
+            ),
+            stroke(
+                soft,
+                10.0,
+                1.0,
+                vec![
+                    Sample::with_pressure(480.0, 500.0, 0.0),
+                    Sample::with_pressure(500.0, 500.0, 1.0),
+                    Sample::with_pressure(520.0, 510.0, 0.0),
+                ],
+            ),
+            stroke(BrushKind::Hard, 8.0, 1.0, walk(&mut next, 200, 6.0, 1.0)),
+            stroke(soft, 15.0, 1e9, walk(&mut next, 40, 8.0, 1e9)),
+        ];
+        for s in &strokes {
+            let grid = SegmentGrid::new(s);
+            let (lo, hi) = s.bounds();
+            for _ in 0..4000 {
+                let p = lo + (hi - lo) * DVec2::new(next(), next());
+                assert_eq!(grid.coverage(p), s.coverage(p), "at {p:?}");
+            }
         }
     }
 }
