@@ -278,28 +278,48 @@ impl Stroke {
     /// nearest point of the polyline (two Newton steps; exact for a constant radius). A point
     /// that lies on the polyline itself has no direction and is returned unchanged.
     pub fn project_to_contour(&self, p: DVec2, fraction: f64) -> DVec2 {
-        let mut q = p;
-        for _ in 0..2 {
-            let mut best: Option<(f64, DVec2, f64)> = None;
-            for (a, b, ra, rb) in self.segments() {
-                let t = nearest_on_segment(q, a, b);
-                let c = a + (b - a) * t;
-                let r = ra + (rb - ra) * t;
-                let value = fraction * r - (q - c).length();
-                if best.is_none_or(|(v, _, _)| value > v) {
-                    best = Some((value, c, r));
-                }
-            }
-            let Some((_, c, r)) = best else { return p };
-            let d = q - c;
-            let len = d.length();
-            if len.is_nan() || len <= 0.0 || !len.is_finite() {
-                return p;
-            }
-            q = c + d * (fraction * r / len);
-        }
-        q
+        project_with(p, fraction, |q| best_segment(q, fraction, self.segments()))
     }
+}
+
+/// Of `segments` (`(a, b, r_a, r_b)`), the one whose point nearest to `q` is deepest inside the
+/// contour at radius `fraction`: `(fraction * r - d, that point, r there)`; the first of equals.
+pub(crate) fn best_segment(
+    q: DVec2,
+    fraction: f64,
+    segments: impl Iterator<Item = (DVec2, DVec2, f64, f64)>,
+) -> Option<(f64, DVec2, f64)> {
+    let mut best: Option<(f64, DVec2, f64)> = None;
+    for (a, b, ra, rb) in segments {
+        let t = nearest_on_segment(q, a, b);
+        let c = a + (b - a) * t;
+        let r = ra + (rb - ra) * t;
+        let value = fraction * r - (q - c).length();
+        if best.is_none_or(|(v, _, _)| value > v) {
+            best = Some((value, c, r));
+        }
+    }
+    best
+}
+
+/// [`Stroke::project_to_contour`] with the segment choice of each Newton step given by `best`
+/// (which [`best_segment`] answers over all segments, or a caller over the few that can win).
+pub(crate) fn project_with(
+    p: DVec2,
+    fraction: f64,
+    mut best: impl FnMut(DVec2) -> Option<(f64, DVec2, f64)>,
+) -> DVec2 {
+    let mut q = p;
+    for _ in 0..2 {
+        let Some((_, c, r)) = best(q) else { return p };
+        let d = q - c;
+        let len = d.length();
+        if len.is_nan() || len <= 0.0 || !len.is_finite() {
+            return p;
+        }
+        q = c + d * (fraction * r / len);
+    }
+    q
 }
 
 /// The parameter `t` in `[0, 1]` of the point of the segment `a -> b` nearest to `p` (0 for a

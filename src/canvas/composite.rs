@@ -61,7 +61,7 @@ use super::delta::SnapshotDelta;
 use super::fxhash::{FxMap, FxSet};
 use super::guard;
 use super::mesh::{Mesh, NO_TRI, Tri, Walk, eval, limit, locate, morton};
-use super::stroke_mesh::StrokeField;
+use super::stroke_mesh::{SegmentGrid, StrokeField};
 use super::triangulation::{Cdt, barycentric, orientation, sector_keys, to_dvec, to_point};
 use super::{Canvas, CanvasError, ColorArcs};
 use crate::color::Rgba;
@@ -266,14 +266,15 @@ fn composite_in(
     contours: &Contours,
     whole: bool,
 ) -> Result<Outcome, CanvasError> {
+    let segments = SegmentGrid::new(stroke);
     let densified;
     let contours = if let Shape::Soft { inner_fraction } = contours.shape {
-        densified = densify_soft(stroke, contours, inner_fraction, canvas.size);
+        densified = densify_soft(&segments, contours, stroke, inner_fraction, canvas.size);
         &densified
     } else {
         contours
     };
-    let field = StrokeField::new(stroke, contours);
+    let field = StrokeField::with_grid(segments, contours);
     let size = canvas.size;
     let (old_points, old_edges, old_mesh) = (&canvas.points, &canvas.edges, &canvas.mesh);
 
@@ -1310,8 +1311,9 @@ fn sector_of(e: DirectedEdgeHandle<'_, Point2<f64>, (), CdtEdge<()>, ()>) -> Opt
 /// than a chord with 0.1 px of sagitta on the stroke's radius, and every new point is moved onto
 /// the model's contour of its level. Points on the canvas border stay exactly where they are.
 fn densify_soft(
-    stroke: &Stroke,
+    segments: &SegmentGrid,
     contours: &Contours,
+    stroke: &Stroke,
     inner_fraction: f64,
     size: DVec2,
 ) -> Contours {
@@ -1337,7 +1339,7 @@ fn densify_soft(
                 let pieces = ((b - a).length() / max_len).ceil().min(1e4) as usize;
                 for k in 1..pieces {
                     let q = a + (b - a) * (k as f64 / pieces as f64);
-                    let moved = stroke
+                    let moved = segments
                         .project_to_contour(q, fraction)
                         .clamp(DVec2::ZERO, size);
                     // Never leave the border, and never move farther than pruning did.

@@ -17,7 +17,7 @@
 use glam::DVec2;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation as _};
 
-use crate::stroke::{Stroke, max_coverage};
+use crate::stroke::{Stroke, best_segment, max_coverage, project_with};
 use crate::vectorize::{Contour, Contours, Level, Shape};
 
 /// One loop's segments, bucketed by rows for fast even-odd queries.
@@ -94,17 +94,27 @@ impl LoopSet {
 /// coverage at a point looks only at the segments that can reach it. A segment reaches exactly
 /// the points within its radius, and every such point lies in its box grown by its larger
 /// radius, so the result equals [`Stroke::coverage`] bit for bit.
-struct SegmentGrid {
+///
+/// Each segment's box is grown by a further [`SegmentGrid::margin`], so that a segment listed
+/// nowhere near a point `q` is at least its radius plus the margin away: its depth inside any
+/// contour (`fraction * r - d`, `fraction <= 1`) is below minus the margin there, which lets
+/// [`SegmentGrid::project_to_contour`] look at `q`'s cell alone whenever the best depth there
+/// is at least minus the margin (points near the contour), and give exactly the full scan's
+/// answer.
+pub(crate) struct SegmentGrid {
     lo: DVec2,
     cell: DVec2,
     n: usize,
     cells: Vec<Vec<u32>>,
     segments: Vec<(DVec2, DVec2, f64, f64)>,
     hardness: f64,
+    /// How much farther than its radius each segment's box reaches (a quarter of the largest
+    /// radius).
+    margin: f64,
 }
 
 impl SegmentGrid {
-    fn new(stroke: &Stroke) -> SegmentGrid {
+    pub(crate) fn new(stroke: &Stroke) -> SegmentGrid {
         let segments: Vec<_> = stroke.segments().collect();
         let (lo, hi) = stroke.bounds();
         // Cells about a radius wide (each segment then lists itself in a few of them, and a
@@ -121,9 +131,10 @@ impl SegmentGrid {
             cells: vec![Vec::new(); n * n],
             segments,
             hardness: stroke.hardness(),
+            margin: 0.25 * r_max,
         };
         for (i, &(a, b, ra, rb)) in grid.segments.iter().enumerate() {
-            let r = DVec2::splat(ra.max(rb));
+            let r = DVec2::splat(ra.max(rb) + grid.margin);
             let (x0, y0) = grid.index(a.min(b) - r);
             let (x1, y1) = grid.index(a.max(b) + r);
             for y in y0..=y1 {
@@ -148,14 +159,26 @@ impl SegmentGrid {
     }
 
     /// [`Stroke::coverage`] at `p`.
-    fn coverage(&self, p: DVec2) -> f64 {
+    fn listed_at(&self, p: DVec2) -> impl Iterator<Item = (DVec2, DVec2, f64, f64)> + '_ {
         let (x, y) = self.index(p);
-        let cell = &self.cells[y * self.n + x];
-        max_coverage(
-            p,
-            cell.iter().map(|&i| self.segments[i as usize]),
-            self.hardness,
-        )
+        self.cells[y * self.n + x]
+            .iter()
+            .map(|&i| self.segments[i as usize])
+    }
+
+    fn coverage(&self, p: DVec2) -> f64 {
+        max_coverage(p, self.listed_at(p), self.hardness)
+    }
+
+    /// [`Stroke::project_to_contour`], exactly, looking at one cell's segments when they hold
+    /// the answer (see the type's docs).
+    pub(crate) fn project_to_contour(&self, p: DVec2, fraction: f64) -> DVec2 {
+        project_with(p, fraction, |q| {
+            match best_segment(q, fraction, self.listed_at(q)) {
+                Some(best) if best.0 >= -self.margin => Some(best),
+                _ => best_segment(q, fraction, self.segments.iter().copied()),
+            }
+        })
     }
 }
 
@@ -168,11 +191,16 @@ pub struct StrokeField {
 
 impl StrokeField {
     pub fn new(stroke: &Stroke, contours: &Contours) -> StrokeField {
+        StrokeField::with_grid(SegmentGrid::new(stroke), contours)
+    }
+
+    /// The field of `contours` over the stroke's segment grid, built already.
+    pub(crate) fn with_grid(segments: SegmentGrid, contours: &Contours) -> StrokeField {
         let of = |level| contours.contours.iter().filter(move |c| c.level == level);
         StrokeField {
             shape: contours.shape,
             outer: LoopSet::new(of(Level::Outer)),
-            segments: SegmentGrid::new(stroke),
+            segments,
         }
     }
 
@@ -287,7 +315,8 @@ mod tests {
         }
     }
 
-    /// The grid's coverage is the brush model's, exactly, wherever the grid's cell size lands:
+    /// The grid's coverage and projection are the brush model's, exactly, wherever the grid's
+    /// cell size lands:
     /// a random walk with jumping pressure, a dot far wider than its samples' box, samples at
     /// pressure 0, a hard brush, and a deep zoom.
     #[test]
@@ -336,6 +365,15 @@ mod tests {
             for _ in 0..4000 {
                 let p = lo + (hi - lo) * DVec2::new(next(), next());
                 assert_eq!(grid.coverage(p), s.coverage(p), "at {p:?}");
+                // And the projection onto either contour, near it (one cell) or not (a scan).
+                for fraction in [1.0, s.hardness()] {
+                    let want = s.project_to_contour(p, fraction);
+                    assert_eq!(
+                        grid.project_to_contour(p, fraction),
+                        want,
+                        "{p:?} {fraction}"
+                    );
+                }
             }
         }
     }
