@@ -158,7 +158,7 @@ impl SegmentGrid {
         (clamp(q.x), clamp(q.y))
     }
 
-    /// [`Stroke::coverage`] at `p`.
+    /// The segments listed in `p`'s cell (every one that can reach it, and some that cannot).
     fn listed_at(&self, p: DVec2) -> impl Iterator<Item = (DVec2, DVec2, f64, f64)> + '_ {
         let (x, y) = self.index(p);
         self.cells[y * self.n + x]
@@ -166,6 +166,7 @@ impl SegmentGrid {
             .map(|&i| self.segments[i as usize])
     }
 
+    /// [`Stroke::coverage`] at `p`.
     fn coverage(&self, p: DVec2) -> f64 {
         max_coverage(p, self.listed_at(p), self.hardness)
     }
@@ -316,9 +317,8 @@ mod tests {
     }
 
     /// The grid's coverage and projection are the brush model's, exactly, wherever the grid's
-    /// cell size lands:
-    /// a random walk with jumping pressure, a dot far wider than its samples' box, samples at
-    /// pressure 0, a hard brush, and a deep zoom.
+    /// cell size lands: a random walk with jumping pressure, a dot far wider than its samples'
+    /// box, samples at pressure 0, a hard brush, and a deep zoom.
     #[test]
     fn the_segment_grid_gives_the_brush_models_coverage() {
         let mut x = 0x2545_F491_4F6C_DD1Du64;
