@@ -1135,6 +1135,13 @@ fn refine_falloff(
         )
     };
     faces.sort_by_cached_key(|&f| z(cdt, f));
+    // Which vertices a constraint edge meets (only those have more than one sector). The
+    // refinement adds points inside faces only, never on an edge, so every vertex it adds, with
+    // an index past these, has none.
+    let constrained: Vec<bool> = cdt
+        .vertices()
+        .map(|v| v.out_edges().any(|e| e.is_constraint_edge()))
+        .collect();
     // The colours of a face's corners as seen from inside it (from `probe`, a point of the
     // face), or `None` where the old canvas cannot be read.
     let corners_of = |cdt: &Cdt,
@@ -1148,8 +1155,13 @@ fn refine_falloff(
         let edges_of = face.adjacent_edges();
         let mut corners = [Rgba::TRANSPARENT; 3];
         for k in 0..3 {
-            let side = sector_of(edges_of[k]);
-            let key = (vs[k].fix().index(), side);
+            let v = vs[k].fix().index();
+            let side = if constrained.get(v).copied().unwrap_or(false) {
+                sector_of(edges_of[k])
+            } else {
+                None
+            };
+            let key = (v, side);
             corners[k] = (*cache.entry(key).or_insert_with(|| {
                 if side.is_none() {
                     return painted(p[k], hint);
