@@ -24,7 +24,7 @@ use std::collections::{BTreeSet, HashMap};
 use glam::DVec2;
 
 use super::arcs::arc_key_of_corner;
-use super::mesh::{SPATIAL_STRIDE, indexed as indexed_id, morton};
+use super::mesh::{SPATIAL_STRIDE, indexed, morton};
 use super::triangulation::orientation;
 use super::{Canvas, ColorArcs, Edge};
 use crate::color::Rgba;
@@ -218,10 +218,10 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
         }
     }
     // The index holds the points whose ids are multiples of the stride, each under its key.
-    let indexed = points.len().div_ceil(SPATIAL_STRIDE as usize);
-    if mesh.spatial.len() != indexed
+    let due = points.len().div_ceil(SPATIAL_STRIDE as usize);
+    if mesh.spatial.len() != due
         || mesh.spatial.keys().any(|&(key, id)| {
-            !indexed_id(id)
+            !indexed(id)
                 || points
                     .get(id as usize)
                     .is_none_or(|&p| morton(p, canvas.size) != key)
@@ -229,7 +229,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     {
         return Err(CheckError::SpatialIndex {
             held: mesh.spatial.len(),
-            expected: indexed,
+            expected: due,
         });
     }
     let tri = canvas.triangulation();

@@ -1440,27 +1440,60 @@ mod tests {
             .collect()
     }
 
+    /// A blank canvas with an `n` x `n` grid of small hard dots from `origin`, 20 px apart,
+    /// dot `(i, j)` in `color(i, j)`: dense old geometry.
+    fn dotted(n: usize, origin: f64, color: impl Fn(usize, usize) -> Rgba) -> Canvas {
+        let mut base = Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
+        for i in 0..n {
+            for j in 0..n {
+                let at = (origin + 20.0 * i as f64, origin + 20.0 * j as f64);
+                base = base.paint(&hard(6.0, color(i, j), &[at])).unwrap();
+            }
+        }
+        base
+    }
+
+    /// The region and interior `stroke` splits off `base`, and the canvas after it by the
+    /// local path and by the whole-canvas path.
+    fn both_paths(base: &Canvas, stroke: &Stroke) -> (FxMap<u64, Tri>, Interior, Canvas, Canvas) {
+        let contours = vectorize(stroke, base.size).unwrap();
+        let field = StrokeField::new(stroke, &contours);
+        let (region, interior) = affected_region(base, &contours, Some(&field)).unwrap();
+        let local = done(composite_in(base, stroke, &contours, false));
+        let full = done(composite_in(base, stroke, &contours, true));
+        (region, interior, local, full)
+    }
+
+    /// `a` and `b` differ by less than `tol` (in 1/255) at the grid points `range` x `range`,
+    /// `step` apart.
+    fn look_alike(
+        a: &Canvas,
+        b: &Canvas,
+        range: std::ops::RangeInclusive<u32>,
+        step: usize,
+        tol: f32,
+    ) {
+        for y in range.clone().step_by(step) {
+            for x in range.clone().step_by(step) {
+                let p = DVec2::new(x as f64, y as f64);
+                let (ca, cb) = (a.color_at(p).unwrap(), b.color_at(p).unwrap());
+                assert!(ca.max_diff_255(cb) < tol, "{p}: {ca:?} vs {cb:?}");
+            }
+        }
+    }
+
     /// Old geometry deep inside a hard stroke keeps its triangles and takes the colour the full
     /// path gives it: the same points, boundaries and arcs, the same colour everywhere.
     #[test]
     fn a_hard_stroke_recolours_its_interior_in_place_as_the_full_path_colours_it() {
-        let mut base = Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
         // Dense old geometry: a grid of small dots in two colours.
-        for i in 0..8 {
-            for j in 0..8 {
-                let color = match (i + j) % 2 {
-                    0 => Rgba::new(1.0, 0.0, 0.0, 1.0),
-                    _ => Rgba::new(0.0, 0.0, 1.0, 0.7),
-                };
-                let at = (430.0 + 20.0 * i as f64, 430.0 + 20.0 * j as f64);
-                base = base.paint(&hard(6.0, color, &[at])).unwrap();
-            }
-        }
+        let base = dotted(8, 430.0, |i, j| match (i + j) % 2 {
+            0 => Rgba::new(1.0, 0.0, 0.0, 1.0),
+            _ => Rgba::new(0.0, 0.0, 1.0, 0.7),
+        });
         let brush = Rgba::new(0.1, 0.8, 0.2, 0.5);
         let stroke = hard(90.0, brush, &[(500.0, 490.0), (505.0, 510.0)]);
-        let contours = vectorize(&stroke, base.size).unwrap();
-        let field = StrokeField::new(&stroke, &contours);
-        let (region, interior) = affected_region(&base, &contours, Some(&field)).unwrap();
+        let (region, interior, local, full) = both_paths(&base, &stroke);
         // Most of the dots lie deep inside: their triangles are the interior.
         assert!(
             interior.tris.len() > region.len(),
@@ -1468,8 +1501,6 @@ mod tests {
             interior.tris.len(),
             interior.tris.len() + region.len()
         );
-        let local = done(composite_in(&base, &stroke, &contours, false));
-        let full = done(composite_in(&base, &stroke, &contours, true));
         local.check().unwrap();
         full.check().unwrap();
         assert_eq!(local.points, full.points);
@@ -1481,52 +1512,32 @@ mod tests {
             assert_eq!(now.v, t.v);
             assert_eq!(now.c, t.c.map(|c| brush.with_coverage(1.0).over(c)));
         }
-        for y in (400..=600).step_by(7) {
-            for x in (400..=600).step_by(7) {
-                let p = DVec2::new(x as f64, y as f64);
-                let (a, b) = (local.color_at(p).unwrap(), full.color_at(p).unwrap());
-                assert!(a.max_diff_255(b) < 1e-3, "{p}: {a:?} vs {b:?}");
-            }
-        }
+        look_alike(&local, &full, 400..=600, 7, 1e-3);
     }
 
     /// Inside a soft stroke's core the cover is full too: the old triangles there are kept and
     /// recoloured, and the canvas looks as the full path paints it.
     #[test]
     fn a_soft_stroke_recolours_the_interior_of_its_core_in_place() {
-        let mut base = Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
-        for i in 0..6 {
-            for j in 0..6 {
-                let color = Rgba::new(0.2 * (i % 3) as f32, 0.5, 0.15 * j as f32, 1.0);
-                let at = (450.0 + 20.0 * i as f64, 450.0 + 20.0 * j as f64);
-                base = base.paint(&hard(6.0, color, &[at])).unwrap();
-            }
-        }
+        let base = dotted(6, 450.0, |i, j| {
+            Rgba::new(0.2 * (i % 3) as f32, 0.5, 0.15 * j as f32, 1.0)
+        });
         let brush = Rgba::new(0.9, 0.1, 0.3, 0.6);
         let mut stroke = hard(150.0, brush, &[(500.0, 500.0), (505.0, 505.0)]);
         stroke.brush.kind = BrushKind::Soft { hardness: 0.8 };
-        let contours = vectorize(&stroke, base.size).unwrap();
-        let field = StrokeField::new(&stroke, &contours);
-        let (region, interior) = affected_region(&base, &contours, Some(&field)).unwrap();
+        let (region, interior, local, full) = both_paths(&base, &stroke);
         assert!(
             interior.tris.len() > 200,
             "interior {} of {} triangles",
             interior.tris.len(),
             interior.tris.len() + region.len()
         );
-        let local = done(composite_in(&base, &stroke, &contours, false));
-        let full = done(composite_in(&base, &stroke, &contours, true));
         local.check().unwrap();
         for (id, t) in &interior.tris {
             assert_eq!(local.mesh.tris[id].c, t.c.map(|c| brush.over(c)));
         }
-        for y in (350..=650).step_by(9) {
-            for x in (350..=650).step_by(9) {
-                let p = DVec2::new(x as f64, y as f64);
-                let (a, b) = (local.color_at(p).unwrap(), full.color_at(p).unwrap());
-                assert!(a.max_diff_255(b) <= 1.0, "{p}: {a:?} vs {b:?}");
-            }
-        }
+        // At most 1/255.
+        look_alike(&local, &full, 350..=650, 9, 1.0f32.next_up());
     }
 
     /// The grid's cells: inside, near the contour, outside; and the two triangle tests.

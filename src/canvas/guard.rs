@@ -36,8 +36,9 @@ pub fn quietly<T>(f: impl FnOnce() -> T) -> Result<T, String> {
 /// not finish in time (or panicked: wrap `f` in [`quietly`] to get the message instead). A
 /// worker cannot be stopped from outside, so one that did not finish is left to itself (a
 /// triangulator caught in an endless loop keeps one core busy until the process ends, the price
-/// of the document staying usable) and the next call starts a fresh one. The worker lives as long as the calling thread and is reused, so a call costs two
-/// thread wake-ups, not a thread start. If no thread can be started, `f` runs here.
+/// of the document staying usable) and the next call starts a fresh one. The worker lives as
+/// long as the calling thread and is reused, so a call costs two thread wake-ups, not a thread
+/// start. If no thread can be started, `f` runs here.
 pub fn within<T: Send + 'static>(
     limit: Duration,
     f: impl FnOnce() -> T + Send + 'static,
