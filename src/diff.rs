@@ -1,7 +1,7 @@
 //! Diffs between two versions of a painting: what was added, removed and changed, and where.
 //!
-//! [`diff`] walks the persistent maps of two snapshots with `imbl`'s `diff`, which skips every
-//! subtree the two share, so two snapshots of one history cost time in proportion to what
+//! [`diff`] walks the persistent maps of two snapshots with their `diff` (the dense tries' and
+//! `imbl`'s for the boundary edges), which skips every subtree the two share, so two snapshots of one history cost time in proportion to what
 //! differs, not to the canvas. [`naive_diff`] compares everything; tests check the two agree and
 //! that [`CanvasDiff::apply`] turns `a` into `b` exactly.
 //!
@@ -9,8 +9,8 @@
 //! whose id exists in both with another position is reported as changed (moved), which keeps
 //! the diff exact for branches and for unrelated paintings alike.
 
+use crate::canvas::dense::DiffItem as MapItem;
 use glam::DVec2;
-use imbl::ordmap::DiffItem as MapItem;
 use imbl::ordset::DiffItem as SetItem;
 use serde::Serialize;
 
@@ -48,9 +48,9 @@ pub fn diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
     let mut d = CanvasDiff::default();
     for item in a.points().diff(b.points()) {
         match item {
-            MapItem::Add(&k, &p) => d.points_added.push((k, p)),
-            MapItem::Remove(&k, _) => d.points_removed.push(k),
-            MapItem::Update { new: (&k, &p), .. } => d.points_moved.push((k, p)),
+            MapItem::Add(k, &p) => d.points_added.push((k, p)),
+            MapItem::Remove(k, _) => d.points_removed.push(k),
+            MapItem::Update { key, new, .. } => d.points_moved.push((key, *new)),
         }
     }
     for item in a.edges().diff(b.edges()) {
@@ -61,9 +61,9 @@ pub fn diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
     }
     for item in a.arcs().diff(b.arcs()) {
         match item {
-            MapItem::Add(&k, v) => d.arcs_added.push((k, v.clone())),
-            MapItem::Remove(&k, _) => d.arcs_removed.push(k),
-            MapItem::Update { new: (&k, v), .. } => d.arcs_changed.push((k, v.clone())),
+            MapItem::Add(k, v) => d.arcs_added.push((k, v.clone())),
+            MapItem::Remove(k, _) => d.arcs_removed.push(k),
+            MapItem::Update { key, new, .. } => d.arcs_changed.push((key, new.clone())),
         }
     }
     d
@@ -73,18 +73,14 @@ pub fn diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
 pub fn naive_diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
     let mut d = CanvasDiff::default();
     let (pa, pb) = (a.points(), b.points());
-    for (&k, &p) in pb.iter() {
+    for (k, &p) in pb.iter() {
         match pa.get(&k) {
             None => d.points_added.push((k, p)),
             Some(&q) if q != p => d.points_moved.push((k, p)),
             Some(_) => {}
         }
     }
-    d.points_removed = pa
-        .keys()
-        .filter(|k| !pb.contains_key(*k))
-        .copied()
-        .collect();
+    d.points_removed = pa.keys().filter(|k| !pb.contains_key(k)).collect();
     d.edges_added = b
         .edges()
         .iter()
@@ -98,18 +94,14 @@ pub fn naive_diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
         .copied()
         .collect();
     let (aa, ab) = (a.arcs(), b.arcs());
-    for (&k, v) in ab.iter() {
+    for (k, v) in ab.iter() {
         match aa.get(&k) {
             None => d.arcs_added.push((k, v.clone())),
             Some(w) if w != v => d.arcs_changed.push((k, v.clone())),
             Some(_) => {}
         }
     }
-    d.arcs_removed = aa
-        .keys()
-        .filter(|k| !ab.contains_key(*k))
-        .copied()
-        .collect();
+    d.arcs_removed = aa.keys().filter(|k| !ab.contains_key(k)).collect();
     d
 }
 

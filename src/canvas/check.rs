@@ -163,12 +163,8 @@ fn check_point_arcs(
 /// Every invariant of a canvas and its cached triangulation (see the module docs).
 pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     // Ids are dense: `0..len` in both maps (checked by comparing keys with positions).
-    if canvas
-        .points
-        .keys()
-        .enumerate()
-        .any(|(i, &k)| k != i as u32)
-        || canvas.arcs.keys().enumerate().any(|(i, &k)| k != i as u32)
+    if canvas.points.keys().enumerate().any(|(i, k)| k != i as u32)
+        || canvas.arcs.keys().enumerate().any(|(i, k)| k != i as u32)
     {
         return Err(CheckError::ArcCount {
             points: canvas.points.len(),
@@ -184,7 +180,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     let mesh = &canvas.mesh;
     let mut used = vec![false; points.len()];
     let mut left_of: HashMap<(u32, u32), u64> = HashMap::with_capacity(3 * mesh.tris.len());
-    for (&id, t) in mesh.tris.iter() {
+    for (id, t) in mesh.tris.iter() {
         for k in 0..3 {
             let v = t.v[k] as usize;
             if v >= points.len() {
@@ -201,7 +197,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     }
     // Each triangle's neighbour across an edge is the one with that edge reversed (none on the
     // hull).
-    for (&id, t) in mesh.tris.iter() {
+    for (id, t) in mesh.tris.iter() {
         for k in 0..3 {
             let (a, b) = t.edge(k);
             if t.neighbour(k) != left_of.get(&(b, a)).copied() {
@@ -212,7 +208,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     if let Some(v) = used.iter().position(|&u| !u) {
         return Err(CheckError::UnusedPoint(v as u32));
     }
-    for (&v, t) in mesh.vertex_tri.iter() {
+    for (v, t) in mesh.vertex_tri.iter() {
         if !mesh.tris.get(t).is_some_and(|t| t.v.contains(&v)) {
             return Err(CheckError::UnusedPoint(v));
         }

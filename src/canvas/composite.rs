@@ -1429,7 +1429,7 @@ mod tests {
     fn sorted_arcs(c: &Canvas) -> Vec<(u32, Arcs)> {
         c.arcs
             .iter()
-            .map(|(&id, a)| {
+            .map(|(id, a)| {
                 let mut l: Vec<_> =
                     a.0.iter()
                         .map(|&(k, c)| (k, c.0.map(f32::to_bits)))
@@ -1564,7 +1564,7 @@ mod tests {
         assert_eq!(have, want);
         canvas.check().expect("valid");
         // Every point is found from the index: the walk from the hint reaches its triangle.
-        for (&id, &p) in canvas.points.iter() {
+        for (id, &p) in canvas.points.iter() {
             let t = canvas.mesh.locate(p, canvas.mesh.hint(p, canvas.size));
             let t = t.unwrap_or_else(|| panic!("point {id} not located"));
             let w = barycentric(canvas.mesh.tris[&t].p, p);

@@ -2,7 +2,7 @@
 //!
 //! [`Canvas::delta_from`] lists the points, boundary edges, colour arcs, triangles and
 //! vertex-entry triangles that differ between a parent and a child. It walks the persistent maps
-//! with `imbl`'s `diff`, which skips the subtrees the two snapshots share, so it costs what the
+//! with their `diff`, which skips the subtrees the two snapshots share, so it costs what the
 //! stroke changed, not the size of the canvas. [`Canvas::apply_delta`] rebuilds the child on
 //! clones of the parent's maps, so the rebuilt snapshot shares its structure with its parent just
 //! as the painted one did.
@@ -31,14 +31,15 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use glam::DVec2;
-use imbl::{OrdMap, OrdSet, ordmap, ordset};
+use imbl::{OrdSet, ordset};
 use serde::{Deserialize, Serialize};
 
 use super::arcs::arc_key_of_corner;
+use super::dense;
 use super::fxhash::{FxMap, FxSet};
 use super::mesh::{Mesh, Tri, directed_edges, indexed, link_replacement, morton};
 use super::triangulation::orientation;
-use super::{Canvas, CheckError, ColorArcs, Edge, MAX_CANVAS_SIZE};
+use super::{Canvas, CheckError, ColorArcs, Dense, Edge, MAX_CANVAS_SIZE};
 use crate::color::Rgba;
 
 /// The difference between a snapshot and its parent. Every list is sorted by id, strictly
@@ -134,9 +135,8 @@ impl Canvas {
         };
         for item in parent.points.diff(&self.points) {
             match item {
-                ordmap::DiffItem::Add(&id, &p) => d.points_added.push((id, p)),
-                ordmap::DiffItem::Update { old: (&id, _), .. }
-                | ordmap::DiffItem::Remove(&id, _) => {
+                dense::DiffItem::Add(id, &p) => d.points_added.push((id, p)),
+                dense::DiffItem::Update { key: id, .. } | dense::DiffItem::Remove(id, _) => {
                     return Err(DeltaError::PointChanged(id));
                 }
             }
@@ -149,41 +149,37 @@ impl Canvas {
         }
         for item in parent.arcs.diff(&self.arcs) {
             match item {
-                ordmap::DiffItem::Add(&id, a) | ordmap::DiffItem::Update { new: (&id, a), .. } => {
-                    d.arcs_changed.push((id, a.clone()))
-                }
+                dense::DiffItem::Add(id, a)
+                | dense::DiffItem::Update {
+                    key: id, new: a, ..
+                } => d.arcs_changed.push((id, a.clone())),
                 // Arcs are never removed (points are not); an empty list keeps the count right
                 // and is rejected when applied, like any other impossible change.
-                ordmap::DiffItem::Remove(&id, _) => {
+                dense::DiffItem::Remove(id, _) => {
                     d.arcs_changed.push((id, ColorArcs::new(Vec::new())))
                 }
             }
         }
         for item in parent.mesh.tris.diff(&self.mesh.tris) {
             match item {
-                ordmap::DiffItem::Add(&id, t) => d.tris_added.push((id, t.v)),
+                dense::DiffItem::Add(id, t) => d.tris_added.push((id, t.v)),
                 // Only its neighbours changed (one across the region's ring was replaced): they
                 // follow from the other triangles.
-                ordmap::DiffItem::Update {
-                    old: (_, was),
-                    new: (_, t),
-                } if was.v == t.v && was.c == t.c => {}
-                ordmap::DiffItem::Update {
-                    old: (&id, _),
-                    new: (_, t),
-                } => {
-                    d.tris_removed.push(id);
-                    d.tris_added.push((id, t.v));
+                dense::DiffItem::Update { old, new, .. } if old.v == new.v && old.c == new.c => {}
+                dense::DiffItem::Update { key, new, .. } => {
+                    d.tris_removed.push(key);
+                    d.tris_added.push((key, new.v));
                 }
-                ordmap::DiffItem::Remove(&id, _) => d.tris_removed.push(id),
+                dense::DiffItem::Remove(id, _) => d.tris_removed.push(id),
             }
         }
         for item in parent.mesh.vertex_tri.diff(&self.mesh.vertex_tri) {
             match item {
-                ordmap::DiffItem::Add(&v, &t) | ordmap::DiffItem::Update { new: (&v, &t), .. } => {
-                    d.vertex_tri.push((v, t))
-                }
-                ordmap::DiffItem::Remove(&v, _) => return Err(DeltaError::EntryRemoved(v)),
+                dense::DiffItem::Add(v, &t)
+                | dense::DiffItem::Update {
+                    key: v, new: &t, ..
+                } => d.vertex_tri.push((v, t)),
+                dense::DiffItem::Remove(v, _) => return Err(DeltaError::EntryRemoved(v)),
             }
         }
         Ok(d)
@@ -202,9 +198,9 @@ impl Canvas {
         Canvas {
             size,
             background,
-            points: OrdMap::new(),
+            points: Dense::new(),
             edges: OrdSet::new(),
-            arcs: OrdMap::new(),
+            arcs: Dense::new(),
             mesh: Mesh::default(),
         }
     }
@@ -255,7 +251,7 @@ impl Canvas {
 
         // Points.
         let n0 = self.points.len() as u32;
-        if self.points.keys().next_back().is_some_and(|&k| k + 1 != n0) {
+        if self.points.last_key().is_some_and(|k| k + 1 != n0) {
             return Err(bad("the parent's point ids are not dense".into()));
         }
         if u64::from(n0) + d.points_added.len() as u64 > u64::from(u32::MAX) {

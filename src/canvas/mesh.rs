@@ -1,7 +1,8 @@
 //! The persistent triangulation cached with every snapshot.
 //!
-//! Triangles live in `imbl` maps, so a snapshot shares every triangle that a stroke did not touch
-//! with its parent, and cloning a snapshot is O(1):
+//! Triangles live in persistent maps ([`Dense`] tries by id, `imbl` for the spatial index), so
+//! a snapshot shares every triangle that a stroke did not touch with its parent, and cloning a
+//! snapshot is O(1):
 //!
 //! * `tris`: triangle id -> the three point ids (counter-clockwise in (x, y)) and the resolved
 //!   colour of each corner. Ids are handed out in creation order, so the triangles one stroke
@@ -37,6 +38,7 @@ use glam::DVec2;
 use imbl::{OrdMap, OrdSet};
 
 use super::Edge;
+use super::dense::Dense;
 use super::fxhash::FxMap;
 use super::triangulation::{RenderTri, barycentric, segments_cross};
 use crate::color::Rgba;
@@ -127,7 +129,7 @@ pub(crate) fn directed_edges(tris: &[(u64, Tri)]) -> Result<FxMap<(u32, u32), u6
 /// updated to point back; `Err` names one of them that is missing or lacks the ring edge (not
 /// possible when `tris` is a valid mesh).
 pub(crate) fn link_replacement(
-    tris: &OrdMap<u64, Tri>,
+    tris: &Dense<u64, Tri>,
     removed: &FxMap<u64, Tri>,
     left_of: &FxMap<(u32, u32), u64>,
     added: &mut [(u64, Tri)],
@@ -168,8 +170,8 @@ pub(crate) fn link_replacement(
 
 #[derive(Clone, Debug, Default)]
 pub struct Mesh {
-    pub(crate) tris: OrdMap<u64, Tri>,
-    pub(crate) vertex_tri: OrdMap<u32, u64>,
+    pub(crate) tris: Dense<u64, Tri>,
+    pub(crate) vertex_tri: Dense<u32, u64>,
     /// (Z-order key, point id): the id keeps two points whose quantised keys coincide (a deep
     /// zoom's sub-ulp neighbours) apart.
     pub(crate) spatial: OrdMap<(u128, u32), ()>,
@@ -212,7 +214,7 @@ impl Mesh {
     }
 
     pub fn iter(&self) -> impl Iterator<Item = (u64, &Tri)> + '_ {
-        self.tris.iter().map(|(&k, t)| (k, t))
+        self.tris.iter()
     }
 
     /// A copy that will get its own render list (after an edit).
@@ -396,7 +398,7 @@ impl Mesh {
 
     /// The triangle containing `p`, by looking at every one: a walk's last resort.
     fn scan(&self, p: DVec2) -> Option<u64> {
-        self.tris.iter().find_map(|(&id, t)| {
+        self.tris.iter().find_map(|(id, t)| {
             let q = t.p.map(|c| c - p);
             (0..3)
                 .all(|k| q[k].perp_dot(q[(k + 1) % 3]) >= 0.0)
@@ -454,7 +456,7 @@ pub(crate) trait Walk {
     fn mesh(&self) -> &Mesh;
     /// Where a walk to `p` without a hint starts.
     fn start(&self, _p: DVec2) -> Option<u64> {
-        self.mesh().tris.keys().next().copied()
+        self.mesh().tris.keys().next()
     }
     fn tri(&self, t: u64) -> Option<&Tri> {
         self.mesh().tris.get(&t)

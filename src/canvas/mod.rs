@@ -1,7 +1,8 @@
 //! The canvas (paper section 3): mesh points, boundary edges and colour arcs, as an immutable
 //! value.
 //!
-//! A [`Canvas`] is cheap to clone (O(1): persistent `imbl` collections and a shared cached
+//! A [`Canvas`] is cheap to clone (O(1): persistent collections, [`dense`] tries for everything
+//! keyed by id and an `imbl` set for the boundary edges, and a shared cached
 //! triangulation) and [`Canvas::paint`] returns a new canvas, leaving the old one untouched.
 //!
 //! * **Points** have stable ids `0, 1, 2, ...` in creation order; a point never moves and is
@@ -21,6 +22,7 @@ pub mod arcs;
 pub mod check;
 mod composite;
 pub mod delta;
+pub mod dense;
 pub(crate) mod fxhash;
 pub mod guard;
 pub mod mesh;
@@ -28,7 +30,7 @@ pub mod stroke_mesh;
 pub mod triangulation;
 
 use glam::DVec2;
-use imbl::{OrdMap, OrdSet};
+use imbl::OrdSet;
 use spade::Triangulation as _;
 
 use crate::color::Rgba;
@@ -38,6 +40,7 @@ use crate::vectorize::VectorizeError;
 pub use arcs::ColorArcs;
 pub use check::CheckError;
 pub use delta::SnapshotDelta;
+pub use dense::Dense;
 use mesh::Mesh;
 pub use stroke_mesh::StrokeMesh;
 use triangulation::{Cdt, mesh_from_cdt, to_point};
@@ -78,9 +81,9 @@ pub struct Stats {
 pub struct Canvas {
     size: DVec2,
     background: Rgba,
-    points: OrdMap<u32, DVec2>,
+    points: Dense<u32, DVec2>,
     edges: OrdSet<Edge>,
-    arcs: OrdMap<u32, ColorArcs>,
+    arcs: Dense<u32, ColorArcs>,
     mesh: Mesh,
 }
 
@@ -125,7 +128,7 @@ impl Canvas {
                 .map_err(|e| CanvasError::Triangulation(format!("{e:?}")))?;
         }
         let mut edges = OrdSet::new();
-        let mut arcs = OrdMap::new();
+        let mut arcs = Dense::new();
         for i in 0..n {
             let (prev, next) = ((i + n - 1) % n, (i + 1) % n);
             cdt.add_constraint(
@@ -177,7 +180,7 @@ impl Canvas {
     }
 
     /// Point positions by point id (ids are `0..len`).
-    pub fn points(&self) -> &OrdMap<u32, DVec2> {
+    pub fn points(&self) -> &Dense<u32, DVec2> {
         &self.points
     }
 
@@ -186,7 +189,7 @@ impl Canvas {
     }
 
     /// Colour arcs by point id.
-    pub fn arcs(&self) -> &OrdMap<u32, ColorArcs> {
+    pub fn arcs(&self) -> &Dense<u32, ColorArcs> {
         &self.arcs
     }
 
@@ -229,7 +232,7 @@ impl Canvas {
         if cdt.num_vertices() != points.len() {
             return Err(CheckError::DuplicatePoints);
         }
-        let arcs: OrdMap<u32, ColorArcs> = arcs
+        let arcs: Dense<u32, ColorArcs> = arcs
             .into_iter()
             .enumerate()
             .map(|(i, a)| (i as u32, a))

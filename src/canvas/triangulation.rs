@@ -9,8 +9,8 @@
 //! at any zoom. Where only part of a point's neighbourhood is at hand, the paper's geometric
 //! rule (`arcs::arc_key_of_corner`) is used instead, with exact orientation predicates.
 
+use super::Dense;
 use glam::DVec2;
-use imbl::OrdMap;
 use spade::handles::FixedDirectedEdgeHandle;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation as _};
 
@@ -77,7 +77,7 @@ impl<'a> Triangulation<'a> {
 
 /// Converts a complete spade triangulation (vertex `i` is point `i`) into a persistent mesh,
 /// resolving each corner's colour topologically from `arcs`.
-pub(crate) fn mesh_from_cdt(cdt: &Cdt, arcs: &OrdMap<u32, ColorArcs>, size: DVec2) -> Mesh {
+pub(crate) fn mesh_from_cdt(cdt: &Cdt, arcs: &Dense<u32, ColorArcs>, size: DVec2) -> Mesh {
     let keys = sector_keys(cdt);
     let mut mesh = Mesh::default();
     for v in cdt.vertices() {

@@ -88,13 +88,13 @@ pub fn write(
             background: canvas.background().0,
         },
     )?;
-    list(w, "points", canvas.points().iter(), |w, (&id, p)| {
+    list(w, "points", canvas.points().iter(), |w, (id, p)| {
         serde_json::to_writer(w, &PointJson { id, x: p.x, y: p.y })
     })?;
     list(w, "boundary_edges", canvas.edges().iter(), |w, &(a, b)| {
         serde_json::to_writer(w, &[a, b])
     })?;
-    list(w, "arcs", canvas.arcs().iter(), |w, (&point, arcs)| {
+    list(w, "arcs", canvas.arcs().iter(), |w, (point, arcs)| {
         let arcs = arcs
             .0
             .iter()

@@ -1,0 +1,635 @@
+//! A persistent map from dense integer ids to values: the store of every collection of the
+//! canvas whose keys are ids handed out `0, 1, 2, ...` (points, their colour arcs, triangles,
+//! vertex entries).
+//!
+//! It is a radix trie: leaves of [`LEAF`] slots, branches of [`BRANCH`] children, every node
+//! behind an `Arc`. A key's slot is found by its bits alone (no comparisons, no search inside
+//! a node), a clone is O(1), and a write copies only the nodes on its key's path that are still
+//! shared with another version (`Arc::make_mut`), so consecutive writes into one leaf copy it
+//! once. Two versions that share a subtree share it by pointer, which [`Dense::diff`] uses to
+//! skip it: a diff costs what differs.
+//!
+//! Why not `imbl::OrdMap` (which these collections were before): a B-tree has to search each
+//! node by comparing keys and keeps every key beside its value, while a trie over dense keys
+//! indexes straight into each level and its leaves are full, not half full after splits. A
+//! painting's file loads by rebuilding every snapshot (see `delta`), a million triangle writes
+//! and several million lookups; the trie makes both several times cheaper, and the walks of
+//! compositing, which look up a triangle per step, get the same saving.
+
+use std::fmt;
+use std::sync::Arc;
+
+const LEAF_BITS: u32 = 4;
+const BRANCH_BITS: u32 = 5;
+/// Slots per leaf. Sixteen, as `imbl`'s B-tree nodes: a write into a snapshot's shared leaf
+/// copies the whole leaf, so larger leaves would make each stroke's history cost more memory.
+pub const LEAF: usize = 1 << LEAF_BITS;
+/// Children per branch.
+pub const BRANCH: usize = 1 << BRANCH_BITS;
+const LEAF_MASK: usize = LEAF - 1;
+const BRANCH_MASK: usize = BRANCH - 1;
+
+/// A key of a [`Dense`] map: a small non-negative integer.
+pub trait DenseKey: Copy {
+    fn index(self) -> usize;
+    fn from_index(i: usize) -> Self;
+}
+
+impl DenseKey for u32 {
+    fn index(self) -> usize {
+        self as usize
+    }
+    fn from_index(i: usize) -> u32 {
+        i as u32
+    }
+}
+
+impl DenseKey for u64 {
+    fn index(self) -> usize {
+        self as usize
+    }
+    fn from_index(i: usize) -> u64 {
+        i as u64
+    }
+}
+
+type Leaf<T> = [Option<T>; LEAF];
+type Branch<T> = [Option<Child<T>>; BRANCH];
+
+enum Child<T> {
+    Leaf(Arc<Leaf<T>>),
+    Branch(Arc<Branch<T>>),
+}
+
+impl<T> Clone for Child<T> {
+    fn clone(&self) -> Self {
+        match self {
+            Child::Leaf(l) => Child::Leaf(l.clone()),
+            Child::Branch(b) => Child::Branch(b.clone()),
+        }
+    }
+}
+
+impl<T> Child<T> {
+    fn ptr_eq(&self, other: &Child<T>) -> bool {
+        match (self, other) {
+            (Child::Leaf(a), Child::Leaf(b)) => Arc::ptr_eq(a, b),
+            (Child::Branch(a), Child::Branch(b)) => Arc::ptr_eq(a, b),
+            _ => false,
+        }
+    }
+}
+
+fn empty_leaf<T>() -> Leaf<T> {
+    std::array::from_fn(|_| None)
+}
+
+fn empty_branch<T>() -> Branch<T> {
+    std::array::from_fn(|_| None)
+}
+
+/// The number of keys a trie of `depth` branch levels holds.
+fn capacity(depth: u32) -> usize {
+    1usize
+        .checked_shl(LEAF_BITS + depth * BRANCH_BITS)
+        .unwrap_or(usize::MAX)
+}
+
+/// The slot of key `i` in a branch whose children are at `level` (0: leaves).
+fn slot(i: usize, level: u32) -> usize {
+    (i >> (LEAF_BITS + level * BRANCH_BITS)) & BRANCH_MASK
+}
+
+/// A persistent map from dense ids `K` to `T` (see the module docs).
+pub struct Dense<K, T> {
+    root: Option<Child<T>>,
+    /// Branch levels above the leaves.
+    depth: u32,
+    len: usize,
+    key: std::marker::PhantomData<K>,
+}
+
+impl<K, T> Clone for Dense<K, T> {
+    fn clone(&self) -> Self {
+        Dense {
+            root: self.root.clone(),
+            depth: self.depth,
+            len: self.len,
+            key: std::marker::PhantomData,
+        }
+    }
+}
+
+impl<K, T> Default for Dense<K, T> {
+    fn default() -> Self {
+        Dense {
+            root: None,
+            depth: 0,
+            len: 0,
+            key: std::marker::PhantomData,
+        }
+    }
+}
+
+/// One difference between two maps, in key order (see [`Dense::diff`]).
+#[derive(Debug, PartialEq)]
+pub enum DiffItem<'a, K, T> {
+    Add(K, &'a T),
+    Update { key: K, old: &'a T, new: &'a T },
+    Remove(K, &'a T),
+}
+
+impl<K: DenseKey, T: Clone> Dense<K, T> {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    pub fn get(&self, k: &K) -> Option<&T> {
+        let i = k.index();
+        if i >= capacity(self.depth) {
+            return None;
+        }
+        let mut child = self.root.as_ref()?;
+        let mut level = self.depth;
+        loop {
+            match child {
+                Child::Branch(b) => {
+                    level -= 1;
+                    child = b[slot(i, level)].as_ref()?;
+                }
+                Child::Leaf(l) => return l[i & LEAF_MASK].as_ref(),
+            }
+        }
+    }
+
+    /// Whether the two are the very same tree (a clone not written since), not merely equal.
+    pub fn ptr_eq(&self, other: &Dense<K, T>) -> bool {
+        self.depth == other.depth
+            && match (&self.root, &other.root) {
+                (None, None) => true,
+                (Some(a), Some(b)) => a.ptr_eq(b),
+                _ => false,
+            }
+    }
+
+    pub fn contains_key(&self, k: &K) -> bool {
+        self.get(k).is_some()
+    }
+
+    /// The value at `k` to change in place: the path to it is copied first where another
+    /// version shares it.
+    pub fn get_mut(&mut self, k: &K) -> Option<&mut T> {
+        self.get(k)?;
+        let i = k.index();
+        let mut child = self.root.as_mut()?;
+        let mut level = self.depth;
+        loop {
+            match child {
+                Child::Branch(b) => {
+                    level -= 1;
+                    child = Arc::make_mut(b)[slot(i, level)].as_mut()?;
+                }
+                Child::Leaf(l) => return Arc::make_mut(l)[i & LEAF_MASK].as_mut(),
+            }
+        }
+    }
+
+    /// Sets `k` to `v`, returning the value it replaced.
+    pub fn insert(&mut self, k: K, v: T) -> Option<T> {
+        let i = k.index();
+        while i >= capacity(self.depth) {
+            if let Some(root) = self.root.take() {
+                let mut b = empty_branch();
+                b[0] = Some(root);
+                self.root = Some(Child::Branch(Arc::new(b)));
+            }
+            self.depth += 1;
+        }
+        let mut here = &mut self.root;
+        let mut level = self.depth;
+        while level > 0 {
+            level -= 1;
+            let node = here.get_or_insert_with(|| Child::Branch(Arc::new(empty_branch())));
+            let Child::Branch(b) = node else {
+                unreachable!("a trie's nodes above the leaf level are branches")
+            };
+            here = &mut Arc::make_mut(b)[slot(i, level)];
+        }
+        let node = here.get_or_insert_with(|| Child::Leaf(Arc::new(empty_leaf())));
+        let Child::Leaf(l) = node else {
+            unreachable!("a trie's nodes at the leaf level are leaves")
+        };
+        let old = Arc::make_mut(l)[i & LEAF_MASK].replace(v);
+        if old.is_none() {
+            self.len += 1;
+        }
+        old
+    }
+
+    /// Removes `k`, returning its value; a leaf or branch left empty is dropped.
+    pub fn remove(&mut self, k: &K) -> Option<T> {
+        self.get(k)?;
+        let out = remove_in(&mut self.root, k.index(), self.depth);
+        if out.is_some() {
+            self.len -= 1;
+        }
+        out
+    }
+
+    /// Every entry in key order.
+    pub fn iter(&self) -> Iter<'_, K, T> {
+        let mut it = Iter {
+            stack: Vec::new(),
+            leaf: None,
+            remaining: self.len,
+            key: std::marker::PhantomData,
+        };
+        match &self.root {
+            Some(Child::Leaf(l)) => it.leaf = Some((&**l, 0, 0)),
+            Some(Child::Branch(b)) => it.stack.push((&**b, 0, 0, self.depth - 1)),
+            None => {}
+        }
+        it
+    }
+
+    pub fn keys(&self) -> impl Iterator<Item = K> + '_ {
+        self.iter().map(|(k, _)| k)
+    }
+
+    pub fn values(&self) -> impl Iterator<Item = &T> + '_ {
+        self.iter().map(|(_, v)| v)
+    }
+
+    /// The largest key, if any.
+    pub fn last_key(&self) -> Option<K> {
+        let mut child = self.root.as_ref()?;
+        let mut base = 0usize;
+        let mut level = self.depth;
+        loop {
+            match child {
+                Child::Branch(b) => {
+                    level -= 1;
+                    let s = (0..BRANCH).rev().find(|&s| b[s].is_some())?;
+                    base += s << (LEAF_BITS + level * BRANCH_BITS);
+                    child = b[s].as_ref()?;
+                }
+                Child::Leaf(l) => {
+                    let s = (0..LEAF).rev().find(|&s| l[s].is_some())?;
+                    return Some(K::from_index(base + s));
+                }
+            }
+        }
+    }
+}
+
+impl<K: DenseKey, T: Clone + PartialEq> Dense<K, T> {
+    /// What changed from `self` to `other`, in key order. Subtrees the two share are skipped, so
+    /// this costs what differs (and the leaves it lies in), not the size of the maps.
+    pub fn diff<'a>(&'a self, other: &'a Dense<K, T>) -> std::vec::IntoIter<DiffItem<'a, K, T>> {
+        let mut out = Vec::new();
+        diff_levels(
+            self.root.as_ref(),
+            self.depth,
+            other.root.as_ref(),
+            other.depth,
+            0,
+            &mut out,
+        );
+        out.into_iter()
+    }
+}
+
+fn remove_in<T: Clone>(here: &mut Option<Child<T>>, i: usize, level: u32) -> Option<T> {
+    let (out, empty) = match here.as_mut()? {
+        Child::Leaf(l) => {
+            let l = Arc::make_mut(l);
+            let out = l[i & LEAF_MASK].take();
+            (out, l.iter().all(Option::is_none))
+        }
+        Child::Branch(b) => {
+            let b = Arc::make_mut(b);
+            let out = remove_in(&mut b[slot(i, level - 1)], i, level - 1);
+            (out, b.iter().all(Option::is_none))
+        }
+    };
+    if empty {
+        *here = None;
+    }
+    out
+}
+
+/// Pushes every entry of `child` (at `level`, its keys from `base`) as made by `item`.
+fn all_of<'a, K: DenseKey, T>(
+    child: Option<&'a Child<T>>,
+    level: u32,
+    base: usize,
+    item: fn(K, &'a T) -> DiffItem<'a, K, T>,
+    out: &mut Vec<DiffItem<'a, K, T>>,
+) {
+    match child {
+        None => {}
+        Some(Child::Leaf(l)) => {
+            for (s, v) in l.iter().enumerate() {
+                if let Some(v) = v {
+                    out.push(item(K::from_index(base + s), v));
+                }
+            }
+        }
+        Some(Child::Branch(b)) => {
+            for (s, c) in b.iter().enumerate() {
+                let base = base + (s << (LEAF_BITS + (level - 1) * BRANCH_BITS));
+                all_of(c.as_ref(), level - 1, base, item, out);
+            }
+        }
+    }
+}
+
+/// The diff of `a` (at level `la`) and `b` (at `lb`), both holding keys from `base`: a node
+/// higher than the other holds the other's keys in its first slot.
+fn diff_levels<'a, K: DenseKey, T: PartialEq>(
+    a: Option<&'a Child<T>>,
+    la: u32,
+    b: Option<&'a Child<T>>,
+    lb: u32,
+    base: usize,
+    out: &mut Vec<DiffItem<'a, K, T>>,
+) {
+    let branch = |c: Option<&'a Child<T>>| match c {
+        Some(Child::Branch(x)) => Some(&**x),
+        _ => None,
+    };
+    if la > lb {
+        let x = branch(a);
+        let first = x.and_then(|x| x[0].as_ref());
+        diff_levels(first, la - 1, b, lb, base, out);
+        for s in 1..BRANCH {
+            let child = x.and_then(|x| x[s].as_ref());
+            let base = base + (s << (LEAF_BITS + (la - 1) * BRANCH_BITS));
+            all_of(child, la - 1, base, DiffItem::Remove, out);
+        }
+        return;
+    }
+    if lb > la {
+        let y = branch(b);
+        let first = y.and_then(|y| y[0].as_ref());
+        diff_levels(a, la, first, lb - 1, base, out);
+        for s in 1..BRANCH {
+            let child = y.and_then(|y| y[s].as_ref());
+            let base = base + (s << (LEAF_BITS + (lb - 1) * BRANCH_BITS));
+            all_of(child, lb - 1, base, DiffItem::Add, out);
+        }
+        return;
+    }
+    match (a, b) {
+        (None, None) => {}
+        (Some(x), Some(y)) if x.ptr_eq(y) => {}
+        (Some(_), None) => all_of(a, la, base, DiffItem::Remove, out),
+        (None, Some(_)) => all_of(b, lb, base, DiffItem::Add, out),
+        (Some(Child::Leaf(x)), Some(Child::Leaf(y))) => {
+            for s in 0..LEAF {
+                let key = K::from_index(base + s);
+                match (&x[s], &y[s]) {
+                    (Some(old), None) => out.push(DiffItem::Remove(key, old)),
+                    (None, Some(new)) => out.push(DiffItem::Add(key, new)),
+                    (Some(old), Some(new)) if old != new => {
+                        out.push(DiffItem::Update { key, old, new })
+                    }
+                    _ => {}
+                }
+            }
+        }
+        (Some(Child::Branch(x)), Some(Child::Branch(y))) => {
+            for s in 0..BRANCH {
+                let base = base + (s << (LEAF_BITS + (la - 1) * BRANCH_BITS));
+                diff_levels(x[s].as_ref(), la - 1, y[s].as_ref(), lb - 1, base, out);
+            }
+        }
+        (Some(_), Some(_)) => unreachable!("nodes at one level are of one kind"),
+    }
+}
+
+/// The entries of a [`Dense`] map in key order.
+pub struct Iter<'a, K, T> {
+    /// Branches being walked: (children, next slot, first key, the children's level).
+    stack: Vec<(&'a Branch<T>, usize, usize, u32)>,
+    /// The leaf being walked: (slots, next slot, first key).
+    leaf: Option<(&'a Leaf<T>, usize, usize)>,
+    remaining: usize,
+    key: std::marker::PhantomData<K>,
+}
+
+impl<'a, K: DenseKey, T> Iterator for Iter<'a, K, T> {
+    type Item = (K, &'a T);
+
+    fn next(&mut self) -> Option<(K, &'a T)> {
+        loop {
+            if let Some((l, next, base)) = &mut self.leaf {
+                while *next < LEAF {
+                    let s = *next;
+                    *next += 1;
+                    if let Some(v) = &l[s] {
+                        self.remaining -= 1;
+                        return Some((K::from_index(*base + s), v));
+                    }
+                }
+                self.leaf = None;
+            }
+            let (b, next, base, level) = self.stack.last_mut()?;
+            if *next == BRANCH {
+                self.stack.pop();
+                continue;
+            }
+            let s = *next;
+            *next += 1;
+            let (b, level) = (*b, *level);
+            let base = *base + (s << (LEAF_BITS + level * BRANCH_BITS));
+            match &b[s] {
+                None => {}
+                Some(Child::Leaf(l)) => self.leaf = Some((&**l, 0, base)),
+                Some(Child::Branch(c)) => self.stack.push((&**c, 0, base, level - 1)),
+            }
+        }
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        (self.remaining, Some(self.remaining))
+    }
+}
+
+impl<K: DenseKey, T> ExactSizeIterator for Iter<'_, K, T> {}
+
+impl<K: DenseKey, T: Clone> FromIterator<(K, T)> for Dense<K, T> {
+    /// Built by inserting: every node is this map's own, so each write goes in place.
+    fn from_iter<I: IntoIterator<Item = (K, T)>>(iter: I) -> Self {
+        let mut map = Dense::new();
+        for (k, v) in iter {
+            map.insert(k, v);
+        }
+        map
+    }
+}
+
+impl<K: DenseKey, T: Clone> std::ops::Index<&K> for Dense<K, T> {
+    type Output = T;
+
+    /// The value at `k`; panics if there is none (as `imbl`'s maps do), for callers that hold
+    /// a key of this map.
+    fn index(&self, k: &K) -> &T {
+        self.get(k).expect("a key of this map")
+    }
+}
+
+impl<K: DenseKey, T: Clone + PartialEq> PartialEq for Dense<K, T> {
+    fn eq(&self, other: &Self) -> bool {
+        self.len == other.len && self.diff(other).next().is_none()
+    }
+}
+
+impl<K: DenseKey + fmt::Debug, T: Clone + fmt::Debug> fmt::Debug for Dense<K, T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_map().entries(self.iter()).finish()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+
+    use super::*;
+
+    #[derive(Clone, Debug)]
+    enum Op {
+        Insert(u64, u32),
+        Remove(u64),
+        /// Keep a copy of the map as it is now (a snapshot that shares its nodes).
+        Fork,
+    }
+
+    fn op() -> impl Strategy<Value = Op> {
+        // Keys mostly small (dense ids), some far out (a deeper trie), a few past 2^20.
+        let key = prop_oneof![
+            6 => 0u64..600,
+            2 => 0u64..20_000,
+            1 => 0u64..3_000_000,
+        ];
+        prop_oneof![
+            6 => (key.clone(), any::<u32>()).prop_map(|(k, v)| Op::Insert(k, v)),
+            3 => key.prop_map(Op::Remove),
+            1 => Just(Op::Fork),
+        ]
+    }
+
+    fn assert_same(d: &Dense<u64, u32>, m: &BTreeMap<u64, u32>) {
+        assert_eq!(d.len(), m.len());
+        let got: Vec<(u64, u32)> = d.iter().map(|(k, &v)| (k, v)).collect();
+        let want: Vec<(u64, u32)> = m.iter().map(|(&k, &v)| (k, v)).collect();
+        assert_eq!(got, want);
+        assert_eq!(d.last_key(), m.keys().next_back().copied());
+    }
+
+    /// The diff a plain model gives.
+    fn model_diff(
+        a: &BTreeMap<u64, u32>,
+        b: &BTreeMap<u64, u32>,
+    ) -> Vec<(u64, Option<u32>, Option<u32>)> {
+        let mut keys: Vec<u64> = a.keys().chain(b.keys()).copied().collect();
+        keys.sort_unstable();
+        keys.dedup();
+        keys.into_iter()
+            .filter(|k| a.get(k) != b.get(k))
+            .map(|k| (k, a.get(&k).copied(), b.get(&k).copied()))
+            .collect()
+    }
+
+    fn as_triples(
+        items: std::vec::IntoIter<DiffItem<'_, u64, u32>>,
+    ) -> Vec<(u64, Option<u32>, Option<u32>)> {
+        items
+            .map(|item| match item {
+                DiffItem::Add(k, &v) => (k, None, Some(v)),
+                DiffItem::Remove(k, &v) => (k, Some(v), None),
+                DiffItem::Update { key, old, new } => (key, Some(*old), Some(*new)),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_trie_behaves_as_an_ordered_map_and_diffs_as_one() {
+        let config = Config {
+            cases: 200,
+            failure_persistence: None,
+            ..Config::default()
+        };
+        let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]);
+        let mut runner = TestRunner::new_with_rng(config, rng);
+        runner
+            .run(&proptest::collection::vec(op(), 1..300), |ops| {
+                let mut d: Dense<u64, u32> = Dense::new();
+                let mut m: BTreeMap<u64, u32> = BTreeMap::new();
+                let mut forks: Vec<(Dense<u64, u32>, BTreeMap<u64, u32>)> = Vec::new();
+                for op in ops {
+                    match op {
+                        Op::Insert(k, v) => prop_assert_eq!(d.insert(k, v), m.insert(k, v)),
+                        Op::Remove(k) => prop_assert_eq!(d.remove(&k), m.remove(&k)),
+                        Op::Fork => forks.push((d.clone(), m.clone())),
+                    }
+                    for k in [0, 1, 15, 16, 599, 19_999, 2_999_999] {
+                        prop_assert_eq!(d.get(&k), m.get(&k));
+                    }
+                }
+                assert_same(&d, &m);
+                for (fd, fm) in &forks {
+                    // Later writes did not reach the copies taken earlier.
+                    assert_same(fd, fm);
+                    prop_assert_eq!(as_triples(fd.diff(&d)), model_diff(fm, &m));
+                    prop_assert_eq!(as_triples(d.diff(fd)), model_diff(&m, fm));
+                    prop_assert_eq!(fd == &d, fm == &m);
+                }
+                Ok(())
+            })
+            .unwrap();
+    }
+
+    #[test]
+    fn get_mut_copies_only_the_version_it_changes() {
+        let a: Dense<u32, u32> = (0..1000u32).map(|i| (i, i)).collect();
+        let mut b = a.clone();
+        *b.get_mut(&500).unwrap() = 7;
+        assert_eq!(a.get(&500), Some(&500));
+        assert_eq!(b.get(&500), Some(&7));
+        assert_eq!(b.get_mut(&1000), None);
+        let d: Vec<_> = a.diff(&b).collect();
+        assert_eq!(
+            d,
+            vec![DiffItem::Update {
+                key: 500,
+                old: &500,
+                new: &7
+            }]
+        );
+    }
+
+    #[test]
+    fn emptied_nodes_are_dropped_and_an_empty_map_equals_a_new_one() {
+        let mut a: Dense<u64, u8> = (0..5000u64).map(|i| (i, 1)).collect();
+        for i in 0..5000u64 {
+            assert_eq!(a.remove(&i), Some(1));
+        }
+        assert!(a.is_empty());
+        assert!(a.root.is_none());
+        assert_eq!(a, Dense::new());
+        assert_eq!(a.iter().next(), None);
+        assert_eq!(a.last_key(), None);
+    }
+}
