@@ -10,8 +10,8 @@
 //! the diff exact for branches and for unrelated paintings alike.
 
 use crate::canvas::dense::DiffItem as MapItem;
+use crate::canvas::edge_set::DiffItem as SetItem;
 use glam::DVec2;
-use imbl::ordset::DiffItem as SetItem;
 use serde::Serialize;
 
 use crate::canvas::{Canvas, CheckError, ColorArcs, Edge};
@@ -55,8 +55,8 @@ pub fn diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
     }
     for item in a.edges().diff(b.edges()) {
         match item {
-            SetItem::Add(&e) => d.edges_added.push(e),
-            SetItem::Remove(&e) => d.edges_removed.push(e),
+            SetItem::Add(e) => d.edges_added.push(e),
+            SetItem::Remove(e) => d.edges_removed.push(e),
         }
     }
     for item in a.arcs().diff(b.arcs()) {
@@ -84,14 +84,12 @@ pub fn naive_diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
     d.edges_added = b
         .edges()
         .iter()
-        .filter(|e| !a.edges().contains(*e))
-        .copied()
+        .filter(|e| !a.edges().contains(e))
         .collect();
     d.edges_removed = a
         .edges()
         .iter()
-        .filter(|e| !b.edges().contains(*e))
-        .copied()
+        .filter(|e| !b.edges().contains(e))
         .collect();
     let (aa, ab) = (a.arcs(), b.arcs());
     for (k, v) in ab.iter() {
@@ -149,7 +147,7 @@ impl CanvasDiff {
             a.size(),
             a.background(),
             points.values().copied().collect(),
-            edges.into_iter().collect(),
+            edges.iter().collect(),
             arcs.values().cloned().collect(),
         )
     }

@@ -182,7 +182,7 @@ fn check_mesh_json(doc: &Value, canvas: &Canvas, stats: &Value) {
             (id(&e[0]), id(&e[1]))
         })
         .collect();
-    let want: Vec<(u32, u32)> = canvas.edges().iter().copied().collect();
+    let want: Vec<(u32, u32)> = canvas.edges().iter().collect();
     assert_eq!(got, want);
     let mut neighbours: BTreeMap<u32, BTreeSet<u32>> = BTreeMap::new();
     for &(a, b) in &got {

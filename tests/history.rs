@@ -164,7 +164,7 @@ fn local_retriangulation_renders_like_a_full_one() {
         c.size(),
         c.background(),
         c.points().values().copied().collect(),
-        c.edges().iter().copied().collect(),
+        c.edges().iter().collect(),
         c.arcs().values().cloned().collect(),
     )
     .unwrap();

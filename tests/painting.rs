@@ -244,7 +244,7 @@ fn a_soft_stroke_across_an_old_edge_is_refined_only_at_its_ends() {
     let interior: Vec<DVec2> = d
         .points_added
         .iter()
-        .filter(|(id, _)| !c.edges().iter().any(|&(a, b)| a == *id || b == *id))
+        .filter(|(id, _)| !c.edges().iter().any(|(a, b)| a == *id || b == *id))
         .map(|&(_, p)| p)
         .collect();
     let misplaced: Vec<&DVec2> = interior

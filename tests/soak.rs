@@ -297,7 +297,7 @@ fn random_stroke(rng: &mut Rng, canvas: &Canvas) -> (Stroke, &'static str) {
         "along-boundary" => {
             let edges = canvas.edges();
             let k = rng.below(edges.len());
-            let &(a, b) = edges.iter().nth(k).expect("a canvas has boundary edges");
+            let (a, b) = edges.iter().nth(k).expect("a canvas has boundary edges");
             let (pa, pb) = (canvas.points()[&a], canvas.points()[&b]);
             let len = (pb - pa).length();
             if len > 0.0 {

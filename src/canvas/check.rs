@@ -173,7 +173,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     }
     let points: Vec<DVec2> = canvas.points.values().copied().collect();
     let arcs: Vec<ColorArcs> = canvas.arcs.values().cloned().collect();
-    let edges: Vec<Edge> = canvas.edges.iter().copied().collect();
+    let edges: Vec<Edge> = canvas.edges.iter().collect();
     check_parts(canvas.size, canvas.background, &points, &edges, &arcs)?;
 
     // The cached triangulation: adjacency agrees with the triangles, every point is used.
@@ -262,7 +262,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
             }
         }
     }
-    if let Some(&e) = canvas.edges.iter().find(|e| !uses.contains_key(e)) {
+    if let Some(e) = canvas.edges.iter().find(|e| !uses.contains_key(e)) {
         return Err(CheckError::EdgeNotConstrained(e));
     }
     let expected = w * h;
@@ -275,7 +275,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
 
     // 5. Corners resolve to exactly one arc, and the cache agrees.
     let mut incident: Vec<Vec<u32>> = vec![Vec::new(); points.len()];
-    for &(a, b) in canvas.edges.iter() {
+    for (a, b) in canvas.edges.iter() {
         incident[a as usize].push(b);
         incident[b as usize].push(a);
     }

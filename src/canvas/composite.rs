@@ -58,6 +58,7 @@ use spade::{CdtEdge, Point2, PositionInTriangulation, Triangulation as _};
 
 use super::arcs::arc_key_of_corner;
 use super::delta::SnapshotDelta;
+use super::edge_set::EdgeSet;
 use super::fxhash::{FxMap, FxSet};
 use super::guard;
 use super::mesh::{Mesh, NO_TRI, Tri, Walk, eval, limit, locate, morton};
@@ -682,7 +683,7 @@ impl Walk for RegionView<'_> {
     fn start(&self, p: DVec2) -> Option<u64> {
         self.mesh.hint(p, self.size)
     }
-    fn is_boundary(&self, edges: &imbl::OrdSet<(u32, u32)>, e: (u32, u32)) -> bool {
+    fn is_boundary(&self, edges: &EdgeSet, e: (u32, u32)) -> bool {
         if self.directed.contains(&e) && self.directed.contains(&(e.1, e.0)) {
             self.boundaries_inside.contains(&e)
         } else {
@@ -1102,7 +1103,7 @@ fn refine_falloff(
     stroke: &Stroke,
     field: &StrokeField,
     old_mesh: &RegionView<'_>,
-    old_edges: &imbl::OrdSet<(u32, u32)>,
+    old_edges: &EdgeSet,
     merge: f64,
 ) -> FxMap<usize, Rgba> {
     let brush = stroke.brush.color;

@@ -28,14 +28,12 @@
 //! * boundary edges stay edges of the triangulation, every point keeps a live entry triangle,
 //!   and the corners of untouched triangles at recoloured points still match their arcs.
 
-use std::collections::{BTreeMap, BTreeSet};
-
 use glam::DVec2;
-use imbl::{OrdSet, ordset};
 use serde::{Deserialize, Serialize};
 
 use super::arcs::arc_key_of_corner;
 use super::dense;
+use super::edge_set::{self, EdgeSet};
 use super::fxhash::{FxMap, FxSet};
 use super::mesh::{Mesh, Tri, directed_edges, indexed, link_replacement, morton};
 use super::triangulation::orientation;
@@ -143,8 +141,8 @@ impl Canvas {
         }
         for item in parent.edges.diff(&self.edges) {
             match item {
-                ordset::DiffItem::Add(&e) => d.edges_added.push(e),
-                ordset::DiffItem::Remove(&e) => d.edges_removed.push(e),
+                edge_set::DiffItem::Add(e) => d.edges_added.push(e),
+                edge_set::DiffItem::Remove(e) => d.edges_removed.push(e),
             }
         }
         for item in parent.arcs.diff(&self.arcs) {
@@ -199,7 +197,7 @@ impl Canvas {
             size,
             background,
             points: Dense::new(),
-            edges: OrdSet::new(),
+            edges: EdgeSet::new(),
             arcs: Dense::new(),
             mesh: Mesh::default(),
         }
@@ -286,7 +284,9 @@ impl Canvas {
 
         // Boundary edges, and the boundary neighbours they add or remove at each point.
         let mut edges = self.edges.clone();
-        let mut change: BTreeMap<u32, (Vec<u32>, Vec<u32>)> = BTreeMap::new();
+        // (point, its boundary neighbour, whether added): the edges' changes at each end.
+        let mut change: Vec<(u32, u32, bool)> =
+            Vec::with_capacity(2 * (d.edges_removed.len() + d.edges_added.len()));
         strictly_increasing(
             d.edges_removed
                 .iter()
@@ -300,22 +300,22 @@ impl Canvas {
             "added edges",
         )?;
         for &e in &d.edges_removed {
-            if edges.remove(&e).is_none() {
+            if !edges.remove(&e) {
                 return Err(bad(format!(
                     "removes boundary edge {e:?}, which the parent does not have"
                 )));
             }
-            change.entry(e.0).or_default().0.push(e.1);
-            change.entry(e.1).or_default().0.push(e.0);
+            change.extend([(e.0, e.1, false), (e.1, e.0, false)]);
         }
         for &e in &d.edges_added {
             if e.0 >= e.1 || e.1 >= n || edges.contains(&e) {
                 return Err(CheckError::BadEdge(e));
             }
             edges.insert(e);
-            change.entry(e.0).or_default().1.push(e.1);
-            change.entry(e.1).or_default().1.push(e.0);
+            change.extend([(e.0, e.1, true), (e.1, e.0, true)]);
         }
+        // By point; at one neighbour a removal comes before an addition, as they are applied.
+        change.sort_unstable();
 
         // Colour arcs.
         strictly_increasing(
@@ -342,36 +342,48 @@ impl Canvas {
         }
         let mut look = Lookup::new(self, d, n0);
         // Points whose boundary edges changed must have had their arcs rewritten to match.
-        let changed: BTreeSet<u32> = d
+        let mut changed: Vec<u32> = d
             .arcs_changed
             .iter()
             .map(|(id, _)| *id)
-            .chain(change.keys().copied())
+            .chain(change.iter().map(|c| c.0))
             .collect();
+        changed.sort_unstable();
+        changed.dedup();
+        // Reused for every point: most have one or two keys, and a fresh set each cost more
+        // than the comparison.
+        let (mut expected, mut keys): (Vec<u32>, Vec<Option<u32>>) = (Vec::new(), Vec::new());
         for &g in &changed {
-            let mut expected: BTreeSet<u32> = self
-                .arcs
-                .get(&g)
-                .map(|a| a.keys().flatten().collect())
-                .unwrap_or_default();
-            if let Some((removed, added)) = change.get(&g) {
-                for u in removed {
-                    expected.remove(u);
+            expected.clear();
+            if let Some(a) = self.arcs.get(&g) {
+                expected.extend(a.keys().flatten());
+            }
+            let from = change.partition_point(|c| c.0 < g);
+            let to = change.partition_point(|c| c.0 <= g);
+            for &(_, u, added) in &change[from..to] {
+                if added {
+                    expected.push(u);
+                } else {
+                    expected.retain(|&x| x != u);
                 }
-                expected.extend(added.iter().copied());
             }
+            expected.sort_unstable();
+            expected.dedup();
             let a = look.arcs(g).ok_or(CheckError::BadPoint(g))?;
-            let mut keys: Vec<Option<u32>> = a.keys().collect();
+            keys.clear();
+            keys.extend(a.keys());
             keys.sort_unstable();
-            let mut want: Vec<Option<u32>> = expected.iter().map(|&b| Some(b)).collect();
-            if want.is_empty() {
-                want.push(None);
-            }
-            if keys != want {
+            let fits = if expected.is_empty() {
+                keys == [None]
+            } else {
+                keys.len() == expected.len()
+                    && keys.iter().zip(&expected).all(|(k, &b)| *k == Some(b))
+            };
+            if !fits {
                 return Err(CheckError::ArcKeys {
                     point: g,
                     keys: a.keys().collect(),
-                    boundaries: expected.into_iter().collect(),
+                    boundaries: expected,
                 });
             }
             let v = look.vertex(g)?;
@@ -449,12 +461,13 @@ impl Canvas {
             .map_err(CheckError::Adjacency)?;
         // One write per changed triangle. Each list is in key order (neighbouring keys share
         // tree nodes, and a node the first write copied is the child's own for the next).
+        let added_at = |id: u64| d.tris_added.binary_search_by_key(&id, |&(i, _)| i).ok();
         for &id in &d.tris_removed {
-            if d.tris_added.binary_search_by_key(&id, |&(i, _)| i).is_err() {
+            if added_at(id).is_none() {
                 mesh.tris.remove(&id);
             }
         }
-        for &(id, t) in &added {
+        for (id, t) in added {
             mesh.tris.insert(id, t);
         }
         let mut outer: Vec<(u64, Tri)> = outer.into_iter().collect();
@@ -462,8 +475,8 @@ impl Canvas {
         for (id, t) in outer {
             mesh.tris.insert(id, t);
         }
-        let added: FxMap<u64, [u32; 3]> = added.into_iter().map(|(id, t)| (id, t.v)).collect();
         mesh.next_tri = d.next_tri;
+        let added_corners = |id: u64| added_at(id).map(|i| d.tris_added[i].1);
 
         // The added triangles tile exactly the region of the removed ones: same boundary.
         let boundary = |edges: &FxMap<(u32, u32), u64>| {
@@ -515,7 +528,9 @@ impl Canvas {
             "entry triangles",
         )?;
         let entries: FxMap<u32, u64> = d.vertex_tri.iter().copied().collect();
-        let mut must: FxSet<u32> = removed.values().flat_map(|t| t.v).collect();
+        // The corners of the removed triangles (also for the recolouring check below).
+        let in_region: FxSet<u32> = removed.values().flat_map(|t| t.v).collect();
+        let mut must = in_region.clone();
         must.extend(n0..n);
         must.extend(entries.keys().copied());
         for &v in &must {
@@ -530,7 +545,7 @@ impl Canvas {
                     false,
                 ),
             };
-            let live = match added.get(&t) {
+            let live = match added_corners(t) {
                 Some(corners) => corners.contains(&v),
                 None if removed.contains_key(&t) => false,
                 // An untouched triangle: the parent's entry was valid; a new one must be checked.
@@ -548,7 +563,6 @@ impl Canvas {
         // that is a corner of a removed triangle but on no edge of the removed region's boundary
         // had all its triangles replaced, so only the others need a walk.
         let ring: FxSet<u32> = before.iter().flat_map(|&(a, b)| [a, b]).collect();
-        let in_region: FxSet<u32> = removed.values().flat_map(|t| t.v).collect();
         let mut star = Vec::new();
         for (g, _) in d.arcs_changed.iter().filter(|(g, _)| *g < n0) {
             if in_region.contains(g) && !ring.contains(g) {
@@ -557,7 +571,7 @@ impl Canvas {
             star.clear();
             mesh.star(*g, &mut star)
                 .ok_or(CheckError::Adjacency(u64::MAX))?;
-            for t in star.iter().filter(|t| !added.contains_key(t)) {
+            for t in star.iter().filter(|&&t| added_at(t).is_none()) {
                 let tri = mesh.tris.get(t).ok_or(CheckError::Adjacency(*t))?;
                 let k = tri
                     .v
@@ -637,7 +651,6 @@ struct Lookup<'a> {
     delta: &'a SnapshotDelta,
     n0: u32,
     arcs_at: FxMap<u32, usize>,
-    positions: FxMap<u32, DVec2>,
     vertices: FxMap<u32, Vertex<'a>>,
     around_list: Vec<(u32, DVec2)>,
 }
@@ -654,13 +667,12 @@ impl<'a> Lookup<'a> {
                 .enumerate()
                 .map(|(i, (id, _))| (*id, i))
                 .collect(),
-            positions: FxMap::default(),
             vertices: FxMap::default(),
             around_list: Vec::new(),
         }
     }
 
-    fn pos(&mut self, v: u32) -> Option<DVec2> {
+    fn pos(&self, v: u32) -> Option<DVec2> {
         if v >= self.n0 {
             return self
                 .delta
@@ -668,12 +680,7 @@ impl<'a> Lookup<'a> {
                 .get((v - self.n0) as usize)
                 .map(|&(_, p)| p);
         }
-        if let Some(&p) = self.positions.get(&v) {
-            return Some(p);
-        }
-        let p = *self.parent.points.get(&v)?;
-        self.positions.insert(v, p);
-        Some(p)
+        self.parent.points.get(&v).copied()
     }
 
     fn arcs(&self, v: u32) -> Option<&'a ColorArcs> {
@@ -711,6 +718,12 @@ impl<'a> Lookup<'a> {
     /// The colour of corner `k` of the triangle `v` with positions `p`, by the paper's geometric
     /// rule (the one [`Canvas::check`] holds the cache to).
     fn corner(&mut self, v: [u32; 3], p: [DVec2; 3], k: usize) -> Result<Rgba, CheckError> {
+        // Most points are on no boundary: one arc, the whole way round.
+        if let Some(a) = self.arcs(v[k])
+            && let [(None, c)] = *a.0
+        {
+            return Ok(c);
+        }
         let x = self.vertex(v[k])?;
         let key = arc_key_of_corner(p[k], p[(k + 1) % 3], self.around(&x).iter().copied());
         Ok(x.arcs.color(key))

@@ -35,10 +35,11 @@ use std::collections::hash_map::Entry;
 use std::sync::{Arc, OnceLock};
 
 use glam::DVec2;
-use imbl::{OrdMap, OrdSet};
+use imbl::OrdMap;
 
 use super::Edge;
 use super::dense::Dense;
+use super::edge_set::EdgeSet;
 use super::fxhash::FxMap;
 use super::triangulation::{RenderTri, barycentric, segments_cross};
 use crate::color::Rgba;
@@ -462,7 +463,7 @@ pub(crate) trait Walk {
         self.mesh().tris.get(&t)
     }
     /// Whether the edge `e` (smaller id first) is a boundary edge of `edges`.
-    fn is_boundary(&self, edges: &OrdSet<Edge>, e: Edge) -> bool {
+    fn is_boundary(&self, edges: &EdgeSet, e: Edge) -> bool {
         edges.contains(&e)
     }
 }
@@ -507,7 +508,7 @@ pub(crate) fn locate<W: Walk + ?Sized>(w: &W, p: DVec2, hint: Option<u64>) -> Op
 /// towards `x` without crossing a boundary edge (see compositing).
 pub(crate) fn limit<W: Walk + ?Sized>(
     w: &W,
-    edges: &OrdSet<Edge>,
+    edges: &EdgeSet,
     x: DVec2,
     probe: DVec2,
     hint: Option<u64>,

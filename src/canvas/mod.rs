@@ -23,6 +23,7 @@ pub mod check;
 mod composite;
 pub mod delta;
 pub mod dense;
+pub mod edge_set;
 pub(crate) mod fxhash;
 pub mod guard;
 pub mod mesh;
@@ -30,7 +31,6 @@ pub mod stroke_mesh;
 pub mod triangulation;
 
 use glam::DVec2;
-use imbl::OrdSet;
 use spade::Triangulation as _;
 
 use crate::color::Rgba;
@@ -41,6 +41,7 @@ pub use arcs::ColorArcs;
 pub use check::CheckError;
 pub use delta::SnapshotDelta;
 pub use dense::Dense;
+pub use edge_set::EdgeSet;
 use mesh::Mesh;
 pub use stroke_mesh::StrokeMesh;
 use triangulation::{Cdt, mesh_from_cdt, to_point};
@@ -82,7 +83,7 @@ pub struct Canvas {
     size: DVec2,
     background: Rgba,
     points: Dense<u32, DVec2>,
-    edges: OrdSet<Edge>,
+    edges: EdgeSet,
     arcs: Dense<u32, ColorArcs>,
     mesh: Mesh,
 }
@@ -127,7 +128,7 @@ impl Canvas {
             cdt.insert(to_point(p))
                 .map_err(|e| CanvasError::Triangulation(format!("{e:?}")))?;
         }
-        let mut edges = OrdSet::new();
+        let mut edges = EdgeSet::new();
         let mut arcs = Dense::new();
         for i in 0..n {
             let (prev, next) = ((i + n - 1) % n, (i + 1) % n);
@@ -184,7 +185,7 @@ impl Canvas {
         &self.points
     }
 
-    pub fn edges(&self) -> &OrdSet<Edge> {
+    pub fn edges(&self) -> &EdgeSet {
         &self.edges
     }
 

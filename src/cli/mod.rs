@@ -369,7 +369,7 @@ fn wireframe_of(canvas: &Canvas, tris: &[RenderTri]) -> Wireframe {
     let boundary_edges = canvas
         .edges()
         .iter()
-        .map(|&(a, b)| [points[&a], points[&b]])
+        .map(|(a, b)| [points[&a], points[&b]])
         .collect();
     Wireframe {
         triangle_edges,

@@ -91,7 +91,7 @@ pub fn write(
     list(w, "points", canvas.points().iter(), |w, (id, p)| {
         serde_json::to_writer(w, &PointJson { id, x: p.x, y: p.y })
     })?;
-    list(w, "boundary_edges", canvas.edges().iter(), |w, &(a, b)| {
+    list(w, "boundary_edges", canvas.edges().iter(), |w, (a, b)| {
         serde_json::to_writer(w, &[a, b])
     })?;
     list(w, "arcs", canvas.arcs().iter(), |w, (point, arcs)| {
