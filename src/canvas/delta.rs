@@ -28,6 +28,11 @@
 //! * boundary edges stay edges of the triangulation, every point keeps a live entry triangle,
 //!   and the corners of untouched triangles at recoloured points still match their arcs.
 
+// `ok_or_else` even for error variants that look cheap: `CheckError` has variants that own heap
+// data, so one built eagerly is dropped again after every lookup that succeeds (40 M
+// instructions over loading the benchmark file, by callgrind).
+#![allow(clippy::unnecessary_lazy_evaluations)]
+
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
@@ -35,7 +40,7 @@ use super::arcs::arc_key_of_corner;
 use super::dense;
 use super::edge_set::{self, EdgeSet};
 use super::fxhash::{FxMap, FxSet};
-use super::mesh::{Mesh, Tri, directed_edges, indexed, link_replacement, morton};
+use super::mesh::{Mesh, Rings, Tri, directed_edges, indexed, link_replacement, morton};
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge, MAX_CANVAS_SIZE};
 use crate::color::Rgba;
@@ -340,7 +345,7 @@ impl Canvas {
                 arcs: arcs.len(),
             });
         }
-        let mut look = Lookup::new(self, d, n0);
+        let mut look = Lookup::new(self, d, n0, n)?;
         // Points whose boundary edges changed must have had their arcs rewritten to match.
         let mut changed: Vec<u32> = d
             .arcs_changed
@@ -353,14 +358,18 @@ impl Canvas {
         // Reused for every point: most have one or two keys, and a fresh set each cost more
         // than the comparison.
         let (mut expected, mut keys): (Vec<u32>, Vec<Option<u32>>) = (Vec::new(), Vec::new());
+        // Both sorted by point: `at` walks `change` alongside.
+        let mut at = 0;
         for &g in &changed {
             expected.clear();
             if let Some(a) = self.arcs.get(&g) {
                 expected.extend(a.keys().flatten());
             }
-            let from = change.partition_point(|c| c.0 < g);
-            let to = change.partition_point(|c| c.0 <= g);
-            for &(_, u, added) in &change[from..to] {
+            let from = at;
+            while change.get(at).is_some_and(|c| c.0 == g) {
+                at += 1;
+            }
+            for &(_, u, added) in &change[from..at] {
                 if added {
                     expected.push(u);
                 } else {
@@ -369,7 +378,7 @@ impl Canvas {
             }
             expected.sort_unstable();
             expected.dedup();
-            let a = look.arcs(g).ok_or(CheckError::BadPoint(g))?;
+            let a = look.arcs(g).ok_or_else(|| CheckError::BadPoint(g))?;
             keys.clear();
             keys.extend(a.keys());
             keys.sort_unstable();
@@ -439,10 +448,12 @@ impl Canvas {
             }
             let mut p = [DVec2::ZERO; 3];
             for k in 0..3 {
-                p[k] = look.pos(v[k]).ok_or(CheckError::TriangulationPoints {
-                    tri: v[k] as usize + 1,
-                    model: n as usize,
-                })?;
+                p[k] = look
+                    .pos(v[k])
+                    .ok_or_else(|| CheckError::TriangulationPoints {
+                        tri: v[k] as usize + 1,
+                        model: n as usize,
+                    })?;
             }
             if p.iter().any(|q| !q.is_finite()) || orientation(p) <= 0.0 {
                 return Err(CheckError::DegenerateTriangle(v));
@@ -457,8 +468,15 @@ impl Canvas {
             directed_edges(&added).map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
         // Neighbours, as compositing links them. Where the two regions' rings differ, the
         // tiling check below rejects the delta.
-        let outer = link_replacement(&self.mesh.tris, &removed, &new_edges, &mut added)
-            .map_err(CheckError::Adjacency)?;
+        let mut rings = Rings::default();
+        let outer = link_replacement(
+            &self.mesh.tris,
+            &removed,
+            &new_edges,
+            &mut added,
+            Some(&mut rings),
+        )
+        .map_err(CheckError::Adjacency)?;
         // One write per changed triangle. Each list is in key order (neighbouring keys share
         // tree nodes, and a node the first write copied is the child's own for the next).
         let added_at = |id: u64| d.tris_added.binary_search_by_key(&id, |&(i, _)| i).ok();
@@ -479,18 +497,13 @@ impl Canvas {
         let added_corners = |id: u64| added_at(id).map(|i| d.tris_added[i].1);
 
         // The added triangles tile exactly the region of the removed ones: same boundary.
-        let boundary = |edges: &FxMap<(u32, u32), u64>| {
-            let mut b: Vec<(u32, u32)> = edges
-                .keys()
-                .filter(|&&(a, b)| !edges.contains_key(&(b, a)))
-                .copied()
-                .collect();
-            b.sort_unstable();
-            b
-        };
-        let before = boundary(&gone);
+        let Rings {
+            removed: mut before,
+            added: mut after,
+        } = rings;
+        before.sort_unstable();
         if local {
-            let after = boundary(&new_edges);
+            after.sort_unstable();
             if before != after {
                 // Only the canvas border may be cut differently (a stroke that reaches it splits
                 // its edges); there both must cover the same stretches, the same way round.
@@ -541,7 +554,7 @@ impl Canvas {
                         .mesh
                         .vertex_tri
                         .get(&v)
-                        .ok_or(CheckError::UnusedPoint(v))?,
+                        .ok_or_else(|| CheckError::UnusedPoint(v))?,
                     false,
                 ),
             };
@@ -570,14 +583,14 @@ impl Canvas {
             }
             star.clear();
             mesh.star(*g, &mut star)
-                .ok_or(CheckError::Adjacency(u64::MAX))?;
+                .ok_or_else(|| CheckError::Adjacency(u64::MAX))?;
             for t in star.iter().filter(|&&t| added_at(t).is_none()) {
-                let tri = mesh.tris.get(t).ok_or(CheckError::Adjacency(*t))?;
+                let tri = mesh.tris.get(t).ok_or_else(|| CheckError::Adjacency(*t))?;
                 let k = tri
                     .v
                     .iter()
                     .position(|x| x == g)
-                    .ok_or(CheckError::Adjacency(*t))?;
+                    .ok_or_else(|| CheckError::Adjacency(*t))?;
                 let arc = look.corner(tri.v, tri.p, k)?;
                 if arc != tri.c[k] {
                     return Err(CheckError::CornerColor {
@@ -645,31 +658,52 @@ struct Vertex<'a> {
 }
 
 /// Reads of the child's points and arcs during [`Canvas::apply`]: the delta's own data for what
-/// it changed, the parent's maps (once per point) for the rest.
+/// it changed, the parent's maps for the rest. The new points (ids `n0..n`, most of the corners
+/// of a delta's triangles) are found by their index in the delta's lists, the old points whose
+/// arcs changed in a small hash map.
 struct Lookup<'a> {
     parent: &'a Canvas,
     delta: &'a SnapshotDelta,
     n0: u32,
+    /// Where the new points' arcs start in `delta.arcs_changed` (they are its last entries).
+    new_arcs: usize,
+    /// Old points whose arcs changed -> their index in `delta.arcs_changed`.
     arcs_at: FxMap<u32, usize>,
+    /// Old points' corner data, looked up once each.
     vertices: FxMap<u32, Vertex<'a>>,
+    /// New points' corner data, by `id - n0`.
+    new_vertices: Vec<Option<Vertex<'a>>>,
     around_list: Vec<(u32, DVec2)>,
 }
 
 impl<'a> Lookup<'a> {
-    fn new(parent: &'a Canvas, delta: &'a SnapshotDelta, n0: u32) -> Lookup<'a> {
-        Lookup {
+    /// `Err` unless the delta's changed arcs end with those of every new point, in order (what
+    /// sorted, distinct ids below `n` and a child with `n` arc lists imply).
+    fn new(
+        parent: &'a Canvas,
+        delta: &'a SnapshotDelta,
+        n0: u32,
+        n: u32,
+    ) -> Result<Lookup<'a>, CheckError> {
+        let new_arcs = delta.arcs_changed.partition_point(|(id, _)| *id < n0);
+        let tail = &delta.arcs_changed[new_arcs..];
+        if tail.len() != (n - n0) as usize || tail.iter().zip(n0..).any(|((id, _), v)| *id != v) {
+            return Err(bad("the new points' arcs are not all listed".into()));
+        }
+        Ok(Lookup {
             parent,
             delta,
             n0,
-            arcs_at: delta
-                .arcs_changed
+            new_arcs,
+            arcs_at: delta.arcs_changed[..new_arcs]
                 .iter()
                 .enumerate()
                 .map(|(i, (id, _))| (*id, i))
                 .collect(),
             vertices: FxMap::default(),
+            new_vertices: vec![None; tail.len()],
             around_list: Vec::new(),
-        }
+        })
     }
 
     fn pos(&self, v: u32) -> Option<DVec2> {
@@ -684,6 +718,13 @@ impl<'a> Lookup<'a> {
     }
 
     fn arcs(&self, v: u32) -> Option<&'a ColorArcs> {
+        if v >= self.n0 {
+            return self
+                .delta
+                .arcs_changed
+                .get(self.new_arcs + (v - self.n0) as usize)
+                .map(|(_, a)| a);
+        }
         match self.arcs_at.get(&v) {
             Some(&i) => Some(&self.delta.arcs_changed[i].1),
             None => self.parent.arcs.get(&v),
@@ -691,14 +732,18 @@ impl<'a> Lookup<'a> {
     }
 
     fn vertex(&mut self, v: u32) -> Result<Vertex<'a>, CheckError> {
-        if let Some(&x) = self.vertices.get(&v) {
+        let cached = match v.checked_sub(self.n0) {
+            Some(i) => self.new_vertices.get(i as usize).copied().flatten(),
+            None => self.vertices.get(&v).copied(),
+        };
+        if let Some(x) = cached {
             return Ok(x);
         }
-        let pos = self.pos(v).ok_or(CheckError::BadPoint(v))?;
-        let arcs = self.arcs(v).ok_or(CheckError::BadPoint(v))?;
+        let pos = self.pos(v).ok_or_else(|| CheckError::BadPoint(v))?;
+        let arcs = self.arcs(v).ok_or_else(|| CheckError::BadPoint(v))?;
         let from = self.around_list.len();
         for b in arcs.keys().flatten() {
-            let q = self.pos(b).ok_or(CheckError::BadPoint(b))?;
+            let q = self.pos(b).ok_or_else(|| CheckError::BadPoint(b))?;
             self.around_list.push((b, q));
         }
         let x = Vertex {
@@ -707,7 +752,12 @@ impl<'a> Lookup<'a> {
             from,
             to: self.around_list.len(),
         };
-        self.vertices.insert(v, x);
+        match v.checked_sub(self.n0) {
+            Some(i) => self.new_vertices[i as usize] = Some(x),
+            None => {
+                self.vertices.insert(v, x);
+            }
+        }
         Ok(x)
     }
 

@@ -81,20 +81,25 @@ impl EdgeSet {
 
     /// Adds `e` (smaller id first); false if it was there already.
     pub fn insert(&mut self, (a, b): Edge) -> bool {
-        let mut ids: Vec<u32> = self
-            .by_low
-            .get(&a)
-            .map(|u| u.as_slice().to_vec())
-            .unwrap_or_default();
-        match ids.binary_search(&b) {
-            Ok(_) => false,
-            Err(i) => {
-                ids.insert(i, b);
-                self.by_low.insert(a, Uppers::of(&ids));
-                self.len += 1;
-                true
-            }
-        }
+        let ids = self.by_low.get(&a).map_or(&[][..], Uppers::as_slice);
+        let Err(i) = ids.binary_search(&b) else {
+            return false;
+        };
+        let uppers = if ids.len() < INLINE {
+            // The common case, without an allocation.
+            let mut list = [NONE; INLINE];
+            list[..i].copy_from_slice(&ids[..i]);
+            list[i] = b;
+            list[i + 1..=ids.len()].copy_from_slice(&ids[i..]);
+            Uppers::Inline(list)
+        } else {
+            let mut list = ids.to_vec();
+            list.insert(i, b);
+            Uppers::Heap(list.into())
+        };
+        self.by_low.insert(a, uppers);
+        self.len += 1;
+        true
     }
 
     /// Removes `e`; false if it was not there.

@@ -122,6 +122,13 @@ pub(crate) fn directed_edges(tris: &[(u64, Tri)]) -> Result<FxMap<(u32, u32), u6
     Ok(left_of)
 }
 
+/// The boundaries of a replaced region and of its replacement (see [`link_replacement`]).
+#[derive(Default)]
+pub(crate) struct Rings {
+    pub removed: Vec<(u32, u32)>,
+    pub added: Vec<(u32, u32)>,
+}
+
 /// Links the neighbours of `added` (triangles with their ids, whose directed edges are
 /// `left_of`), which replace the triangles `removed` of `tris` and tile the same area: across
 /// each edge lies another added triangle, or, across the removed region's ring, the removed
@@ -129,18 +136,30 @@ pub(crate) fn directed_edges(tris: &[(u64, Tri)]) -> Result<FxMap<(u32, u32), u6
 /// may split). Returns the triangles outside whose neighbour across the ring got another id,
 /// updated to point back; `Err` names one of them that is missing or lacks the ring edge (not
 /// possible when `tris` is a valid mesh).
+///
+/// With `rings`, also lists the two regions' boundaries as directed edges, unsorted: the
+/// removed triangles' edges with no removed triangle across, and the added ones' with no added
+/// triangle across (what loading compares to check the tiling).
 pub(crate) fn link_replacement(
     tris: &Dense<u64, Tri>,
     removed: &FxMap<u64, Tri>,
     left_of: &FxMap<(u32, u32), u64>,
     added: &mut [(u64, Tri)],
+    mut rings: Option<&mut Rings>,
 ) -> Result<FxMap<u64, Tri>, u64> {
     // Ring edge (as the removed region sees it) -> (removed triangle, triangle outside).
     let mut across_ring: FxMap<(u32, u32), (u64, u64)> = FxMap::default();
     for (&id, t) in removed {
         for k in 0..3 {
-            if let Some(o) = t.neighbour(k).filter(|o| !removed.contains_key(o)) {
-                across_ring.insert(t.edge(k), (id, o));
+            match t.neighbour(k) {
+                Some(o) if removed.contains_key(&o) => continue,
+                Some(o) => {
+                    across_ring.insert(t.edge(k), (id, o));
+                }
+                None => {}
+            }
+            if let Some(r) = rings.as_deref_mut() {
+                r.removed.push(t.edge(k));
             }
         }
     }
@@ -148,9 +167,14 @@ pub(crate) fn link_replacement(
     for (id, t) in added.iter_mut() {
         for k in 0..3 {
             let (a, b) = t.edge(k);
-            t.n[k] = if let Some(&m) = left_of.get(&(b, a)) {
-                m
-            } else if let Some(&(was, o)) = across_ring.get(&(a, b)) {
+            if let Some(&m) = left_of.get(&(b, a)) {
+                t.n[k] = m;
+                continue;
+            }
+            if let Some(r) = rings.as_deref_mut() {
+                r.added.push((a, b));
+            }
+            t.n[k] = if let Some(&(was, o)) = across_ring.get(&(a, b)) {
                 // An added triangle that took the removed one's id needs no write outside.
                 if was != *id {
                     let tri = match outer.entry(o) {
@@ -242,7 +266,7 @@ impl Mesh {
             .map(|(i, t)| (self.next_tri + i as u64, t))
             .collect();
         let left_of = directed_edges(&tris).ok()?;
-        link_replacement(&self.tris, &FxMap::default(), &left_of, &mut tris).ok()?;
+        link_replacement(&self.tris, &FxMap::default(), &left_of, &mut tris, None).ok()?;
         self.next_tri += tris.len() as u64;
         for (id, t) in tris {
             for v in t.v {
@@ -300,7 +324,7 @@ impl Mesh {
 
         let mut new: Vec<(u64, Tri)> = ids.iter().copied().zip(new).collect();
         let left_of = directed_edges(&new).ok()?;
-        let outer = link_replacement(&self.tris, old, &left_of, &mut new).ok()?;
+        let outer = link_replacement(&self.tris, old, &left_of, &mut new, None).ok()?;
 
         // One pass over the new triangles for both the writes and what a delta lists: a
         // triangle whose corners or colours changed is removed and added again, one whose
