@@ -477,22 +477,21 @@ impl Canvas {
             Some(&mut rings),
         )
         .map_err(CheckError::Adjacency)?;
-        // One write per changed triangle. Each list is in key order (neighbouring keys share
-        // tree nodes, and a node the first write copied is the child's own for the next).
+        // The triangle writes, each list in one pass in key order: a tree node on their paths is
+        // copied (where the parent shares it) and visited once per list, not once per write.
         let added_at = |id: u64| d.tris_added.binary_search_by_key(&id, |&(i, _)| i).ok();
-        for &id in &d.tris_removed {
-            if added_at(id).is_none() {
-                mesh.tris.remove(&id);
-            }
-        }
-        for (id, t) in added {
-            mesh.tris.insert(id, t);
-        }
+        mesh.tris.write_sorted(
+            d.tris_removed
+                .iter()
+                .filter(|&&id| added_at(id).is_none())
+                .map(|&id| (id, None)),
+        );
+        mesh.tris
+            .write_sorted(added.into_iter().map(|(id, t)| (id, Some(t))));
         let mut outer: Vec<(u64, Tri)> = outer.into_iter().collect();
         outer.sort_unstable_by_key(|w| w.0);
-        for (id, t) in outer {
-            mesh.tris.insert(id, t);
-        }
+        mesh.tris
+            .write_sorted(outer.into_iter().map(|(id, t)| (id, Some(t))));
         mesh.next_tri = d.next_tri;
         let added_corners = |id: u64| added_at(id).map(|i| d.tris_added[i].1);
 

@@ -234,6 +234,33 @@ impl<K: DenseKey, T: Clone> Dense<K, T> {
         old
     }
 
+    /// Applies `writes` in one pass: `Some` sets a key, `None` removes it. Keys must be strictly
+    /// increasing (a key out of order is written by a pass of its own, so the result is right
+    /// either way); each node on their paths is copied (where shared) and visited once, not
+    /// once per write.
+    pub fn write_sorted(&mut self, writes: impl IntoIterator<Item = (K, Option<T>)>) {
+        let mut writes = writes.into_iter().peekable();
+        while let Some(&(k, _)) = writes.peek() {
+            while k.index() >= capacity(self.depth) {
+                if let Some(root) = self.root.take() {
+                    let mut b = empty_branch();
+                    b[0] = Some(root);
+                    self.root = Some(Child::Branch(Arc::new(b)));
+                }
+                self.depth += 1;
+            }
+            let mut last = None;
+            write_in(
+                &mut self.root,
+                self.depth,
+                0,
+                &mut writes,
+                &mut self.len,
+                &mut last,
+            );
+        }
+    }
+
     /// Removes `k`, returning its value; a leaf or branch left empty is dropped.
     pub fn remove(&mut self, k: &K) -> Option<T> {
         self.get(k)?;
@@ -324,6 +351,69 @@ fn remove_in<T: Clone>(here: &mut Option<Child<T>>, i: usize, level: u32) -> Opt
         *here = None;
     }
     out
+}
+
+/// The writes of [`Dense::write_sorted`] whose keys fall in `here` (at `level`, its keys from
+/// `base`), up to the first that is not above `last` (the key written before).
+fn write_in<K: DenseKey, T: Clone>(
+    here: &mut Option<Child<T>>,
+    level: u32,
+    base: usize,
+    writes: &mut std::iter::Peekable<impl Iterator<Item = (K, Option<T>)>>,
+    len: &mut usize,
+    last: &mut Option<usize>,
+) {
+    let end = base.saturating_add(capacity(level));
+    let next_here = |writes: &mut std::iter::Peekable<_>, last: &Option<usize>| {
+        let w: Option<&(K, Option<T>)> = writes.peek();
+        w.map(|(k, _)| k.index())
+            .filter(|&i| i >= base && i < end && last.is_none_or(|l| i > l))
+    };
+    if level == 0 {
+        while let Some(i) = next_here(writes, last) {
+            let Some((_, v)) = writes.next() else { break };
+            *last = Some(i);
+            let s = i & LEAF_MASK;
+            match v {
+                Some(v) => {
+                    let node = here.get_or_insert_with(|| Child::Leaf(Arc::new(empty_leaf())));
+                    let Child::Leaf(l) = node else {
+                        unreachable!("a trie's nodes at the leaf level are leaves")
+                    };
+                    if Arc::make_mut(l)[s].replace(v).is_none() {
+                        *len += 1;
+                    }
+                }
+                None => {
+                    if let Some(Child::Leaf(l)) = here
+                        && l[s].is_some()
+                    {
+                        Arc::make_mut(l)[s] = None;
+                        *len -= 1;
+                    }
+                }
+            }
+        }
+        if let Some(Child::Leaf(l)) = here
+            && l.iter().all(Option::is_none)
+        {
+            *here = None;
+        }
+        return;
+    }
+    let node = here.get_or_insert_with(|| Child::Branch(Arc::new(empty_branch())));
+    let Child::Branch(b) = node else {
+        unreachable!("a trie's nodes above the leaf level are branches")
+    };
+    let b = Arc::make_mut(b);
+    while let Some(i) = next_here(writes, last) {
+        let s = slot(i, level - 1);
+        let child_base = base + (s << (LEAF_BITS + (level - 1) * BRANCH_BITS));
+        write_in(&mut b[s], level - 1, child_base, writes, len, last);
+    }
+    if b.iter().all(Option::is_none) {
+        *here = None;
+    }
 }
 
 /// Pushes every entry of `child` (at `level`, its keys from `base`) as made by `item`.
@@ -514,6 +604,8 @@ mod tests {
         Remove(u64),
         /// Keep a copy of the map as it is now (a snapshot that shares its nodes).
         Fork,
+        /// Several writes at once, in the given order (sorted or not).
+        Batch(Vec<(u64, Option<u32>)>, bool),
     }
 
     fn op() -> impl Strategy<Value = Op> {
@@ -525,8 +617,10 @@ mod tests {
         ];
         prop_oneof![
             6 => (key.clone(), any::<u32>()).prop_map(|(k, v)| Op::Insert(k, v)),
-            3 => key.prop_map(Op::Remove),
+            3 => key.clone().prop_map(Op::Remove),
             1 => Just(Op::Fork),
+            1 => (proptest::collection::vec((key.clone(), proptest::option::of(any::<u32>())), 0..40), any::<bool>())
+                .prop_map(|(w, sorted)| Op::Batch(w, sorted)),
         ]
     }
 
@@ -583,6 +677,19 @@ mod tests {
                         Op::Insert(k, v) => prop_assert_eq!(d.insert(k, v), m.insert(k, v)),
                         Op::Remove(k) => prop_assert_eq!(d.remove(&k), m.remove(&k)),
                         Op::Fork => forks.push((d.clone(), m.clone())),
+                        Op::Batch(mut writes, sorted) => {
+                            if sorted {
+                                writes.sort_by_key(|w| w.0);
+                                writes.dedup_by_key(|w| w.0);
+                            }
+                            for &(k, v) in &writes {
+                                match v {
+                                    Some(v) => m.insert(k, v),
+                                    None => m.remove(&k),
+                                };
+                            }
+                            d.write_sorted(writes);
+                        }
                     }
                     for k in [0, 1, 15, 16, 599, 19_999, 2_999_999] {
                         prop_assert_eq!(d.get(&k), m.get(&k));

@@ -346,8 +346,8 @@ impl Mesh {
             writes.push((id, t, kind));
         }
         writes.extend(outer.into_iter().map(|(id, t)| (id, t, Kind::Relinked)));
-        // The writes are made in key order: consecutive writes then land in the same tree
-        // nodes, which the first of them already copied. Sorted by key alone (moving the
+        // The writes are made in key order, in one pass (`Dense::write_sorted`): each tree node
+        // on their paths is copied once and visited once. Sorted by key alone (moving the
         // triangles themselves around costs more than the sort), and the delta's lists come
         // out of the same pass already sorted.
         let mut order: Vec<(u64, u32)> =
@@ -355,7 +355,7 @@ impl Mesh {
         order.sort_unstable();
         let mut changed: Vec<u64> = Vec::new();
         let mut added: Vec<(u64, [u32; 3])> = Vec::new();
-        for (id, i) in order {
+        self.tris.write_sorted(order.into_iter().map(|(id, i)| {
             let (_, t, kind) = writes[i as usize];
             if kind == Kind::Changed {
                 changed.push(id);
@@ -363,14 +363,12 @@ impl Mesh {
             if kind != Kind::Relinked {
                 added.push((id, t.v));
             }
-            self.tris.insert(id, t);
-        }
+            (id, Some(t))
+        }));
         // Gone: the spare ids left over and the changed ones.
         let mut removed: Vec<u64> = spare.clone().chain(changed).collect();
         removed.sort_unstable();
-        for id in spare {
-            self.tris.remove(&id);
-        }
+        self.tris.write_sorted(spare.map(|id| (id, None)));
         self.next_tri = next_tri;
         Some(Replaced {
             ids,
