@@ -13,6 +13,14 @@
 //! other side of its edges, so a delta cannot carry a stale cache. A triangle whose neighbours
 //! alone changed (it borders the region a stroke replaced) is not in the delta at all.
 //!
+//! Applying a delta is in two parts. `Prepared::new` reads only the parent's model (points,
+//! boundary edges, arcs): it builds and checks the child's model and the added triangles with
+//! their positions and corner colours. `Canvas::finish` reads the parent's triangulation: the
+//! removed triangles, linking, the tiling and entry checks, the triangle writes. Loading a file
+//! runs the first part on its reading thread, ahead of the thread that runs the second
+//! (`io::v2`), and `Canvas::apply_prepared` makes the first part again unless it was made from
+//! the parent's very trees (compared by pointer), so the result never depends on it.
+//!
 //! # Validation
 //! A delta read from a file may be anything, so [`Canvas::apply_delta`] checks it against the
 //! parent, locally, in time proportional to its size; if the parent satisfies every invariant of
@@ -215,11 +223,26 @@ impl Canvas {
         background: Rgba,
         delta: &SnapshotDelta,
     ) -> Result<Canvas, CheckError> {
+        Canvas::from_snapshot_prepared(size, background, delta, None)
+    }
+
+    /// [`Canvas::from_snapshot`], with the first part done ahead when `prepared` is given (see
+    /// [`Canvas::apply_prepared`]); its parent is [`Model::empty`].
+    pub(crate) fn from_snapshot_prepared(
+        size: DVec2,
+        background: Rgba,
+        delta: &SnapshotDelta,
+        prepared: Option<Prepared>,
+    ) -> Result<Canvas, CheckError> {
         let ok = |v: f64| v.is_finite() && v > 0.0 && v <= MAX_CANVAS_SIZE;
         if !ok(size.x) || !ok(size.y) || !background.is_valid() {
             return Err(CheckError::Canvas);
         }
-        let canvas = Canvas::empty(size, background).apply(delta, false)?;
+        let empty = Canvas::empty(size, background);
+        let canvas = match prepared {
+            Some(prepared) => empty.apply_ahead(delta, prepared, false)?,
+            None => empty.apply(delta, false)?,
+        };
         canvas.check()?;
         Ok(canvas)
     }
@@ -250,166 +273,75 @@ impl Canvas {
     /// persistent maps are written once per change and read only for parent data the delta does
     /// not carry; everything else goes through small local hash maps.
     fn apply(&self, d: &SnapshotDelta, local: bool) -> Result<Canvas, CheckError> {
-        let size = self.size;
+        let prepared = Prepared::new(&self.model(), d)?;
+        self.finish(d, prepared, local)
+    }
 
-        // Points.
-        let n0 = self.points.len() as u32;
-        if self.points.last_key().is_some_and(|k| k + 1 != n0) {
-            return Err(bad("the parent's point ids are not dense".into()));
+    /// [`Canvas::apply_delta`] with the part that needs only this canvas's model done already
+    /// (on another thread, while this one built the parent): the same result and the same
+    /// checks. When `prepared` was not made from this canvas's very model, it is made again.
+    pub(crate) fn apply_prepared(
+        &self,
+        d: &SnapshotDelta,
+        prepared: Prepared,
+    ) -> Result<Canvas, CheckError> {
+        self.apply_ahead(d, prepared, true)
+    }
+
+    fn apply_ahead(
+        &self,
+        d: &SnapshotDelta,
+        prepared: Prepared,
+        local: bool,
+    ) -> Result<Canvas, CheckError> {
+        let parent = &prepared.parent;
+        let same = parent.size == self.size
+            && parent.points.ptr_eq(&self.points)
+            && parent.edges.ptr_eq(&self.edges)
+            && parent.arcs.ptr_eq(&self.arcs);
+        match same {
+            true => self.finish(d, prepared, local),
+            false => self.apply(d, local),
         }
-        if u64::from(n0) + d.points_added.len() as u64 > u64::from(u32::MAX) {
-            return Err(bad("too many points".into()));
+    }
+
+    /// The model that [`Prepared::new`] reads.
+    pub(crate) fn model(&self) -> Model {
+        Model {
+            size: self.size,
+            points: self.points.clone(),
+            edges: self.edges.clone(),
+            arcs: self.arcs.clone(),
         }
-        let mut points = self.points.clone();
+    }
+
+    /// The rest of [`Canvas::apply`]: everything that reads the parent's triangulation.
+    fn finish(
+        &self,
+        d: &SnapshotDelta,
+        prepared: Prepared,
+        local: bool,
+    ) -> Result<Canvas, CheckError> {
+        let size = self.size;
+        let Prepared {
+            n0,
+            n,
+            points,
+            edges,
+            arcs,
+            keys,
+            mut added,
+            new_edges,
+            ..
+        } = prepared;
         let mut mesh = self.mesh.edited();
-        let mut keys = Vec::with_capacity(d.points_added.len());
-        for (i, &(id, p)) in d.points_added.iter().enumerate() {
-            if id != n0 + i as u32 {
-                return Err(bad(format!(
-                    "added point {id} should have id {}",
-                    n0 + i as u32
-                )));
-            }
-            if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
-                return Err(CheckError::BadPoint(id));
-            }
-            points.insert(id, p);
-            if indexed(id) {
-                keys.push((morton(p, size), id));
-            }
-        }
         // What `Mesh::add_point` does, in key order, with the duplicate test folded in.
-        keys.sort_unstable();
         for (key, id) in keys {
             if mesh.spatial.insert((key, id), ()).is_some() {
                 return Err(CheckError::DuplicatePoints);
             }
         }
-        let n = n0 + d.points_added.len() as u32;
-
-        // Boundary edges, and the boundary neighbours they add or remove at each point.
-        let mut edges = self.edges.clone();
-        // (point, its boundary neighbour, whether added): the edges' changes at each end.
-        let mut change: Vec<(u32, u32, bool)> =
-            Vec::with_capacity(2 * (d.edges_removed.len() + d.edges_added.len()));
-        strictly_increasing(
-            d.edges_removed
-                .iter()
-                .map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)),
-            "removed edges",
-        )?;
-        strictly_increasing(
-            d.edges_added
-                .iter()
-                .map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)),
-            "added edges",
-        )?;
-        for &e in &d.edges_removed {
-            if !edges.remove(&e) {
-                return Err(bad(format!(
-                    "removes boundary edge {e:?}, which the parent does not have"
-                )));
-            }
-            change.extend([(e.0, e.1, false), (e.1, e.0, false)]);
-        }
-        for &e in &d.edges_added {
-            if e.0 >= e.1 || e.1 >= n || edges.contains(&e) {
-                return Err(CheckError::BadEdge(e));
-            }
-            edges.insert(e);
-            change.extend([(e.0, e.1, true), (e.1, e.0, true)]);
-        }
-        // By point; at one neighbour a removal comes before an addition, as they are applied.
-        change.sort_unstable();
-
-        // Colour arcs.
-        strictly_increasing(
-            d.arcs_changed.iter().map(|(id, _)| u64::from(*id)),
-            "changed arcs",
-        )?;
-        let mut arcs = self.arcs.clone();
-        for (id, a) in &d.arcs_changed {
-            if *id >= n {
-                return Err(bad(format!(
-                    "changes the arcs of point {id}, which does not exist"
-                )));
-            }
-            if a.0.iter().any(|(_, c)| !c.is_valid()) {
-                return Err(CheckError::BadColor(*id));
-            }
-            arcs.insert(*id, a.clone());
-        }
-        if arcs.len() != n as usize {
-            return Err(CheckError::ArcCount {
-                points: n as usize,
-                arcs: arcs.len(),
-            });
-        }
-        let mut look = Lookup::new(self, d, n0, n)?;
-        // Points whose boundary edges changed must have had their arcs rewritten to match.
-        let mut changed: Vec<u32> = d
-            .arcs_changed
-            .iter()
-            .map(|(id, _)| *id)
-            .chain(change.iter().map(|c| c.0))
-            .collect();
-        changed.sort_unstable();
-        changed.dedup();
-        // Reused for every point: most have one or two keys, and a fresh set each cost more
-        // than the comparison.
-        let (mut expected, mut keys): (Vec<u32>, Vec<Option<u32>>) = (Vec::new(), Vec::new());
-        // Both sorted by point: `at` walks `change` alongside.
-        let mut at = 0;
-        for &g in &changed {
-            expected.clear();
-            if let Some(a) = self.arcs.get(&g) {
-                expected.extend(a.keys().flatten());
-            }
-            let from = at;
-            while change.get(at).is_some_and(|c| c.0 == g) {
-                at += 1;
-            }
-            for &(_, u, added) in &change[from..at] {
-                if added {
-                    expected.push(u);
-                } else {
-                    expected.retain(|&x| x != u);
-                }
-            }
-            expected.sort_unstable();
-            expected.dedup();
-            let a = look.arcs(g).ok_or_else(|| CheckError::BadPoint(g))?;
-            keys.clear();
-            keys.extend(a.keys());
-            keys.sort_unstable();
-            let fits = if expected.is_empty() {
-                keys == [None]
-            } else {
-                keys.len() == expected.len()
-                    && keys.iter().zip(&expected).all(|(k, &b)| *k == Some(b))
-            };
-            if !fits {
-                return Err(CheckError::ArcKeys {
-                    point: g,
-                    keys: a.keys().collect(),
-                    boundaries: expected,
-                });
-            }
-            let v = look.vertex(g)?;
-            let around = look.around(&v);
-            for (i, &(a, qa)) in around.iter().enumerate() {
-                for &(b, qb) in &around[i + 1..] {
-                    let (da, db) = (qa - v.pos, qb - v.pos);
-                    if orientation([v.pos, qa, qb]) == 0.0 && da.dot(db) > 0.0 {
-                        return Err(CheckError::EmptyArc { point: g, a, b });
-                    }
-                }
-            }
-        }
-
-        // Triangles.
-        strictly_increasing(d.tris_removed.iter().copied(), "removed triangles")?;
-        strictly_increasing(d.tris_added.iter().map(|&(id, _)| id), "added triangles")?;
+        let mut look = Lookup::new(&self.points, &self.arcs, d, n0, n)?;
         if d.next_tri < self.mesh.next_tri {
             return Err(bad(format!(
                 "next triangle id {} is below the parent's {}",
@@ -419,9 +351,6 @@ impl Canvas {
         // The removed triangles as the parent has them (with their neighbours).
         let mut removed: FxMap<u64, Tri> = FxMap::default();
         removed.reserve(d.tris_removed.len());
-        // Directed edge -> the removed triangle on its left.
-        let mut gone: FxMap<(u32, u32), u64> = FxMap::default();
-        gone.reserve(3 * d.tris_removed.len());
         for &id in &d.tris_removed {
             let t = *self.mesh.tris.get(&id).ok_or_else(|| {
                 bad(format!(
@@ -429,16 +358,8 @@ impl Canvas {
                 ))
             })?;
             removed.insert(id, t);
-            gone.extend((0..3).map(|k| (t.edge(k), id)));
         }
-        let mut added: Vec<(u64, Tri)> = Vec::with_capacity(d.tris_added.len());
-        for &(id, v) in &d.tris_added {
-            if id >= d.next_tri {
-                return Err(bad(format!(
-                    "adds triangle {id}, not below the next id {}",
-                    d.next_tri
-                )));
-            }
+        for &(id, _) in &added {
             // Ids from the parent's next one on are fresh; an older one must have been removed.
             if id < self.mesh.next_tri
                 && !removed.contains_key(&id)
@@ -446,26 +367,7 @@ impl Canvas {
             {
                 return Err(bad(format!("adds triangle {id}, which already exists")));
             }
-            let mut p = [DVec2::ZERO; 3];
-            for k in 0..3 {
-                p[k] = look
-                    .pos(v[k])
-                    .ok_or_else(|| CheckError::TriangulationPoints {
-                        tri: v[k] as usize + 1,
-                        model: n as usize,
-                    })?;
-            }
-            if p.iter().any(|q| !q.is_finite()) || orientation(p) <= 0.0 {
-                return Err(CheckError::DegenerateTriangle(v));
-            }
-            let mut c = [Rgba::TRANSPARENT; 3];
-            for (k, ck) in c.iter_mut().enumerate() {
-                *ck = look.corner(v, p, k)?;
-            }
-            added.push((id, Tri::unlinked(v, p, c)));
         }
-        let new_edges =
-            directed_edges(&added).map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
         // Neighbours, as compositing links them. Where the two regions' rings differ, the
         // tiling check below rejects the delta.
         let mut rings = Rings::default();
@@ -523,13 +425,24 @@ impl Canvas {
         }
 
         // Boundary edges whose triangles changed, or that are new, are still triangle edges.
-        for &(a, b) in gone.keys().chain(d.edges_added.iter()) {
-            if !look.arcs(a).is_some_and(|x| x.keys().any(|k| k == Some(b))) {
-                continue; // Not a boundary edge.
+        let is_boundary =
+            |a: u32, b: u32| look.arcs(a).is_some_and(|x| x.keys().any(|k| k == Some(b)));
+        let added_has =
+            |a: u32, b: u32| new_edges.contains_key(&(a, b)) || new_edges.contains_key(&(b, a));
+        // A removed triangle's edge: the parent's triangle across it is the only other one that
+        // had it, kept unless it is removed too.
+        for r in removed.values() {
+            for k in 0..3 {
+                let (a, b) = r.edge(k);
+                let kept_across = r.neighbour(k).is_some_and(|o| !removed.contains_key(&o));
+                if is_boundary(a, b) && !added_has(a, b) && !kept_across {
+                    return Err(CheckError::EdgeNotConstrained((a.min(b), a.max(b))));
+                }
             }
-            let present =
-                |e: (u32, u32)| new_edges.contains_key(&e) || self.keeps_edge(&removed, &gone, e);
-            if !present((a, b)) && !present((b, a)) {
+        }
+        for &(a, b) in &d.edges_added {
+            let kept = |e| self.keeps_edge(&removed, e);
+            if is_boundary(a, b) && !added_has(a, b) && !kept((a, b)) && !kept((b, a)) {
                 return Err(CheckError::EdgeNotConstrained((a.min(b), a.max(b))));
             }
         }
@@ -539,31 +452,37 @@ impl Canvas {
             d.vertex_tri.iter().map(|&(v, _)| u64::from(v)),
             "entry triangles",
         )?;
-        let entries: FxMap<u32, u64> = d.vertex_tri.iter().copied().collect();
-        // The corners of the removed triangles (also for the recolouring check below).
+        // Is `t` a live triangle of the child with corner `v`? `new`: a delta's entry, which
+        // (unlike the parent's) may name an untouched triangle that lacks the point.
+        let live = |v: u32, t: u64, new: bool| match added_corners(t) {
+            Some(corners) => corners.contains(&v),
+            None if removed.contains_key(&t) => false,
+            None => !new || mesh.tris.get(&t).is_some_and(|x| x.v.contains(&v)),
+        };
+        for &(v, t) in &d.vertex_tri {
+            if v >= n || !live(v, t, true) {
+                return Err(CheckError::UnusedPoint(v));
+            }
+        }
+        // Every new point has an entry (the list is sorted, so they are its last ones).
+        let new_entries = d.vertex_tri.len() - d.vertex_tri.partition_point(|e| e.0 < n0);
+        if new_entries != (n - n0) as usize {
+            let missing = (n0..n).find(|v| d.vertex_tri.binary_search_by_key(v, |e| e.0).is_err());
+            return Err(CheckError::UnusedPoint(missing.unwrap_or(n0)));
+        }
+        // The corners of the removed triangles (also for the recolouring check below): where
+        // the delta gives no new entry, the parent's must still be live.
         let in_region: FxSet<u32> = removed.values().flat_map(|t| t.v).collect();
-        let mut must = in_region.clone();
-        must.extend(n0..n);
-        must.extend(entries.keys().copied());
-        for &v in &must {
-            let (t, new) = match entries.get(&v) {
-                Some(&t) => (t, true),
-                None => (
-                    *self
-                        .mesh
-                        .vertex_tri
-                        .get(&v)
-                        .ok_or_else(|| CheckError::UnusedPoint(v))?,
-                    false,
-                ),
-            };
-            let live = match added_corners(t) {
-                Some(corners) => corners.contains(&v),
-                None if removed.contains_key(&t) => false,
-                // An untouched triangle: the parent's entry was valid; a new one must be checked.
-                None => !new || mesh.tris.get(&t).is_some_and(|x| x.v.contains(&v)),
-            };
-            if !live || v >= n {
+        for &v in &in_region {
+            if d.vertex_tri.binary_search_by_key(&v, |e| e.0).is_ok() {
+                continue;
+            }
+            let t = *self
+                .mesh
+                .vertex_tri
+                .get(&v)
+                .ok_or_else(|| CheckError::UnusedPoint(v))?;
+            if !live(v, t, false) {
                 return Err(CheckError::UnusedPoint(v));
             }
         }
@@ -613,26 +532,259 @@ impl Canvas {
     }
 }
 
+/// What applying a delta reads of the parent besides its triangulation: its size, points,
+/// boundary edges and arcs (O(1) clones).
+#[derive(Clone)]
+pub(crate) struct Model {
+    pub size: DVec2,
+    pub points: Dense<u32, DVec2>,
+    pub edges: EdgeSet,
+    pub arcs: Dense<u32, ColorArcs>,
+}
+
+impl Model {
+    /// The model of a canvas with no points (the parent of a snapshot stored whole).
+    pub(crate) fn empty(size: DVec2) -> Model {
+        Model {
+            size,
+            points: Dense::new(),
+            edges: EdgeSet::new(),
+            arcs: Dense::new(),
+        }
+    }
+}
+
+/// The first part of applying a delta, which needs only the parent's [`Model`]: the child's
+/// points, boundary edges and arcs, checked; and the added triangles with their positions and
+/// corner colours, checked for orientation. Loading makes it on the thread that decodes the
+/// file, ahead of the thread that builds the snapshots.
+pub(crate) struct Prepared {
+    parent: Model,
+    n0: u32,
+    n: u32,
+    points: Dense<u32, DVec2>,
+    edges: EdgeSet,
+    arcs: Dense<u32, ColorArcs>,
+    /// The new indexed points' spatial keys, sorted.
+    keys: Vec<(u128, u32)>,
+    /// Unlinked, with positions and corner colours.
+    added: Vec<(u64, Tri)>,
+    /// Their directed edges, each to the triangle on its left.
+    new_edges: FxMap<(u32, u32), u64>,
+}
+
+impl Prepared {
+    /// The child's model, for preparing its own children.
+    pub(crate) fn child_model(&self) -> Model {
+        Model {
+            size: self.parent.size,
+            points: self.points.clone(),
+            edges: self.edges.clone(),
+            arcs: self.arcs.clone(),
+        }
+    }
+
+    pub(crate) fn new(parent: &Model, d: &SnapshotDelta) -> Result<Prepared, CheckError> {
+        let size = parent.size;
+        let this = parent;
+
+        // Points.
+        let n0 = this.points.len() as u32;
+        if this.points.last_key().is_some_and(|k| k + 1 != n0) {
+            return Err(bad("the parent's point ids are not dense".into()));
+        }
+        if u64::from(n0) + d.points_added.len() as u64 > u64::from(u32::MAX) {
+            return Err(bad("too many points".into()));
+        }
+        let mut points = this.points.clone();
+        let mut spatial_keys = Vec::with_capacity(d.points_added.len());
+        for (i, &(id, p)) in d.points_added.iter().enumerate() {
+            if id != n0 + i as u32 {
+                return Err(bad(format!(
+                    "added point {id} should have id {}",
+                    n0 + i as u32
+                )));
+            }
+            if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
+                return Err(CheckError::BadPoint(id));
+            }
+            points.insert(id, p);
+            if indexed(id) {
+                spatial_keys.push((morton(p, size), id));
+            }
+        }
+        spatial_keys.sort_unstable();
+        let n = n0 + d.points_added.len() as u32;
+
+        // Boundary edges, and the boundary neighbours they add or remove at each point.
+        let mut edges = this.edges.clone();
+        // (point, its boundary neighbour, whether added): the edges' changes at each end.
+        let mut change: Vec<(u32, u32, bool)> =
+            Vec::with_capacity(2 * (d.edges_removed.len() + d.edges_added.len()));
+        strictly_increasing(
+            d.edges_removed
+                .iter()
+                .map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)),
+            "removed edges",
+        )?;
+        strictly_increasing(
+            d.edges_added
+                .iter()
+                .map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)),
+            "added edges",
+        )?;
+        for &e in &d.edges_removed {
+            if !edges.remove(&e) {
+                return Err(bad(format!(
+                    "removes boundary edge {e:?}, which the parent does not have"
+                )));
+            }
+            change.extend([(e.0, e.1, false), (e.1, e.0, false)]);
+        }
+        for &e in &d.edges_added {
+            if e.0 >= e.1 || e.1 >= n || edges.contains(&e) {
+                return Err(CheckError::BadEdge(e));
+            }
+            edges.insert(e);
+            change.extend([(e.0, e.1, true), (e.1, e.0, true)]);
+        }
+        // By point; at one neighbour a removal comes before an addition, as they are applied.
+        change.sort_unstable();
+
+        // Colour arcs.
+        strictly_increasing(
+            d.arcs_changed.iter().map(|(id, _)| u64::from(*id)),
+            "changed arcs",
+        )?;
+        let mut arcs = this.arcs.clone();
+        for (id, a) in &d.arcs_changed {
+            if *id >= n {
+                return Err(bad(format!(
+                    "changes the arcs of point {id}, which does not exist"
+                )));
+            }
+            if a.0.iter().any(|(_, c)| !c.is_valid()) {
+                return Err(CheckError::BadColor(*id));
+            }
+            arcs.insert(*id, a.clone());
+        }
+        if arcs.len() != n as usize {
+            return Err(CheckError::ArcCount {
+                points: n as usize,
+                arcs: arcs.len(),
+            });
+        }
+        let mut look = Lookup::new(&this.points, &this.arcs, d, n0, n)?;
+        // Points whose boundary edges changed must have had their arcs rewritten to match.
+        let mut changed: Vec<u32> = d
+            .arcs_changed
+            .iter()
+            .map(|(id, _)| *id)
+            .chain(change.iter().map(|c| c.0))
+            .collect();
+        changed.sort_unstable();
+        changed.dedup();
+        // Reused for every point: most have one or two keys, and a fresh set each cost more
+        // than the comparison.
+        let (mut expected, mut keys): (Vec<u32>, Vec<Option<u32>>) = (Vec::new(), Vec::new());
+        // Both sorted by point: `at` walks `change` alongside.
+        let mut at = 0;
+        for &g in &changed {
+            expected.clear();
+            if let Some(a) = this.arcs.get(&g) {
+                expected.extend(a.keys().flatten());
+            }
+            let from = at;
+            while change.get(at).is_some_and(|c| c.0 == g) {
+                at += 1;
+            }
+            for &(_, u, added) in &change[from..at] {
+                if added {
+                    expected.push(u);
+                } else {
+                    expected.retain(|&x| x != u);
+                }
+            }
+            expected.sort_unstable();
+            expected.dedup();
+            let a = look.arcs(g).ok_or_else(|| CheckError::BadPoint(g))?;
+            keys.clear();
+            keys.extend(a.keys());
+            keys.sort_unstable();
+            let fits = if expected.is_empty() {
+                keys == [None]
+            } else {
+                keys.len() == expected.len()
+                    && keys.iter().zip(&expected).all(|(k, &b)| *k == Some(b))
+            };
+            if !fits {
+                return Err(CheckError::ArcKeys {
+                    point: g,
+                    keys: a.keys().collect(),
+                    boundaries: expected,
+                });
+            }
+            let v = look.vertex(g)?;
+            let around = look.around(&v);
+            for (i, &(a, qa)) in around.iter().enumerate() {
+                for &(b, qb) in &around[i + 1..] {
+                    let (da, db) = (qa - v.pos, qb - v.pos);
+                    if orientation([v.pos, qa, qb]) == 0.0 && da.dot(db) > 0.0 {
+                        return Err(CheckError::EmptyArc { point: g, a, b });
+                    }
+                }
+            }
+        }
+
+        // Triangles.
+        strictly_increasing(d.tris_removed.iter().copied(), "removed triangles")?;
+        strictly_increasing(d.tris_added.iter().map(|&(id, _)| id), "added triangles")?;
+        let mut added: Vec<(u64, Tri)> = Vec::with_capacity(d.tris_added.len());
+        for &(id, v) in &d.tris_added {
+            if id >= d.next_tri {
+                return Err(bad(format!(
+                    "adds triangle {id}, not below the next id {}",
+                    d.next_tri
+                )));
+            }
+            let mut p = [DVec2::ZERO; 3];
+            for k in 0..3 {
+                p[k] = look
+                    .pos(v[k])
+                    .ok_or_else(|| CheckError::TriangulationPoints {
+                        tri: v[k] as usize + 1,
+                        model: n as usize,
+                    })?;
+            }
+            if p.iter().any(|q| !q.is_finite()) || orientation(p) <= 0.0 {
+                return Err(CheckError::DegenerateTriangle(v));
+            }
+            let mut c = [Rgba::TRANSPARENT; 3];
+            for (k, ck) in c.iter_mut().enumerate() {
+                *ck = look.corner(v, p, k)?;
+            }
+            added.push((id, Tri::unlinked(v, p, c)));
+        }
+        let new_edges =
+            directed_edges(&added).map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
+        Ok(Prepared {
+            parent: parent.clone(),
+            n0,
+            n,
+            points,
+            edges,
+            arcs,
+            keys: spatial_keys,
+            added,
+            new_edges,
+        })
+    }
+}
+
 impl Canvas {
-    /// Whether a triangle of this (parent) canvas that a delta keeps has the directed edge `e`,
-    /// given the triangles the delta removes and their directed edges.
-    fn keeps_edge(
-        &self,
-        removed: &FxMap<u64, Tri>,
-        gone: &FxMap<(u32, u32), u64>,
-        (a, b): (u32, u32),
-    ) -> bool {
-        if gone.contains_key(&(a, b)) {
-            return false; // The parent's only triangle with this edge goes.
-        }
-        if let Some(r) = gone.get(&(b, a)) {
-            // The removed triangle on the other side knows its neighbour across.
-            let r = &removed[r];
-            return r
-                .edge_index(b, a)
-                .and_then(|k| r.neighbour(k))
-                .is_some_and(|o| !removed.contains_key(&o));
-        }
+    /// Whether a triangle of this (parent) canvas that a delta keeps (is not in `removed`) has
+    /// the directed edge `e`: found by turning around its first point.
+    fn keeps_edge(&self, removed: &FxMap<u64, Tri>, (a, b): (u32, u32)) -> bool {
         let mut star = Vec::new();
         self.mesh.star(a, &mut star).is_some()
             && star.iter().any(|t| {
@@ -661,7 +813,8 @@ struct Vertex<'a> {
 /// of a delta's triangles) are found by their index in the delta's lists, the old points whose
 /// arcs changed in a small hash map.
 struct Lookup<'a> {
-    parent: &'a Canvas,
+    points: &'a Dense<u32, DVec2>,
+    arcs: &'a Dense<u32, ColorArcs>,
     delta: &'a SnapshotDelta,
     n0: u32,
     /// Where the new points' arcs start in `delta.arcs_changed` (they are its last entries).
@@ -679,7 +832,8 @@ impl<'a> Lookup<'a> {
     /// `Err` unless the delta's changed arcs end with those of every new point, in order (what
     /// sorted, distinct ids below `n` and a child with `n` arc lists imply).
     fn new(
-        parent: &'a Canvas,
+        points: &'a Dense<u32, DVec2>,
+        arcs: &'a Dense<u32, ColorArcs>,
         delta: &'a SnapshotDelta,
         n0: u32,
         n: u32,
@@ -690,7 +844,8 @@ impl<'a> Lookup<'a> {
             return Err(bad("the new points' arcs are not all listed".into()));
         }
         Ok(Lookup {
-            parent,
+            points,
+            arcs,
             delta,
             n0,
             new_arcs,
@@ -713,7 +868,7 @@ impl<'a> Lookup<'a> {
                 .get((v - self.n0) as usize)
                 .map(|&(_, p)| p);
         }
-        self.parent.points.get(&v).copied()
+        self.points.get(&v).copied()
     }
 
     fn arcs(&self, v: u32) -> Option<&'a ColorArcs> {
@@ -726,7 +881,7 @@ impl<'a> Lookup<'a> {
         }
         match self.arcs_at.get(&v) {
             Some(&i) => Some(&self.delta.arcs_changed[i].1),
-            None => self.parent.arcs.get(&v),
+            None => self.arcs.get(&v),
         }
     }
 
@@ -819,4 +974,102 @@ fn border_chain(
         }
     }
     Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stroke::{Brush, BrushKind, Sample, Stroke, View};
+
+    fn stroke(kind: BrushKind, radius: f64, color: Rgba, at: &[(f64, f64)]) -> Stroke {
+        Stroke {
+            brush: Brush {
+                kind,
+                radius,
+                color,
+            },
+            view: View {
+                center: DVec2::new(200.0, 200.0),
+                zoom: 1.0,
+                width: 400,
+                height: 400,
+            },
+            samples: at.iter().map(|&(x, y)| Sample::new(x, y)).collect(),
+        }
+    }
+
+    /// Loading prepares each delta on another thread against the parent's model as it read it;
+    /// the result must not depend on whether that model is the parent's own.
+    #[test]
+    fn a_prepared_delta_gives_the_applied_result_whatever_model_it_was_prepared_on() {
+        let red = Rgba([0.9, 0.1, 0.1, 1.0]);
+        let blue = Rgba([0.1, 0.2, 0.9, 0.6]);
+        let a = Canvas::blank(400.0, 400.0, Rgba([1.0; 4])).unwrap();
+        let b = a
+            .paint(&stroke(
+                BrushKind::Hard,
+                30.0,
+                red,
+                &[(100.0, 100.0), (300.0, 260.0)],
+            ))
+            .unwrap();
+        let c = b
+            .paint(&stroke(
+                BrushKind::Soft { hardness: 0.3 },
+                40.0,
+                blue,
+                &[(80.0, 300.0), (320.0, 120.0)],
+            ))
+            .unwrap();
+        let d = c.delta_from(&b).unwrap();
+        let applied = b.apply_delta(&d).unwrap();
+        assert!(applied.identical(&c));
+
+        // On the parent's very model: the fast path, same result.
+        let own = Prepared::new(&b.model(), &d).unwrap();
+        assert!(b.apply_prepared(&d, own).unwrap().identical(&c));
+        // On an equal model that is not the parent's trees (the parent rebuilt otherwise, say
+        // replayed): made again, same result.
+        let equal = Model {
+            size: b.size,
+            points: b.points.iter().map(|(k, &p)| (k, p)).collect(),
+            edges: b.edges.iter().collect(),
+            arcs: b.arcs.iter().map(|(k, a)| (k, a.clone())).collect(),
+        };
+        let copy = Prepared::new(&equal, &d).unwrap();
+        assert!(b.apply_prepared(&d, copy).unwrap().identical(&c));
+        // On a model that differs (an old corner of an added triangle recoloured): made again
+        // against the real parent, not finished with the wrong corner colours.
+        let n0 = b.points.len() as u32;
+        let old = d
+            .tris_added
+            .iter()
+            .flat_map(|(_, v)| *v)
+            .find(|&v| v < n0 && d.arcs_changed.binary_search_by_key(&v, |a| a.0).is_err())
+            .expect("the stroke's triangles reach old points");
+        let mut wrong = b.model();
+        let recoloured: Vec<_> = wrong.arcs[&old]
+            .0
+            .iter()
+            .map(|&(k, _)| (k, Rgba([0.0, 1.0, 0.0, 1.0])))
+            .collect();
+        wrong.arcs.insert(old, ColorArcs::new(recoloured));
+        let wrong = Prepared::new(&wrong, &d).unwrap();
+        assert!(
+            wrong
+                .added
+                .iter()
+                .any(|(_, t)| t.c.contains(&Rgba([0.0, 1.0, 0.0, 1.0])))
+        );
+        assert!(b.apply_prepared(&d, wrong).unwrap().identical(&c));
+        // The child built on the fast path holds the very trees of the model its children are
+        // prepared on, so that they take the fast path too.
+        let own = Prepared::new(&b.model(), &d).unwrap();
+        let next = own.child_model();
+        let child = b.apply_prepared(&d, own).unwrap();
+        assert!(next.points.ptr_eq(&child.points));
+        assert!(next.edges.ptr_eq(&child.edges));
+        assert!(next.arcs.ptr_eq(&child.arcs));
+        assert!(!next.points.ptr_eq(&b.points));
+    }
 }

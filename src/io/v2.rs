@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use super::container::{self, Chunk, Reader, Writer};
 use super::v0::StrokeV0;
 use super::{FileError, MAGIC};
-use crate::canvas::delta::SnapshotDelta;
+use crate::canvas::delta::{Model, Prepared, SnapshotDelta};
 use crate::canvas::{Canvas, ColorArcs};
 use crate::color::Rgba;
 use crate::history::{History, Node, SnapshotId};
@@ -396,6 +396,8 @@ struct Decoded {
     redo_child: Option<u64>,
     stroke: Option<StrokeV0>,
     body: Body,
+    /// The first part of applying the body, done on the reading thread (see [`read_chunks`]).
+    prepared: Option<Prepared>,
 }
 
 enum Body {
@@ -424,15 +426,20 @@ fn read_chunks(bytes: &[u8], out: std::sync::mpsc::SyncSender<Result<Item, Strin
             }
         }
     }
+    let mut models = Vec::new();
     for chunk in chunks {
         let item = match chunk.tag {
             container::HEAD => decode_value(&chunk).map(|head| Item::Head {
                 name: chunk.name(),
                 head,
             }),
-            container::SNAP => decode_value::<SnapV2>(&chunk).map(|s| Item::Snap {
-                name: chunk.name(),
-                snap: Box::new(decoded(s, body_bytes(chunk.payload))),
+            container::SNAP => decode_value::<SnapV2>(&chunk).map(|s| {
+                let mut snap = decoded(s, body_bytes(chunk.payload));
+                prepare_ahead(&mut models, &mut snap);
+                Item::Snap {
+                    name: chunk.name(),
+                    snap: Box::new(snap),
+                }
             }),
             _ => continue, // END, or a chunk of a later minor addition: skipped.
         };
@@ -441,6 +448,30 @@ fn read_chunks(bytes: &[u8], out: std::sync::mpsc::SyncSender<Result<Item, Strin
             return;
         }
     }
+}
+
+/// Does the first part of applying `snap`'s body (what needs only its parent's points, edges
+/// and arcs, see [`Canvas::apply_prepared`]) here, while the other thread builds the snapshots
+/// before it, and records the model it yields for the snapshot's children (`models`, by
+/// snapshot id). A snapshot whose parent's model is not known here (its body did not fit, or it
+/// is replayed) is left to the builder to apply in full; so is one the builder ends up building
+/// otherwise than from this, which it tells by the model's trees not being its parent's.
+fn prepare_ahead(models: &mut Vec<Option<Model>>, snap: &mut Decoded) {
+    let prepared = match &snap.body {
+        Body::Delta(Ok(d)) => snap
+            .parent
+            .and_then(|p| models.get(usize::try_from(p).ok()?)?.as_ref())
+            .and_then(|m| Prepared::new(m, d).ok()),
+        Body::Full {
+            size, delta: Ok(d), ..
+        } => Prepared::new(&Model::empty(*size), d).ok(),
+        _ => None,
+    };
+    // Snapshots come in id order (the builder rejects a file where they do not).
+    if u64::try_from(models.len()) == Ok(snap.id) {
+        models.push(prepared.as_ref().map(Prepared::child_model));
+    }
+    snap.prepared = prepared;
 }
 
 /// The body's bytes in a `SNAP` payload that decoded as a whole: what follows the prefix.
@@ -458,6 +489,7 @@ fn decoded(s: SnapV2, body_bytes: Option<Arc<[u8]>>) -> Decoded {
         parent: s.parent,
         redo_child: s.redo_child,
         stroke: s.stroke,
+        prepared: None,
         body: match s.body {
             BodyV2::Delta(d) => Body::Delta(d.to_delta()),
             BodyV2::Full {
@@ -576,8 +608,10 @@ fn add_snapshot(
         path: path.into(),
         reason: format!("snapshot {id}: {reason}"),
     };
-    let full = |size: DVec2, background: Rgba, delta: Result<SnapshotDelta, String>| {
-        Canvas::from_snapshot(size, background, &delta?).map_err(|e| format!("canvas invalid: {e}"))
+    let mut prepared = snap.prepared;
+    let mut full = |size: DVec2, background: Rgba, delta: Result<SnapshotDelta, String>| {
+        Canvas::from_snapshot_prepared(size, background, &delta?, prepared.take())
+            .map_err(|e| format!("canvas invalid: {e}"))
     };
     let Some(mut history) = history else {
         if snap.parent.is_some() || snap.stroke.is_some() {
@@ -618,8 +652,11 @@ fn add_snapshot(
     let base = history.canvas(parent).map_err(|e| corrupt(e.to_string()))?;
     let stored = match snap.body {
         Body::Delta(delta) => delta.and_then(|d| {
-            base.apply_delta(&d)
-                .map_err(|e| format!("delta invalid: {e}"))
+            match prepared.take() {
+                Some(p) => base.apply_prepared(&d, p),
+                None => base.apply_delta(&d),
+            }
+            .map_err(|e| format!("delta invalid: {e}"))
         }),
         Body::Full {
             size,
