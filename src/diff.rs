@@ -46,26 +46,22 @@ pub struct DiffCounts {
 /// The structural diff from `a` to `b`, skipping shared structure.
 pub fn diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
     let mut d = CanvasDiff::default();
-    for item in a.points().diff(b.points()) {
-        match item {
-            MapItem::Add(k, &p) => d.points_added.push((k, p)),
-            MapItem::Remove(k, _) => d.points_removed.push(k),
-            MapItem::Update { key, new, .. } => d.points_moved.push((key, *new)),
-        }
-    }
+    a.points().diff_each(b.points(), |item| match item {
+        MapItem::Add(k, &p) => d.points_added.push((k, p)),
+        MapItem::Remove(k, _) => d.points_removed.push(k),
+        MapItem::Update { key, new, .. } => d.points_moved.push((key, *new)),
+    });
     for item in a.edges().diff(b.edges()) {
         match item {
             SetItem::Add(e) => d.edges_added.push(e),
             SetItem::Remove(e) => d.edges_removed.push(e),
         }
     }
-    for item in a.arcs().diff(b.arcs()) {
-        match item {
-            MapItem::Add(k, v) => d.arcs_added.push((k, v.clone())),
-            MapItem::Remove(k, _) => d.arcs_removed.push(k),
-            MapItem::Update { key, new, .. } => d.arcs_changed.push((key, new.clone())),
-        }
-    }
+    a.arcs().diff_each(b.arcs(), |item| match item {
+        MapItem::Add(k, v) => d.arcs_added.push((k, v.clone())),
+        MapItem::Remove(k, _) => d.arcs_removed.push(k),
+        MapItem::Update { key, new, .. } => d.arcs_changed.push((key, new.clone())),
+    });
     d
 }
 

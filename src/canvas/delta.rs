@@ -171,8 +171,10 @@ impl Canvas {
                 }
             }
         }
-        for item in parent.mesh.tris.diff(&self.mesh.tris) {
-            match item {
+        parent
+            .mesh
+            .tris
+            .diff_each(&self.mesh.tris, |item| match item {
                 dense::DiffItem::Add(id, t) => d.tris_added.push((id, t.v)),
                 // Only its neighbours changed (one across the region's ring was replaced): they
                 // follow from the other triangles.
@@ -182,8 +184,7 @@ impl Canvas {
                     d.tris_added.push((key, new.v));
                 }
                 dense::DiffItem::Remove(id, _) => d.tris_removed.push(id),
-            }
-        }
+            });
         for item in parent.mesh.vertex_tri.diff(&self.mesh.vertex_tri) {
             match item {
                 dense::DiffItem::Add(v, &t)

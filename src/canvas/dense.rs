@@ -322,15 +322,20 @@ impl<K: DenseKey, T: Clone + PartialEq> Dense<K, T> {
     /// this costs what differs (and the leaves it lies in), not the size of the maps.
     pub fn diff<'a>(&'a self, other: &'a Dense<K, T>) -> std::vec::IntoIter<DiffItem<'a, K, T>> {
         let mut out = Vec::new();
+        self.diff_each(other, |item| out.push(item));
+        out.into_iter()
+    }
+
+    /// [`Dense::diff`], each difference handed to `f` as it is found (nothing collected).
+    pub fn diff_each<'a>(&'a self, other: &'a Dense<K, T>, mut f: impl FnMut(DiffItem<'a, K, T>)) {
         diff_levels(
             self.root.as_ref(),
             self.depth,
             other.root.as_ref(),
             other.depth,
             0,
-            &mut out,
+            &mut f,
         );
-        out.into_iter()
     }
 }
 
@@ -422,14 +427,14 @@ fn all_of<'a, K: DenseKey, T>(
     level: u32,
     base: usize,
     item: fn(K, &'a T) -> DiffItem<'a, K, T>,
-    out: &mut Vec<DiffItem<'a, K, T>>,
+    out: &mut impl FnMut(DiffItem<'a, K, T>),
 ) {
     match child {
         None => {}
         Some(Child::Leaf(l)) => {
             for (s, v) in l.iter().enumerate() {
                 if let Some(v) = v {
-                    out.push(item(K::from_index(base + s), v));
+                    out(item(K::from_index(base + s), v));
                 }
             }
         }
@@ -450,7 +455,7 @@ fn diff_levels<'a, K: DenseKey, T: PartialEq>(
     b: Option<&'a Child<T>>,
     lb: u32,
     base: usize,
-    out: &mut Vec<DiffItem<'a, K, T>>,
+    out: &mut impl FnMut(DiffItem<'a, K, T>),
 ) {
     let branch = |c: Option<&'a Child<T>>| match c {
         Some(Child::Branch(x)) => Some(&**x),
@@ -487,11 +492,9 @@ fn diff_levels<'a, K: DenseKey, T: PartialEq>(
             for s in 0..LEAF {
                 let key = K::from_index(base + s);
                 match (&x[s], &y[s]) {
-                    (Some(old), None) => out.push(DiffItem::Remove(key, old)),
-                    (None, Some(new)) => out.push(DiffItem::Add(key, new)),
-                    (Some(old), Some(new)) if old != new => {
-                        out.push(DiffItem::Update { key, old, new })
-                    }
+                    (Some(old), None) => out(DiffItem::Remove(key, old)),
+                    (None, Some(new)) => out(DiffItem::Add(key, new)),
+                    (Some(old), Some(new)) if old != new => out(DiffItem::Update { key, old, new }),
                     _ => {}
                 }
             }

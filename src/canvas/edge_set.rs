@@ -137,43 +137,41 @@ impl EdgeSet {
     /// What changed from `self` to `other`, in order; lists the two share are skipped.
     pub fn diff(&self, other: &EdgeSet) -> std::vec::IntoIter<DiffItem> {
         let mut out = Vec::new();
-        for item in self.by_low.diff(&other.by_low) {
-            match item {
-                dense::DiffItem::Add(a, u) => {
-                    out.extend(u.as_slice().iter().map(|&b| DiffItem::Add((a, b))))
-                }
-                dense::DiffItem::Remove(a, u) => {
-                    out.extend(u.as_slice().iter().map(|&b| DiffItem::Remove((a, b))))
-                }
-                dense::DiffItem::Update { key: a, old, new } => {
-                    let (mut x, mut y) = (
-                        old.as_slice().iter().peekable(),
-                        new.as_slice().iter().peekable(),
-                    );
-                    loop {
-                        match (x.peek(), y.peek()) {
-                            (Some(&&p), Some(&&q)) if p == q => {
-                                x.next();
-                                y.next();
-                            }
-                            (Some(&&p), Some(&&q)) if p < q => {
-                                out.push(DiffItem::Remove((a, p)));
-                                x.next();
-                            }
-                            (_, Some(&&q)) => {
-                                out.push(DiffItem::Add((a, q)));
-                                y.next();
-                            }
-                            (Some(&&p), None) => {
-                                out.push(DiffItem::Remove((a, p)));
-                                x.next();
-                            }
-                            (None, None) => break,
+        self.by_low.diff_each(&other.by_low, |item| match item {
+            dense::DiffItem::Add(a, u) => {
+                out.extend(u.as_slice().iter().map(|&b| DiffItem::Add((a, b))))
+            }
+            dense::DiffItem::Remove(a, u) => {
+                out.extend(u.as_slice().iter().map(|&b| DiffItem::Remove((a, b))))
+            }
+            dense::DiffItem::Update { key: a, old, new } => {
+                let (mut x, mut y) = (
+                    old.as_slice().iter().peekable(),
+                    new.as_slice().iter().peekable(),
+                );
+                loop {
+                    match (x.peek(), y.peek()) {
+                        (Some(&&p), Some(&&q)) if p == q => {
+                            x.next();
+                            y.next();
                         }
+                        (Some(&&p), Some(&&q)) if p < q => {
+                            out.push(DiffItem::Remove((a, p)));
+                            x.next();
+                        }
+                        (_, Some(&&q)) => {
+                            out.push(DiffItem::Add((a, q)));
+                            y.next();
+                        }
+                        (Some(&&p), None) => {
+                            out.push(DiffItem::Remove((a, p)));
+                            x.next();
+                        }
+                        (None, None) => break,
                     }
                 }
             }
-        }
+        });
         out.into_iter()
     }
 }
