@@ -7,6 +7,7 @@
 
 use std::sync::{Arc, Mutex, OnceLock};
 
+use crate::canvas::delta::DeltaIds;
 use crate::canvas::{Canvas, CanvasError, SnapshotDelta};
 use crate::stroke::Stroke;
 
@@ -32,25 +33,25 @@ pub struct Node {
     pub(crate) recorded: RecordedDelta,
 }
 
-/// A painted snapshot's delta, kept for the first save that encodes it; see [`Node`]. Each
-/// clone of a history holds its own (sharing the data).
+/// A painted snapshot's delta, kept for the first save that encodes it; see [`Node`]. Kept as
+/// the ids of what changed ([`DeltaIds`]: the values are in the snapshot), which keeps a long
+/// history's memory within twice its last snapshot's. Each clone of a history holds its own
+/// (sharing the data).
 #[derive(Default)]
-pub(crate) struct RecordedDelta(Mutex<Option<Arc<SnapshotDelta>>>);
+pub(crate) struct RecordedDelta(Mutex<Option<Arc<DeltaIds>>>);
 
 impl RecordedDelta {
-    /// Kept at their length, not their growth capacity: over a long session the slack made
-    /// commits 15-20% slower.
-    fn new(mut delta: SnapshotDelta) -> RecordedDelta {
-        delta.shrink_to_fit();
-        RecordedDelta(Mutex::new(Some(Arc::new(delta))))
+    fn new(delta: &SnapshotDelta) -> RecordedDelta {
+        RecordedDelta(Mutex::new(DeltaIds::of(delta).map(Arc::new)))
     }
 
-    /// The delta, once: its encoding takes its place.
-    pub(crate) fn take(&self) -> Option<Arc<SnapshotDelta>> {
-        self.0.lock().unwrap_or_else(|e| e.into_inner()).take()
+    /// The delta of `canvas` (this node's snapshot), once: its encoding takes its place.
+    pub(crate) fn take(&self, canvas: &Canvas) -> Option<SnapshotDelta> {
+        let ids = self.0.lock().unwrap_or_else(|e| e.into_inner()).take()?;
+        ids.expand(canvas)
     }
 
-    fn get(&self) -> Option<Arc<SnapshotDelta>> {
+    fn get(&self) -> Option<Arc<DeltaIds>> {
         self.0.lock().unwrap_or_else(|e| e.into_inner()).clone()
     }
 }
@@ -64,7 +65,7 @@ impl Clone for RecordedDelta {
 impl std::fmt::Debug for RecordedDelta {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self.get() {
-            Some(d) => write!(f, "RecordedDelta({} items)", d.len()),
+            Some(_) => f.write_str("RecordedDelta(kept)"),
             None => f.write_str("RecordedDelta(none)"),
         }
     }
@@ -188,7 +189,7 @@ impl History {
     pub fn paint(&mut self, stroke: Stroke) -> Result<SnapshotId, HistoryError> {
         let (canvas, delta) = self.current().paint_with_delta(&stroke)?;
         let id = self.push(canvas, Some(Arc::new(stroke)));
-        self.nodes[id as usize].recorded = RecordedDelta::new(delta);
+        self.nodes[id as usize].recorded = RecordedDelta::new(&delta);
         Ok(id)
     }
 

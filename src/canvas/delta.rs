@@ -102,6 +102,71 @@ impl SnapshotDelta {
     }
 }
 
+/// A painted snapshot's delta as the history keeps it until a save: the ids of what changed,
+/// without the values, which the snapshot itself holds (its new points' positions, its changed
+/// arcs, its added triangles' corners, its entries). A third of the memory of the delta, and
+/// [`DeltaIds::expand`] gives the delta back exactly.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(crate) struct DeltaIds {
+    /// The new points are `points.0..points.1`.
+    points: (u32, u32),
+    edges_removed: Vec<Edge>,
+    edges_added: Vec<Edge>,
+    arcs_changed: Vec<u32>,
+    tris_removed: Vec<u64>,
+    tris_added: Vec<u64>,
+    vertex_tri: Vec<u32>,
+    next_tri: u64,
+}
+
+impl DeltaIds {
+    /// `None` if `d` lists new points out of order (not a delta compositing records).
+    pub(crate) fn of(d: &SnapshotDelta) -> Option<DeltaIds> {
+        let n0 = d.points_added.first().map_or(0, |p| p.0);
+        let consecutive = d.points_added.iter().zip(n0..).all(|(p, id)| p.0 == id);
+        consecutive.then(|| DeltaIds {
+            points: (n0, n0 + d.points_added.len() as u32),
+            edges_removed: d.edges_removed.clone(),
+            edges_added: d.edges_added.clone(),
+            arcs_changed: d.arcs_changed.iter().map(|a| a.0).collect(),
+            tris_removed: d.tris_removed.clone(),
+            tris_added: d.tris_added.iter().map(|t| t.0).collect(),
+            vertex_tri: d.vertex_tri.iter().map(|e| e.0).collect(),
+            next_tri: d.next_tri,
+        })
+    }
+
+    /// The delta again, its values read from `child` (the snapshot it made); `None` if `child`
+    /// lacks one of them (it is not that snapshot).
+    pub(crate) fn expand(&self, child: &Canvas) -> Option<SnapshotDelta> {
+        let (n0, n) = self.points;
+        Some(SnapshotDelta {
+            points_added: (n0..n)
+                .map(|id| Some((id, *child.points.get(&id)?)))
+                .collect::<Option<_>>()?,
+            edges_removed: self.edges_removed.clone(),
+            edges_added: self.edges_added.clone(),
+            arcs_changed: self
+                .arcs_changed
+                .iter()
+                .map(|&id| Some((id, child.arcs.get(&id)?.clone())))
+                .collect::<Option<_>>()?,
+            tris_removed: self.tris_removed.clone(),
+            tris_added: self
+                .tris_added
+                .iter()
+                .map(|&id| Some((id, child.mesh.tris.get(&id)?.v)))
+                .collect::<Option<_>>()?,
+            vertex_tri: self
+                .vertex_tri
+                .iter()
+                .map(|&v| Some((v, *child.mesh.vertex_tri.get(&v)?)))
+                .collect::<Option<_>>()?,
+            next_tri: self.next_tri,
+        })
+    }
+}
+
 /// Why [`Canvas::delta_from`] cannot express a child as a delta of a parent.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum DeltaError {
@@ -997,6 +1062,30 @@ mod tests {
             },
             samples: at.iter().map(|&(x, y)| Sample::new(x, y)).collect(),
         }
+    }
+
+    /// The history keeps a painted delta as ids only; expanded on the snapshot it made, it is
+    /// the delta again, and on another snapshot it is not (or not at all).
+    #[test]
+    fn a_delta_kept_as_ids_expands_to_itself() {
+        let red = Rgba([0.9, 0.1, 0.1, 1.0]);
+        let a = Canvas::blank(400.0, 400.0, Rgba([1.0; 4])).unwrap();
+        let hard = stroke(
+            BrushKind::Hard,
+            30.0,
+            red,
+            &[(100.0, 100.0), (300.0, 260.0)],
+        );
+        let (b, d) = a.paint_with_delta(&hard).unwrap();
+        let soft = BrushKind::Soft { hardness: 0.5 };
+        let (c, e) = b
+            .paint_with_delta(&stroke(soft, 25.0, red, &[(90.0, 260.0), (280.0, 110.0)]))
+            .unwrap();
+        for (delta, child) in [(&d, &b), (&e, &c)] {
+            let ids = DeltaIds::of(delta).unwrap();
+            assert_eq!(ids.expand(child).as_ref(), Some(delta));
+        }
+        assert_ne!(DeltaIds::of(&e).unwrap().expand(&b).as_ref(), Some(&e));
     }
 
     /// Loading prepares each delta on another thread against the parent's model as it read it;

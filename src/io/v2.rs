@@ -278,7 +278,7 @@ fn encode_value(value: &impl Serialize) -> Vec<u8> {
 /// a delta that does not apply when loading falls back to replaying the stroke, which the
 /// pipeline does deterministically.
 fn body(history: &History, node: &Node) -> BodyV2 {
-    if let Some(delta) = node.recorded.take() {
+    if let Some(delta) = node.recorded.take(&node.canvas) {
         // Recorded by compositing when the snapshot was painted on its parent: no diff needed.
         return BodyV2::Delta(DeltaV2::of(&delta));
     }
