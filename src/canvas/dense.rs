@@ -20,11 +20,14 @@ use std::fmt;
 use std::sync::Arc;
 
 const LEAF_BITS: u32 = 4;
-const BRANCH_BITS: u32 = 5;
+const BRANCH_BITS: u32 = 4;
 /// Slots per leaf. Sixteen, as `imbl`'s B-tree nodes: a write into a snapshot's shared leaf
 /// copies the whole leaf, so larger leaves would make each stroke's history cost more memory.
 pub const LEAF: usize = 1 << LEAF_BITS;
-/// Children per branch.
+/// Children per branch. Sixteen rather than 32: a stroke's writes copy the branch above each
+/// leaf they copy, and with 32 children those copies were 24 MB of the 1000-stroke history's
+/// 313 (massif); the tries are no deeper for the benchmark's 600,000 triangles, and commits
+/// and loading took the same time.
 pub const BRANCH: usize = 1 << BRANCH_BITS;
 const LEAF_MASK: usize = LEAF - 1;
 const BRANCH_MASK: usize = BRANCH - 1;

@@ -40,7 +40,7 @@ use imbl::OrdMap;
 use super::Edge;
 use super::dense::Dense;
 use super::edge_set::EdgeSet;
-use super::fxhash::FxMap;
+use super::fxhash::{FxMap, FxSet};
 use super::triangulation::{RenderTri, barycentric, segments_cross};
 use crate::color::Rgba;
 
@@ -308,7 +308,30 @@ impl Mesh {
             .iter()
             .map(|t| by_corners.remove(&canonical(t.v)))
             .collect();
-        let mut spare: Vec<u64> = by_corners.into_values().collect();
+        // A new triangle on the region's ring takes the id of the old one that had the same
+        // ring edge, where that one is spare: the triangle outside then still names its
+        // neighbour right and is not written (each write copies a tree leaf that the history
+        // keeps). The rest take the spare ids in order, then fresh ones.
+        let mut ring_owner: FxMap<(u32, u32), u64> = FxMap::default();
+        for &id in by_corners.values() {
+            let t = &old[&id];
+            for k in 0..3 {
+                if t.neighbour(k).is_some_and(|o| !old.contains_key(&o)) {
+                    ring_owner.insert(t.edge(k), id);
+                }
+            }
+        }
+        let mut free: FxSet<u64> = by_corners.values().copied().collect();
+        let mut kept = kept;
+        for (slot, t) in kept.iter_mut().zip(&new) {
+            if slot.is_none() {
+                *slot = (0..3)
+                    .filter_map(|k| ring_owner.get(&t.edge(k)))
+                    .copied()
+                    .find(|id| free.remove(id));
+            }
+        }
+        let mut spare: Vec<u64> = free.into_iter().collect();
         spare.sort_unstable();
         let mut spare = spare.into_iter();
         let mut next_tri = self.next_tri;
