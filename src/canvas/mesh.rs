@@ -294,8 +294,9 @@ impl Mesh {
     /// into these persistent maps copies a path of tree nodes, so skipping the unchanged ones is
     /// most of the cost of a large stroke. The other new triangles take the remaining old ids
     /// first (they sit where the stroke is, so the nodes they copy are ones the stroke had to
-    /// touch anyway), then fresh ones. The triangles just outside the region are rewritten only
-    /// where their neighbour across the region's ring got another id.
+    /// touch anyway), a triangle on the region's ring preferably the id of the old one across
+    /// from the same outside neighbour, then fresh ones. The triangles just outside the region
+    /// are rewritten only where their neighbour across the region's ring got another id.
     pub(crate) fn replace(&mut self, old: &FxMap<u64, Tri>, new: Vec<Tri>) -> Option<Replaced> {
         // Corners rotated so the smallest id comes first (orientation kept).
         let canonical = |v: [u32; 3]| {
