@@ -354,6 +354,8 @@ impl Canvas {
         self.apply_ahead(d, prepared, true)
     }
 
+    /// `finish` with `prepared` when it was made from this canvas's own trees, else the whole
+    /// of `apply`.
     fn apply_ahead(
         &self,
         d: &SnapshotDelta,
@@ -650,19 +652,20 @@ impl Prepared {
         }
     }
 
+    /// The first part of applying `d` to a canvas whose model is `parent`; its errors are those
+    /// of [`Canvas::apply_delta`] for the checks it makes.
     pub(crate) fn new(parent: &Model, d: &SnapshotDelta) -> Result<Prepared, CheckError> {
         let size = parent.size;
-        let this = parent;
 
         // Points.
-        let n0 = this.points.len() as u32;
-        if this.points.last_key().is_some_and(|k| k + 1 != n0) {
+        let n0 = parent.points.len() as u32;
+        if parent.points.last_key().is_some_and(|k| k + 1 != n0) {
             return Err(bad("the parent's point ids are not dense".into()));
         }
         if u64::from(n0) + d.points_added.len() as u64 > u64::from(u32::MAX) {
             return Err(bad("too many points".into()));
         }
-        let mut points = this.points.clone();
+        let mut points = parent.points.clone();
         let mut spatial_keys = Vec::with_capacity(d.points_added.len());
         for (i, &(id, p)) in d.points_added.iter().enumerate() {
             if id != n0 + i as u32 {
@@ -683,7 +686,7 @@ impl Prepared {
         let n = n0 + d.points_added.len() as u32;
 
         // Boundary edges, and the boundary neighbours they add or remove at each point.
-        let mut edges = this.edges.clone();
+        let mut edges = parent.edges.clone();
         // (point, its boundary neighbour, whether added): the edges' changes at each end.
         let mut change: Vec<(u32, u32, bool)> =
             Vec::with_capacity(2 * (d.edges_removed.len() + d.edges_added.len()));
@@ -722,7 +725,7 @@ impl Prepared {
             d.arcs_changed.iter().map(|(id, _)| u64::from(*id)),
             "changed arcs",
         )?;
-        let mut arcs = this.arcs.clone();
+        let mut arcs = parent.arcs.clone();
         for (id, a) in &d.arcs_changed {
             if *id >= n {
                 return Err(bad(format!(
@@ -740,7 +743,7 @@ impl Prepared {
                 arcs: arcs.len(),
             });
         }
-        let mut look = Lookup::new(&this.points, &this.arcs, d, n0, n)?;
+        let mut look = Lookup::new(&parent.points, &parent.arcs, d, n0, n)?;
         // Points whose boundary edges changed must have had their arcs rewritten to match.
         let mut changed: Vec<u32> = d
             .arcs_changed
@@ -757,7 +760,7 @@ impl Prepared {
         let mut at = 0;
         for &g in &changed {
             expected.clear();
-            if let Some(a) = this.arcs.get(&g) {
+            if let Some(a) = parent.arcs.get(&g) {
                 expected.extend(a.keys().flatten());
             }
             let from = at;
