@@ -91,11 +91,11 @@ fn empty_branch<T>() -> Branch<T> {
     std::array::from_fn(|_| None)
 }
 
-/// The number of keys a trie of `depth` branch levels holds.
-fn capacity(depth: u32) -> usize {
-    1usize
-        .checked_shl(LEAF_BITS + depth * BRANCH_BITS)
-        .unwrap_or(usize::MAX)
+/// Whether key `i` is among those a node at `level` (0: a leaf) with first key `base` holds:
+/// the same bits above the node's span (every key, for a span of the whole word).
+fn within(i: usize, base: usize, level: u32) -> bool {
+    let span = LEAF_BITS + level * BRANCH_BITS;
+    span >= usize::BITS || i >> span == base >> span
 }
 
 /// The slot of key `i` in a branch whose children are at `level` (0: leaves).
@@ -157,7 +157,7 @@ impl<K: DenseKey, T: Clone> Dense<K, T> {
 
     pub fn get(&self, k: &K) -> Option<&T> {
         let i = k.index();
-        if i >= capacity(self.depth) {
+        if !within(i, 0, self.depth) {
             return None;
         }
         let mut child = self.root.as_ref()?;
@@ -208,7 +208,7 @@ impl<K: DenseKey, T: Clone> Dense<K, T> {
     /// Sets `k` to `v`, returning the value it replaced.
     pub fn insert(&mut self, k: K, v: T) -> Option<T> {
         let i = k.index();
-        while i >= capacity(self.depth) {
+        while !within(i, 0, self.depth) {
             if let Some(root) = self.root.take() {
                 let mut b = empty_branch();
                 b[0] = Some(root);
@@ -244,7 +244,7 @@ impl<K: DenseKey, T: Clone> Dense<K, T> {
     pub fn write_sorted(&mut self, writes: impl IntoIterator<Item = (K, Option<T>)>) {
         let mut writes = writes.into_iter().peekable();
         while let Some(&(k, _)) = writes.peek() {
-            while k.index() >= capacity(self.depth) {
+            while !within(k.index(), 0, self.depth) {
                 if let Some(root) = self.root.take() {
                     let mut b = empty_branch();
                     b[0] = Some(root);
@@ -371,11 +371,10 @@ fn write_in<K: DenseKey, T: Clone>(
     len: &mut usize,
     last: &mut Option<usize>,
 ) {
-    let end = base.saturating_add(capacity(level));
     let next_here = |writes: &mut std::iter::Peekable<_>, last: &Option<usize>| {
         let w: Option<&(K, Option<T>)> = writes.peek();
         w.map(|(k, _)| k.index())
-            .filter(|&i| i >= base && i < end && last.is_none_or(|l| i > l))
+            .filter(|&i| within(i, base, level) && last.is_none_or(|l| i > l))
     };
     if level == 0 {
         while let Some(i) = next_here(writes, last) {
@@ -730,6 +729,46 @@ mod tests {
                 old: &500,
                 new: &7
             }]
+        );
+    }
+
+    /// A file may name any id: the trie grows as deep as a key needs (15 levels for 64 bits)
+    /// without a shift overflowing.
+    #[test]
+    fn keys_up_to_the_largest_u64_work() {
+        let keys = [
+            0,
+            17,
+            1 << 40,
+            1 << 62,
+            (1 << 63) + 5,
+            u64::MAX - 1,
+            u64::MAX,
+        ];
+        let mut a: Dense<u64, u64> = Dense::new();
+        let empty = a.clone();
+        for (i, &k) in keys.iter().enumerate() {
+            assert_eq!(a.insert(k, i as u64), None);
+        }
+        for (i, &k) in keys.iter().enumerate() {
+            assert_eq!(a.get(&k), Some(&(i as u64)));
+        }
+        assert_eq!(a.keys().collect::<Vec<_>>(), keys);
+        assert_eq!(a.last_key(), Some(u64::MAX));
+        assert_eq!(empty.diff(&a).count(), keys.len());
+        let mut b = a.clone();
+        b.write_sorted([(1 << 62, None), (u64::MAX, Some(9))]);
+        let d: Vec<_> = a.diff(&b).collect();
+        assert_eq!(
+            d,
+            vec![
+                DiffItem::Remove(1 << 62, &3),
+                DiffItem::Update {
+                    key: u64::MAX,
+                    old: &6,
+                    new: &9
+                }
+            ]
         );
     }
 
