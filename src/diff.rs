@@ -1,8 +1,8 @@
 //! Diffs between two versions of a painting: what was added, removed and changed, and where.
 //!
-//! [`diff`] walks the persistent maps of two snapshots with their `diff` (the dense tries' and
-//! `imbl`'s for the boundary edges), which skips every subtree the two share, so two snapshots of one history cost time in proportion to what
-//! differs, not to the canvas. [`naive_diff`] compares everything; tests check the two agree and
+//! [`diff`] walks the persistent maps of two snapshots with their `diff` (the dense tries',
+//! the boundary edges' trie by lower end included), which skips every subtree the two share,
+//! so two snapshots of one history cost time in proportion to what differs, not to the canvas. [`naive_diff`] compares everything; tests check the two agree and
 //! that [`CanvasDiff::apply`] turns `a` into `b` exactly.
 //!
 //! Point ids are per history: in two branches the same id may name different points. A point

@@ -2,7 +2,7 @@
 //! value.
 //!
 //! A [`Canvas`] is cheap to clone (O(1): persistent collections, [`dense`] tries for everything
-//! keyed by id and an `imbl` set for the boundary edges, and a shared cached
+//! keyed by id and an [`edge_set`] trie for the boundary edges, and a shared cached
 //! triangulation) and [`Canvas::paint`] returns a new canvas, leaving the old one untouched.
 //!
 //! * **Points** have stable ids `0, 1, 2, ...` in creation order; a point never moves and is
