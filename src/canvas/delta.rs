@@ -138,29 +138,32 @@ impl DeltaIds {
 
     /// The delta again, its values read from `child` (the snapshot it made); `None` if `child`
     /// lacks one of them (it is not that snapshot).
+    /// Every list is sorted, so each is read through a [`Dense::cursor`].
     pub(crate) fn expand(&self, child: &Canvas) -> Option<SnapshotDelta> {
         let (n0, n) = self.points;
+        let (mut points, mut arcs) = (child.points.cursor(), child.arcs.cursor());
+        let (mut tris, mut entries) = (child.mesh.tris.cursor(), child.mesh.vertex_tri.cursor());
         Some(SnapshotDelta {
             points_added: (n0..n)
-                .map(|id| Some((id, *child.points.get(&id)?)))
+                .map(|id| Some((id, *points.get(&id)?)))
                 .collect::<Option<_>>()?,
             edges_removed: self.edges_removed.clone(),
             edges_added: self.edges_added.clone(),
             arcs_changed: self
                 .arcs_changed
                 .iter()
-                .map(|&id| Some((id, child.arcs.get(&id)?.clone())))
+                .map(|&id| Some((id, arcs.get(&id)?.clone())))
                 .collect::<Option<_>>()?,
             tris_removed: self.tris_removed.clone(),
             tris_added: self
                 .tris_added
                 .iter()
-                .map(|&id| Some((id, child.mesh.tris.get(&id)?.v)))
+                .map(|&id| Some((id, tris.get(&id)?.v)))
                 .collect::<Option<_>>()?,
             vertex_tri: self
                 .vertex_tri
                 .iter()
-                .map(|&v| Some((v, *child.mesh.vertex_tri.get(&v)?)))
+                .map(|&v| Some((v, *entries.get(&v)?)))
                 .collect::<Option<_>>()?,
             next_tri: self.next_tri,
         })
@@ -419,8 +422,9 @@ impl Canvas {
         // The removed triangles as the parent has them (with their neighbours).
         let mut removed: FxMap<u64, Tri> = FxMap::default();
         removed.reserve(d.tris_removed.len());
+        let mut parent_tris = self.mesh.tris.cursor();
         for &id in &d.tris_removed {
-            let t = *self.mesh.tris.get(&id).ok_or_else(|| {
+            let t = *parent_tris.get(&id).ok_or_else(|| {
                 bad(format!(
                     "removes triangle {id}, which the parent does not have"
                 ))

@@ -173,6 +173,33 @@ impl<K: DenseKey, T: Clone> Dense<K, T> {
         }
     }
 
+    /// A reader that keeps the leaf of its last lookup, so that lookups of nearby keys (a sorted
+    /// list of ids, a run of new ones) descend the trie once per leaf rather than once per key.
+    pub fn cursor(&self) -> Cursor<'_, K, T> {
+        Cursor {
+            map: self,
+            leaf: None,
+        }
+    }
+
+    /// The leaf that holds key `i`, if any, with its first key.
+    fn leaf_of(&self, i: usize) -> Option<(usize, &Leaf<T>)> {
+        if !within(i, 0, self.depth) {
+            return None;
+        }
+        let mut child = self.root.as_ref()?;
+        let mut level = self.depth;
+        loop {
+            match child {
+                Child::Branch(b) => {
+                    level -= 1;
+                    child = b[slot(i, level)].as_ref()?;
+                }
+                Child::Leaf(l) => return Some((i & !LEAF_MASK, &**l)),
+            }
+        }
+    }
+
     /// Whether the two are the very same tree (a clone not written since), not merely equal.
     pub fn ptr_eq(&self, other: &Dense<K, T>) -> bool {
         self.depth == other.depth
@@ -511,6 +538,28 @@ fn diff_levels<'a, K: DenseKey, T: PartialEq>(
     }
 }
 
+/// Lookups that reuse the last leaf (see [`Dense::cursor`]).
+pub struct Cursor<'a, K, T> {
+    map: &'a Dense<K, T>,
+    leaf: Option<(usize, &'a Leaf<T>)>,
+}
+
+impl<'a, K: DenseKey, T: Clone> Cursor<'a, K, T> {
+    /// What [`Dense::get`] gives.
+    pub fn get(&mut self, k: &K) -> Option<&'a T> {
+        let i = k.index();
+        let leaf = match self.leaf {
+            Some((base, l)) if i & !LEAF_MASK == base => l,
+            _ => {
+                let (base, l) = self.map.leaf_of(i)?;
+                self.leaf = Some((base, l));
+                l
+            }
+        };
+        leaf[i & LEAF_MASK].as_ref()
+    }
+}
+
 /// The entries of a [`Dense`] map in key order.
 pub struct Iter<'a, K, T> {
     /// Branches being walked: (children, next slot, first key, the children's level).
@@ -696,8 +745,10 @@ mod tests {
                             d.write_sorted(writes);
                         }
                     }
-                    for k in [0, 1, 15, 16, 599, 19_999, 2_999_999] {
+                    let mut cursor = d.cursor();
+                    for k in [0, 1, 15, 16, 17, 599, 598, 19_999, 2_999_999, 3, 4] {
                         prop_assert_eq!(d.get(&k), m.get(&k));
+                        prop_assert_eq!(cursor.get(&k), m.get(&k));
                     }
                 }
                 assert_same(&d, &m);
