@@ -89,17 +89,6 @@ impl SnapshotDelta {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
-
-    /// Drops every list's spare capacity, for a delta that is kept.
-    pub fn shrink_to_fit(&mut self) {
-        self.points_added.shrink_to_fit();
-        self.edges_removed.shrink_to_fit();
-        self.edges_added.shrink_to_fit();
-        self.arcs_changed.shrink_to_fit();
-        self.tris_removed.shrink_to_fit();
-        self.tris_added.shrink_to_fit();
-        self.vertex_tri.shrink_to_fit();
-    }
 }
 
 /// A painted snapshot's delta as the history keeps it until a save: the ids of what changed,
@@ -307,11 +296,7 @@ impl Canvas {
         if !ok(size.x) || !ok(size.y) || !background.is_valid() {
             return Err(CheckError::Canvas);
         }
-        let empty = Canvas::empty(size, background);
-        let canvas = match prepared {
-            Some(prepared) => empty.apply_ahead(delta, prepared, false)?,
-            None => empty.apply(delta, false)?,
-        };
+        let canvas = Canvas::empty(size, background).apply_ahead(delta, prepared, false)?;
         canvas.check()?;
         Ok(canvas)
     }
@@ -348,11 +333,12 @@ impl Canvas {
 
     /// [`Canvas::apply_delta`] with the part that needs only this canvas's model done already
     /// (on another thread, while this one built the parent): the same result and the same
-    /// checks. When `prepared` was not made from this canvas's very model, it is made again.
+    /// checks. When `prepared` was not made from this canvas's very model (or is `None`), it is
+    /// made again.
     pub(crate) fn apply_prepared(
         &self,
         d: &SnapshotDelta,
-        prepared: Prepared,
+        prepared: Option<Prepared>,
     ) -> Result<Canvas, CheckError> {
         self.apply_ahead(d, prepared, true)
     }
@@ -362,17 +348,18 @@ impl Canvas {
     fn apply_ahead(
         &self,
         d: &SnapshotDelta,
-        prepared: Prepared,
+        prepared: Option<Prepared>,
         local: bool,
     ) -> Result<Canvas, CheckError> {
-        let parent = &prepared.parent;
-        let same = parent.size == self.size
-            && parent.points.ptr_eq(&self.points)
-            && parent.edges.ptr_eq(&self.edges)
-            && parent.arcs.ptr_eq(&self.arcs);
-        match same {
-            true => self.finish(d, prepared, local),
-            false => self.apply(d, local),
+        let ours = |p: &Prepared| {
+            p.parent.size == self.size
+                && p.parent.points.ptr_eq(&self.points)
+                && p.parent.edges.ptr_eq(&self.edges)
+                && p.parent.arcs.ptr_eq(&self.arcs)
+        };
+        match prepared.filter(ours) {
+            Some(prepared) => self.finish(d, prepared, local),
+            None => self.apply(d, local),
         }
     }
 
@@ -1124,7 +1111,7 @@ mod tests {
 
         // On the parent's very model: the fast path, same result.
         let own = Prepared::new(&b.model(), &d).unwrap();
-        assert!(b.apply_prepared(&d, own).unwrap().identical(&c));
+        assert!(b.apply_prepared(&d, Some(own)).unwrap().identical(&c));
         // On an equal model that is not the parent's trees (the parent rebuilt otherwise, say
         // replayed): made again, same result.
         let equal = Model {
@@ -1134,7 +1121,7 @@ mod tests {
             arcs: b.arcs.iter().map(|(k, a)| (k, a.clone())).collect(),
         };
         let copy = Prepared::new(&equal, &d).unwrap();
-        assert!(b.apply_prepared(&d, copy).unwrap().identical(&c));
+        assert!(b.apply_prepared(&d, Some(copy)).unwrap().identical(&c));
         // On a model that differs (an old corner of an added triangle recoloured): made again
         // against the real parent, not finished with the wrong corner colours.
         let n0 = b.points.len() as u32;
@@ -1158,12 +1145,12 @@ mod tests {
                 .iter()
                 .any(|(_, t)| t.c.contains(&Rgba([0.0, 1.0, 0.0, 1.0])))
         );
-        assert!(b.apply_prepared(&d, wrong).unwrap().identical(&c));
+        assert!(b.apply_prepared(&d, Some(wrong)).unwrap().identical(&c));
         // The child built on the fast path holds the very trees of the model its children are
         // prepared on, so that they take the fast path too.
         let own = Prepared::new(&b.model(), &d).unwrap();
         let next = own.child_model();
-        let child = b.apply_prepared(&d, own).unwrap();
+        let child = b.apply_prepared(&d, Some(own)).unwrap();
         assert!(next.points.ptr_eq(&child.points));
         assert!(next.edges.ptr_eq(&child.edges));
         assert!(next.arcs.ptr_eq(&child.arcs));

@@ -155,22 +155,10 @@ impl<K: DenseKey, T: Clone> Dense<K, T> {
         self.len == 0
     }
 
+    #[inline]
     pub fn get(&self, k: &K) -> Option<&T> {
         let i = k.index();
-        if !within(i, 0, self.depth) {
-            return None;
-        }
-        let mut child = self.root.as_ref()?;
-        let mut level = self.depth;
-        loop {
-            match child {
-                Child::Branch(b) => {
-                    level -= 1;
-                    child = b[slot(i, level)].as_ref()?;
-                }
-                Child::Leaf(l) => return l[i & LEAF_MASK].as_ref(),
-            }
-        }
+        self.leaf_of(i)?.1[i & LEAF_MASK].as_ref()
     }
 
     /// A reader that keeps the leaf of its last lookup, so that lookups of nearby keys (a sorted
@@ -183,6 +171,7 @@ impl<K: DenseKey, T: Clone> Dense<K, T> {
     }
 
     /// The leaf that holds key `i`, if any, with its first key.
+    #[inline]
     fn leaf_of(&self, i: usize) -> Option<(usize, &Leaf<T>)> {
         if !within(i, 0, self.depth) {
             return None;
@@ -235,14 +224,7 @@ impl<K: DenseKey, T: Clone> Dense<K, T> {
     /// Sets `k` to `v`, returning the value it replaced.
     pub fn insert(&mut self, k: K, v: T) -> Option<T> {
         let i = k.index();
-        while !within(i, 0, self.depth) {
-            if let Some(root) = self.root.take() {
-                let mut b = empty_branch();
-                b[0] = Some(root);
-                self.root = Some(Child::Branch(Arc::new(b)));
-            }
-            self.depth += 1;
-        }
+        self.grow_to(i);
         let mut here = &mut self.root;
         let mut level = self.depth;
         while level > 0 {
@@ -271,14 +253,7 @@ impl<K: DenseKey, T: Clone> Dense<K, T> {
     pub fn write_sorted(&mut self, writes: impl IntoIterator<Item = (K, Option<T>)>) {
         let mut writes = writes.into_iter().peekable();
         while let Some(&(k, _)) = writes.peek() {
-            while !within(k.index(), 0, self.depth) {
-                if let Some(root) = self.root.take() {
-                    let mut b = empty_branch();
-                    b[0] = Some(root);
-                    self.root = Some(Child::Branch(Arc::new(b)));
-                }
-                self.depth += 1;
-            }
+            self.grow_to(k.index());
             let mut last = None;
             write_in(
                 &mut self.root,
@@ -291,14 +266,23 @@ impl<K: DenseKey, T: Clone> Dense<K, T> {
         }
     }
 
+    /// Adds levels above the root until key `i` fits.
+    fn grow_to(&mut self, i: usize) {
+        while !within(i, 0, self.depth) {
+            if let Some(root) = self.root.take() {
+                let mut b = empty_branch();
+                b[0] = Some(root);
+                self.root = Some(Child::Branch(Arc::new(b)));
+            }
+            self.depth += 1;
+        }
+    }
+
     /// Removes `k`, returning its value; a leaf or branch left empty is dropped.
     pub fn remove(&mut self, k: &K) -> Option<T> {
-        self.get(k)?;
-        let out = remove_in(&mut self.root, k.index(), self.depth);
-        if out.is_some() {
-            self.len -= 1;
-        }
-        out
+        let old = self.get(k)?.clone();
+        self.write_sorted([(*k, None)]);
+        Some(old)
     }
 
     /// Every entry in key order.
@@ -367,25 +351,6 @@ impl<K: DenseKey, T: Clone + PartialEq> Dense<K, T> {
             &mut f,
         );
     }
-}
-
-fn remove_in<T: Clone>(here: &mut Option<Child<T>>, i: usize, level: u32) -> Option<T> {
-    let (out, empty) = match here.as_mut()? {
-        Child::Leaf(l) => {
-            let l = Arc::make_mut(l);
-            let out = l[i & LEAF_MASK].take();
-            (out, l.iter().all(Option::is_none))
-        }
-        Child::Branch(b) => {
-            let b = Arc::make_mut(b);
-            let out = remove_in(&mut b[slot(i, level - 1)], i, level - 1);
-            (out, b.iter().all(Option::is_none))
-        }
-    };
-    if empty {
-        *here = None;
-    }
-    out
 }
 
 /// The writes of [`Dense::write_sorted`] whose keys fall in `here` (at `level`, its keys from

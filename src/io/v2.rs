@@ -652,11 +652,8 @@ fn add_snapshot(
     let base = history.canvas(parent).map_err(|e| corrupt(e.to_string()))?;
     let stored = match snap.body {
         Body::Delta(delta) => delta.and_then(|d| {
-            match prepared.take() {
-                Some(p) => base.apply_prepared(&d, p),
-                None => base.apply_delta(&d),
-            }
-            .map_err(|e| format!("delta invalid: {e}"))
+            base.apply_prepared(&d, prepared.take())
+                .map_err(|e| format!("delta invalid: {e}"))
         }),
         Body::Full {
             size,
