@@ -384,9 +384,13 @@ impl Canvas {
         let Prepared {
             n0,
             n,
-            points,
-            edges,
-            arcs,
+            child:
+                Model {
+                    points,
+                    edges,
+                    arcs,
+                    ..
+                },
             keys,
             mut added,
             new_edges,
@@ -621,9 +625,8 @@ pub(crate) struct Prepared {
     parent: Model,
     n0: u32,
     n: u32,
-    points: Dense<u32, DVec2>,
-    edges: EdgeSet,
-    arcs: Dense<u32, ColorArcs>,
+    /// The child's points, boundary edges and arcs.
+    child: Model,
     /// The new indexed points' spatial keys, sorted.
     keys: Vec<(u128, u32)>,
     /// Unlinked, with positions and corner colours.
@@ -635,12 +638,7 @@ pub(crate) struct Prepared {
 impl Prepared {
     /// The child's model, for preparing its own children.
     pub(crate) fn child_model(&self) -> Model {
-        Model {
-            size: self.parent.size,
-            points: self.points.clone(),
-            edges: self.edges.clone(),
-            arcs: self.arcs.clone(),
-        }
+        self.child.clone()
     }
 
     /// The first part of applying `d` to a canvas whose model is `parent`; its errors are those
@@ -831,9 +829,12 @@ impl Prepared {
             parent: parent.clone(),
             n0,
             n,
-            points,
-            edges,
-            arcs,
+            child: Model {
+                size,
+                points,
+                edges,
+                arcs,
+            },
             keys: spatial_keys,
             added,
             new_edges,

@@ -305,7 +305,7 @@ impl Mesh {
         };
         let mut by_corners: FxMap<[u32; 3], u64> =
             old.iter().map(|(&id, t)| (canonical(t.v), id)).collect();
-        let kept: Vec<Option<u64>> = new
+        let mut kept: Vec<Option<u64>> = new
             .iter()
             .map(|t| by_corners.remove(&canonical(t.v)))
             .collect();
@@ -323,7 +323,6 @@ impl Mesh {
             }
         }
         let mut free: FxSet<u64> = by_corners.values().copied().collect();
-        let mut kept = kept;
         for (slot, t) in kept.iter_mut().zip(&new) {
             if slot.is_none() {
                 *slot = (0..3)
