@@ -50,7 +50,7 @@ use super::edge_set::{self, EdgeSet};
 use super::fxhash::{FxMap, FxSet};
 use super::mesh::{Mesh, Rings, Tri, directed_edges, indexed, link_replacement, morton};
 use super::triangulation::orientation;
-use super::{Canvas, CheckError, ColorArcs, Dense, Edge, MAX_CANVAS_SIZE};
+use super::{Canvas, CheckError, ColorArcs, Dense, Edge};
 use crate::color::Rgba;
 
 /// The difference between a snapshot and its parent. Every list is sorted by id, strictly
@@ -274,38 +274,21 @@ impl Canvas {
         }
     }
 
-    /// Rebuilds a snapshot saved alone ([`Canvas::snapshot_alone`]) and checks every invariant.
-    /// O(size of the canvas), unlike [`Canvas::apply_delta`].
+    /// Rebuilds a snapshot saved alone ([`Canvas::snapshot_alone`]) and checks every invariant
+    /// (module `canvas::whole`). O(size of the canvas), unlike [`Canvas::apply_delta`].
     pub fn from_snapshot(
         size: DVec2,
         background: Rgba,
         delta: &SnapshotDelta,
     ) -> Result<Canvas, CheckError> {
-        Canvas::from_snapshot_prepared(size, background, delta, None)
-    }
-
-    /// [`Canvas::from_snapshot`], with the first part done ahead when `prepared` is given (see
-    /// [`Canvas::apply_prepared`]); its parent is [`Model::empty`].
-    pub(crate) fn from_snapshot_prepared(
-        size: DVec2,
-        background: Rgba,
-        delta: &SnapshotDelta,
-        prepared: Option<Prepared>,
-    ) -> Result<Canvas, CheckError> {
-        let ok = |v: f64| v.is_finite() && v > 0.0 && v <= MAX_CANVAS_SIZE;
-        if !ok(size.x) || !ok(size.y) || !background.is_valid() {
-            return Err(CheckError::Canvas);
-        }
-        let canvas = Canvas::empty(size, background).apply_ahead(delta, prepared, false)?;
-        canvas.check()?;
-        Ok(canvas)
+        super::whole::build(size, background, delta)
     }
 
     /// The child that `delta` describes, built on clones of this canvas's maps (so it shares
     /// their structure). The delta is validated against `self` (see the module docs): when
     /// `self` satisfies every invariant, the result does too, or this is an error. Never panics.
     pub fn apply_delta(&self, delta: &SnapshotDelta) -> Result<Canvas, CheckError> {
-        self.apply(delta, true)
+        self.apply(delta)
     }
 
     /// True when both the model and the cached triangulation are the same, triangle ids,
@@ -320,15 +303,12 @@ impl Canvas {
             && a.spatial == b.spatial
     }
 
-    /// `local`: validate the tiling against the parent's (false for a snapshot saved alone,
-    /// which the caller checks in full).
-    ///
     /// Written for speed as well as safety: loading a file runs this once per snapshot. The
     /// persistent maps are written once per change and read only for parent data the delta does
     /// not carry; everything else goes through small local hash maps.
-    fn apply(&self, d: &SnapshotDelta, local: bool) -> Result<Canvas, CheckError> {
+    fn apply(&self, d: &SnapshotDelta) -> Result<Canvas, CheckError> {
         let prepared = Prepared::new(&self.model(), d)?;
-        self.finish(d, prepared, local)
+        self.finish(d, prepared)
     }
 
     /// [`Canvas::apply_delta`] with the part that needs only this canvas's model done already
@@ -340,7 +320,7 @@ impl Canvas {
         d: &SnapshotDelta,
         prepared: Option<Prepared>,
     ) -> Result<Canvas, CheckError> {
-        self.apply_ahead(d, prepared, true)
+        self.apply_ahead(d, prepared)
     }
 
     /// `finish` with `prepared` when it was made from this canvas's own trees, else the whole
@@ -349,7 +329,6 @@ impl Canvas {
         &self,
         d: &SnapshotDelta,
         prepared: Option<Prepared>,
-        local: bool,
     ) -> Result<Canvas, CheckError> {
         let ours = |p: &Prepared| {
             p.parent.size == self.size
@@ -358,8 +337,8 @@ impl Canvas {
                 && p.parent.arcs.ptr_eq(&self.arcs)
         };
         match prepared.filter(ours) {
-            Some(prepared) => self.finish(d, prepared, local),
-            None => self.apply(d, local),
+            Some(prepared) => self.finish(d, prepared),
+            None => self.apply(d),
         }
     }
 
@@ -374,12 +353,7 @@ impl Canvas {
     }
 
     /// The rest of [`Canvas::apply`]: everything that reads the parent's triangulation.
-    fn finish(
-        &self,
-        d: &SnapshotDelta,
-        prepared: Prepared,
-        local: bool,
-    ) -> Result<Canvas, CheckError> {
+    fn finish(&self, d: &SnapshotDelta, prepared: Prepared) -> Result<Canvas, CheckError> {
         let size = self.size;
         let Prepared {
             n0,
@@ -466,24 +440,22 @@ impl Canvas {
             added: mut after,
         } = rings;
         before.sort_unstable();
-        if local {
-            after.sort_unstable();
-            if before != after {
-                // Only the canvas border may be cut differently (a stroke that reaches it splits
-                // its edges); there both must cover the same stretches, the same way round.
-                let only = |x: &[(u32, u32)], y: &[(u32, u32)]| -> Vec<(u32, u32)> {
-                    x.iter()
-                        .filter(|e| y.binary_search(e).is_err())
-                        .copied()
-                        .collect()
-                };
-                let gone_b = border_chain(&only(&before, &after), &mut |v| look.pos(v), size);
-                let new_b = border_chain(&only(&after, &before), &mut |v| look.pos(v), size);
-                if gone_b.is_none() || gone_b != new_b {
-                    return Err(bad(
-                        "the added triangles do not cover exactly the removed ones".into(),
-                    ));
-                }
+        after.sort_unstable();
+        if before != after {
+            // Only the canvas border may be cut differently (a stroke that reaches it splits
+            // its edges); there both must cover the same stretches, the same way round.
+            let only = |x: &[(u32, u32)], y: &[(u32, u32)]| -> Vec<(u32, u32)> {
+                x.iter()
+                    .filter(|e| y.binary_search(e).is_err())
+                    .copied()
+                    .collect()
+            };
+            let gone_b = border_chain(&only(&before, &after), &mut |v| look.pos(v), size);
+            let new_b = border_chain(&only(&after, &before), &mut |v| look.pos(v), size);
+            if gone_b.is_none() || gone_b != new_b {
+                return Err(bad(
+                    "the added triangles do not cover exactly the removed ones".into(),
+                ));
             }
         }
 
@@ -603,18 +575,6 @@ pub(crate) struct Model {
     pub points: Dense<u32, DVec2>,
     pub edges: EdgeSet,
     pub arcs: Dense<u32, ColorArcs>,
-}
-
-impl Model {
-    /// The model of a canvas with no points (the parent of a snapshot stored whole).
-    pub(crate) fn empty(size: DVec2) -> Model {
-        Model {
-            size,
-            points: Dense::new(),
-            edges: EdgeSet::new(),
-            arcs: Dense::new(),
-        }
-    }
 }
 
 /// The first part of applying a delta, which needs only the parent's [`Model`]: the child's

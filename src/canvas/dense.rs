@@ -576,12 +576,11 @@ impl<'a, K: DenseKey, T> Iterator for Iter<'a, K, T> {
 impl<K: DenseKey, T> ExactSizeIterator for Iter<'_, K, T> {}
 
 impl<K: DenseKey, T: Clone> FromIterator<(K, T)> for Dense<K, T> {
-    /// Built by inserting: every node is this map's own, so each write goes in place.
+    /// Built in one pass when the keys come in increasing order (see [`Dense::write_sorted`]);
+    /// a later value for a key replaces an earlier one.
     fn from_iter<I: IntoIterator<Item = (K, T)>>(iter: I) -> Self {
         let mut map = Dense::new();
-        for (k, v) in iter {
-            map.insert(k, v);
-        }
+        map.write_sorted(iter.into_iter().map(|(k, v)| (k, Some(v))));
         map
     }
 }

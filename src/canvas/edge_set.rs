@@ -61,6 +61,21 @@ pub enum DiffItem {
 }
 
 impl EdgeSet {
+    /// The set of `edges`, which are strictly increasing: built in one pass.
+    pub(crate) fn from_sorted(edges: &[Edge]) -> EdgeSet {
+        let by_low = edges
+            .chunk_by(|a, b| a.0 == b.0)
+            .map(|run| {
+                let uppers: Vec<u32> = run.iter().map(|e| e.1).collect();
+                (run[0].0, Uppers::of(&uppers))
+            })
+            .collect();
+        EdgeSet {
+            by_low,
+            len: edges.len(),
+        }
+    }
+
     pub fn new() -> EdgeSet {
         EdgeSet::default()
     }

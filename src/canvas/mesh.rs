@@ -243,6 +243,22 @@ impl Mesh {
     }
 
     /// A copy that will get its own render list (after an edit).
+    /// A mesh of these parts, its render list not yet built.
+    pub(crate) fn new(
+        tris: Dense<u64, Tri>,
+        vertex_tri: Dense<u32, u64>,
+        spatial: OrdMap<(u128, u32), ()>,
+        next_tri: u64,
+    ) -> Mesh {
+        Mesh {
+            tris,
+            vertex_tri,
+            spatial,
+            next_tri,
+            render: Arc::default(),
+        }
+    }
+
     pub(crate) fn edited(&self) -> Mesh {
         Mesh {
             render: Arc::new(OnceLock::new()),

@@ -29,6 +29,7 @@ pub mod guard;
 pub mod mesh;
 pub mod stroke_mesh;
 pub mod triangulation;
+mod whole;
 
 use glam::DVec2;
 use spade::Triangulation as _;

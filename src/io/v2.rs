@@ -398,6 +398,9 @@ struct Decoded {
     body: Body,
     /// The first part of applying the body, done on the reading thread (see [`read_chunks`]).
     prepared: Option<Prepared>,
+    /// A body stored whole, built on the reading thread (so that the model it prepares the
+    /// children on is the built snapshot's own).
+    whole: Option<Canvas>,
 }
 
 enum Body {
@@ -457,21 +460,28 @@ fn read_chunks(bytes: &[u8], out: std::sync::mpsc::SyncSender<Result<Item, Strin
 /// is replayed) is left to the builder to apply in full; so is one the builder ends up building
 /// otherwise than from this, which it tells by the model's trees not being its parent's.
 fn prepare_ahead(models: &mut Vec<Option<Model>>, snap: &mut Decoded) {
-    let prepared = match &snap.body {
-        Body::Delta(Ok(d)) => snap
-            .parent
-            .and_then(|p| models.get(usize::try_from(p).ok()?)?.as_ref())
-            .and_then(|m| Prepared::new(m, d).ok()),
+    let model = match &snap.body {
+        Body::Delta(Ok(d)) => {
+            snap.prepared = snap
+                .parent
+                .and_then(|p| models.get(usize::try_from(p).ok()?)?.as_ref())
+                .and_then(|m| Prepared::new(m, d).ok());
+            snap.prepared.as_ref().map(Prepared::child_model)
+        }
         Body::Full {
-            size, delta: Ok(d), ..
-        } => Prepared::new(&Model::empty(*size), d).ok(),
+            size,
+            background,
+            delta: Ok(d),
+        } => {
+            snap.whole = Canvas::from_snapshot(*size, *background, d).ok();
+            snap.whole.as_ref().map(Canvas::model)
+        }
         _ => None,
     };
     // Snapshots come in id order (the builder rejects a file where they do not).
     if u64::try_from(models.len()) == Ok(snap.id) {
-        models.push(prepared.as_ref().map(Prepared::child_model));
+        models.push(model);
     }
-    snap.prepared = prepared;
 }
 
 /// The body's bytes in a `SNAP` payload that decoded as a whole: what follows the prefix.
@@ -490,6 +500,7 @@ fn decoded(s: SnapV2, body_bytes: Option<Arc<[u8]>>) -> Decoded {
         redo_child: s.redo_child,
         stroke: s.stroke,
         prepared: None,
+        whole: None,
         body: match s.body {
             BodyV2::Delta(d) => Body::Delta(d.to_delta()),
             BodyV2::Full {
@@ -609,9 +620,16 @@ fn add_snapshot(
         reason: format!("snapshot {id}: {reason}"),
     };
     let mut prepared = snap.prepared;
+    // Built whole on the reading thread, or here when it failed there (the same build, for the
+    // error).
+    let mut whole = snap.whole;
     let mut full = |size: DVec2, background: Rgba, delta: Result<SnapshotDelta, String>| {
-        Canvas::from_snapshot_prepared(size, background, &delta?, prepared.take())
-            .map_err(|e| format!("canvas invalid: {e}"))
+        let delta = delta?;
+        match whole.take() {
+            Some(canvas) => Ok(canvas),
+            None => Canvas::from_snapshot(size, background, &delta),
+        }
+        .map_err(|e| format!("canvas invalid: {e}"))
     };
     let Some(mut history) = history else {
         if snap.parent.is_some() || snap.stroke.is_some() {

@@ -1,0 +1,541 @@
+//! A snapshot stored whole (the root of a file, or a snapshot that is not a painting of its
+//! parent): built and checked in one pass over flat arrays indexed by id, then written into the
+//! persistent maps in key order.
+//!
+//! [`Canvas::apply_delta`] checks a delta locally, against a parent that satisfies every
+//! invariant. A snapshot stored whole has no such parent, so [`build`] checks every invariant of
+//! [`super::check`] itself, each in O(1) per item (O(boundary edges) per corner): one hash map
+//! pairs the directed edges, and the rest is arrays. For the 1000-stroke benchmark's last
+//! snapshot (305,258 points, 610,194 triangles) that is 0.32-0.35 s, where applying the snapshot
+//! as a delta from nothing and then running `check` took 1.1-1.2 s.
+//!
+//! The tiling is checked without a sweep, by a degree argument. Every triangle is positively
+//! oriented (exactly), and no directed edge occurs twice. Pair each directed edge with its
+//! reverse where that exists: those are the neighbours. The boundary of the sum of all
+//! triangles is then the sum of the unpaired edges, so if every unpaired edge lies on the
+//! canvas border, that boundary is the border traversed some number `k` of times, and every
+//! point inside the canvas off the edges is covered by exactly `k` triangles (its winding
+//! number). `k` is the number of unpaired edges leaving the corner `(0, 0)` along the bottom
+//! side (a positive triangle's edge on that side runs in +x), which must be 1: the triangles
+//! tile the canvas, with no gap, no overlap, and no two points at one position (both would be
+//! corners, and their fans would cover that position twice). The triangle areas must also sum
+//! to the canvas area, as `check` requires.
+
+use glam::DVec2;
+
+use super::arcs::arc_key_of_corner;
+use super::fxhash::FxMap;
+use super::mesh::{Mesh, NO_TRI, Tri, indexed, morton};
+use super::triangulation::orientation;
+use super::{Canvas, CheckError, ColorArcs, Dense, Edge, EdgeSet, MAX_CANVAS_SIZE, SnapshotDelta};
+use crate::color::Rgba;
+
+/// Shorthand for a stored snapshot that is not a canvas.
+fn bad(what: &str) -> CheckError {
+    CheckError::Delta(format!("a snapshot stored whole {what}"))
+}
+
+/// Offsets into a list grouped by point (`list[at[v]..at[v + 1]]` is point `v`'s), from each
+/// point's count.
+fn offsets(counts: impl Iterator<Item = u32>, n: usize) -> Vec<u32> {
+    let mut at = Vec::with_capacity(n + 1);
+    let mut sum = 0u32;
+    at.push(0);
+    for c in counts {
+        sum += c;
+        at.push(sum);
+    }
+    at
+}
+
+/// The neighbours of `tris` (sorted by id), found by pairing each directed edge with its
+/// reverse; `Err` when a directed edge occurs twice.
+fn find_neighbours(tris: &[(u64, [u32; 3])]) -> Result<Vec<[u64; 3]>, CheckError> {
+    let mut left_of: FxMap<(u32, u32), u64> = FxMap::default();
+    left_of.reserve(3 * tris.len());
+    for &(id, v) in tris {
+        for k in 0..3 {
+            let (a, b) = (v[k], v[(k + 1) % 3]);
+            if left_of.insert((a, b), id).is_some() {
+                return Err(CheckError::Overlap((a.min(b), a.max(b))));
+            }
+        }
+    }
+    Ok(tris
+        .iter()
+        .map(|&(_, v)| {
+            [0, 1, 2].map(|k| {
+                let (a, b) = (v[k], v[(k + 1) % 3]);
+                left_of.get(&(b, a)).copied().unwrap_or(NO_TRI)
+            })
+        })
+        .collect())
+}
+
+/// The canvas `d` describes as a delta from nothing ([`Canvas::snapshot_alone`]), with every
+/// invariant checked (see the module docs). Never panics.
+pub(crate) fn build(
+    size: DVec2,
+    background: Rgba,
+    d: &SnapshotDelta,
+) -> Result<Canvas, CheckError> {
+    let ok = |v: f64| v.is_finite() && v > 0.0 && v <= MAX_CANVAS_SIZE;
+    if !ok(size.x) || !ok(size.y) || !background.is_valid() {
+        return Err(CheckError::Canvas);
+    }
+    if !d.edges_removed.is_empty() || !d.tris_removed.is_empty() {
+        return Err(bad("removes something"));
+    }
+
+    // Points: ids 0, 1, 2, ..., finite and on the canvas.
+    let n = d.points_added.len();
+    if n >= u32::MAX as usize {
+        return Err(bad("has too many points"));
+    }
+    let mut pts = Vec::with_capacity(n);
+    for (i, &(id, p)) in d.points_added.iter().enumerate() {
+        if id as usize != i {
+            return Err(bad("has point ids that are not 0, 1, 2, ..."));
+        }
+        if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
+            return Err(CheckError::BadPoint(id));
+        }
+        pts.push(p);
+    }
+
+    // Boundary edges, strictly increasing, and each point's boundary neighbours (sorted: the
+    // edges come by lower end, then upper end).
+    let mut degree = vec![0u32; n];
+    let mut prev: Option<Edge> = None;
+    for &e in &d.edges_added {
+        if e.0 >= e.1 || e.1 as usize >= n || prev.is_some_and(|p| p >= e) {
+            return Err(CheckError::BadEdge(e));
+        }
+        prev = Some(e);
+        degree[e.0 as usize] += 1;
+        degree[e.1 as usize] += 1;
+    }
+    let around_at = offsets(degree.iter().copied(), n);
+    let mut around = vec![0u32; 2 * d.edges_added.len()];
+    let mut fill: Vec<u32> = around_at[..n].to_vec();
+    for &(a, b) in &d.edges_added {
+        around[fill[a as usize] as usize] = b;
+        fill[a as usize] += 1;
+        around[fill[b as usize] as usize] = a;
+        fill[b as usize] += 1;
+    }
+    let around_of =
+        |v: u32| &around[around_at[v as usize] as usize..around_at[v as usize + 1] as usize];
+
+    // Colour arcs: one list per point, keyed by its boundary neighbours, no empty arc.
+    if d.arcs_changed.len() != n
+        || d.arcs_changed
+            .iter()
+            .enumerate()
+            .any(|(i, a)| a.0 as usize != i)
+    {
+        return Err(CheckError::ArcCount {
+            points: n,
+            arcs: d.arcs_changed.len(),
+        });
+    }
+    let mut keys: Vec<Option<u32>> = Vec::new();
+    for (v, arcs) in &d.arcs_changed {
+        let (v, arcs) = (*v, &arcs.0);
+        if arcs.iter().any(|(_, c)| !c.is_valid()) {
+            return Err(CheckError::BadColor(v));
+        }
+        let boundaries = around_of(v);
+        keys.clear();
+        keys.extend(arcs.iter().map(|a| a.0));
+        keys.sort_unstable();
+        let fits = match boundaries {
+            [] => keys == [None],
+            _ => {
+                keys.len() == boundaries.len()
+                    && keys.iter().zip(boundaries).all(|(k, &b)| *k == Some(b))
+            }
+        };
+        if !fits {
+            return Err(CheckError::ArcKeys {
+                point: v,
+                keys: arcs.iter().map(|a| a.0).collect(),
+                boundaries: boundaries.to_vec(),
+            });
+        }
+        let p = pts[v as usize];
+        for (i, &a) in boundaries.iter().enumerate() {
+            for &b in &boundaries[i + 1..] {
+                let (qa, qb) = (pts[a as usize], pts[b as usize]);
+                // Exactly collinear and the same way: the arc between them would be empty.
+                if orientation([p, qa, qb]) == 0.0 && (qa - p).dot(qb - p) > 0.0 {
+                    return Err(CheckError::EmptyArc { point: v, a, b });
+                }
+            }
+        }
+    }
+
+    // Triangles: ids strictly increasing below `next_tri`, corners existing points, positive.
+    let tris = &d.tris_added;
+    let mut corners: Vec<[DVec2; 3]> = Vec::with_capacity(tris.len());
+    let mut area = 0.0;
+    let mut prev: Option<u64> = None;
+    for &(id, v) in tris {
+        if id >= d.next_tri || prev.is_some_and(|p| p >= id) {
+            return Err(bad(
+                "has triangle ids out of order or not below the next id",
+            ));
+        }
+        prev = Some(id);
+        if let Some(&x) = v.iter().find(|&&x| x as usize >= n) {
+            return Err(CheckError::TriangulationPoints {
+                tri: x as usize + 1,
+                model: n,
+            });
+        }
+        let p = v.map(|x| pts[x as usize]);
+        if orientation(p) <= 0.0 {
+            return Err(CheckError::DegenerateTriangle(v));
+        }
+        area += (p[1] - p[0]).perp_dot(p[2] - p[0]) * 0.5;
+        corners.push(p);
+    }
+    // Neighbours: across each directed edge, the triangle with it reversed. An edge with none
+    // is on the border; count those leaving the corner (0, 0) along the bottom side, and the
+    // triangle edges (each once) that are boundary edges.
+    let neighbours = find_neighbours(tris)?;
+    let (w, h) = (size.x, size.y);
+    let on_border = |a: DVec2, b: DVec2| {
+        (a.x == 0.0 && b.x == 0.0)
+            || (a.x == w && b.x == w)
+            || (a.y == 0.0 && b.y == 0.0)
+            || (a.y == h && b.y == h)
+    };
+    let (mut from_corner, mut constrained) = (0usize, 0usize);
+    for (i, &(_, v)) in tris.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (v[k], v[(k + 1) % 3]);
+            if neighbours[i][k] == NO_TRI {
+                let (pa, pb) = (corners[i][k], corners[i][(k + 1) % 3]);
+                if !on_border(pa, pb) {
+                    return Err(CheckError::Gap((a.min(b), a.max(b))));
+                }
+                from_corner += usize::from(pa == DVec2::ZERO && pb.y == 0.0);
+            } else if a > b {
+                continue; // Counted from the other side.
+            }
+            let (lo, hi) = (a.min(b), a.max(b));
+            constrained += usize::from(around_of(lo).binary_search(&hi).is_ok());
+        }
+    }
+    let expected = w * h;
+    if from_corner != 1 || (area - expected).abs() > expected * 1e-9 {
+        return Err(CheckError::Area {
+            sum: area,
+            expected,
+        });
+    }
+    if constrained != d.edges_added.len() {
+        let mut edges: Vec<Edge> = tris
+            .iter()
+            .flat_map(|t| (0..3).map(move |k| (t.1[k], t.1[(k + 1) % 3])))
+            .map(|(a, b)| (a.min(b), a.max(b)))
+            .collect();
+        edges.sort_unstable();
+        let missing = d
+            .edges_added
+            .iter()
+            .find(|e| edges.binary_search(e).is_err());
+        return Err(CheckError::EdgeNotConstrained(*missing.unwrap_or(&(0, 0))));
+    }
+
+    // Entry triangles: one per point, in order, a triangle it is a corner of.
+    if d.vertex_tri.len() != n {
+        return Err(CheckError::UnusedPoint(
+            (0..n as u32)
+                .find(|&v| d.vertex_tri.get(v as usize).is_none_or(|e| e.0 != v))
+                .unwrap_or(0),
+        ));
+    }
+    // Triangle id -> index: a table where ids are dense enough, else bisection.
+    let table: Option<Vec<u32>> = (d.next_tri <= 2 * tris.len() as u64 + 1024).then(|| {
+        let mut t = vec![u32::MAX; d.next_tri as usize];
+        for (i, &(id, _)) in tris.iter().enumerate() {
+            t[id as usize] = i as u32;
+        }
+        t
+    });
+    let index_of = |id: u64| match &table {
+        Some(t) => t
+            .get(usize::try_from(id).ok()?)
+            .map(|&i| i as usize)
+            .filter(|&i| i < tris.len()),
+        None => tris.binary_search_by_key(&id, |t| t.0).ok(),
+    };
+
+    for (i, &(v, t)) in d.vertex_tri.iter().enumerate() {
+        if v as usize != i || !index_of(t).is_some_and(|x| tris[x].1.contains(&v)) {
+            return Err(CheckError::UnusedPoint(v.min(i as u32)));
+        }
+    }
+
+    // The persistent maps, each written in key order; the triangles with their corner colours
+    // by the paper's geometric rule on each point's boundary neighbours.
+    let color = |a: u32, pa: DVec2, pb: DVec2| {
+        let arcs = &d.arcs_changed[a as usize].1;
+        match around_of(a) {
+            [] => arcs.color(None),
+            around => arcs.color(arc_key_of_corner(
+                pa,
+                pb,
+                around.iter().map(|&b| (b, pts[b as usize])),
+            )),
+        }
+    };
+    let mut tri_map = Dense::new();
+    tri_map.write_sorted(tris.iter().zip(&corners).zip(neighbours.iter()).map(
+        |((&(id, v), &p), &n)| {
+            let c = [0, 1, 2].map(|k| color(v[k], p[k], p[(k + 1) % 3]));
+            (id, Some(Tri { v, p, c, n }))
+        },
+    ));
+    let mut spatial_keys: Vec<(u128, u32)> = (0..n as u32)
+        .filter(|&v| indexed(v))
+        .map(|v| (morton(pts[v as usize], size), v))
+        .collect();
+    spatial_keys.sort_unstable();
+    let mesh = Mesh::new(
+        tri_map,
+        d.vertex_tri.iter().copied().collect(),
+        spatial_keys.into_iter().map(|k| (k, ())).collect(),
+        d.next_tri,
+    );
+    let arcs: Dense<u32, ColorArcs> = d.arcs_changed.iter().cloned().collect();
+    Ok(Canvas {
+        size,
+        background,
+        points: pts
+            .into_iter()
+            .enumerate()
+            .map(|(i, p)| (i as u32, p))
+            .collect(),
+        edges: EdgeSet::from_sorted(&d.edges_added),
+        arcs,
+        mesh,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngSeed};
+
+    use super::*;
+    use crate::stroke::{Brush, BrushKind, Sample, Stroke, View};
+
+    /// A small painting: a hard stroke crossed by a soft one, one reaching the canvas border.
+    fn painting() -> Canvas {
+        let stroke = |kind, radius, color, at: &[(f64, f64)]| Stroke {
+            brush: Brush {
+                kind,
+                radius,
+                color,
+            },
+            view: View {
+                center: DVec2::new(50.0, 50.0),
+                zoom: 4.0,
+                width: 400,
+                height: 400,
+            },
+            samples: at.iter().map(|&(x, y)| Sample::new(x, y)).collect(),
+        };
+        let red = Rgba([0.9, 0.1, 0.1, 1.0]);
+        let blue = Rgba([0.1, 0.2, 0.9, 0.8]);
+        Canvas::blank(100.0, 100.0, Rgba::WHITE)
+            .unwrap()
+            .paint(&stroke(
+                BrushKind::Hard,
+                8.0,
+                red,
+                &[(10.0, 20.0), (60.0, 40.0)],
+            ))
+            .unwrap()
+            .paint(&stroke(
+                BrushKind::Soft { hardness: 0.3 },
+                6.0,
+                blue,
+                &[(30.0, 5.0), (35.0, 99.0)],
+            ))
+            .unwrap()
+    }
+
+    fn rebuild(c: &Canvas, d: &SnapshotDelta) -> Result<Canvas, CheckError> {
+        build(c.size(), c.background(), d)
+    }
+
+    #[test]
+    fn a_snapshot_stored_whole_rebuilds_identically() {
+        let c = painting();
+        assert!(c.stats().triangles > 100, "{:?}", c.stats());
+        let rebuilt = rebuild(&c, &c.snapshot_alone()).unwrap();
+        assert!(rebuilt.identical(&c));
+        rebuilt.check().unwrap();
+        let blank = Canvas::blank(30.0, 20.0, Rgba::WHITE).unwrap();
+        assert!(
+            rebuild(&blank, &blank.snapshot_alone())
+                .unwrap()
+                .identical(&blank)
+        );
+    }
+
+    #[test]
+    fn each_broken_invariant_is_named() {
+        let c = painting();
+        let d = c.snapshot_alone();
+        let with = |f: &dyn Fn(&mut SnapshotDelta)| {
+            let mut d = d.clone();
+            f(&mut d);
+            rebuild(&c, &d).err()
+        };
+        // A corner moved onto another point's position: two points at one place.
+        let p1 = d.points_added[1].1;
+        assert!(with(&|d| d.points_added[9].1 = p1).is_some());
+        assert_eq!(
+            with(&|d| d.points_added[3].1.x = f64::NAN),
+            Some(CheckError::BadPoint(3))
+        );
+        // A triangle turned over.
+        let t = d.tris_added[5].1;
+        assert_eq!(
+            with(&|d| d.tris_added[5].1 = [t[0], t[2], t[1]]),
+            Some(CheckError::DegenerateTriangle([t[0], t[2], t[1]]))
+        );
+        // A triangle missing leaves a gap (or, at the border, too little area).
+        let inner = d
+            .tris_added
+            .iter()
+            .position(|&(_, v)| v.iter().all(|&x| x > 8))
+            .unwrap();
+        assert!(matches!(
+            with(&|d| {
+                d.tris_added.remove(inner);
+            }),
+            Some(CheckError::Gap(_) | CheckError::UnusedPoint(_))
+        ));
+        // A triangle twice.
+        assert!(matches!(
+            with(&|d| {
+                let (id, v) = d.tris_added[inner];
+                d.tris_added.push((d.next_tri, v));
+                d.next_tri += 1;
+                let _ = id;
+            }),
+            Some(CheckError::Overlap(_))
+        ));
+        // An entry triangle that lacks its point.
+        let far = d.tris_added.last().unwrap().0;
+        assert_eq!(
+            with(&|d| d.vertex_tri[0].1 = far),
+            Some(CheckError::UnusedPoint(0))
+        );
+        // Arcs that do not match the boundary edges.
+        let bordered = d
+            .arcs_changed
+            .iter()
+            .position(|(_, a)| a.len() == 2)
+            .unwrap();
+        assert!(matches!(
+            with(&|d| d.arcs_changed[bordered].1 = ColorArcs::single(Rgba::WHITE)),
+            Some(CheckError::ArcKeys { .. })
+        ));
+        // A boundary edge that no triangle has: the arcs of both ends keyed to match.
+        let (a, b) = (0u32, 4u32); // Opposite corners of the blank canvas's border.
+        assert_eq!(
+            with(&|d| {
+                d.edges_added.push((a, b));
+                d.edges_added.sort_unstable();
+                for v in [a, b] {
+                    let mut arcs = d.arcs_changed[v as usize].1.0.to_vec();
+                    arcs.push((Some(a + b - v), Rgba::WHITE));
+                    d.arcs_changed[v as usize].1 = ColorArcs::new(arcs);
+                }
+            }),
+            Some(CheckError::EdgeNotConstrained((a, b)))
+        );
+        assert_eq!(
+            with(&|d| d.tris_removed.push(0)),
+            Some(bad("removes something"))
+        );
+    }
+
+    fn mutated(d: &SnapshotDelta, what: u8, at: usize, by: i64) -> SnapshotDelta {
+        let mut d = d.clone();
+        let nudge = |x: u32| (x as i64 + by).clamp(0, u32::MAX as i64) as u32;
+        match what {
+            0 => {
+                let i = at % d.points_added.len();
+                d.points_added[i].1 += DVec2::new(by as f64 * 0.37, -by as f64 * 0.11);
+            }
+            1 => {
+                let i = at % d.tris_added.len();
+                let k = at % 3;
+                d.tris_added[i].1[k] = nudge(d.tris_added[i].1[k]);
+            }
+            2 => {
+                let i = at % d.tris_added.len();
+                d.tris_added.remove(i);
+            }
+            3 => {
+                let i = at % d.edges_added.len();
+                d.edges_added[i].1 = nudge(d.edges_added[i].1);
+            }
+            4 => {
+                let i = at % d.arcs_changed.len();
+                let mut arcs = d.arcs_changed[i].1.0.to_vec();
+                let k = at % arcs.len();
+                arcs[k].0 = arcs[k].0.map(nudge);
+                d.arcs_changed[i].1 = ColorArcs::new(arcs);
+            }
+            5 => {
+                let i = at % d.vertex_tri.len();
+                d.vertex_tri[i].1 = (d.vertex_tri[i].1 as i64 + by).max(0) as u64;
+            }
+            6 => {
+                let i = at % d.tris_added.len();
+                d.tris_added[i].0 = (d.tris_added[i].0 as i64 + by).max(0) as u64;
+            }
+            _ => {
+                let i = at % d.tris_added.len();
+                let t = d.tris_added[i];
+                d.tris_added[i].1 = [t.1[1], t.1[2], t.1[0]];
+                d.vertex_tri.retain(|e| e.0 as i64 != by);
+            }
+        }
+        d
+    }
+
+    proptest! {
+        #![proptest_config(Config {
+            cases: 96,
+            rng_seed: RngSeed::Fixed(0x5ee_d401e),
+            failure_persistence: None,
+            ..Config::default()
+        })]
+
+        /// Whatever is changed in a stored snapshot, the build fails or gives a canvas that
+        /// passes the independent `check`; it never panics.
+        #[test]
+        fn a_damaged_snapshot_is_rejected_or_valid(
+            edits in proptest::collection::vec((0u8..8, 0usize..100_000, -3i64..=3), 1..4)
+        ) {
+            let c = painting();
+            let mut d = c.snapshot_alone();
+            for (what, at, by) in edits {
+                d = mutated(&d, what, at, by);
+            }
+            if let Ok(rebuilt) = rebuild(&c, &d) {
+                prop_assert_eq!(rebuilt.check(), Ok(()));
+            }
+        }
+    }
+}
