@@ -61,7 +61,7 @@ use super::delta::SnapshotDelta;
 use super::edge_set::EdgeSet;
 use super::fxhash::{FxMap, FxSet};
 use super::guard;
-use super::mesh::{Mesh, NO_TRI, Tri, Walk, eval, limit, locate, morton};
+use super::mesh::{Mesh, Tri, Walk, eval, limit, locate, morton};
 use super::stroke_mesh::{SegmentGrid, StrokeField};
 use super::triangulation::{Cdt, barycentric, orientation, sector_keys, to_dvec, to_point};
 use super::{Canvas, CanvasError, ColorArcs};
@@ -795,7 +795,7 @@ impl Interior {
         let mut held: Vec<u64> = Vec::new();
         let mut not_held: FxSet<u32> = FxSet::default();
         for (&id, t) in region.iter() {
-            if t.n.iter().all(|&n| n != NO_TRI) && cells.holds(t.p) {
+            if (0..3).all(|k| t.neighbour(k).is_some()) && cells.holds(t.p) {
                 held.push(id);
             } else {
                 not_held.extend(t.v);

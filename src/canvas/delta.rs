@@ -48,7 +48,9 @@ use super::arcs::arc_key_of_corner;
 use super::dense;
 use super::edge_set::{self, EdgeSet};
 use super::fxhash::{FxMap, FxSet};
-use super::mesh::{Mesh, Rings, Tri, directed_edges, indexed, link_replacement, morton};
+use super::mesh::{
+    Mesh, Rings, TRI_ID_LIMIT, Tri, directed_edges, indexed, link_replacement, morton,
+};
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge};
 use crate::color::Rgba;
@@ -755,6 +757,12 @@ impl Prepared {
         }
 
         // Triangles.
+        if d.next_tri > TRI_ID_LIMIT {
+            return Err(bad(format!(
+                "next triangle id {} is more than a canvas may have",
+                d.next_tri
+            )));
+        }
         strictly_increasing(d.tris_removed.iter().copied(), "removed triangles")?;
         strictly_increasing(d.tris_added.iter().map(|&(id, _)| id), "added triangles")?;
         let mut added: Vec<(u64, Tri)> = Vec::with_capacity(d.tris_added.len());

@@ -55,8 +55,14 @@ pub(crate) fn indexed(id: u32) -> bool {
     id.is_multiple_of(SPATIAL_STRIDE)
 }
 
-/// The id that [`Tri::n`] holds across a hull edge (there is no triangle on the other side).
+/// The id that stands for no triangle across a hull edge, where triangle ids are `u64`.
 pub const NO_TRI: u64 = u64::MAX;
+
+/// Triangle ids stay below this (the next id may reach it), so that a neighbour fits a `u32`
+/// with `u32::MAX` for none: a neighbour costs a triangle 4 bytes instead of 8, a ninth of its
+/// size, in every snapshot and every tree leaf the history keeps. Four billion triangles would
+/// take half a terabyte.
+pub const TRI_ID_LIMIT: u64 = u32::MAX as u64;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Tri {
@@ -65,9 +71,10 @@ pub struct Tri {
     /// them without a lookup per corner.
     pub p: [DVec2; 3],
     pub c: [Rgba; 3],
-    /// `n[k]`: the triangle on the other side of the edge `v[k] -> v[k + 1]`, or [`NO_TRI`].
-    /// Derived from the corners of all triangles; kept current by every edit of the mesh.
-    pub n: [u64; 3],
+    /// `n[k]`: the triangle on the other side of the edge `v[k] -> v[k + 1]`, or `u32::MAX`
+    /// (read it with [`Tri::neighbour`]). Derived from the corners of all triangles; kept
+    /// current by every edit of the mesh.
+    pub(crate) n: [u32; 3],
 }
 
 impl Tri {
@@ -77,13 +84,24 @@ impl Tri {
             v,
             p,
             c,
-            n: [NO_TRI; 3],
+            n: [u32::MAX; 3],
         }
     }
 
     /// The neighbour across edge `k` (`v[k] -> v[k + 1]`), if any.
     pub fn neighbour(&self, k: usize) -> Option<u64> {
-        (self.n[k] != NO_TRI).then_some(self.n[k])
+        (self.n[k] != u32::MAX).then_some(u64::from(self.n[k]))
+    }
+
+    /// The neighbours across the three edges, [`NO_TRI`] where there is none.
+    pub fn neighbours(&self) -> [u64; 3] {
+        [0, 1, 2].map(|k| self.neighbour(k).unwrap_or(NO_TRI))
+    }
+
+    /// Sets the neighbour across edge `k`: an id below [`TRI_ID_LIMIT`], or [`NO_TRI`].
+    pub(crate) fn set_neighbour(&mut self, k: usize, id: u64) {
+        debug_assert!(id < TRI_ID_LIMIT || id == NO_TRI, "triangle id {id}");
+        self.n[k] = u32::try_from(id).unwrap_or(u32::MAX);
     }
 
     /// The directed edge `k`.
@@ -168,13 +186,13 @@ pub(crate) fn link_replacement(
         for k in 0..3 {
             let (a, b) = t.edge(k);
             if let Some(&m) = left_of.get(&(b, a)) {
-                t.n[k] = m;
+                t.set_neighbour(k, m);
                 continue;
             }
             if let Some(r) = rings.as_deref_mut() {
                 r.added.push((a, b));
             }
-            t.n[k] = if let Some(&(was, o)) = across_ring.get(&(a, b)) {
+            let across = if let Some(&(was, o)) = across_ring.get(&(a, b)) {
                 // An added triangle that took the removed one's id needs no write outside.
                 if was != *id {
                     let tri = match outer.entry(o) {
@@ -182,12 +200,13 @@ pub(crate) fn link_replacement(
                         Entry::Vacant(e) => e.insert(*tris.get(&o).ok_or(o)?),
                     };
                     let j = tri.edge_index(b, a).ok_or(o)?;
-                    tri.n[j] = *id;
+                    tri.set_neighbour(j, *id);
                 }
                 o
             } else {
                 NO_TRI
             };
+            t.set_neighbour(k, across);
         }
     }
     Ok(outer)
@@ -276,6 +295,9 @@ impl Mesh {
     /// neighbours are linked, and every point's entry is the last triangle listing it. `None` if
     /// a directed edge occurs twice (not a triangulation).
     pub(crate) fn with_triangles(mut self, tris: Vec<Tri>) -> Option<Mesh> {
+        if self.next_tri + tris.len() as u64 > TRI_ID_LIMIT {
+            return None;
+        }
         let mut tris: Vec<(u64, Tri)> = tris
             .into_iter()
             .enumerate()
@@ -360,6 +382,9 @@ impl Mesh {
                 })
             })
             .collect();
+        if next_tri > TRI_ID_LIMIT {
+            return None;
+        }
 
         let mut new: Vec<(u64, Tri)> = ids.iter().copied().zip(new).collect();
         let left_of = directed_edges(&new).ok()?;

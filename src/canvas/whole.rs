@@ -25,7 +25,7 @@ use glam::DVec2;
 
 use super::arcs::arc_key_of_corner;
 use super::fxhash::FxMap;
-use super::mesh::{Mesh, NO_TRI, Tri, indexed, morton};
+use super::mesh::{Mesh, NO_TRI, TRI_ID_LIMIT, Tri, indexed, morton};
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge, EdgeSet, MAX_CANVAS_SIZE, SnapshotDelta};
 use crate::color::Rgba;
@@ -177,6 +177,9 @@ pub(crate) fn build(
 
     // Triangles: ids strictly increasing below `next_tri`, corners existing points, positive.
     let tris = &d.tris_added;
+    if d.next_tri > TRI_ID_LIMIT {
+        return Err(bad("has more triangle ids than a canvas may"));
+    }
     let mut corners: Vec<[DVec2; 3]> = Vec::with_capacity(tris.len());
     let mut area = 0.0;
     let mut prev: Option<u64> = None;
@@ -296,7 +299,9 @@ pub(crate) fn build(
     tri_map.write_sorted(tris.iter().zip(&corners).zip(neighbours.iter()).map(
         |((&(id, v), &p), &n)| {
             let c = [0, 1, 2].map(|k| color(v[k], p[k], p[(k + 1) % 3]));
-            (id, Some(Tri { v, p, c, n }))
+            let mut t = Tri::unlinked(v, p, c);
+            (0..3).for_each(|k| t.set_neighbour(k, n[k]));
+            (id, Some(t))
         },
     ));
     let mut spatial_keys: Vec<(u128, u32)> = (0..n as u32)
