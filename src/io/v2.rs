@@ -220,17 +220,18 @@ impl DeltaV2 {
         let mut arcs_changed = Vec::with_capacity(self.arcs.len());
         for (gap, list) in &self.arcs {
             let id = g.take((*gap).into()) as u32;
-            let mut a = Vec::with_capacity(list.len());
-            for &(key, i) in list {
-                let c = self.palette.get(i as usize).ok_or_else(|| {
-                    format!(
-                        "colour {i} of point {id} is outside its palette of {}",
-                        self.palette.len()
-                    )
-                })?;
-                a.push((key.map(|k| unrel(k, id)), Rgba(*c)));
+            if let Some(&(_, i)) = list.iter().find(|a| a.1 as usize >= self.palette.len()) {
+                return Err(format!(
+                    "colour {i} of point {id} is outside its palette of {}",
+                    self.palette.len()
+                ));
             }
-            arcs_changed.push((id, ColorArcs::new(a)));
+            // Straight into the shared list: one allocation (a list of known length).
+            let arcs = list
+                .iter()
+                .map(|&(key, i)| (key.map(|k| unrel(k, id)), Rgba(self.palette[i as usize])))
+                .collect();
+            arcs_changed.push((id, ColorArcs(arcs)));
         }
         let mut g = Gaps(None);
         let tris_removed = self.tris_removed.iter().map(|&gap| g.take(gap)).collect();
