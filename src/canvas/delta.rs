@@ -628,11 +628,12 @@ impl Prepared {
             if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
                 return Err(CheckError::BadPoint(id));
             }
-            points.insert(id, p);
             if indexed(id) {
                 spatial_keys.push((morton(p, size), id));
             }
         }
+        // Each list in one pass (ids increasing, checked here and below).
+        points.write_sorted(d.points_added.iter().map(|&(id, p)| (id, Some(p))));
         spatial_keys.sort_unstable();
         let n = n0 + d.points_added.len() as u32;
 
@@ -686,8 +687,8 @@ impl Prepared {
             if a.0.iter().any(|(_, c)| !c.is_valid()) {
                 return Err(CheckError::BadColor(*id));
             }
-            arcs.insert(*id, a.clone());
         }
+        arcs.write_sorted(d.arcs_changed.iter().map(|(id, a)| (*id, Some(a.clone()))));
         if arcs.len() != n as usize {
             return Err(CheckError::ArcCount {
                 points: n as usize,
