@@ -125,6 +125,48 @@ pub(crate) fn arc_key_of_corner(
     best.map(|(_, _, b)| b)
 }
 
+/// Two of `p`'s boundary neighbours in exactly the same direction from it (the arc between
+/// them would be empty), if any. Exact, like every arc decision: the orientation predicate and
+/// coordinate comparisons. A handful are compared pairwise; more (a point that a crafted file
+/// gives thousands of boundary edges) are sorted by angle first, so that the test costs
+/// O(n log n) and not O(n^2).
+pub(crate) fn same_direction(p: DVec2, around: &[(u32, DVec2)]) -> Option<(u32, u32)> {
+    let orient = |a: DVec2, b: DVec2| super::triangulation::orientation([p, a, b]);
+    let same = |a: DVec2, b: DVec2| orient(a, b) == 0.0 && (a - p).dot(b - p) > 0.0;
+    if around.len() <= 8 {
+        return around.iter().enumerate().find_map(|(i, &(a, qa))| {
+            around[i + 1..]
+                .iter()
+                .find(|&&(_, qb)| same(qa, qb))
+                .map(|&(b, _)| (a, b))
+        });
+    }
+    // A total order: at `p` itself first, then the half-turn from +x (inclusive) to -x, then
+    // the other; within a half-turn, counter-clockwise by the orientation predicate.
+    let half = |q: DVec2| match q {
+        q if q == p => 0,
+        q if q.y > p.y || (q.y == p.y && q.x > p.x) => 1,
+        _ => 2,
+    };
+    let mut sorted = around.to_vec();
+    sorted.sort_unstable_by(|&(_, a), &(_, b)| {
+        half(a).cmp(&half(b)).then_with(|| {
+            let o = orient(a, b);
+            if o > 0.0 {
+                std::cmp::Ordering::Less
+            } else if o < 0.0 {
+                std::cmp::Ordering::Greater
+            } else {
+                std::cmp::Ordering::Equal
+            }
+        })
+    });
+    sorted
+        .windows(2)
+        .find(|w| same(w[0].1, w[1].1))
+        .map(|w| (w[0].0, w[1].0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -164,5 +206,53 @@ mod tests {
         let p182 = (148.0, 31.8);
         assert_eq!(key(p181, p190, &[(180, p180), (182, p182)]), Some(182));
         assert_eq!(key(p181, p180, &[(180, p180), (182, p182)]), Some(180));
+    }
+
+    #[test]
+    fn same_directions_are_found_among_many_neighbours_as_among_few() {
+        let p = DVec2::new(0.5, -0.25);
+        // 64 directions round the point, at two distances each but never the same direction:
+        // none found; then one more exactly on a direction already there (twice as far).
+        let mut around: Vec<(u32, DVec2)> = (0..64u32)
+            .map(|i| {
+                let t = f64::from(i) * std::f64::consts::TAU / 64.0;
+                let r = if i % 2 == 0 { 1.0 } else { 3.0 };
+                (i, p + DVec2::new(t.cos(), t.sin()) * r)
+            })
+            .collect();
+        // Axis directions exactly, where the half-turns meet.
+        around.extend([(100, p + DVec2::X * 7.0), (101, p - DVec2::X * 0.5)]);
+        around.retain(|&(i, _)| i != 0 && i != 32);
+        assert_eq!(same_direction(p, &around), None);
+        for (extra, twin) in [(200, 100), (201, 101), (202, 5)] {
+            let q = around.iter().find(|a| a.0 == twin).unwrap().1;
+            let mut with = around.clone();
+            with.push((extra, p + (q - p) * 2.0));
+            let found = same_direction(p, &with).map(|(a, b)| (a.min(b), a.max(b)));
+            if twin == 5 {
+                // Not exactly on the ray in floating point: whatever is found must be exact.
+                if let Some((a, b)) = found {
+                    let at = |i| with.iter().find(|x| x.0 == i).unwrap().1;
+                    assert_eq!(
+                        super::super::triangulation::orientation([p, at(a), at(b)]),
+                        0.0
+                    );
+                }
+            } else {
+                assert_eq!(found, Some((twin, extra)));
+            }
+            // The pairwise test on the same neighbours agrees.
+            let pairwise = with.iter().enumerate().any(|(i, &(_, a))| {
+                with[i + 1..].iter().any(|&(_, b)| {
+                    super::super::triangulation::orientation([p, a, b]) == 0.0
+                        && (a - p).dot(b - p) > 0.0
+                })
+            });
+            assert_eq!(found.is_some(), pairwise);
+        }
+        // A neighbour at the point itself is no direction, and sorts consistently.
+        let mut with = around.clone();
+        with.extend([(300, p), (301, p)]);
+        assert_eq!(same_direction(p, &with), None);
     }
 }

@@ -23,7 +23,7 @@ use std::collections::{BTreeSet, HashMap};
 
 use glam::DVec2;
 
-use super::arcs::arc_key_of_corner;
+use super::arcs::{arc_key_of_corner, same_direction};
 use super::mesh::{SPATIAL_STRIDE, indexed, morton};
 use super::triangulation::orientation;
 use super::{Canvas, ColorArcs, Edge};
@@ -147,17 +147,15 @@ fn check_point_arcs(
     if arcs.0.iter().any(|(_, c)| !c.is_valid()) {
         return Err(CheckError::BadColor(point));
     }
-    let p = points[point as usize];
-    for (i, &a) in boundaries.iter().enumerate() {
-        for &b in &boundaries[i + 1..] {
-            let (qa, qb) = (points[a as usize], points[b as usize]);
-            // Exactly collinear (a naive cross product rounds a spike's 1e-17 to zero).
-            if orientation([p, qa, qb]) == 0.0 && (qa - p).dot(qb - p) > 0.0 {
-                return Err(CheckError::EmptyArc { point, a, b });
-            }
-        }
+    // Exactly (a naive cross product rounds a spike's 1e-17 to zero).
+    let around: Vec<(u32, DVec2)> = boundaries
+        .iter()
+        .map(|&b| (b, points[b as usize]))
+        .collect();
+    match same_direction(points[point as usize], &around) {
+        Some((a, b)) => Err(CheckError::EmptyArc { point, a, b }),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 /// Every invariant of a canvas and its cached triangulation (see the module docs).

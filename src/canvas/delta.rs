@@ -44,7 +44,7 @@
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
-use super::arcs::arc_key_of_corner;
+use super::arcs::{arc_key_of_corner, same_direction};
 use super::dense;
 use super::edge_set::{self, EdgeSet};
 use super::fxhash::{FxMap, FxSet};
@@ -746,14 +746,8 @@ impl Prepared {
                 });
             }
             let v = look.vertex(g)?;
-            let around = look.around(&v);
-            for (i, &(a, qa)) in around.iter().enumerate() {
-                for &(b, qb) in &around[i + 1..] {
-                    let (da, db) = (qa - v.pos, qb - v.pos);
-                    if orientation([v.pos, qa, qb]) == 0.0 && da.dot(db) > 0.0 {
-                        return Err(CheckError::EmptyArc { point: g, a, b });
-                    }
-                }
+            if let Some((a, b)) = same_direction(v.pos, look.around(&v)) {
+                return Err(CheckError::EmptyArc { point: g, a, b });
             }
         }
 

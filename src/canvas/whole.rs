@@ -23,7 +23,7 @@
 
 use glam::DVec2;
 
-use super::arcs::arc_key_of_corner;
+use super::arcs::{arc_key_of_corner, same_direction};
 use super::fxhash::FxMap;
 use super::mesh::{Mesh, NO_TRI, TRI_ID_LIMIT, Tri, indexed, morton};
 use super::triangulation::orientation;
@@ -140,6 +140,7 @@ pub(crate) fn build(
         });
     }
     let mut keys: Vec<Option<u32>> = Vec::new();
+    let mut around_pos: Vec<(u32, DVec2)> = Vec::new();
     for (v, arcs) in &d.arcs_changed {
         let (v, arcs) = (*v, &arcs.0);
         if arcs.iter().any(|(_, c)| !c.is_valid()) {
@@ -163,15 +164,10 @@ pub(crate) fn build(
                 boundaries: boundaries.to_vec(),
             });
         }
-        let p = pts[v as usize];
-        for (i, &a) in boundaries.iter().enumerate() {
-            for &b in &boundaries[i + 1..] {
-                let (qa, qb) = (pts[a as usize], pts[b as usize]);
-                // Exactly collinear and the same way: the arc between them would be empty.
-                if orientation([p, qa, qb]) == 0.0 && (qa - p).dot(qb - p) > 0.0 {
-                    return Err(CheckError::EmptyArc { point: v, a, b });
-                }
-            }
+        around_pos.clear();
+        around_pos.extend(boundaries.iter().map(|&b| (b, pts[b as usize])));
+        if let Some((a, b)) = same_direction(pts[v as usize], &around_pos) {
+            return Err(CheckError::EmptyArc { point: v, a, b });
         }
     }
 
