@@ -27,6 +27,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::color::Rgba;
 
+/// Most boundary edges (so colour arcs) one point may have. Paintings come nowhere near it (the
+/// 1000-stroke benchmark's points have at most 4), and the bound keeps every per-corner choice
+/// of an arc, which scans its point's boundary edges, cheap on any file: without it a crafted
+/// file could give one point 100,000 of them and a fan of as many triangles (10^10 steps to load).
+pub const MAX_ARCS: usize = 256;
+
 /// The colour arcs of one point: `(key, colour)` pairs, at most one per key. Shared, not
 /// copied, when cloned: a snapshot's map, the delta recorded for it and a loaded file's delta
 /// hold the same list.

@@ -4,9 +4,9 @@
 //! Checked, in this order (the first violation is reported):
 //! 1. the model is consistent: one position and one arc list per point, all finite; boundary
 //!    edges join two distinct existing points; the cached triangulation has the same points;
-//! 2. colour arcs: each point has exactly one arc per incident boundary edge, keyed by it (so
-//!    arcs are aligned with boundary edges, disjoint and cover 2 pi by construction), or a single
-//!    unkeyed arc when it has none; no two of a point's boundary edges leave in the same direction
+//! 2. colour arcs: each point has at most `MAX_ARCS` (256) boundary edges, and exactly one arc
+//!    per incident boundary edge, keyed by it (so arcs are aligned with boundary edges, disjoint
+//!    and cover 2 pi by construction), or a single unkeyed arc when it has none; no two of a point's boundary edges leave in the same direction
 //!    (that would be an empty arc); every colour is valid;
 //! 3. the cached triangulation's adjacency (each triangle's neighbours) agrees with its
 //!    triangles and every point is a corner; every boundary edge is an edge of the triangles,
@@ -23,7 +23,7 @@ use std::collections::{BTreeSet, HashMap};
 
 use glam::DVec2;
 
-use super::arcs::{arc_key_of_corner, same_direction};
+use super::arcs::{MAX_ARCS, arc_key_of_corner, same_direction};
 use super::mesh::{SPATIAL_STRIDE, indexed, morton};
 use super::triangulation::orientation;
 use super::{Canvas, ColorArcs, Edge};
@@ -57,6 +57,8 @@ pub enum CheckError {
     EmptyArc { point: u32, a: u32, b: u32 },
     #[error("point {0} has an invalid colour")]
     BadColor(u32),
+    #[error("point {0} has more boundary edges than a point may have ({MAX_ARCS})")]
+    TooManyArcs(u32),
     #[error("boundary edge {0:?} is not an edge of the triangulation")]
     EdgeNotConstrained(Edge),
     #[error("triangle {0}'s adjacency entries are inconsistent")]
@@ -130,6 +132,9 @@ fn check_point_arcs(
     boundaries: &[u32],
     arcs: &ColorArcs,
 ) -> Result<(), CheckError> {
+    if boundaries.len() > MAX_ARCS || arcs.len() > MAX_ARCS {
+        return Err(CheckError::TooManyArcs(point));
+    }
     let mut keys: Vec<Option<u32>> = arcs.keys().collect();
     keys.sort();
     let mut expected: Vec<Option<u32>> = boundaries.iter().map(|&b| Some(b)).collect();

@@ -56,7 +56,7 @@ use spade::handles::{
 };
 use spade::{CdtEdge, Point2, PositionInTriangulation, Triangulation as _};
 
-use super::arcs::arc_key_of_corner;
+use super::arcs::{MAX_ARCS, arc_key_of_corner};
 use super::delta::SnapshotDelta;
 use super::edge_set::EdgeSet;
 use super::fxhash::{FxMap, FxSet};
@@ -497,6 +497,9 @@ fn composite_in(
         for e in vh.out_edges().filter(|e| e.is_constraint_edge()) {
             let color = e.face().as_inner().map_or(Rgba::TRANSPARENT, &mut color_of);
             new_arcs.push((Some(gid(e.to().fix().index())), color));
+        }
+        if new_arcs.len() > MAX_ARCS {
+            return Err(CanvasError::TooManyArcs(g));
         }
         if new_arcs.is_empty() {
             // A refinement point's colour was computed as it was placed.

@@ -44,7 +44,7 @@
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
-use super::arcs::{arc_key_of_corner, same_direction};
+use super::arcs::{MAX_ARCS, arc_key_of_corner, same_direction};
 use super::dense;
 use super::edge_set::{self, EdgeSet};
 use super::fxhash::{FxMap, FxSet};
@@ -655,22 +655,34 @@ impl Prepared {
             "added edges",
         )?;
         for &e in &d.edges_removed {
+            change.extend([(e.0, e.1, false), (e.1, e.0, false)]);
+        }
+        for &e in &d.edges_added {
+            change.extend([(e.0, e.1, true), (e.1, e.0, true)]);
+        }
+        // By point; at one neighbour a removal comes before an addition, as they are applied.
+        change.sort_unstable();
+        // No point gains more boundary edges than a point may have (the parent's have at most
+        // that many), before any is added: a point's list is rewritten on every insert.
+        if let Some(run) = change
+            .chunk_by(|x, y| x.0 == y.0)
+            .find(|run| run.iter().filter(|c| c.2).count() > MAX_ARCS)
+        {
+            return Err(CheckError::TooManyArcs(run[0].0));
+        }
+        for &e in &d.edges_removed {
             if !edges.remove(&e) {
                 return Err(bad(format!(
                     "removes boundary edge {e:?}, which the parent does not have"
                 )));
             }
-            change.extend([(e.0, e.1, false), (e.1, e.0, false)]);
         }
         for &e in &d.edges_added {
             if e.0 >= e.1 || e.1 >= n || edges.contains(&e) {
                 return Err(CheckError::BadEdge(e));
             }
             edges.insert(e);
-            change.extend([(e.0, e.1, true), (e.1, e.0, true)]);
         }
-        // By point; at one neighbour a removal comes before an addition, as they are applied.
-        change.sort_unstable();
 
         // Colour arcs.
         strictly_increasing(
@@ -683,6 +695,9 @@ impl Prepared {
                 return Err(bad(format!(
                     "changes the arcs of point {id}, which does not exist"
                 )));
+            }
+            if a.len() > MAX_ARCS {
+                return Err(CheckError::TooManyArcs(*id));
             }
             if a.0.iter().any(|(_, c)| !c.is_valid()) {
                 return Err(CheckError::BadColor(*id));
@@ -728,6 +743,9 @@ impl Prepared {
             }
             expected.sort_unstable();
             expected.dedup();
+            if expected.len() > MAX_ARCS {
+                return Err(CheckError::TooManyArcs(g));
+            }
             let a = look.arcs(g).ok_or_else(|| CheckError::BadPoint(g))?;
             keys.clear();
             keys.extend(a.keys());
@@ -1119,5 +1137,41 @@ mod tests {
         assert!(next.edges.ptr_eq(&child.edges));
         assert!(next.arcs.ptr_eq(&child.arcs));
         assert!(!next.points.ptr_eq(&b.points));
+    }
+
+    /// A delta that gives a point more boundary edges than a point may have is refused before
+    /// any is added (each insert rewrites the point's list), whatever its arcs say.
+    #[test]
+    fn a_delta_may_not_give_a_point_too_many_boundary_edges() {
+        let parent = Canvas::blank(400.0, 400.0, Rgba::WHITE)
+            .unwrap()
+            .paint(&stroke(
+                BrushKind::Soft { hardness: 0.2 },
+                40.0,
+                Rgba([0.2, 0.5, 0.2, 1.0]),
+                &[(100.0, 100.0), (300.0, 250.0), (120.0, 330.0)],
+            ))
+            .unwrap();
+        let n = parent.points().len() as u32;
+        assert!(n as usize > MAX_ARCS + 10, "{n} points");
+        let mut d = SnapshotDelta {
+            next_tri: parent.mesh.next_tri,
+            ..SnapshotDelta::default()
+        };
+        let existing: Vec<Edge> = parent.edges().iter().filter(|e| e.0 == 0).collect();
+        d.edges_added = (1..n)
+            .map(|b| (0, b))
+            .filter(|e| !existing.contains(e))
+            .take(MAX_ARCS + 1)
+            .collect();
+        assert_eq!(
+            parent.apply_delta(&d).err(),
+            Some(CheckError::TooManyArcs(0))
+        );
+        d.edges_added.truncate(3);
+        assert!(!matches!(
+            parent.apply_delta(&d).err(),
+            Some(CheckError::TooManyArcs(_)) | None
+        ));
     }
 }

@@ -23,7 +23,7 @@
 
 use glam::DVec2;
 
-use super::arcs::{arc_key_of_corner, same_direction};
+use super::arcs::{MAX_ARCS, arc_key_of_corner, same_direction};
 use super::fxhash::FxMap;
 use super::mesh::{Mesh, NO_TRI, TRI_ID_LIMIT, Tri, indexed, morton};
 use super::triangulation::orientation;
@@ -115,6 +115,9 @@ pub(crate) fn build(
         degree[e.0 as usize] += 1;
         degree[e.1 as usize] += 1;
     }
+    if let Some(v) = degree.iter().position(|&k| k as usize > MAX_ARCS) {
+        return Err(CheckError::TooManyArcs(v as u32));
+    }
     let around_at = offsets(degree.iter().copied(), n);
     let mut around = vec![0u32; 2 * d.edges_added.len()];
     let mut fill: Vec<u32> = around_at[..n].to_vec();
@@ -143,6 +146,9 @@ pub(crate) fn build(
     let mut around_pos: Vec<(u32, DVec2)> = Vec::new();
     for (v, arcs) in &d.arcs_changed {
         let (v, arcs) = (*v, &arcs.0);
+        if arcs.len() > MAX_ARCS {
+            return Err(CheckError::TooManyArcs(v));
+        }
         if arcs.iter().any(|(_, c)| !c.is_valid()) {
             return Err(CheckError::BadColor(v));
         }
@@ -466,6 +472,16 @@ mod tests {
         assert_eq!(
             with(&|d| d.tris_removed.push(0)),
             Some(bad("removes something"))
+        );
+        // More boundary edges at one point than a point may have.
+        assert_eq!(
+            with(&|d| {
+                d.edges_added
+                    .extend((1..=MAX_ARCS as u32 + 1).map(|b| (0, b)));
+                d.edges_added.sort_unstable();
+                d.edges_added.dedup();
+            }),
+            Some(CheckError::TooManyArcs(0))
         );
     }
 
