@@ -1276,6 +1276,16 @@ fn a_fold_at_zoom_1e12_needs_nudges_of_whole_ulps() {
     replay_script(include_str!("regressions/soak-seed13-step31270.json"));
 }
 
+/// Soak SEED=67, step 2876, shrunk to four strokes: a 0.5 px hard line at zoom 1 across a
+/// canvas whose points at the right border fan out far (after a soft stroke at zoom 10^11). Its
+/// local triangulation left one old point's whole fan uncovered, and the triangles outside still
+/// named the neighbours that had gone (`check`: adjacency). The replacement's boundary is now
+/// compared with the region's, as loading compares it, and a mismatch redoes the stroke.
+#[test]
+fn a_thin_line_whose_replacement_left_a_fan_uncovered() {
+    replay_script(include_str!("regressions/soak-seed67-step2876.json"));
+}
+
 /// Soak SEED=16, step 2108, shrunk to five strokes: a zoom-10^8 dot over strokes painted at
 /// 10^11 and 10^12 on the left border; spade's split assertion fired at every try until the
 /// contour segments were cut into 8 pieces.

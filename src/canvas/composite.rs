@@ -609,7 +609,7 @@ fn composite_in(
     };
     // The new triangles overlapping, or not meeting the mesh along the ring, would be a bug
     // in the local triangulation; like the folds above, the stroke is redone.
-    let Some(replaced) = mesh.replace(&region, new_tris) else {
+    let Some(replaced) = mesh.replace(&region, new_tris, size) else {
         return Ok(Outcome::Retry);
     };
     let ids = replaced.ids;

@@ -437,29 +437,12 @@ impl Canvas {
         let added_corners = |id: u64| added_at(id).map(|i| d.tris_added[i].1);
 
         // The added triangles tile exactly the region of the removed ones: same boundary.
-        let Rings {
-            removed: mut before,
-            added: mut after,
-        } = rings;
-        before.sort_unstable();
-        after.sort_unstable();
-        if before != after {
-            // Only the canvas border may be cut differently (a stroke that reaches it splits
-            // its edges); there both must cover the same stretches, the same way round.
-            let only = |x: &[(u32, u32)], y: &[(u32, u32)]| -> Vec<(u32, u32)> {
-                x.iter()
-                    .filter(|e| y.binary_search(e).is_err())
-                    .copied()
-                    .collect()
-            };
-            let gone_b = border_chain(&only(&before, &after), &mut |v| look.pos(v), size);
-            let new_b = border_chain(&only(&after, &before), &mut |v| look.pos(v), size);
-            if gone_b.is_none() || gone_b != new_b {
-                return Err(bad(
-                    "the added triangles do not cover exactly the removed ones".into(),
-                ));
-            }
+        if !rings.match_up(&mut |v| look.pos(v), size) {
+            return Err(bad(
+                "the added triangles do not cover exactly the removed ones".into(),
+            ));
         }
+        let before = rings.removed;
 
         // Boundary edges whose triangles changed, or that are new, are still triangle edges.
         let is_boundary =
@@ -974,48 +957,6 @@ impl<'a> Lookup<'a> {
         let key = arc_key_of_corner(p[k], p[(k + 1) % 3], self.around(&x).iter().copied());
         Ok(x.arcs.color(key))
     }
-}
-
-/// Directed edges along the canvas border as maximal stretches `(side, from, to)` (sides 0-3:
-/// y = 0, x = width, y = height, x = 0; positions along the side), so that two chains that cut
-/// the same stretches at different points compare equal. `None` if an edge is not on the border.
-fn border_chain(
-    edges: &[(u32, u32)],
-    pos: &mut impl FnMut(u32) -> Option<DVec2>,
-    size: DVec2,
-) -> Option<Vec<(u8, f64, f64)>> {
-    let mut pieces = Vec::with_capacity(edges.len());
-    for &(a, b) in edges {
-        let (p, q) = (pos(a)?, pos(b)?);
-        let piece = if p.y == 0.0 && q.y == 0.0 {
-            (0, p.x, q.x)
-        } else if p.x == size.x && q.x == size.x {
-            (1, p.y, q.y)
-        } else if p.y == size.y && q.y == size.y {
-            (2, p.x, q.x)
-        } else if p.x == 0.0 && q.x == 0.0 {
-            (3, p.y, q.y)
-        } else {
-            return None;
-        };
-        pieces.push(piece);
-    }
-    // Sorted along each side by their lower end; a piece continues the previous stretch when it
-    // starts where that one ends, going the same way.
-    pieces.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.min(x.2).total_cmp(&y.1.min(y.2))));
-    let mut out: Vec<(u8, f64, f64)> = Vec::with_capacity(pieces.len());
-    for (side, from, to) in pieces {
-        match out.last_mut() {
-            Some(last) if last.0 == side && from < to && last.1 < last.2 && last.2 == from => {
-                last.2 = to
-            }
-            Some(last) if last.0 == side && from > to && last.1 > last.2 && last.1 == to => {
-                last.1 = from
-            }
-            _ => out.push((side, from, to)),
-        }
-    }
-    Some(out)
 }
 
 #[cfg(test)]

@@ -147,6 +147,75 @@ pub(crate) struct Rings {
     pub added: Vec<(u32, u32)>,
 }
 
+impl Rings {
+    /// Whether the replacement's boundary is the replaced region's: the same directed edges,
+    /// except along the canvas border, which a stroke that reaches it may cut at other points
+    /// (there both must cover the same stretches, the same way round). Triangles that are all
+    /// positively oriented and have the region's boundary cover it exactly once. Sorts both.
+    pub(crate) fn match_up(
+        &mut self,
+        pos: &mut impl FnMut(u32) -> Option<DVec2>,
+        size: DVec2,
+    ) -> bool {
+        self.removed.sort_unstable();
+        self.added.sort_unstable();
+        if self.removed == self.added {
+            return true;
+        }
+        let only = |x: &[(u32, u32)], y: &[(u32, u32)]| -> Vec<(u32, u32)> {
+            x.iter()
+                .filter(|e| y.binary_search(e).is_err())
+                .copied()
+                .collect()
+        };
+        let gone = border_chain(&only(&self.removed, &self.added), pos, size);
+        let new = border_chain(&only(&self.added, &self.removed), pos, size);
+        gone.is_some() && gone == new
+    }
+}
+
+/// Directed edges along the canvas border as maximal stretches `(side, from, to)` (sides 0-3:
+/// y = 0, x = width, y = height, x = 0; positions along the side), so that two chains that cut
+/// the same stretches at different points compare equal. `None` if an edge is not on the border.
+fn border_chain(
+    edges: &[(u32, u32)],
+    pos: &mut impl FnMut(u32) -> Option<DVec2>,
+    size: DVec2,
+) -> Option<Vec<(u8, f64, f64)>> {
+    let mut pieces = Vec::with_capacity(edges.len());
+    for &(a, b) in edges {
+        let (p, q) = (pos(a)?, pos(b)?);
+        let piece = if p.y == 0.0 && q.y == 0.0 {
+            (0, p.x, q.x)
+        } else if p.x == size.x && q.x == size.x {
+            (1, p.y, q.y)
+        } else if p.y == size.y && q.y == size.y {
+            (2, p.x, q.x)
+        } else if p.x == 0.0 && q.x == 0.0 {
+            (3, p.y, q.y)
+        } else {
+            return None;
+        };
+        pieces.push(piece);
+    }
+    // Sorted along each side by their lower end; a piece continues the previous stretch when it
+    // starts where that one ends, going the same way.
+    pieces.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.min(x.2).total_cmp(&y.1.min(y.2))));
+    let mut out: Vec<(u8, f64, f64)> = Vec::with_capacity(pieces.len());
+    for (side, from, to) in pieces {
+        match out.last_mut() {
+            Some(last) if last.0 == side && from < to && last.1 < last.2 && last.2 == from => {
+                last.2 = to
+            }
+            Some(last) if last.0 == side && from > to && last.1 > last.2 && last.1 == to => {
+                last.1 = from
+            }
+            _ => out.push((side, from, to)),
+        }
+    }
+    Some(out)
+}
+
 /// Links the neighbours of `added` (triangles with their ids, whose directed edges are
 /// `left_of`), which replace the triangles `removed` of `tris` and tile the same area: across
 /// each edge lies another added triangle, or, across the removed region's ring, the removed
@@ -335,7 +404,12 @@ impl Mesh {
     /// touch anyway), a triangle on the region's ring preferably the id of the old one across
     /// from the same outside neighbour, then fresh ones. The triangles just outside the region
     /// are rewritten only where their neighbour across the region's ring got another id.
-    pub(crate) fn replace(&mut self, old: &FxMap<u64, Tri>, new: Vec<Tri>) -> Option<Replaced> {
+    pub(crate) fn replace(
+        &mut self,
+        old: &FxMap<u64, Tri>,
+        new: Vec<Tri>,
+        size: DVec2,
+    ) -> Option<Replaced> {
         // Corners rotated so the smallest id comes first (orientation kept).
         let canonical = |v: [u32; 3]| {
             let k = (0..3).min_by_key(|&k| v[k]).expect("three corners");
@@ -388,7 +462,26 @@ impl Mesh {
 
         let mut new: Vec<(u64, Tri)> = ids.iter().copied().zip(new).collect();
         let left_of = directed_edges(&new).ok()?;
-        let outer = link_replacement(&self.tris, old, &left_of, &mut new, None).ok()?;
+        let mut rings = Rings::default();
+        let outer = link_replacement(&self.tris, old, &left_of, &mut new, Some(&mut rings)).ok()?;
+        // New triangles that leave part of the region uncovered (soak SEED=67: a thin stroke
+        // whose local triangulation dropped a point's whole fan) would leave the triangles
+        // outside naming neighbours that are gone: the stroke is redone instead.
+        let mut corners: Option<FxMap<u32, DVec2>> = None;
+        let mut pos = |v: u32| {
+            corners
+                .get_or_insert_with(|| {
+                    old.values()
+                        .chain(new.iter().map(|(_, t)| t))
+                        .flat_map(|t| t.v.into_iter().zip(t.p))
+                        .collect()
+                })
+                .get(&v)
+                .copied()
+        };
+        if !rings.match_up(&mut pos, size) {
+            return None;
+        }
 
         // One pass over the new triangles for both the writes and what a delta lists: a
         // triangle whose corners or colours changed is removed and added again, one whose
