@@ -393,7 +393,9 @@ impl Mesh {
     /// Replaces the triangles `old` (a region of this mesh) by `new`, which tile the same area
     /// (their neighbours need not be linked), and returns the new triangles' ids with the
     /// change as a snapshot delta sees it (see [`Replaced`]); `None`, with nothing written,
-    /// when `new` overlaps itself or the region's ring does not match the mesh around it.
+    /// when `new` overlaps itself, does not have the region's boundary (on a canvas of `size`,
+    /// see [`Rings::match_up`]), or the region's ring does not match the mesh around it, or the
+    /// triangle ids would reach [`TRI_ID_LIMIT`].
     ///
     /// Most of a region's triangles come back with the same corners (those outside the stroke,
     /// and under it wherever no new boundary passes): such a triangle keeps its old id, and when
