@@ -752,7 +752,8 @@ pub(crate) fn eval<W: Walk + ?Sized>(w: &W, t: u64, x: DVec2) -> Rgba {
 
 #[cfg(test)]
 mod tests {
-    use super::spread;
+    use super::*;
+    use crate::canvas::Canvas;
 
     #[test]
     fn spread_moves_every_bit_to_twice_its_position() {
@@ -771,5 +772,56 @@ mod tests {
         for x in [0, 1, u64::MAX, 1 << 63] {
             assert_eq!(spread(x), by_bits(x), "{x:#x}");
         }
+    }
+
+    /// A replacement must tile its region: the same triangles again are taken (and nothing is
+    /// written, nothing having changed), the same less one (a gap inside) or less one on the
+    /// border are refused with the mesh as it was, as is one with a triangle over another.
+    #[test]
+    fn a_replacement_that_does_not_tile_its_region_is_refused() {
+        let canvas = Canvas::blank(120.0, 80.0, Rgba::WHITE).unwrap();
+        let size = canvas.size();
+        let mesh = &canvas.mesh;
+        let region: FxMap<u64, Tri> = mesh.tris.iter().map(|(id, t)| (id, *t)).collect();
+        let again = || -> Vec<Tri> {
+            mesh.tris
+                .values()
+                .map(|t| Tri::unlinked(t.v, t.p, t.c))
+                .collect()
+        };
+        let mut m = mesh.clone();
+        let same = m
+            .replace(&region, again(), size)
+            .expect("the same triangles tile it");
+        assert!(same.removed.is_empty() && same.added.is_empty());
+        assert!(m.tris == mesh.tris);
+        // A triangle with no edge on the border, if there is one.
+        let inner = again().iter().position(|t| {
+            (0..3).all(|k| {
+                let (a, b) = (t.p[k], t.p[(k + 1) % 3]);
+                !((a.x == b.x && (a.x == 0.0 || a.x == size.x))
+                    || (a.y == b.y && (a.y == 0.0 || a.y == size.y)))
+            })
+        });
+        let on_border = again()
+            .iter()
+            .position(|t| (0..3).any(|k| t.p[k].y == 0.0 && t.p[(k + 1) % 3].y == 0.0))
+            .unwrap();
+        let mut gaps = vec![on_border];
+        gaps.extend(inner);
+        for gone in gaps {
+            let mut m = mesh.clone();
+            let mut less = again();
+            less.remove(gone);
+            assert!(
+                m.replace(&region, less, size).is_none(),
+                "without triangle {gone}"
+            );
+            assert!(m.tris == mesh.tris);
+        }
+        let mut m = mesh.clone();
+        let mut more = again();
+        more.push(more[0]);
+        assert!(m.replace(&region, more, size).is_none());
     }
 }
