@@ -59,9 +59,9 @@ pub(crate) fn indexed(id: u32) -> bool {
 pub const NO_TRI: u64 = u64::MAX;
 
 /// Triangle ids stay below this (the next id may reach it), so that a neighbour fits a `u32`
-/// with `u32::MAX` for none: a neighbour costs a triangle 4 bytes instead of 8, a ninth of its
-/// size, in every snapshot and every tree leaf the history keeps. Four billion triangles would
-/// take half a terabyte.
+/// with `u32::MAX` for none: a triangle is 120 bytes instead of 136 (its three neighbours and
+/// the padding they forced), in every snapshot and every tree leaf the history keeps. Four
+/// billion triangles would take half a terabyte.
 pub const TRI_ID_LIMIT: u64 = u32::MAX as u64;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
