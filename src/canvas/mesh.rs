@@ -824,4 +824,12 @@ mod tests {
         more.push(more[0]);
         assert!(m.replace(&region, more, size).is_none());
     }
+
+    /// The memory figures depend on it: corners, positions, colours and `u32` neighbours, no
+    /// padding (a leaf slot adds the `Option` tag).
+    #[test]
+    fn a_triangle_is_120_bytes() {
+        assert_eq!(std::mem::size_of::<Tri>(), 120);
+        assert_eq!(std::mem::size_of::<Option<Tri>>(), 128);
+    }
 }
