@@ -2,8 +2,9 @@
 //!
 //! [`diff`] walks the persistent maps of two snapshots with their `diff` (the dense tries',
 //! the boundary edges' trie by lower end included), which skips every subtree the two share,
-//! so two snapshots of one history cost time in proportion to what differs, not to the canvas. [`naive_diff`] compares everything; tests check the two agree and
-//! that [`CanvasDiff::apply`] turns `a` into `b` exactly.
+//! so two snapshots of one history cost time in proportion to what differs, not to the canvas.
+//! [`naive_diff`] compares everything; tests check the two agree and that
+//! [`CanvasDiff::apply`] turns `a` into `b` exactly.
 //!
 //! Point ids are per history: in two branches the same id may name different points. A point
 //! whose id exists in both with another position is reported as changed (moved), which keeps

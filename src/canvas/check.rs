@@ -120,44 +120,49 @@ pub(crate) fn check_parts(
         incident[e.0 as usize].push(e.1);
         incident[e.1 as usize].push(e.0);
     }
+    let (mut around, mut keys) = (Vec::new(), Vec::new());
     for (i, a) in arcs.iter().enumerate() {
-        check_point_arcs(i as u32, points, &incident[i], a)?;
+        incident[i].sort_unstable();
+        around.clear();
+        around.extend(incident[i].iter().map(|&b| (b, points[b as usize])));
+        check_point_arcs(i as u32, points[i], &around, a, &mut keys)?;
     }
     Ok(())
 }
 
-fn check_point_arcs(
+/// One point's colour arcs against its boundary neighbours (`around`: their ids, increasing,
+/// with their positions): at most [`MAX_ARCS`], exactly one arc keyed by each (or a single
+/// unkeyed arc when there are none), every colour valid, no two neighbours in one direction.
+/// `keys` is scratch space, so that a caller checking every point allocates nothing per point.
+pub(crate) fn check_point_arcs(
     point: u32,
-    points: &[DVec2],
-    boundaries: &[u32],
+    at: DVec2,
+    around: &[(u32, DVec2)],
     arcs: &ColorArcs,
+    keys: &mut Vec<Option<u32>>,
 ) -> Result<(), CheckError> {
-    if boundaries.len() > MAX_ARCS || arcs.len() > MAX_ARCS {
+    if around.len() > MAX_ARCS || arcs.len() > MAX_ARCS {
         return Err(CheckError::TooManyArcs(point));
     }
-    let mut keys: Vec<Option<u32>> = arcs.keys().collect();
-    keys.sort();
-    let mut expected: Vec<Option<u32>> = boundaries.iter().map(|&b| Some(b)).collect();
-    expected.sort();
-    if expected.is_empty() {
-        expected.push(None);
-    }
-    if keys != expected {
+    keys.clear();
+    keys.extend(arcs.keys());
+    keys.sort_unstable();
+    let fits = match around {
+        [] => keys[..] == [None],
+        _ => keys.len() == around.len() && keys.iter().zip(around).all(|(k, b)| *k == Some(b.0)),
+    };
+    if !fits {
         return Err(CheckError::ArcKeys {
             point,
             keys: arcs.keys().collect(),
-            boundaries: boundaries.to_vec(),
+            boundaries: around.iter().map(|b| b.0).collect(),
         });
     }
     if arcs.0.iter().any(|(_, c)| !c.is_valid()) {
         return Err(CheckError::BadColor(point));
     }
     // Exactly (a naive cross product rounds a spike's 1e-17 to zero).
-    let around: Vec<(u32, DVec2)> = boundaries
-        .iter()
-        .map(|&b| (b, points[b as usize]))
-        .collect();
-    match same_direction(points[point as usize], &around) {
+    match same_direction(at, around) {
         Some((a, b)) => Err(CheckError::EmptyArc { point, a, b }),
         None => Ok(()),
     }

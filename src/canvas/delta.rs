@@ -49,7 +49,7 @@ use super::dense;
 use super::edge_set::{self, EdgeSet};
 use super::fxhash::{FxMap, FxSet};
 use super::mesh::{
-    Mesh, Rings, TRI_ID_LIMIT, Tri, directed_edges, indexed, link_replacement, morton,
+    Mesh, Rings, TRI_ID_LIMIT, Tri, directed_edges_of, indexed, link_replacement, morton,
 };
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge};
@@ -787,8 +787,8 @@ impl Prepared {
             }
             added.push((id, Tri::unlinked(v, p, c)));
         }
-        let new_edges =
-            directed_edges(&added).map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
+        let new_edges = directed_edges_of(&added)
+            .map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
         Ok(Prepared {
             parent: parent.clone(),
             n0,

@@ -93,11 +93,6 @@ impl Tri {
         (self.n[k] != u32::MAX).then_some(u64::from(self.n[k]))
     }
 
-    /// The neighbours across the three edges, [`NO_TRI`] where there is none.
-    pub fn neighbours(&self) -> [u64; 3] {
-        [0, 1, 2].map(|k| self.neighbour(k).unwrap_or(NO_TRI))
-    }
-
     /// Sets the neighbour across edge `k`: an id below [`TRI_ID_LIMIT`], or [`NO_TRI`].
     pub(crate) fn set_neighbour(&mut self, k: usize, id: u64) {
         debug_assert!(id < TRI_ID_LIMIT || id == NO_TRI, "triangle id {id}");
@@ -125,19 +120,27 @@ pub(crate) struct Replaced {
     pub added: Vec<(u64, [u32; 3])>,
 }
 
-/// The directed edges of `tris`, each to the triangle on its left; `Err` names an edge that
-/// occurs twice (the triangles overlap).
-pub(crate) fn directed_edges(tris: &[(u64, Tri)]) -> Result<FxMap<(u32, u32), u64>, (u32, u32)> {
+/// The directed edges of triangles given as (id, corners), each to the triangle on its left;
+/// `Err` names an edge that occurs twice (the triangles overlap).
+pub(crate) fn directed_edges(
+    tris: impl ExactSizeIterator<Item = (u64, [u32; 3])>,
+) -> Result<FxMap<(u32, u32), u64>, (u32, u32)> {
     let mut left_of: FxMap<(u32, u32), u64> = FxMap::default();
     left_of.reserve(3 * tris.len());
-    for (id, t) in tris {
+    for (id, v) in tris {
         for k in 0..3 {
-            if left_of.insert(t.edge(k), *id).is_some() {
-                return Err(t.edge(k));
+            let e = (v[k], v[(k + 1) % 3]);
+            if left_of.insert(e, id).is_some() {
+                return Err(e);
             }
         }
     }
     Ok(left_of)
+}
+
+/// [`directed_edges`] of triangles with their ids.
+pub(crate) fn directed_edges_of(tris: &[(u64, Tri)]) -> Result<FxMap<(u32, u32), u64>, (u32, u32)> {
+    directed_edges(tris.iter().map(|(id, t)| (*id, t.v)))
 }
 
 /// The boundaries of a replaced region and of its replacement (see [`link_replacement`]).
@@ -330,7 +333,6 @@ impl Mesh {
         self.tris.iter()
     }
 
-    /// A copy that will get its own render list (after an edit).
     /// A mesh of these parts, its render list not yet built.
     pub(crate) fn new(
         tris: Dense<u64, Tri>,
@@ -347,6 +349,7 @@ impl Mesh {
         }
     }
 
+    /// A copy that will get its own render list (after an edit).
     pub(crate) fn edited(&self) -> Mesh {
         Mesh {
             render: Arc::new(OnceLock::new()),
@@ -372,7 +375,7 @@ impl Mesh {
             .enumerate()
             .map(|(i, t)| (self.next_tri + i as u64, t))
             .collect();
-        let left_of = directed_edges(&tris).ok()?;
+        let left_of = directed_edges_of(&tris).ok()?;
         link_replacement(&self.tris, &FxMap::default(), &left_of, &mut tris, None).ok()?;
         self.next_tri += tris.len() as u64;
         for (id, t) in tris {
@@ -463,7 +466,7 @@ impl Mesh {
         }
 
         let mut new: Vec<(u64, Tri)> = ids.iter().copied().zip(new).collect();
-        let left_of = directed_edges(&new).ok()?;
+        let left_of = directed_edges_of(&new).ok()?;
         let mut rings = Rings::default();
         let outer = link_replacement(&self.tris, old, &left_of, &mut new, Some(&mut rings)).ok()?;
         // New triangles that leave part of the region uncovered (soak SEED=67: a thin stroke
@@ -775,8 +778,8 @@ mod tests {
     }
 
     /// A replacement must tile its region: the same triangles again are taken (and nothing is
-    /// written, nothing having changed), the same less one (a gap inside) or less one on the
-    /// border are refused with the mesh as it was, as is one with a triangle over another.
+    /// written, nothing having changed), the same less one inside or less one on the border are
+    /// refused with the mesh as it was, as is one with a triangle over another.
     #[test]
     fn a_replacement_that_does_not_tile_its_region_is_refused() {
         let canvas = Canvas::blank(120.0, 80.0, Rgba::WHITE).unwrap();
@@ -794,8 +797,8 @@ mod tests {
             .replace(&region, again(), size)
             .expect("the same triangles tile it");
         assert!(same.removed.is_empty() && same.added.is_empty());
-        assert!(m.tris == mesh.tris);
-        // A triangle with no edge on the border, if there is one.
+        assert!(m.tris.ptr_eq(&mesh.tris));
+        // A triangle with no edge on the border.
         let inner = again().iter().position(|t| {
             (0..3).all(|k| {
                 let (a, b) = (t.p[k], t.p[(k + 1) % 3]);
@@ -807,9 +810,7 @@ mod tests {
             .iter()
             .position(|t| (0..3).any(|k| t.p[k].y == 0.0 && t.p[(k + 1) % 3].y == 0.0))
             .unwrap();
-        let mut gaps = vec![on_border];
-        gaps.extend(inner);
-        for gone in gaps {
+        for gone in [on_border, inner.expect("a triangle inside")] {
             let mut m = mesh.clone();
             let mut less = again();
             less.remove(gone);
@@ -817,12 +818,13 @@ mod tests {
                 m.replace(&region, less, size).is_none(),
                 "without triangle {gone}"
             );
-            assert!(m.tris == mesh.tris);
+            assert!(m.tris.ptr_eq(&mesh.tris));
         }
         let mut m = mesh.clone();
         let mut more = again();
         more.push(more[0]);
         assert!(m.replace(&region, more, size).is_none());
+        assert!(m.tris.ptr_eq(&mesh.tris));
     }
 
     /// The memory figures depend on it: corners, positions, colours and `u32` neighbours, no

@@ -23,9 +23,9 @@
 
 use glam::DVec2;
 
-use super::arcs::{MAX_ARCS, arc_key_of_corner, same_direction};
-use super::fxhash::FxMap;
-use super::mesh::{Mesh, NO_TRI, TRI_ID_LIMIT, Tri, indexed, morton};
+use super::arcs::{MAX_ARCS, arc_key_of_corner};
+use super::check::check_point_arcs;
+use super::mesh::{Mesh, NO_TRI, TRI_ID_LIMIT, Tri, directed_edges, indexed, morton};
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge, EdgeSet, MAX_CANVAS_SIZE, SnapshotDelta};
 use crate::color::Rgba;
@@ -46,30 +46,6 @@ fn offsets(counts: impl Iterator<Item = u32>, n: usize) -> Vec<u32> {
         at.push(sum);
     }
     at
-}
-
-/// The neighbours of `tris` (sorted by id), found by pairing each directed edge with its
-/// reverse; `Err` when a directed edge occurs twice.
-fn find_neighbours(tris: &[(u64, [u32; 3])]) -> Result<Vec<[u64; 3]>, CheckError> {
-    let mut left_of: FxMap<(u32, u32), u64> = FxMap::default();
-    left_of.reserve(3 * tris.len());
-    for &(id, v) in tris {
-        for k in 0..3 {
-            let (a, b) = (v[k], v[(k + 1) % 3]);
-            if left_of.insert((a, b), id).is_some() {
-                return Err(CheckError::Overlap((a.min(b), a.max(b))));
-            }
-        }
-    }
-    Ok(tris
-        .iter()
-        .map(|&(_, v)| {
-            [0, 1, 2].map(|k| {
-                let (a, b) = (v[k], v[(k + 1) % 3]);
-                left_of.get(&(b, a)).copied().unwrap_or(NO_TRI)
-            })
-        })
-        .collect())
 }
 
 /// The canvas `d` describes as a delta from nothing ([`Canvas::snapshot_alone`]), with every
@@ -142,39 +118,11 @@ pub(crate) fn build(
             arcs: d.arcs_changed.len(),
         });
     }
-    let mut keys: Vec<Option<u32>> = Vec::new();
-    let mut around_pos: Vec<(u32, DVec2)> = Vec::new();
+    let (mut around_pos, mut keys) = (Vec::new(), Vec::new());
     for (v, arcs) in &d.arcs_changed {
-        let (v, arcs) = (*v, &arcs.0);
-        if arcs.len() > MAX_ARCS {
-            return Err(CheckError::TooManyArcs(v));
-        }
-        if arcs.iter().any(|(_, c)| !c.is_valid()) {
-            return Err(CheckError::BadColor(v));
-        }
-        let boundaries = around_of(v);
-        keys.clear();
-        keys.extend(arcs.iter().map(|a| a.0));
-        keys.sort_unstable();
-        let fits = match boundaries {
-            [] => keys == [None],
-            _ => {
-                keys.len() == boundaries.len()
-                    && keys.iter().zip(boundaries).all(|(k, &b)| *k == Some(b))
-            }
-        };
-        if !fits {
-            return Err(CheckError::ArcKeys {
-                point: v,
-                keys: arcs.iter().map(|a| a.0).collect(),
-                boundaries: boundaries.to_vec(),
-            });
-        }
         around_pos.clear();
-        around_pos.extend(boundaries.iter().map(|&b| (b, pts[b as usize])));
-        if let Some((a, b)) = same_direction(pts[v as usize], &around_pos) {
-            return Err(CheckError::EmptyArc { point: v, a, b });
-        }
+        around_pos.extend(around_of(*v).iter().map(|&b| (b, pts[b as usize])));
+        check_point_arcs(*v, pts[*v as usize], &around_pos, arcs, &mut keys)?;
     }
 
     // Triangles: ids strictly increasing below `next_tri`, corners existing points, positive.
@@ -208,7 +156,18 @@ pub(crate) fn build(
     // Neighbours: across each directed edge, the triangle with it reversed. An edge with none
     // is on the border; count those leaving the corner (0, 0) along the bottom side, and the
     // triangle edges (each once) that are boundary edges.
-    let neighbours = find_neighbours(tris)?;
+    let left_of = directed_edges(tris.iter().copied())
+        .map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
+    let neighbours: Vec<[u64; 3]> = tris
+        .iter()
+        .map(|&(_, v)| {
+            [0, 1, 2].map(|k| {
+                let (a, b) = (v[k], v[(k + 1) % 3]);
+                left_of.get(&(b, a)).copied().unwrap_or(NO_TRI)
+            })
+        })
+        .collect();
+    drop(left_of);
     let (w, h) = (size.x, size.y);
     let on_border = |a: DVec2, b: DVec2| {
         (a.x == 0.0 && b.x == 0.0)
@@ -254,36 +213,6 @@ pub(crate) fn build(
         return Err(CheckError::EdgeNotConstrained(*missing.unwrap_or(&(0, 0))));
     }
 
-    // Entry triangles: one per point, in order, a triangle it is a corner of.
-    if d.vertex_tri.len() != n {
-        return Err(CheckError::UnusedPoint(
-            (0..n as u32)
-                .find(|&v| d.vertex_tri.get(v as usize).is_none_or(|e| e.0 != v))
-                .unwrap_or(0),
-        ));
-    }
-    // Triangle id -> index: a table where ids are dense enough, else bisection.
-    let table: Option<Vec<u32>> = (d.next_tri <= 2 * tris.len() as u64 + 1024).then(|| {
-        let mut t = vec![u32::MAX; d.next_tri as usize];
-        for (i, &(id, _)) in tris.iter().enumerate() {
-            t[id as usize] = i as u32;
-        }
-        t
-    });
-    let index_of = |id: u64| match &table {
-        Some(t) => t
-            .get(usize::try_from(id).ok()?)
-            .map(|&i| i as usize)
-            .filter(|&i| i < tris.len()),
-        None => tris.binary_search_by_key(&id, |t| t.0).ok(),
-    };
-
-    for (i, &(v, t)) in d.vertex_tri.iter().enumerate() {
-        if v as usize != i || !index_of(t).is_some_and(|x| tris[x].1.contains(&v)) {
-            return Err(CheckError::UnusedPoint(v.min(i as u32)));
-        }
-    }
-
     // The persistent maps, each written in key order; the triangles with their corner colours
     // by the paper's geometric rule on each point's boundary neighbours.
     let color = |a: u32, pa: DVec2, pb: DVec2| {
@@ -306,6 +235,20 @@ pub(crate) fn build(
             (id, Some(t))
         },
     ));
+    // Entry triangles: one per point, in order, a triangle it is a corner of.
+    if d.vertex_tri.len() != n {
+        return Err(CheckError::UnusedPoint(
+            (0..n as u32)
+                .find(|&v| d.vertex_tri.get(v as usize).is_none_or(|e| e.0 != v))
+                .unwrap_or(0),
+        ));
+    }
+    let mut entries = tri_map.cursor();
+    for (i, &(v, t)) in d.vertex_tri.iter().enumerate() {
+        if v as usize != i || !entries.get(&t).is_some_and(|x| x.v.contains(&v)) {
+            return Err(CheckError::UnusedPoint(v.min(i as u32)));
+        }
+    }
     let mut spatial_keys: Vec<(u128, u32)> = (0..n as u32)
         .filter(|&v| indexed(v))
         .map(|v| (morton(pts[v as usize], size), v))
