@@ -130,6 +130,22 @@ pub(crate) fn check_parts(
     Ok(())
 }
 
+/// Whether `arcs` has exactly one arc keyed by each of `boundaries` (increasing), or a single
+/// unkeyed arc when there are none. `keys` is scratch space.
+pub(crate) fn keyed_by(
+    arcs: &ColorArcs,
+    boundaries: impl ExactSizeIterator<Item = u32>,
+    keys: &mut Vec<Option<u32>>,
+) -> bool {
+    keys.clear();
+    keys.extend(arcs.keys());
+    keys.sort_unstable();
+    match boundaries.len() {
+        0 => keys[..] == [None],
+        n => keys.len() == n && keys.iter().zip(boundaries).all(|(k, b)| *k == Some(b)),
+    }
+}
+
 /// One point's colour arcs against its boundary neighbours (`around`: their ids, increasing,
 /// with their positions): at most [`MAX_ARCS`], exactly one arc keyed by each (or a single
 /// unkeyed arc when there are none), every colour valid, no two neighbours in one direction.
@@ -144,14 +160,7 @@ pub(crate) fn check_point_arcs(
     if around.len() > MAX_ARCS || arcs.len() > MAX_ARCS {
         return Err(CheckError::TooManyArcs(point));
     }
-    keys.clear();
-    keys.extend(arcs.keys());
-    keys.sort_unstable();
-    let fits = match around {
-        [] => keys[..] == [None],
-        _ => keys.len() == around.len() && keys.iter().zip(around).all(|(k, b)| *k == Some(b.0)),
-    };
-    if !fits {
+    if !keyed_by(arcs, around.iter().map(|b| b.0), keys) {
         return Err(CheckError::ArcKeys {
             point,
             keys: arcs.keys().collect(),

@@ -45,6 +45,7 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use super::arcs::{MAX_ARCS, arc_key_of_corner, same_direction};
+use super::check::keyed_by;
 use super::dense;
 use super::edge_set::{self, EdgeSet};
 use super::fxhash::{FxMap, FxSet};
@@ -730,16 +731,7 @@ impl Prepared {
                 return Err(CheckError::TooManyArcs(g));
             }
             let a = look.arcs(g).ok_or_else(|| CheckError::BadPoint(g))?;
-            keys.clear();
-            keys.extend(a.keys());
-            keys.sort_unstable();
-            let fits = if expected.is_empty() {
-                keys == [None]
-            } else {
-                keys.len() == expected.len()
-                    && keys.iter().zip(&expected).all(|(k, &b)| *k == Some(b))
-            };
-            if !fits {
+            if !keyed_by(a, expected.iter().copied(), &mut keys) {
                 return Err(CheckError::ArcKeys {
                     point: g,
                     keys: a.keys().collect(),
