@@ -22,6 +22,7 @@ pub mod container;
 pub mod v0;
 pub mod v1;
 pub mod v2;
+mod wire;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::container::{self, Chunk, Reader, Writer};
 use super::v0::StrokeV0;
+use super::wire::Wire;
 use super::{FileError, MAGIC};
 use crate::canvas::delta::{Model, Prepared, SnapshotDelta};
 use crate::canvas::{Canvas, ColorArcs};
@@ -269,6 +270,123 @@ impl DeltaV2 {
     }
 }
 
+/// Reads a [`DeltaV2`] straight into the [`SnapshotDelta`] it encodes: what serde and then
+/// [`DeltaV2::to_delta`] give (`Some(Err)`: a palette index out of range, with that message),
+/// without the stored lists in between. `None` where serde would fail to decode it.
+fn read_delta(w: &mut Wire) -> Option<Result<SnapshotDelta, String>> {
+    // The least bytes each element takes: one per integer, four or eight per float.
+    let mut g = Gaps(None);
+    let n = w.len(17)?;
+    let mut points_added = Vec::with_capacity(n);
+    for _ in 0..n {
+        let gap = w.u32()?;
+        let p = DVec2::new(w.f64()?, w.f64()?);
+        points_added.push((g.take(gap.into()) as u32, p));
+    }
+    let edges = |w: &mut Wire| {
+        let n = w.len(2)?;
+        let (mut list, mut prev) = (Vec::with_capacity(n), 0u32);
+        for _ in 0..n {
+            prev = prev.wrapping_add(w.u32()?);
+            list.push((prev, unrel(w.i64()?, prev)));
+        }
+        Some(list)
+    };
+    let edges_removed = edges(w)?;
+    let edges_added = edges(w)?;
+    let n = w.len(16)?;
+    let mut palette = Vec::with_capacity(n);
+    for _ in 0..n {
+        palette.push(Rgba([w.f32()?, w.f32()?, w.f32()?, w.f32()?]));
+    }
+    let mut g = Gaps(None);
+    let n = w.len(2)?;
+    let mut arcs_changed = Vec::with_capacity(n);
+    // `to_delta` reports the first arc outside the palette, once every byte has decoded.
+    let mut outside = None;
+    let mut list = Vec::new();
+    for _ in 0..n {
+        let id = g.take(w.u32()?.into()) as u32;
+        list.clear();
+        for _ in 0..w.len(2)? {
+            let key = match w.some()? {
+                true => Some(unrel(w.i64()?, id)),
+                false => None,
+            };
+            let i = w.u32()?;
+            let color = palette.get(i as usize).copied().unwrap_or_else(|| {
+                outside.get_or_insert((i, id));
+                Rgba::TRANSPARENT
+            });
+            list.push((key, color));
+        }
+        arcs_changed.push((id, ColorArcs(Arc::from(&list[..]))));
+    }
+    let mut g = Gaps(None);
+    let n = w.len(1)?;
+    let mut tris_removed = Vec::with_capacity(n);
+    for _ in 0..n {
+        tris_removed.push(g.take(w.u64()?));
+    }
+    let (mut g, mut first) = (Gaps(None), 0u32);
+    let n = w.len(4)?;
+    let mut tris_added = Vec::with_capacity(n);
+    for _ in 0..n {
+        let id = g.take(w.u64()?);
+        let v0 = unrel(w.i64()?, first);
+        first = v0;
+        tris_added.push((id, [v0, unrel(w.i64()?, v0), unrel(w.i64()?, v0)]));
+    }
+    let mut g = Gaps(None);
+    let n = w.len(2)?;
+    // Entries are stored against `next_tri`, which comes after them.
+    let mut vertex_tri = Vec::with_capacity(n);
+    for _ in 0..n {
+        vertex_tri.push((g.take(w.u32()?.into()) as u32, w.i64()? as u64));
+    }
+    let next_tri = w.u64()?;
+    for e in &mut vertex_tri {
+        e.1 = (next_tri as i64).wrapping_sub(e.1 as i64) as u64;
+    }
+    if let Some((i, id)) = outside {
+        return Some(Err(format!(
+            "colour {i} of point {id} is outside its palette of {}",
+            palette.len()
+        )));
+    }
+    Some(Ok(SnapshotDelta {
+        points_added,
+        edges_removed,
+        edges_added,
+        arcs_changed,
+        tris_removed,
+        tris_added,
+        vertex_tri,
+        next_tri,
+    }))
+}
+
+/// A `SNAP` body ([`BodyV2`]) read by [`read_delta`]: `None` where serde would fail to decode
+/// it.
+fn read_body(bytes: &[u8]) -> Option<Body> {
+    let mut w = Wire::new(bytes);
+    let body = match w.u32()? {
+        0 => Body::Delta(read_delta(&mut w)?),
+        1 => {
+            let size = DVec2::new(w.f64()?, w.f64()?);
+            let background = Rgba([w.f32()?, w.f32()?, w.f32()?, w.f32()?]);
+            Body::Full {
+                size,
+                background,
+                delta: read_delta(&mut w)?,
+            }
+        }
+        2 => Body::Replay,
+        _ => return None,
+    };
+    w.is_done().then_some(body)
+}
+
 fn encode_value(value: &impl Serialize) -> Vec<u8> {
     bincode::serde::encode_to_vec(value, bincode::config::standard())
         .expect("plain data always encodes")
@@ -404,6 +522,7 @@ struct Decoded {
     whole: Option<Canvas>,
 }
 
+#[derive(Debug, PartialEq)]
 enum Body {
     Delta(Result<SnapshotDelta, String>),
     Full {
@@ -437,8 +556,7 @@ fn read_chunks(bytes: &[u8], out: std::sync::mpsc::SyncSender<Result<Item, Strin
                 name: chunk.name(),
                 head,
             }),
-            container::SNAP => decode_value::<SnapV2>(&chunk).map(|s| {
-                let mut snap = decoded(s, body_bytes(chunk.payload));
+            container::SNAP => decode_snap(&chunk).map(|mut snap| {
                 prepare_ahead(&mut models, &mut snap);
                 Item::Snap {
                     name: chunk.name(),
@@ -485,12 +603,46 @@ fn prepare_ahead(models: &mut Vec<Option<Model>>, snap: &mut Decoded) {
     }
 }
 
+/// A `SNAP` payload's prefix, and where its body starts.
+fn prefix(payload: &[u8]) -> Option<(SnapPrefixV2, usize)> {
+    let config = bincode::config::standard().with_limit::<DECODE_LIMIT>();
+    bincode::serde::decode_from_slice(payload, config).ok()
+}
+
 /// The body's bytes in a `SNAP` payload that decoded as a whole: what follows the prefix.
 fn body_bytes(payload: &[u8]) -> Option<Arc<[u8]>> {
-    let config = bincode::config::standard().with_limit::<DECODE_LIMIT>();
-    let (_, used): (SnapPrefixV2, usize) =
-        bincode::serde::decode_from_slice(payload, config).ok()?;
-    payload.get(used..).map(Arc::from)
+    payload.get(prefix(payload)?.1..).map(Arc::from)
+}
+
+/// A `SNAP` chunk decoded: the prefix by serde and the body (the bulk of the file) by
+/// [`read_body`]; where that gives up, the whole chunk by serde, for its error (the two agree
+/// on every payload, a unit test holds).
+fn decode_snap(chunk: &Chunk<'_>) -> Result<Decoded, String> {
+    match read_snap(chunk.payload) {
+        Some(snap) => Ok(snap),
+        None => decode_value::<SnapV2>(chunk).map(|s| decoded(s, body_bytes(chunk.payload))),
+    }
+}
+
+/// [`decode_snap`]'s fast path: `None` where serde would fail.
+fn read_snap(payload: &[u8]) -> Option<Decoded> {
+    // Serde counts at most eight bytes per byte read against the limit, so a payload this
+    // small cannot reach it.
+    if payload.len() > DECODE_LIMIT / 8 {
+        return None;
+    }
+    let (p, used) = prefix(payload)?;
+    let bytes = &payload[used..];
+    Some(Decoded {
+        body: read_body(bytes)?,
+        body_bytes: Some(Arc::from(bytes)),
+        id: p.id,
+        parent: p.parent,
+        redo_child: p.redo_child,
+        stroke: p.stroke,
+        prepared: None,
+        whole: None,
+    })
 }
 
 fn decoded(s: SnapV2, body_bytes: Option<Arc<[u8]>>) -> Decoded {
@@ -709,6 +861,129 @@ fn add_snapshot(
 mod tests {
     use super::*;
     use crate::stroke::{Brush, BrushKind, Sample, View};
+
+    /// What the serde path makes of a `SNAP` payload (`None`: an error).
+    fn by_serde(payload: &[u8]) -> Option<Decoded> {
+        let config = bincode::config::standard().with_limit::<DECODE_LIMIT>();
+        let (s, used) = bincode::serde::decode_from_slice::<SnapV2, _>(payload, config).ok()?;
+        (used == payload.len()).then(|| decoded(s, body_bytes(payload)))
+    }
+
+    fn same(a: &Option<Decoded>, b: &Option<Decoded>) -> bool {
+        match (a, b) {
+            (None, None) => true,
+            (Some(a), Some(b)) => {
+                (
+                    a.id,
+                    a.parent,
+                    a.redo_child,
+                    &a.stroke,
+                    &a.body,
+                    &a.body_bytes,
+                ) == (
+                    b.id,
+                    b.parent,
+                    b.redo_child,
+                    &b.stroke,
+                    &b.body,
+                    &b.body_bytes,
+                )
+            }
+            _ => false,
+        }
+    }
+
+    fn soft(x: f64, y: f64, radius: f64, color: Rgba) -> Stroke {
+        Stroke {
+            brush: Brush {
+                kind: BrushKind::Soft { hardness: 0.3 },
+                radius,
+                color,
+            },
+            view: View {
+                center: DVec2::new(50.0, 50.0),
+                zoom: 1.0,
+                width: 100,
+                height: 100,
+            },
+            samples: vec![Sample::new(x, y), Sample::new(x + 30.0, y + 15.0)],
+        }
+    }
+
+    /// The fast reader of `SNAP` bodies gives what serde and `to_delta` give, on the chunks of
+    /// a saved painting and on thousands of damaged copies of them (seeded): the same value, or
+    /// `None` exactly where serde fails.
+    #[test]
+    fn snap_chunks_read_as_serde_reads_them() {
+        let mut history = History::new(Canvas::blank(100.0, 100.0, Rgba::WHITE).unwrap());
+        for (i, c) in [Rgba::new(0.9, 0.1, 0.1, 1.0), Rgba::new(0.1, 0.3, 0.9, 0.6)]
+            .into_iter()
+            .enumerate()
+        {
+            history
+                .paint(soft(20.0 + 10.0 * i as f64, 30.0, 9.0, c))
+                .unwrap();
+        }
+        let bytes = encode(&history);
+        let mut reader = Reader::new(&bytes);
+        let mut payloads = Vec::new();
+        while let Some(chunk) = reader.next_chunk().unwrap() {
+            if chunk.tag == container::SNAP {
+                payloads.push(chunk.payload.to_vec());
+            }
+        }
+        assert_eq!(payloads.len(), 3);
+        // A delta whose arcs name a colour beyond its palette: decodes, then fails to unpack.
+        let (c0, c1) = (history.canvas(0).unwrap(), history.canvas(1).unwrap());
+        let mut outside = DeltaV2::of(&c1.delta_from(c0).unwrap());
+        outside.arcs[3].1[0].1 = 99;
+        let mut p = encode_value(&SnapPrefixV2 {
+            id: 1,
+            parent: Some(0),
+            redo_child: None,
+            stroke: None,
+        });
+        p.extend(encode_value(&BodyV2::Delta(outside)));
+        payloads.push(p);
+
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = |n: usize| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % n as u64) as usize
+        };
+        let (mut accepted, mut refused) = (0, 0);
+        for payload in &payloads {
+            let fast = read_snap(payload);
+            assert!(fast.is_some(), "an intact payload takes the fast path");
+            assert!(same(&fast, &by_serde(payload)));
+            for _ in 0..1500 {
+                let mut v = payload.clone();
+                let at = next(v.len());
+                match next(4) {
+                    0 => v[at] = next(256) as u8,
+                    1 => v.truncate(at),
+                    2 => v.insert(at, next(256) as u8),
+                    _ => {
+                        v.remove(at);
+                    }
+                }
+                let fast = read_snap(&v);
+                assert!(same(&fast, &by_serde(&v)), "variant of {} bytes", v.len());
+                match fast {
+                    Some(_) => accepted += 1,
+                    None => refused += 1,
+                }
+            }
+        }
+        assert!(matches!(
+            read_snap(&payloads[3]).unwrap().body,
+            Body::Delta(Err(ref e)) if e.contains("outside its palette")
+        ));
+        // Both outcomes are exercised.
+        assert!(accepted > 100 && refused > 100, "{accepted} {refused}");
+    }
 
     /// The save writes a `SNAP` payload as the prefix's encoding followed by the body's; that
     /// must be exactly the encoding of the whole [`SnapV2`], which readers decode.
