@@ -507,9 +507,9 @@ impl Canvas {
                 return Err(CheckError::UnusedPoint(v));
             }
         }
-        for &(v, t) in &d.vertex_tri {
-            mesh.vertex_tri.insert(v, t);
-        }
+        // Sorted (checked above): one pass.
+        mesh.vertex_tri
+            .write_sorted(d.vertex_tri.iter().map(|&(v, t)| (v, Some(t))));
 
         // Recoloured old points: the corners of their untouched triangles must follow. A point
         // that is a corner of a removed triangle but on no edge of the removed region's boundary
