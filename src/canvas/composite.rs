@@ -582,13 +582,18 @@ fn composite_in(
         for k in 0..3 {
             let (arcs_k, around) = around_of[local[k]].get_or_insert_with(|| {
                 let a = &arcs[&v[k]];
-                let around = if is_dirty[local[k]] {
+                let around = if is_dirty[local[k]] || a.uniform().is_some() {
                     Vec::new()
                 } else {
                     a.keys().flatten().map(|b| (b, points[&b])).collect()
                 };
                 (a, around)
             });
+            // Which arc only matters where they differ in colour.
+            if let Some(color) = arcs_k.uniform() {
+                c[k] = color;
+                continue;
+            }
             let key = if is_dirty[local[k]] {
                 // Points whose whole star is local: exact topological rule.
                 keys[edges_of[k].fix().index()].map(|l| gid(l as usize))

@@ -939,10 +939,8 @@ impl<'a> Lookup<'a> {
     /// The colour of corner `k` of the triangle `v` with positions `p`, by the paper's geometric
     /// rule (the one [`Canvas::check`] holds the cache to).
     fn corner(&mut self, v: [u32; 3], p: [DVec2; 3], k: usize) -> Result<Rgba, CheckError> {
-        // Most points are on no boundary: one arc, the whole way round.
-        if let Some(a) = self.arcs(v[k])
-            && let [(None, c)] = *a.0
-        {
+        // The arc's choice only matters where the arcs differ in colour.
+        if let Some(c) = self.arcs(v[k]).and_then(ColorArcs::uniform) {
             return Ok(c);
         }
         let x = self.vertex(v[k])?;

@@ -219,6 +219,7 @@ pub(crate) fn build(
         let arcs = &d.arcs_changed[a as usize].1;
         match around_of(a) {
             [] => arcs.color(None),
+            _ if let Some(c) = arcs.uniform() => c,
             around => arcs.color(arc_key_of_corner(
                 pa,
                 pb,
