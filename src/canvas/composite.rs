@@ -59,8 +59,8 @@ use spade::{CdtEdge, Point2, PositionInTriangulation, Triangulation as _};
 use super::arcs::{MAX_ARCS, arc_key_of_corner};
 use super::delta::SnapshotDelta;
 use super::edge_set::EdgeSet;
-use super::fxhash::{FxMap, FxSet};
 use super::guard;
+use super::hashing::{FastMap, FastSet};
 use super::mesh::{Mesh, Tri, Walk, eval, limit, locate, morton};
 use super::stroke_mesh::{SegmentGrid, StrokeField};
 use super::triangulation::{Cdt, barycentric, orientation, sector_keys, to_dvec, to_point};
@@ -291,18 +291,19 @@ fn composite_in(
     let mut local_ids: Vec<u32> = region.values().flat_map(|t| t.v).collect();
     local_ids.sort_unstable();
     local_ids.dedup();
-    let local_of: FxMap<u32, usize> = local_ids.iter().enumerate().map(|(i, &g)| (g, i)).collect();
-    let mut ring: FxSet<(u32, u32)> = FxSet::default();
+    let local_of: FastMap<u32, usize> =
+        local_ids.iter().enumerate().map(|(i, &g)| (g, i)).collect();
+    let mut ring: FastSet<(u32, u32)> = FastSet::default();
     // Points on the ring inside the canvas: only part of their neighbourhood is in the region.
-    let mut partial: FxSet<u32> = FxSet::default();
+    let mut partial: FastSet<u32> = FastSet::default();
     let mut constraints: BTreeSet<(u32, u32)> = BTreeSet::new();
     // An edge is inside the region when the region also holds its reverse; only the ring's
     // edges need a triangle's neighbour to tell the canvas border from the mesh outside.
-    let directed: FxSet<(u32, u32)> = region
+    let directed: FastSet<(u32, u32)> = region
         .values()
         .flat_map(|t| (0..3).map(move |k| t.edge(k)))
         .collect();
-    let mut boundaries_inside: FxSet<(u32, u32)> = FxSet::default();
+    let mut boundaries_inside: FastSet<(u32, u32)> = FastSet::default();
     // The region's points' old arcs, looked up once: their keys are the points' boundary
     // neighbours, which tells the old boundaries inside the region without a lookup per edge.
     let old_arcs_of: Vec<Option<&ColorArcs>> =
@@ -399,7 +400,7 @@ fn composite_in(
             let merge = contours.grid_step * 0.25;
             refine_falloff(&mut cdt, stroke, &field, &view, old_edges, merge)
         }
-        Shape::Hard => FxMap::default(),
+        Shape::Hard => FastMap::default(),
     };
 
     // 2. Which points change (local indices).
@@ -632,7 +633,7 @@ fn composite_in(
     // Each region point needs one of its new triangles as its entry into the mesh; an old entry
     // that is still one of them (a triangle that kept its id) is left alone. One lookup of the
     // old entry per point.
-    let corners_of: FxMap<u64, [usize; 3]> =
+    let corners_of: FastMap<u64, [usize; 3]> =
         ids.iter().copied().zip(locals.iter().copied()).collect();
     let mut first: Vec<Option<u64>> = vec![None; cdt.num_vertices()];
     for (&t, local) in ids.iter().zip(&locals) {
@@ -672,11 +673,11 @@ fn composite_in(
 pub(crate) struct RegionView<'a> {
     mesh: &'a Mesh,
     size: DVec2,
-    tris: &'a FxMap<u64, Tri>,
+    tris: &'a FastMap<u64, Tri>,
     /// The directed edges of the region's triangles.
-    directed: &'a FxSet<(u32, u32)>,
+    directed: &'a FastSet<(u32, u32)>,
     /// The old boundary edges with the region on both sides.
-    boundaries_inside: &'a FxSet<(u32, u32)>,
+    boundaries_inside: &'a FastSet<(u32, u32)>,
 }
 
 impl Walk for RegionView<'_> {
@@ -708,10 +709,10 @@ fn affected_region(
     canvas: &Canvas,
     contours: &Contours,
     interior: Option<&StrokeField>,
-) -> Result<(FxMap<u64, Tri>, Interior), CanvasError> {
+) -> Result<(FastMap<u64, Tri>, Interior), CanvasError> {
     let mesh = &canvas.mesh;
     let cells = StrokeCells::new(contours);
-    let mut near: FxMap<u64, Tri> = FxMap::default();
+    let mut near: FastMap<u64, Tri> = FastMap::default();
     let mut queue = Vec::new();
     for c in contours.contours.iter().filter(|c| c.level == Level::Outer) {
         let first = c.points[0];
@@ -722,7 +723,7 @@ fn affected_region(
             queue.push(*e.insert(mesh.tris[&seed]));
         }
     }
-    let mut rejected: FxSet<u64> = FxSet::default();
+    let mut rejected: FastSet<u64> = FastSet::default();
     // Corners on an edge between a triangle that meets the stroke and one that does not: the
     // only corners whose star is not already wholly in `near` (around any other corner, every
     // triangle is in `near`, or a neighbouring pair of them would straddle such an edge).
@@ -788,20 +789,20 @@ fn affected_region(
 /// them there like any other point's outside the stroke.
 #[derive(Default)]
 struct Interior {
-    tris: FxMap<u64, Tri>,
+    tris: FastMap<u64, Tri>,
     /// The corners of `tris`, sorted.
     points: Vec<u32>,
 }
 
 impl Interior {
     fn split_off(
-        region: &mut FxMap<u64, Tri>,
+        region: &mut FastMap<u64, Tri>,
         cells: &StrokeCells,
         field: &StrokeField,
     ) -> Interior {
         // A point is not held when it is a corner of a triangle that is not.
         let mut held: Vec<u64> = Vec::new();
-        let mut not_held: FxSet<u32> = FxSet::default();
+        let mut not_held: FastSet<u32> = FastSet::default();
         for (&id, t) in region.iter() {
             if (0..3).all(|k| t.neighbour(k).is_some()) && cells.holds(t.p) {
                 held.push(id);
@@ -814,13 +815,13 @@ impl Interior {
         }
         // A soft stroke's core contour follows the model's to within its pruning: each point
         // must have the model's full cover, as the full path would compute it.
-        let mut verdict: FxMap<u32, bool> = FxMap::default();
+        let mut verdict: FastMap<u32, bool> = FastMap::default();
         let mut is_held = |v: u32, p: DVec2| {
             *verdict.entry(v).or_insert_with(|| {
                 !not_held.contains(&v) && (field.is_hard() || field.model_coverage(p) >= 1.0)
             })
         };
-        let mut tris = FxMap::default();
+        let mut tris = FastMap::default();
         for id in held {
             let t = &region[&id];
             if (0..3).all(|k| is_held(t.v[k], t.p[k])) {
@@ -999,7 +1000,7 @@ impl StrokeCells {
 /// so every seed starts its own fill.
 fn faces_inside_ring(
     cdt: &Cdt,
-    ring: &FxSet<(u32, u32)>,
+    ring: &FastSet<(u32, u32)>,
     gid: &impl Fn(usize) -> u32,
     seeds: impl Iterator<Item = usize>,
 ) -> Vec<FixedFaceHandle<InnerTag>> {
@@ -1113,11 +1114,11 @@ fn refine_falloff(
     old_mesh: &RegionView<'_>,
     old_edges: &EdgeSet,
     merge: f64,
-) -> FxMap<usize, Rgba> {
+) -> FastMap<usize, Rgba> {
     let brush = stroke.brush.color;
     // The painted colour of every point inserted, by local index: it is the colour the compositor
     // gives such a point (one arc, no boundary), computed here already.
-    let mut refined: FxMap<usize, Rgba> = FxMap::default();
+    let mut refined: FastMap<usize, Rgba> = FastMap::default();
     let mut hint = None;
     // The painted colour at `p`, whose model coverage is `c`.
     let painted_with = |p: DVec2, c: f64, hint: &mut Option<u64>| -> Option<Rgba> {
@@ -1131,7 +1132,7 @@ fn refine_falloff(
     // A corner's colour, by (vertex, the boundary its sector starts at): a corner on a boundary
     // (an old one, a new contour, or both at an intersection point) has one colour per side,
     // read from the side of the face being tested, so every side's is well defined.
-    let mut corner_cache: FxMap<(usize, Option<usize>), Option<Rgba>> = FxMap::default();
+    let mut corner_cache: FastMap<(usize, Option<usize>), Option<Rgba>> = FastMap::default();
     // The first round looks at every face; a later one only at the faces around the points the
     // round before inserted, because every face an insertion makes has the new point as a corner.
     let mut faces: Vec<FixedFaceHandle<InnerTag>> = cdt.inner_faces().map(|f| f.fix()).collect();
@@ -1156,7 +1157,7 @@ fn refine_falloff(
     let corners_of = |cdt: &Cdt,
                       f: FixedFaceHandle<InnerTag>,
                       probe: DVec2,
-                      cache: &mut FxMap<(usize, Option<usize>), Option<Rgba>>,
+                      cache: &mut FastMap<(usize, Option<usize>), Option<Rgba>>,
                       hint: &mut Option<u64>| {
         let face = cdt.face(f);
         let p = face.positions().map(to_dvec);
@@ -1266,7 +1267,7 @@ fn refine_falloff(
         // The faces around the inserted points, in the order of the points' faces, which is the
         // Z-order of the round's faces (the points came worst first): walks stay short.
         inserted.sort_unstable();
-        let mut seen: FxSet<FixedFaceHandle<InnerTag>> = FxSet::default();
+        let mut seen: FastSet<FixedFaceHandle<InnerTag>> = FastSet::default();
         faces.clear();
         for (_, v) in inserted {
             for e in cdt.vertex(v).out_edges() {
@@ -1464,7 +1465,7 @@ mod tests {
 
     /// The region and interior `stroke` splits off `base`, and the canvas after it by the
     /// local path and by the whole-canvas path.
-    fn both_paths(base: &Canvas, stroke: &Stroke) -> (FxMap<u64, Tri>, Interior, Canvas, Canvas) {
+    fn both_paths(base: &Canvas, stroke: &Stroke) -> (FastMap<u64, Tri>, Interior, Canvas, Canvas) {
         let contours = vectorize(stroke, base.size).unwrap();
         let field = StrokeField::new(stroke, &contours);
         let (region, interior) = affected_region(base, &contours, Some(&field)).unwrap();

@@ -48,7 +48,7 @@ use super::arcs::{MAX_ARCS, arc_key_of_corner, same_direction};
 use super::check::keyed_by;
 use super::dense;
 use super::edge_set::{self, EdgeSet};
-use super::fxhash::{FxMap, FxSet};
+use super::hashing::{FastMap, FastSet};
 use super::mesh::{
     Mesh, Rings, TRI_ID_LIMIT, Tri, directed_edges_of, indexed, link_replacement, morton,
 };
@@ -388,7 +388,7 @@ impl Canvas {
             )));
         }
         // The removed triangles as the parent has them (with their neighbours).
-        let mut removed: FxMap<u64, Tri> = FxMap::default();
+        let mut removed: FastMap<u64, Tri> = FastMap::default();
         removed.reserve(d.tris_removed.len());
         let mut parent_tris = self.mesh.tris.cursor();
         for &id in &d.tris_removed {
@@ -493,7 +493,7 @@ impl Canvas {
         }
         // The corners of the removed triangles (also for the recolouring check below): where
         // the delta gives no new entry, the parent's must still be live.
-        let in_region: FxSet<u32> = removed.values().flat_map(|t| t.v).collect();
+        let in_region: FastSet<u32> = removed.values().flat_map(|t| t.v).collect();
         for &v in &in_region {
             if d.vertex_tri.binary_search_by_key(&v, |e| e.0).is_ok() {
                 continue;
@@ -514,7 +514,7 @@ impl Canvas {
         // Recoloured old points: the corners of their untouched triangles must follow. A point
         // that is a corner of a removed triangle but on no edge of the removed region's boundary
         // had all its triangles replaced, so only the others need a walk.
-        let ring: FxSet<u32> = before.iter().flat_map(|&(a, b)| [a, b]).collect();
+        let ring: FastSet<u32> = before.iter().flat_map(|&(a, b)| [a, b]).collect();
         let mut star = Vec::new();
         for (g, _) in d.arcs_changed.iter().filter(|(g, _)| *g < n0) {
             if in_region.contains(g) && !ring.contains(g) {
@@ -578,7 +578,7 @@ pub(crate) struct Prepared {
     /// Unlinked, with positions and corner colours.
     added: Vec<(u64, Tri)>,
     /// Their directed edges, each to the triangle on its left.
-    new_edges: FxMap<(u32, u32), u64>,
+    new_edges: FastMap<(u32, u32), u64>,
 }
 
 impl Prepared {
@@ -801,7 +801,7 @@ impl Prepared {
 impl Canvas {
     /// Whether a triangle of this (parent) canvas that a delta keeps (is not in `removed`) has
     /// the directed edge `e`: found by turning around its first point.
-    fn keeps_edge(&self, removed: &FxMap<u64, Tri>, (a, b): (u32, u32)) -> bool {
+    fn keeps_edge(&self, removed: &FastMap<u64, Tri>, (a, b): (u32, u32)) -> bool {
         let mut star = Vec::new();
         self.mesh.star(a, &mut star).is_some()
             && star.iter().any(|t| {
@@ -837,9 +837,9 @@ struct Lookup<'a> {
     /// Where the new points' arcs start in `delta.arcs_changed` (they are its last entries).
     new_arcs: usize,
     /// Old points whose arcs changed -> their index in `delta.arcs_changed`.
-    arcs_at: FxMap<u32, usize>,
+    arcs_at: FastMap<u32, usize>,
     /// Old points' corner data, looked up once each.
-    vertices: FxMap<u32, Vertex<'a>>,
+    vertices: FastMap<u32, Vertex<'a>>,
     /// New points' corner data, by `id - n0`.
     new_vertices: Vec<Option<Vertex<'a>>>,
     around_list: Vec<(u32, DVec2)>,
@@ -871,7 +871,7 @@ impl<'a> Lookup<'a> {
                 .enumerate()
                 .map(|(i, (id, _))| (*id, i))
                 .collect(),
-            vertices: FxMap::default(),
+            vertices: FastMap::default(),
             new_vertices: vec![None; tail.len()],
             around_list: Vec::new(),
         })

@@ -40,7 +40,7 @@ use imbl::OrdMap;
 use super::Edge;
 use super::dense::Dense;
 use super::edge_set::EdgeSet;
-use super::fxhash::{FxMap, FxSet};
+use super::hashing::{FastMap, FastSet};
 use super::triangulation::{RenderTri, barycentric, segments_cross};
 use crate::color::Rgba;
 
@@ -124,8 +124,8 @@ pub(crate) struct Replaced {
 /// `Err` names an edge that occurs twice (the triangles overlap).
 pub(crate) fn directed_edges(
     tris: impl ExactSizeIterator<Item = (u64, [u32; 3])>,
-) -> Result<FxMap<(u32, u32), u64>, (u32, u32)> {
-    let mut left_of: FxMap<(u32, u32), u64> = FxMap::default();
+) -> Result<FastMap<(u32, u32), u64>, (u32, u32)> {
+    let mut left_of: FastMap<(u32, u32), u64> = FastMap::default();
     left_of.reserve(3 * tris.len());
     for (id, v) in tris {
         for k in 0..3 {
@@ -139,7 +139,9 @@ pub(crate) fn directed_edges(
 }
 
 /// [`directed_edges`] of triangles with their ids.
-pub(crate) fn directed_edges_of(tris: &[(u64, Tri)]) -> Result<FxMap<(u32, u32), u64>, (u32, u32)> {
+pub(crate) fn directed_edges_of(
+    tris: &[(u64, Tri)],
+) -> Result<FastMap<(u32, u32), u64>, (u32, u32)> {
     directed_edges(tris.iter().map(|(id, t)| (*id, t.v)))
 }
 
@@ -232,13 +234,13 @@ fn border_chain(
 /// triangle across (what loading compares to check the tiling).
 pub(crate) fn link_replacement(
     tris: &Dense<u64, Tri>,
-    removed: &FxMap<u64, Tri>,
-    left_of: &FxMap<(u32, u32), u64>,
+    removed: &FastMap<u64, Tri>,
+    left_of: &FastMap<(u32, u32), u64>,
     added: &mut [(u64, Tri)],
     mut rings: Option<&mut Rings>,
-) -> Result<FxMap<u64, Tri>, u64> {
+) -> Result<FastMap<u64, Tri>, u64> {
     // Ring edge (as the removed region sees it) -> (removed triangle, triangle outside).
-    let mut across_ring: FxMap<(u32, u32), (u64, u64)> = FxMap::default();
+    let mut across_ring: FastMap<(u32, u32), (u64, u64)> = FastMap::default();
     for (&id, t) in removed {
         for k in 0..3 {
             match t.neighbour(k) {
@@ -253,7 +255,7 @@ pub(crate) fn link_replacement(
             }
         }
     }
-    let mut outer: FxMap<u64, Tri> = FxMap::default();
+    let mut outer: FastMap<u64, Tri> = FastMap::default();
     for (id, t) in added.iter_mut() {
         for k in 0..3 {
             let (a, b) = t.edge(k);
@@ -376,7 +378,7 @@ impl Mesh {
             .map(|(i, t)| (self.next_tri + i as u64, t))
             .collect();
         let left_of = directed_edges_of(&tris).ok()?;
-        link_replacement(&self.tris, &FxMap::default(), &left_of, &mut tris, None).ok()?;
+        link_replacement(&self.tris, &FastMap::default(), &left_of, &mut tris, None).ok()?;
         self.next_tri += tris.len() as u64;
         for (id, t) in tris {
             for v in t.v {
@@ -411,7 +413,7 @@ impl Mesh {
     /// are rewritten only where their neighbour across the region's ring got another id.
     pub(crate) fn replace(
         &mut self,
-        old: &FxMap<u64, Tri>,
+        old: &FastMap<u64, Tri>,
         new: Vec<Tri>,
         size: DVec2,
     ) -> Option<Replaced> {
@@ -420,7 +422,7 @@ impl Mesh {
             let k = (0..3).min_by_key(|&k| v[k]).expect("three corners");
             [v[k], v[(k + 1) % 3], v[(k + 2) % 3]]
         };
-        let mut by_corners: FxMap<[u32; 3], u64> =
+        let mut by_corners: FastMap<[u32; 3], u64> =
             old.iter().map(|(&id, t)| (canonical(t.v), id)).collect();
         let mut kept: Vec<Option<u64>> = new
             .iter()
@@ -430,7 +432,7 @@ impl Mesh {
         // ring edge, where that one is spare: the triangle outside then still names its
         // neighbour right and is not written (each write copies a tree leaf that the history
         // keeps). The rest take the spare ids in order, then fresh ones.
-        let mut ring_owner: FxMap<(u32, u32), u64> = FxMap::default();
+        let mut ring_owner: FastMap<(u32, u32), u64> = FastMap::default();
         for &id in by_corners.values() {
             let t = &old[&id];
             for k in 0..3 {
@@ -439,7 +441,7 @@ impl Mesh {
                 }
             }
         }
-        let mut free: FxSet<u64> = by_corners.values().copied().collect();
+        let mut free: FastSet<u64> = by_corners.values().copied().collect();
         for (slot, t) in kept.iter_mut().zip(&new) {
             if slot.is_none() {
                 *slot = (0..3)
@@ -472,7 +474,7 @@ impl Mesh {
         // New triangles that leave part of the region uncovered (soak SEED=67: a thin stroke
         // whose local triangulation dropped a point's whole fan) would leave the triangles
         // outside naming neighbours that are gone: the stroke is redone instead.
-        let mut corners: Option<FxMap<u32, DVec2>> = None;
+        let mut corners: Option<FastMap<u32, DVec2>> = None;
         let mut pos = |v: u32| {
             corners
                 .get_or_insert_with(|| {
@@ -785,7 +787,7 @@ mod tests {
         let canvas = Canvas::blank(120.0, 80.0, Rgba::WHITE).unwrap();
         let size = canvas.size();
         let mesh = &canvas.mesh;
-        let region: FxMap<u64, Tri> = mesh.tris.iter().map(|(id, t)| (id, *t)).collect();
+        let region: FastMap<u64, Tri> = mesh.tris.iter().map(|(id, t)| (id, *t)).collect();
         let again = || -> Vec<Tri> {
             mesh.tris
                 .values()
