@@ -270,6 +270,13 @@ impl DeltaV2 {
     }
 }
 
+/// An empty list with room for `n` elements, or for as many as a list of 1 MiB holds where `n`
+/// is more (a length is only known to fit the bytes left, and a list may be many times the size
+/// of its encoding): what serde reserves.
+fn room<T>(n: usize) -> Vec<T> {
+    Vec::with_capacity(n.min((1 << 20) / std::mem::size_of::<T>().max(1)))
+}
+
 /// Reads a [`DeltaV2`] straight into the [`SnapshotDelta`] it encodes: what serde and then
 /// [`DeltaV2::to_delta`] give (`Some(Err)`: a palette index out of range, with that message),
 /// without the stored lists in between. `None` where serde would fail to decode it.
@@ -277,7 +284,7 @@ fn read_delta(w: &mut Wire) -> Option<Result<SnapshotDelta, String>> {
     // The least bytes each element takes: one per integer, four or eight per float.
     let mut g = Gaps(None);
     let n = w.len(17)?;
-    let mut points_added = Vec::with_capacity(n);
+    let mut points_added = room(n);
     for _ in 0..n {
         let gap = w.u32()?;
         let p = DVec2::new(w.f64()?, w.f64()?);
@@ -285,7 +292,7 @@ fn read_delta(w: &mut Wire) -> Option<Result<SnapshotDelta, String>> {
     }
     let edges = |w: &mut Wire| {
         let n = w.len(2)?;
-        let (mut list, mut prev) = (Vec::with_capacity(n), 0u32);
+        let (mut list, mut prev) = (room(n), 0u32);
         for _ in 0..n {
             prev = prev.wrapping_add(w.u32()?);
             list.push((prev, unrel(w.i64()?, prev)));
@@ -295,13 +302,13 @@ fn read_delta(w: &mut Wire) -> Option<Result<SnapshotDelta, String>> {
     let edges_removed = edges(w)?;
     let edges_added = edges(w)?;
     let n = w.len(16)?;
-    let mut palette = Vec::with_capacity(n);
+    let mut palette = room(n);
     for _ in 0..n {
         palette.push(Rgba([w.f32()?, w.f32()?, w.f32()?, w.f32()?]));
     }
     let mut g = Gaps(None);
     let n = w.len(2)?;
-    let mut arcs_changed = Vec::with_capacity(n);
+    let mut arcs_changed = room(n);
     // `to_delta` reports the first arc outside the palette, once every byte has decoded.
     let mut outside = None;
     let mut list = Vec::new();
@@ -324,13 +331,13 @@ fn read_delta(w: &mut Wire) -> Option<Result<SnapshotDelta, String>> {
     }
     let mut g = Gaps(None);
     let n = w.len(1)?;
-    let mut tris_removed = Vec::with_capacity(n);
+    let mut tris_removed = room(n);
     for _ in 0..n {
         tris_removed.push(g.take(w.u64()?));
     }
     let (mut g, mut first) = (Gaps(None), 0u32);
     let n = w.len(4)?;
-    let mut tris_added = Vec::with_capacity(n);
+    let mut tris_added = room(n);
     for _ in 0..n {
         let id = g.take(w.u64()?);
         let v0 = unrel(w.i64()?, first);
@@ -340,7 +347,7 @@ fn read_delta(w: &mut Wire) -> Option<Result<SnapshotDelta, String>> {
     let mut g = Gaps(None);
     let n = w.len(2)?;
     // Entries are stored against `next_tri`, which comes after them.
-    let mut vertex_tri = Vec::with_capacity(n);
+    let mut vertex_tri = room(n);
     for _ in 0..n {
         vertex_tri.push((g.take(w.u32()?.into()) as u32, w.i64()? as u64));
     }
