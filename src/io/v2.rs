@@ -876,28 +876,25 @@ mod tests {
         (used == payload.len()).then(|| decoded(s, body_bytes(payload)))
     }
 
+    /// Equal decodings; compared as printed, so that a NaN a damaged payload decodes to (both
+    /// ways) counts as equal to itself.
     fn same(a: &Option<Decoded>, b: &Option<Decoded>) -> bool {
-        match (a, b) {
-            (None, None) => true,
-            (Some(a), Some(b)) => {
-                (
-                    a.id,
-                    a.parent,
-                    a.redo_child,
-                    &a.stroke,
-                    &a.body,
-                    &a.body_bytes,
-                ) == (
-                    b.id,
-                    b.parent,
-                    b.redo_child,
-                    &b.stroke,
-                    &b.body,
-                    &b.body_bytes,
+        let fields = |d: &Option<Decoded>| {
+            d.as_ref().map(|d| {
+                format!(
+                    "{:?}",
+                    (
+                        d.id,
+                        d.parent,
+                        d.redo_child,
+                        &d.stroke,
+                        &d.body,
+                        &d.body_bytes
+                    )
                 )
-            }
-            _ => false,
-        }
+            })
+        };
+        fields(a) == fields(b)
     }
 
     fn soft(x: f64, y: f64, radius: f64, color: Rgba) -> Stroke {
