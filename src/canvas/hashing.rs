@@ -6,9 +6,11 @@
 //! hasher, used here before) leaves the low bits of a hash, which pick a key's bucket, to the low
 //! bits of the key's last word, so a crafted file could make every directed edge of a delta
 //! collide: 80,000 such edges took 0.45 s to insert and each doubling four times as long (a
-//! 20 MB file would have kept a load busy for minutes), where foldhash takes 2 ms. Nothing
-//! depends on the maps' iteration order, so the random seed changes no result: the same script
-//! still paints byte-identical files in every process (`tests/determinism.rs` runs it in two).
+//! 20 MB file would have kept a load busy for minutes), where foldhash takes 2 ms. No painting
+//! and no loaded document depends on the maps' iteration order, so the random seed changes none:
+//! the same script paints byte-identical files in every process (`tests/determinism.rs` runs it
+//! in two). Only which fault a broken file is reported for, when it has several, may differ
+//! between runs (some checks walk a map).
 
 use std::collections::{HashMap, HashSet};
 
