@@ -451,19 +451,20 @@ impl Canvas {
         let added_has =
             |a: u32, b: u32| new_edges.contains_key(&(a, b)) || new_edges.contains_key(&(b, a));
         // A removed triangle's edge: the parent's triangle across it is the only other one that
-        // had it, kept unless it is removed too.
+        // had it, kept unless it is removed too. (Here and below the cheapest tests come first:
+        // the arcs lookup is the dear one.)
         for r in removed.values() {
             for k in 0..3 {
                 let (a, b) = r.edge(k);
                 let kept_across = r.neighbour(k).is_some_and(|o| !removed.contains_key(&o));
-                if is_boundary(a, b) && !added_has(a, b) && !kept_across {
+                if !kept_across && !added_has(a, b) && is_boundary(a, b) {
                     return Err(CheckError::EdgeNotConstrained((a.min(b), a.max(b))));
                 }
             }
         }
         for &(a, b) in &d.edges_added {
             let kept = |e| self.keeps_edge(&removed, e);
-            if is_boundary(a, b) && !added_has(a, b) && !kept((a, b)) && !kept((b, a)) {
+            if !added_has(a, b) && is_boundary(a, b) && !kept((a, b)) && !kept((b, a)) {
                 return Err(CheckError::EdgeNotConstrained((a.min(b), a.max(b))));
             }
         }
