@@ -421,7 +421,21 @@ impl Canvas {
         .map_err(CheckError::Adjacency)?;
         // The triangle writes, each list in one pass in key order: a tree node on their paths is
         // copied (where the parent shares it) and visited once per list, not once per write.
-        let added_at = |id: u64| d.tris_added.binary_search_by_key(&id, |&(i, _)| i).ok();
+        // Where triangle `id` is in the delta's list. Fresh ids (the parent's next one on) end
+        // the list, in practice one for each id (compositing hands them out in turn), so most
+        // are found at their offset; any other by a search.
+        let fresh_from = d
+            .tris_added
+            .partition_point(|&(i, _)| i < self.mesh.next_tri);
+        let added_at = |id: u64| {
+            let at = id
+                .checked_sub(self.mesh.next_tri)
+                .and_then(|off| fresh_from.checked_add(usize::try_from(off).ok()?));
+            match at {
+                Some(at) if d.tris_added.get(at).is_some_and(|e| e.0 == id) => Some(at),
+                _ => d.tris_added.binary_search_by_key(&id, |&(i, _)| i).ok(),
+            }
+        };
         mesh.tris.write_sorted(
             d.tris_removed
                 .iter()
