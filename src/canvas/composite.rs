@@ -590,7 +590,7 @@ fn composite_in(
                 };
                 (a, around)
             });
-            // Which arc only matters where they differ in colour.
+            // The choice of arc only matters where the arcs differ in colour.
             if let Some(color) = arcs_k.uniform() {
                 c[k] = color;
                 continue;
