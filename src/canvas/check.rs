@@ -6,8 +6,9 @@
 //!    edges join two distinct existing points; the cached triangulation has the same points;
 //! 2. colour arcs: each point has at most `MAX_ARCS` (256) boundary edges, and exactly one arc
 //!    per incident boundary edge, keyed by it (so arcs are aligned with boundary edges, disjoint
-//!    and cover 2 pi by construction), or a single unkeyed arc when it has none; no two of a point's boundary edges leave in the same direction
-//!    (that would be an empty arc); every colour is valid;
+//!    and cover 2 pi by construction), or a single unkeyed arc when it has none; no two of a
+//!    point's boundary edges leave in the same direction (that would be an empty arc); every
+//!    colour is valid;
 //! 3. the cached triangulation's adjacency (each triangle's neighbours) agrees with its
 //!    triangles and every point is a corner; every boundary edge is an edge of the triangles,
 //!    so no triangle crosses one;

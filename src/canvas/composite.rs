@@ -569,9 +569,10 @@ fn composite_in(
     }
     let mut new_tris = Vec::with_capacity(inside.len());
     let mut locals = Vec::with_capacity(inside.len());
-    // Per local point: its arcs, and (for points whose star is not all local) its boundary
-    // neighbours' positions, looked up once instead of once per corner.
-    type Around<'m> = (&'m ColorArcs, Vec<(u32, DVec2)>);
+    // Per local point: its arcs, their colour if they all have one, and (for the other points
+    // whose star is not all local) its boundary neighbours' positions, looked up once instead of
+    // once per corner.
+    type Around<'m> = (&'m ColorArcs, Option<Rgba>, Vec<(u32, DVec2)>);
     let mut around_of: Vec<Option<Around<'_>>> = vec![None; cdt.num_vertices()];
     for f in inside {
         let face = cdt.face(f);
@@ -581,17 +582,18 @@ fn composite_in(
         let p = face.positions().map(to_dvec);
         let mut c = [Rgba::TRANSPARENT; 3];
         for k in 0..3 {
-            let (arcs_k, around) = around_of[local[k]].get_or_insert_with(|| {
+            let (arcs_k, uniform, around) = around_of[local[k]].get_or_insert_with(|| {
                 let a = &arcs[&v[k]];
-                let around = if is_dirty[local[k]] || a.uniform().is_some() {
+                let uniform = a.uniform();
+                let around = if is_dirty[local[k]] || uniform.is_some() {
                     Vec::new()
                 } else {
                     a.keys().flatten().map(|b| (b, points[&b])).collect()
                 };
-                (a, around)
+                (a, uniform, around)
             });
             // The choice of arc only matters where the arcs differ in colour.
-            if let Some(color) = arcs_k.uniform() {
+            if let Some(color) = *uniform {
                 c[k] = color;
                 continue;
             }

@@ -217,15 +217,14 @@ pub(crate) fn build(
     // by the paper's geometric rule on each point's boundary neighbours.
     let color = |a: u32, pa: DVec2, pb: DVec2| {
         let arcs = &d.arcs_changed[a as usize].1;
-        match around_of(a) {
-            [] => arcs.color(None),
-            _ if let Some(c) = arcs.uniform() => c,
-            around => arcs.color(arc_key_of_corner(
+        // One arc (no boundary edges), or arcs of one colour: no choice to make.
+        arcs.uniform().unwrap_or_else(|| {
+            arcs.color(arc_key_of_corner(
                 pa,
                 pb,
-                around.iter().map(|&b| (b, pts[b as usize])),
-            )),
-        }
+                around_of(a).iter().map(|&b| (b, pts[b as usize])),
+            ))
+        })
     };
     let mut tri_map = Dense::new();
     tri_map.write_sorted(tris.iter().zip(&corners).zip(neighbours.iter()).map(
