@@ -387,6 +387,18 @@ impl Canvas {
                 d.next_tri, self.mesh.next_tri
             )));
         }
+        // Compositing hands out a fresh id only to an added triangle, so the next id moves on
+        // by at most their number. Held here, a file's triangle ids span no more than the
+        // triangles it adds: a crafted delta cannot spread a few triangles over the whole id
+        // range, each in a trie leaf of its own (kilobytes of memory per triangle of the file).
+        if d.next_tri - self.mesh.next_tri > d.tris_added.len() as u64 {
+            return Err(bad(format!(
+                "next triangle id {} is more than the {} added triangles beyond the parent's {}",
+                d.next_tri,
+                d.tris_added.len(),
+                self.mesh.next_tri
+            )));
+        }
         // The removed triangles as the parent has them (with their neighbours).
         let mut removed: FastMap<u64, Tri> = FastMap::default();
         removed.reserve(d.tris_removed.len());
@@ -1083,6 +1095,35 @@ mod tests {
         assert!(next.edges.ptr_eq(&child.edges));
         assert!(next.arcs.ptr_eq(&child.arcs));
         assert!(!next.points.ptr_eq(&b.points));
+    }
+
+    /// A delta's next triangle id moves on by at most the number of triangles it adds (fresh
+    /// ids go to added triangles only), so a file's ids stay as dense as the triangles it holds.
+    #[test]
+    fn a_delta_may_not_move_the_next_triangle_id_beyond_its_added_triangles() {
+        let a = Canvas::blank(400.0, 400.0, Rgba::WHITE).unwrap();
+        let hard = stroke(
+            BrushKind::Hard,
+            30.0,
+            Rgba([0.9, 0.1, 0.1, 1.0]),
+            &[(100.0, 100.0), (300.0, 260.0)],
+        );
+        let (b, mut d) = a.paint_with_delta(&hard).unwrap();
+        let (from, added) = (a.mesh.next_tri, d.tris_added.len() as u64);
+        assert!(d.next_tri > from && d.next_tri - from <= added, "{d:?}");
+        assert!(a.apply_delta(&d).unwrap().identical(&b));
+        // As far as the added triangles go, a larger next id is a valid (other) canvas.
+        d.next_tri = from + added;
+        assert_eq!(a.apply_delta(&d).unwrap().mesh.next_tri, from + added);
+        d.next_tri = from + added + 1;
+        let e = a.apply_delta(&d).unwrap_err().to_string();
+        assert!(e.contains("beyond the parent's"), "{e}");
+        // An empty delta keeps the next id.
+        let keep = SnapshotDelta {
+            next_tri: from + 1,
+            ..SnapshotDelta::default()
+        };
+        assert!(a.apply_delta(&keep).is_err());
     }
 
     /// A delta that gives a point more boundary edges than a point may have is refused before
