@@ -50,7 +50,8 @@ use super::dense;
 use super::edge_set::{self, EdgeSet};
 use super::hashing::{FastMap, FastSet};
 use super::mesh::{
-    Mesh, Rings, TRI_ID_LIMIT, Tri, directed_edges_of, indexed, link_replacement, morton,
+    Mesh, Rings, TRI_ID_LIMIT, Tri, directed_edges_of, indexed, link_among, link_replacement,
+    morton,
 };
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge};
@@ -423,14 +424,8 @@ impl Canvas {
         // Neighbours, as compositing links them. Where the two regions' rings differ, the
         // tiling check below rejects the delta.
         let mut rings = Rings::default();
-        let outer = link_replacement(
-            &self.mesh.tris,
-            &removed,
-            &new_edges,
-            &mut added,
-            Some(&mut rings),
-        )
-        .map_err(CheckError::Adjacency)?;
+        let outer = link_replacement(&self.mesh.tris, &removed, &mut added, Some(&mut rings))
+            .map_err(CheckError::Adjacency)?;
         // The triangle writes, each list in one pass in key order: a tree node on their paths is
         // copied (where the parent shares it) and visited once per list, not once per write.
         // Where triangle `id` is in the delta's list. Fresh ids (the parent's next one on) end
@@ -602,7 +597,7 @@ pub(crate) struct Prepared {
     child: Model,
     /// The new indexed points' spatial keys, sorted.
     keys: Vec<(u128, u32)>,
-    /// Unlinked, with positions and corner colours.
+    /// With positions and corner colours, linked among themselves (not yet across the ring).
     added: Vec<(u64, Tri)>,
     /// Their directed edges, each to the triangle on its left.
     new_edges: FastMap<(u32, u32), u64>,
@@ -808,6 +803,7 @@ impl Prepared {
         }
         let new_edges = directed_edges_of(&added)
             .map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
+        link_among(&mut added, &new_edges);
         Ok(Prepared {
             parent: parent.clone(),
             n0,

@@ -221,13 +221,28 @@ fn border_chain(
     Some(out)
 }
 
-/// Links the neighbours of `added` (triangles with their ids, whose directed edges are
-/// `left_of`), which replace the triangles `removed` of `tris` and tile the same area: across
-/// each edge lies another added triangle, or, across the removed region's ring, the removed
-/// triangle's neighbour outside, or nothing (the hull, whose edges a stroke at the canvas border
-/// may split). Returns the triangles outside whose neighbour across the ring got another id,
-/// updated to point back; `Err` names one of them that is missing or lacks the ring edge (not
-/// possible when `tris` is a valid mesh).
+/// Links the neighbours of `added` (unlinked triangles with their ids, whose directed edges
+/// are `left_of`) among themselves: across each edge with the reversed edge in `left_of`, the
+/// triangle that has it. The others stay unlinked for [`link_replacement`]. Loading does this on
+/// its reading thread, where the map was just built, and the rest on the builder's.
+pub(crate) fn link_among(added: &mut [(u64, Tri)], left_of: &FastMap<(u32, u32), u64>) {
+    for (_, t) in added.iter_mut() {
+        for k in 0..3 {
+            let (a, b) = t.edge(k);
+            if let Some(&m) = left_of.get(&(b, a)) {
+                t.set_neighbour(k, m);
+            }
+        }
+    }
+}
+
+/// Links the rest of the neighbours of `added` (triangles with their ids, linked among
+/// themselves by [`link_among`]), which replace the triangles `removed` of `tris` and tile the
+/// same area: across each edge still unlinked lies, across the removed region's ring, the
+/// removed triangle's neighbour outside, or nothing (the hull, whose edges a stroke at the
+/// canvas border may split). Returns the triangles outside whose neighbour across the ring got
+/// another id, updated to point back; `Err` names one of them that is missing or lacks the ring
+/// edge (not possible when `tris` is a valid mesh).
 ///
 /// With `rings`, also lists the two regions' boundaries as directed edges, unsorted: the
 /// removed triangles' edges with no removed triangle across, and the added ones' with no added
@@ -235,7 +250,6 @@ fn border_chain(
 pub(crate) fn link_replacement(
     tris: &Dense<u64, Tri>,
     removed: &FastMap<u64, Tri>,
-    left_of: &FastMap<(u32, u32), u64>,
     added: &mut [(u64, Tri)],
     mut rings: Option<&mut Rings>,
 ) -> Result<FastMap<u64, Tri>, u64> {
@@ -258,11 +272,10 @@ pub(crate) fn link_replacement(
     let mut outer: FastMap<u64, Tri> = FastMap::default();
     for (id, t) in added.iter_mut() {
         for k in 0..3 {
-            let (a, b) = t.edge(k);
-            if let Some(&m) = left_of.get(&(b, a)) {
-                t.set_neighbour(k, m);
-                continue;
+            if t.neighbour(k).is_some() {
+                continue; // Another added triangle.
             }
+            let (a, b) = t.edge(k);
             if let Some(r) = rings.as_deref_mut() {
                 r.added.push((a, b));
             }
@@ -378,7 +391,8 @@ impl Mesh {
             .map(|(i, t)| (self.next_tri + i as u64, t))
             .collect();
         let left_of = directed_edges_of(&tris).ok()?;
-        link_replacement(&self.tris, &FastMap::default(), &left_of, &mut tris, None).ok()?;
+        link_among(&mut tris, &left_of);
+        link_replacement(&self.tris, &FastMap::default(), &mut tris, None).ok()?;
         self.next_tri += tris.len() as u64;
         for (id, t) in tris {
             for v in t.v {
@@ -469,8 +483,9 @@ impl Mesh {
 
         let mut new: Vec<(u64, Tri)> = ids.iter().copied().zip(new).collect();
         let left_of = directed_edges_of(&new).ok()?;
+        link_among(&mut new, &left_of);
         let mut rings = Rings::default();
-        let outer = link_replacement(&self.tris, old, &left_of, &mut new, Some(&mut rings)).ok()?;
+        let outer = link_replacement(&self.tris, old, &mut new, Some(&mut rings)).ok()?;
         // New triangles that leave part of the region uncovered (soak SEED=67: a thin stroke
         // whose local triangulation dropped a point's whole fan) would leave the triangles
         // outside naming neighbours that are gone: the stroke is redone instead.
