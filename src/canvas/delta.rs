@@ -865,6 +865,9 @@ struct Lookup<'a> {
     vertices: FastMap<u32, Vertex<'a>>,
     /// New points' corner data, by `id - n0`.
     new_vertices: Vec<Option<Vertex<'a>>>,
+    /// New points' one colour ([`ColorArcs::uniform`]) by `id - n0`, once asked (`None`: not
+    /// yet): most corners are at new points, each the corner of about six triangles.
+    new_uniform: Vec<Option<Option<Rgba>>>,
     around_list: Vec<(u32, DVec2)>,
 }
 
@@ -896,6 +899,7 @@ impl<'a> Lookup<'a> {
                 .collect(),
             vertices: FastMap::default(),
             new_vertices: vec![None; tail.len()],
+            new_uniform: vec![None; tail.len()],
             around_list: Vec::new(),
         })
     }
@@ -963,7 +967,19 @@ impl<'a> Lookup<'a> {
     /// rule (the one [`Canvas::check`] holds the cache to).
     fn corner(&mut self, v: [u32; 3], p: [DVec2; 3], k: usize) -> Result<Rgba, CheckError> {
         // The arc's choice only matters where the arcs differ in colour.
-        if let Some(c) = self.arcs(v[k]).and_then(ColorArcs::uniform) {
+        let uniform = match v[k]
+            .checked_sub(self.n0)
+            .and_then(|i| self.new_uniform.get(i as usize))
+        {
+            Some(&Some(known)) => known,
+            Some(None) => {
+                let known = self.arcs(v[k]).and_then(ColorArcs::uniform);
+                self.new_uniform[(v[k] - self.n0) as usize] = Some(known);
+                known
+            }
+            None => self.arcs(v[k]).and_then(ColorArcs::uniform),
+        };
+        if let Some(c) = uniform {
             return Ok(c);
         }
         let x = self.vertex(v[k])?;
