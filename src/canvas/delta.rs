@@ -645,8 +645,8 @@ impl Prepared {
 
         // Boundary edges, and the boundary neighbours they add or remove at each point.
         let mut edges = parent.edges.clone();
-        // (point, its boundary neighbour, whether added): the edges' changes at each end.
-        let mut change: Vec<(u32, u32, bool)> =
+        // The edges' changes at each end.
+        let mut change: Vec<EndChange> =
             Vec::with_capacity(2 * (d.edges_removed.len() + d.edges_added.len()));
         strictly_increasing(
             d.edges_removed
@@ -660,21 +660,20 @@ impl Prepared {
                 .map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)),
             "added edges",
         )?;
-        for &e in &d.edges_removed {
-            change.extend([(e.0, e.1, false), (e.1, e.0, false)]);
-        }
-        for &e in &d.edges_added {
-            change.extend([(e.0, e.1, true), (e.1, e.0, true)]);
+        for (list, added) in [(&d.edges_removed, false), (&d.edges_added, true)] {
+            for &(a, b) in list {
+                change.extend([EndChange::new(a, b, added), EndChange::new(b, a, added)]);
+            }
         }
         // By point; at one neighbour a removal comes before an addition, as they are applied.
         change.sort_unstable();
         // No point gains more boundary edges than a point may have (the parent's have at most
         // that many), before any is added: a point's list is rewritten on every insert.
         if let Some(run) = change
-            .chunk_by(|x, y| x.0 == y.0)
-            .find(|run| run.iter().filter(|c| c.2).count() > MAX_ARCS)
+            .chunk_by(|x, y| x.point() == y.point())
+            .find(|run| run.iter().filter(|c| c.added()).count() > MAX_ARCS)
         {
-            return Err(CheckError::TooManyArcs(run[0].0));
+            return Err(CheckError::TooManyArcs(run[0].point()));
         }
         for &e in &d.edges_removed {
             if !edges.remove(&e) {
@@ -717,15 +716,12 @@ impl Prepared {
             });
         }
         let mut look = Lookup::new(&parent.points, &parent.arcs, d, n0, n)?;
-        // Points whose boundary edges changed must have had their arcs rewritten to match.
-        let mut changed: Vec<u32> = d
-            .arcs_changed
-            .iter()
-            .map(|(id, _)| *id)
-            .chain(change.iter().map(|c| c.0))
-            .collect();
-        changed.sort_unstable();
-        changed.dedup();
+        // Points whose boundary edges changed must have had their arcs rewritten to match:
+        // the two sorted lists of points, merged.
+        let changed = merged(
+            d.arcs_changed.iter().map(|(id, _)| *id),
+            change.iter().map(|c| c.point()),
+        );
         // Reused for every point: most have one or two keys, and a fresh set each cost more
         // than the comparison.
         let (mut expected, mut keys): (Vec<u32>, Vec<Option<u32>>) = (Vec::new(), Vec::new());
@@ -737,14 +733,14 @@ impl Prepared {
                 expected.extend(a.keys().flatten());
             }
             let from = at;
-            while change.get(at).is_some_and(|c| c.0 == g) {
+            while change.get(at).is_some_and(|c| c.point() == g) {
                 at += 1;
             }
-            for &(_, u, added) in &change[from..at] {
-                if added {
-                    expected.push(u);
+            for c in &change[from..at] {
+                if c.added() {
+                    expected.push(c.neighbour());
                 } else {
-                    expected.retain(|&x| x != u);
+                    expected.retain(|&x| x != c.neighbour());
                 }
             }
             expected.sort_unstable();
@@ -819,6 +815,51 @@ impl Prepared {
             new_edges,
         })
     }
+}
+
+/// A boundary edge's change at one of its ends: the point, its neighbour across the edge, and
+/// whether the edge is added or removed. Packed into one integer so that a delta's changes sort
+/// as integers (by point, then neighbour, a removal before an addition): as tuples, sorting
+/// them took 131 M of the 2.6 G instructions of loading the benchmark's painting.
+#[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+struct EndChange(u128);
+
+impl EndChange {
+    fn new(point: u32, neighbour: u32, added: bool) -> EndChange {
+        EndChange((u128::from(point) << 64) | (u128::from(neighbour) << 1) | u128::from(added))
+    }
+
+    fn point(self) -> u32 {
+        (self.0 >> 64) as u32
+    }
+
+    fn neighbour(self) -> u32 {
+        (self.0 >> 1) as u32
+    }
+
+    fn added(self) -> bool {
+        self.0 & 1 == 1
+    }
+}
+
+/// The ids of two non-decreasing lists, in order, each once.
+fn merged(a: impl Iterator<Item = u32>, b: impl Iterator<Item = u32>) -> Vec<u32> {
+    let (mut a, mut b) = (a.peekable(), b.peekable());
+    let mut out: Vec<u32> = Vec::with_capacity(a.size_hint().0 + b.size_hint().0);
+    loop {
+        let next = match (a.peek(), b.peek()) {
+            (Some(&x), Some(&y)) if x <= y => a.next(),
+            (_, Some(_)) => b.next(),
+            (Some(_), None) => a.next(),
+            (None, None) => break,
+        };
+        if let Some(x) = next
+            && out.last() != Some(&x)
+        {
+            out.push(x);
+        }
+    }
+    out
 }
 
 impl Canvas {
@@ -1107,6 +1148,37 @@ mod tests {
         assert!(next.edges.ptr_eq(&child.edges));
         assert!(next.arcs.ptr_eq(&child.arcs));
         assert!(!next.points.ptr_eq(&b.points));
+    }
+
+    #[test]
+    fn end_changes_sort_by_point_then_neighbour_removal_first() {
+        let mut c = [
+            EndChange::new(7, 2, true),
+            EndChange::new(u32::MAX, u32::MAX, true),
+            EndChange::new(7, 2, false),
+            EndChange::new(3, 9, true),
+            EndChange::new(7, 1, true),
+        ];
+        c.sort_unstable();
+        let fields: Vec<_> = c
+            .iter()
+            .map(|c| (c.point(), c.neighbour(), c.added()))
+            .collect();
+        assert_eq!(
+            fields,
+            [
+                (3, 9, true),
+                (7, 1, true),
+                (7, 2, false),
+                (7, 2, true),
+                (u32::MAX, u32::MAX, true)
+            ]
+        );
+        assert_eq!(
+            merged([1, 3, 3, 5].into_iter(), [0, 3, 6, 6].into_iter()),
+            [0, 1, 3, 5, 6]
+        );
+        assert_eq!(merged([].into_iter(), [4].into_iter()), [4]);
     }
 
     /// A delta's next triangle id moves on by at most the number of triangles it adds (fresh
