@@ -50,8 +50,7 @@ use super::dense;
 use super::edge_set::{self, EdgeSet};
 use super::hashing::{FastMap, FastSet};
 use super::mesh::{
-    Mesh, Rings, TRI_ID_LIMIT, Tri, directed_edges_of, indexed, link_among, link_replacement,
-    morton,
+    EdgesOf, Mesh, Rings, TRI_ID_LIMIT, Tri, indexed, link_among, link_replacement, morton,
 };
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge};
@@ -469,8 +468,7 @@ impl Canvas {
         // Boundary edges whose triangles changed, or that are new, are still triangle edges.
         let is_boundary =
             |a: u32, b: u32| look.arcs(a).is_some_and(|x| x.keys().any(|k| k == Some(b)));
-        let added_has =
-            |a: u32, b: u32| new_edges.contains_key(&(a, b)) || new_edges.contains_key(&(b, a));
+        let added_has = |a: u32, b: u32| new_edges.has(a, b);
         // A removed triangle's edge: the parent's triangle across it is the only other one that
         // had it, kept unless it is removed too. (Here and below the cheapest tests come first:
         // the arcs lookup is the dear one.)
@@ -599,8 +597,8 @@ pub(crate) struct Prepared {
     keys: Vec<(u128, u32)>,
     /// With positions and corner colours, linked among themselves (not yet across the ring).
     added: Vec<(u64, Tri)>,
-    /// Their directed edges, each to the triangle on its left.
-    new_edges: FastMap<(u32, u32), u64>,
+    /// Their edges.
+    new_edges: EdgesOf,
 }
 
 impl Prepared {
@@ -797,9 +795,8 @@ impl Prepared {
             }
             added.push((id, Tri::unlinked(v, p, c)));
         }
-        let new_edges = directed_edges_of(&added)
-            .map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
-        link_among(&mut added, &new_edges);
+        let new_edges =
+            link_among(&mut added).map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
         Ok(Prepared {
             parent: parent.clone(),
             n0,

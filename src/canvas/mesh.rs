@@ -138,13 +138,6 @@ pub(crate) fn directed_edges(
     Ok(left_of)
 }
 
-/// [`directed_edges`] of triangles with their ids.
-pub(crate) fn directed_edges_of(
-    tris: &[(u64, Tri)],
-) -> Result<FastMap<(u32, u32), u64>, (u32, u32)> {
-    directed_edges(tris.iter().map(|(id, t)| (*id, t.v)))
-}
-
 /// The boundaries of a replaced region and of its replacement (see [`link_replacement`]).
 #[derive(Default)]
 pub(crate) struct Rings {
@@ -221,19 +214,52 @@ fn border_chain(
     Some(out)
 }
 
-/// Links the neighbours of `added` (unlinked triangles with their ids, whose directed edges
-/// are `left_of`) among themselves: across each edge with the reversed edge in `left_of`, the
-/// triangle that has it. The others stay unlinked for [`link_replacement`]. Loading does this on
-/// its reading thread, where the map was just built, and the rest on the builder's.
-pub(crate) fn link_among(added: &mut [(u64, Tri)], left_of: &FastMap<(u32, u32), u64>) {
-    for (_, t) in added.iter_mut() {
+/// The edges of a set of triangles, undirected: what [`link_among`] paired them by.
+pub(crate) struct EdgesOf(FastMap<(u32, u32), u64>);
+
+impl EdgesOf {
+    /// Whether one of the triangles has the edge `a -> b` or `b -> a`.
+    pub(crate) fn has(&self, a: u32, b: u32) -> bool {
+        self.0.contains_key(&(a.min(b), a.max(b)))
+    }
+}
+
+/// Links the neighbours of `added` (unlinked triangles with their ids) among themselves: across
+/// each edge that another of them has reversed, that one. The others stay unlinked for
+/// [`link_replacement`]. `Err` names a directed edge that two of them have (they overlap).
+/// Loading does this on its reading thread, and the rest on the builder's.
+///
+/// One map entry per undirected edge, looked up once from each side: the first triangle to
+/// reach an edge leaves its place (index, edge, direction), the second links the two. Before,
+/// a map of directed edges was filled and then read back from each side, twice the work.
+pub(crate) fn link_among(added: &mut [(u64, Tri)]) -> Result<EdgesOf, (u32, u32)> {
+    // (index << 4) | (edge << 2) | (a < b) << 1 | paired
+    let mut seen: FastMap<(u32, u32), u64> = FastMap::default();
+    seen.reserve(2 * added.len());
+    for i in 0..added.len() {
         for k in 0..3 {
-            let (a, b) = t.edge(k);
-            if let Some(&m) = left_of.get(&(b, a)) {
-                t.set_neighbour(k, m);
+            let (a, b) = added[i].1.edge(k);
+            let forward = u64::from(a < b);
+            match seen.entry((a.min(b), a.max(b))) {
+                Entry::Vacant(e) => {
+                    e.insert(((i as u64) << 4) | ((k as u64) << 2) | (forward << 1));
+                }
+                Entry::Occupied(mut e) => {
+                    let x = *e.get();
+                    // Paired already, or the same direction: a directed edge twice.
+                    if x & 1 == 1 || (x >> 1) & 1 == forward {
+                        return Err((a, b));
+                    }
+                    e.insert(x | 1);
+                    let (j, kj) = ((x >> 4) as usize, ((x >> 2) & 3) as usize);
+                    let (id_i, id_j) = (added[i].0, added[j].0);
+                    added[i].1.set_neighbour(k, id_j);
+                    added[j].1.set_neighbour(kj, id_i);
+                }
             }
         }
     }
+    Ok(EdgesOf(seen))
 }
 
 /// Links the rest of the neighbours of `added` (triangles with their ids, linked among
@@ -390,8 +416,7 @@ impl Mesh {
             .enumerate()
             .map(|(i, t)| (self.next_tri + i as u64, t))
             .collect();
-        let left_of = directed_edges_of(&tris).ok()?;
-        link_among(&mut tris, &left_of);
+        link_among(&mut tris).ok()?;
         link_replacement(&self.tris, &FastMap::default(), &mut tris, None).ok()?;
         self.next_tri += tris.len() as u64;
         for (id, t) in tris {
@@ -482,8 +507,7 @@ impl Mesh {
         }
 
         let mut new: Vec<(u64, Tri)> = ids.iter().copied().zip(new).collect();
-        let left_of = directed_edges_of(&new).ok()?;
-        link_among(&mut new, &left_of);
+        link_among(&mut new).ok()?;
         let mut rings = Rings::default();
         let outer = link_replacement(&self.tris, old, &mut new, Some(&mut rings)).ok()?;
         // New triangles that leave part of the region uncovered (soak SEED=67: a thin stroke
@@ -774,6 +798,27 @@ pub(crate) fn eval<W: Walk + ?Sized>(w: &W, t: u64, x: DVec2) -> Rgba {
 mod tests {
     use super::*;
     use crate::canvas::Canvas;
+
+    /// Two triangles sharing an edge are linked across it and nowhere else; a directed edge
+    /// twice, or a third triangle on one edge, is an overlap named by its edge.
+    #[test]
+    fn link_among_pairs_shared_edges_and_finds_overlaps() {
+        let tri = |v: [u32; 3]| Tri::unlinked(v, [DVec2::ZERO; 3], [Rgba::TRANSPARENT; 3]);
+        let mut two = vec![(10, tri([0, 1, 2])), (20, tri([2, 1, 3]))];
+        let edges = link_among(&mut two).unwrap();
+        let n = |t: &Tri| [0, 1, 2].map(|k| t.neighbour(k));
+        assert_eq!(n(&two[0].1), [None, Some(20), None]);
+        assert_eq!(n(&two[1].1), [Some(10), None, None]);
+        assert!(edges.has(1, 2) && edges.has(2, 1) && edges.has(3, 2) && !edges.has(0, 3));
+        let mut same_way = vec![(0, tri([0, 1, 2])), (1, tri([0, 1, 3]))];
+        assert_eq!(link_among(&mut same_way).err(), Some((0, 1)));
+        let mut third = vec![
+            (0, tri([0, 1, 2])),
+            (1, tri([1, 0, 3])),
+            (2, tri([1, 0, 4])),
+        ];
+        assert_eq!(link_among(&mut third).err(), Some((1, 0)));
+    }
 
     #[test]
     fn spread_moves_every_bit_to_twice_its_position() {
