@@ -370,25 +370,34 @@ fn write_in<K: DenseKey, T: Clone>(
     };
     if level == 0 {
         while let Some(i) = next_here(writes, last) {
-            let Some((_, v)) = writes.next() else { break };
-            *last = Some(i);
-            let s = i & LEAF_MASK;
-            match v {
-                Some(v) => {
-                    let node = here.get_or_insert_with(|| Child::Leaf(Arc::new(empty_leaf())));
-                    let Child::Leaf(l) = node else {
-                        unreachable!("a trie's nodes at the leaf level are leaves")
-                    };
-                    if Arc::make_mut(l)[s].replace(v).is_none() {
-                        *len += 1;
+            // A removal of a key that is not there changes nothing: the leaf is not copied.
+            let absent = !matches!(here, Some(Child::Leaf(l)) if l[i & LEAF_MASK].is_some());
+            if absent && writes.peek().is_some_and(|w| w.1.is_none()) {
+                writes.next();
+                *last = Some(i);
+                continue;
+            }
+            // Any other write changes the leaf: it is made unique once (copied if shared, one
+            // atomic test), and takes every write that falls in it.
+            let node = here.get_or_insert_with(|| Child::Leaf(Arc::new(empty_leaf())));
+            let Child::Leaf(l) = node else {
+                unreachable!("a trie's nodes at the leaf level are leaves")
+            };
+            let leaf = Arc::make_mut(l);
+            while let Some(i) = next_here(writes, last) {
+                let Some((_, v)) = writes.next() else { break };
+                *last = Some(i);
+                let slot = &mut leaf[i & LEAF_MASK];
+                match v {
+                    Some(v) => {
+                        if slot.replace(v).is_none() {
+                            *len += 1;
+                        }
                     }
-                }
-                None => {
-                    if let Some(Child::Leaf(l)) = here
-                        && l[s].is_some()
-                    {
-                        Arc::make_mut(l)[s] = None;
-                        *len -= 1;
+                    None => {
+                        if slot.take().is_some() {
+                            *len -= 1;
+                        }
                     }
                 }
             }
