@@ -673,19 +673,22 @@ impl Prepared {
         {
             return Err(CheckError::TooManyArcs(run[0].point()));
         }
-        for &e in &d.edges_removed {
-            if !edges.remove(&e) {
+        // Checked as they would apply one by one (the removals first), then written in one
+        // pass.
+        for e in &d.edges_removed {
+            if !parent.edges.contains(e) {
                 return Err(bad(format!(
                     "removes boundary edge {e:?}, which the parent does not have"
                 )));
             }
         }
         for &e in &d.edges_added {
-            if e.0 >= e.1 || e.1 >= n || edges.contains(&e) {
+            let stays = || parent.edges.contains(&e) && d.edges_removed.binary_search(&e).is_err();
+            if e.0 >= e.1 || e.1 >= n || stays() {
                 return Err(CheckError::BadEdge(e));
             }
-            edges.insert(e);
         }
+        edges.apply_sorted(&d.edges_removed, &d.edges_added);
 
         // Colour arcs.
         strictly_increasing(

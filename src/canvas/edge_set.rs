@@ -137,6 +137,37 @@ impl EdgeSet {
         true
     }
 
+    /// Removes `removed` and adds `added`, each strictly increasing, where every removed edge
+    /// is in the set and no added one is once the removals are done (what loading checks of a
+    /// delta first). Each changed point's list is rewritten once, and the trie written in one
+    /// pass: a delta's 184 edges one by one had cost about 490 instructions each.
+    pub(crate) fn apply_sorted(&mut self, removed: &[Edge], added: &[Edge]) {
+        let mut writes: Vec<(u32, Option<Uppers>)> = Vec::new();
+        let (mut r, mut a) = (removed, added);
+        let mut list: Vec<u32> = Vec::new();
+        loop {
+            let low = match (r.first(), a.first()) {
+                (Some(x), Some(y)) => x.0.min(y.0),
+                (Some(x), None) => x.0,
+                (None, Some(y)) => y.0,
+                (None, None) => break,
+            };
+            let run = |l: &[Edge]| l.iter().take_while(|e| e.0 == low).count();
+            let (gone, new);
+            (gone, r) = r.split_at(run(r));
+            (new, a) = a.split_at(run(a));
+            let now = self.by_low.get(&low).map_or(&[][..], Uppers::as_slice);
+            list.clear();
+            list.extend(now.iter().filter(|&&b| !gone.iter().any(|e| e.1 == b)));
+            list.extend(new.iter().map(|e| e.1));
+            list.sort_unstable();
+            writes.push((low, (!list.is_empty()).then(|| Uppers::of(&list))));
+        }
+        debug_assert!(self.len >= removed.len());
+        self.len = self.len + added.len() - removed.len();
+        self.by_low.write_sorted(writes);
+    }
+
     /// Every edge, by lower end and then upper end.
     pub fn iter(&self) -> impl Iterator<Item = Edge> + '_ {
         self.by_low
@@ -259,6 +290,27 @@ mod tests {
                     }
                 }
                 prop_assert_eq!(s.len(), m.len());
+                prop_assert_eq!(
+                    s.iter().collect::<Vec<_>>(),
+                    m.iter().copied().collect::<Vec<_>>()
+                );
+                // A batch as loading applies one: some edges out, others in, on a fork.
+                let mut batch = s.clone();
+                let removed: Vec<Edge> = m.iter().copied().step_by(3).collect();
+                let added: Vec<Edge> = (0..40u32)
+                    .flat_map(|a| (a + 1..40).map(move |b| (a, b)))
+                    .filter(|e| !m.contains(e) || removed.contains(e))
+                    .step_by(5)
+                    .collect();
+                batch.apply_sorted(&removed, &added);
+                let mut want = m.clone();
+                removed.iter().for_each(|e| assert!(want.remove(e)));
+                want.extend(added.iter().copied());
+                prop_assert_eq!(batch.len(), want.len());
+                prop_assert_eq!(
+                    batch.iter().collect::<Vec<_>>(),
+                    want.iter().copied().collect::<Vec<_>>()
+                );
                 prop_assert_eq!(
                     s.iter().collect::<Vec<_>>(),
                     m.iter().copied().collect::<Vec<_>>()
