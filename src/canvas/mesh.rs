@@ -224,9 +224,9 @@ impl EdgesOf {
     }
 }
 
-/// Links the neighbours of `added` (unlinked triangles with their ids) among themselves: across
-/// each edge that another of them has reversed, that one. The others stay unlinked for
-/// [`link_replacement`]. `Err` names a directed edge that two of them have (they overlap).
+/// Links the neighbours of `added` (triangles with their ids; any neighbours they name are
+/// forgotten) among themselves: across each edge that another of them has reversed, that one.
+/// The others stay unlinked for [`link_replacement`]. `Err` names a directed edge that two of them have (they overlap).
 /// Loading does this on its reading thread, and the rest on the builder's.
 ///
 /// One map entry per undirected edge, looked up once from each side: the first triangle to
@@ -237,6 +237,8 @@ pub(crate) fn link_among(added: &mut [(u64, Tri)]) -> Result<EdgesOf, (u32, u32)
     let mut seen: FastMap<(u32, u32), u64> = FastMap::default();
     seen.reserve(2 * added.len());
     for i in 0..added.len() {
+        // Before any later triangle links to it.
+        added[i].1.n = [u32::MAX; 3];
         for k in 0..3 {
             let (a, b) = added[i].1.edge(k);
             let forward = u64::from(a < b);
