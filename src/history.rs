@@ -73,7 +73,52 @@ impl std::fmt::Debug for RecordedDelta {
 
 /// Bytes cached by the file format for one snapshot (see [`Node`]); empty until a save or load.
 #[derive(Clone, Default)]
-pub(crate) struct EncodedBody(pub(crate) OnceLock<Arc<[u8]>>);
+pub(crate) struct EncodedBody(pub(crate) OnceLock<SharedBytes>);
+
+/// Bytes in a shared buffer: an encoding a save made, whole, or a body a load read, in place in
+/// the bytes of its file. A load so keeps every body for the next save without copying the
+/// file (20 MB for the benchmark's painting) into a list per snapshot; the file's buffer lives
+/// while any of its bodies does.
+#[derive(Clone)]
+pub(crate) struct SharedBytes {
+    buf: Arc<Vec<u8>>,
+    from: usize,
+    to: usize,
+}
+
+impl SharedBytes {
+    pub(crate) fn whole(buf: Vec<u8>) -> SharedBytes {
+        let to = buf.len();
+        SharedBytes {
+            buf: Arc::new(buf),
+            from: 0,
+            to,
+        }
+    }
+
+    /// `buf[from..to]`, sharing `buf`; `None` if that is not inside it.
+    pub(crate) fn part(buf: &Arc<Vec<u8>>, from: usize, to: usize) -> Option<SharedBytes> {
+        (from <= to && to <= buf.len()).then(|| SharedBytes {
+            buf: buf.clone(),
+            from,
+            to,
+        })
+    }
+}
+
+impl std::ops::Deref for SharedBytes {
+    type Target = [u8];
+
+    fn deref(&self) -> &[u8] {
+        &self.buf[self.from..self.to]
+    }
+}
+
+impl std::fmt::Debug for SharedBytes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        std::fmt::Debug::fmt(&**self, f)
+    }
+}
 
 impl std::fmt::Debug for EncodedBody {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -134,7 +179,7 @@ impl History {
     }
 
     /// Seeds the file format's cache of snapshot `id` (see [`Node`]); kept if already set.
-    pub(crate) fn cache_encoded(&self, id: SnapshotId, bytes: Arc<[u8]>) {
+    pub(crate) fn cache_encoded(&self, id: SnapshotId, bytes: SharedBytes) {
         if let Some(n) = self.nodes.get(id as usize) {
             let _ = n.encoded.0.set(bytes);
         }

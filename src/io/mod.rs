@@ -121,7 +121,7 @@ pub fn load(path: &Path, on_snapshot: impl FnMut(usize, usize)) -> Result<Histor
         });
     }
     let bytes = std::fs::read(path).map_err(io)?;
-    decode(path, &bytes, on_snapshot)
+    decode_file(path, Arc::new(bytes), on_snapshot)
 }
 
 /// Reads a history from the bytes of a file; `path` only names it in errors.
@@ -130,6 +130,17 @@ pub fn decode(
     bytes: &[u8],
     on_snapshot: impl FnMut(usize, usize),
 ) -> Result<History, FileError> {
+    decode_file(path, Arc::new(bytes.to_vec()), on_snapshot)
+}
+
+/// [`decode`] of bytes it may keep: a version-2 load keeps each snapshot's body for the next
+/// save in place in them.
+fn decode_file(
+    path: &Path,
+    file: Arc<Vec<u8>>,
+    on_snapshot: impl FnMut(usize, usize),
+) -> Result<History, FileError> {
+    let bytes = &file[..];
     if bytes.len() < container::HEADER_BYTES || &bytes[..8] != MAGIC {
         return Err(FileError::Magic(path.into()));
     }
@@ -147,7 +158,7 @@ pub fn decode(
             v0_file(v1::payload(body).map_err(corrupt)?).map_err(corrupt)?,
             on_snapshot,
         ),
-        v2::VERSION => v2::decode(path, bytes, on_snapshot),
+        v2::VERSION => v2::decode_shared(path, &file, on_snapshot),
         found => Err(FileError::Version {
             path: path.into(),
             found,

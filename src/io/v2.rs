@@ -23,7 +23,7 @@ use super::{FileError, MAGIC};
 use crate::canvas::delta::{Model, Prepared, SnapshotDelta};
 use crate::canvas::{Canvas, ColorArcs};
 use crate::color::Rgba;
-use crate::history::{History, Node, SnapshotId};
+use crate::history::{History, Node, SharedBytes, SnapshotId};
 use crate::stroke::Stroke;
 
 pub const VERSION: u32 = 2;
@@ -437,7 +437,7 @@ struct SnapPrefixV2 {
 fn cached_body<'a>(history: &History, node: &'a Node) -> &'a [u8] {
     node.encoded
         .0
-        .get_or_init(|| encode_value(&body(history, node)).into())
+        .get_or_init(|| SharedBytes::whole(encode_value(&body(history, node))))
 }
 
 /// The whole history in format version 2. The snapshots are independent of one another here,
@@ -516,7 +516,7 @@ enum Item {
 /// A `SNAP` chunk with its deltas unpacked (or why they cannot be).
 struct Decoded {
     /// The body as stored, kept as the snapshot's cached encoding when it applies as stored.
-    body_bytes: Option<Arc<[u8]>>,
+    body_bytes: Option<SharedBytes>,
     id: u64,
     parent: Option<u64>,
     redo_child: Option<u64>,
@@ -543,8 +543,8 @@ enum Body {
 /// Checks the framing and CRC of every chunk first (a damaged file is reported before any
 /// work is spent on it), then decodes them in file order; stops at the first error or when the
 /// receiver hangs up.
-fn read_chunks(bytes: &[u8], out: std::sync::mpsc::SyncSender<Result<Item, String>>) {
-    let mut reader = Reader::new(bytes);
+fn read_chunks(file: &Arc<Vec<u8>>, out: std::sync::mpsc::SyncSender<Result<Item, String>>) {
+    let mut reader = Reader::new(file);
     let mut chunks = Vec::new();
     loop {
         match reader.next_chunk() {
@@ -563,7 +563,7 @@ fn read_chunks(bytes: &[u8], out: std::sync::mpsc::SyncSender<Result<Item, Strin
                 name: chunk.name(),
                 head,
             }),
-            container::SNAP => decode_snap(&chunk).map(|mut snap| {
+            container::SNAP => decode_snap(&chunk, Some(file)).map(|mut snap| {
                 prepare_ahead(&mut models, &mut snap);
                 Item::Snap {
                     name: chunk.name(),
@@ -617,22 +617,24 @@ fn prefix(payload: &[u8]) -> Option<(SnapPrefixV2, usize)> {
 }
 
 /// The body's bytes in a `SNAP` payload that decoded as a whole: what follows the prefix.
-fn body_bytes(payload: &[u8]) -> Option<Arc<[u8]>> {
-    payload.get(prefix(payload)?.1..).map(Arc::from)
+fn body_bytes(payload: &[u8]) -> Option<SharedBytes> {
+    payload
+        .get(prefix(payload)?.1..)
+        .map(|b| SharedBytes::whole(b.to_vec()))
 }
 
 /// A `SNAP` chunk decoded: the prefix by serde and the body (the bulk of the file) by
 /// [`read_body`]; where that gives up, the whole chunk by serde, for its error (the two agree
 /// on every payload, a unit test holds).
-fn decode_snap(chunk: &Chunk<'_>) -> Result<Decoded, String> {
-    match read_snap(chunk.payload) {
+fn decode_snap(chunk: &Chunk<'_>, file: Option<&Arc<Vec<u8>>>) -> Result<Decoded, String> {
+    match read_snap(chunk.payload, file) {
         Some(snap) => Ok(snap),
         None => decode_value::<SnapV2>(chunk).map(|s| decoded(s, body_bytes(chunk.payload))),
     }
 }
 
 /// [`decode_snap`]'s fast path: `None` where serde would fail.
-fn read_snap(payload: &[u8]) -> Option<Decoded> {
+fn read_snap(payload: &[u8], file: Option<&Arc<Vec<u8>>>) -> Option<Decoded> {
     // Serde counts at most eight bytes per byte read against the limit, so a payload this
     // small cannot reach it.
     if payload.len() > DECODE_LIMIT / 8 {
@@ -642,7 +644,7 @@ fn read_snap(payload: &[u8]) -> Option<Decoded> {
     let bytes = &payload[used..];
     Some(Decoded {
         body: read_body(bytes)?,
-        body_bytes: Some(Arc::from(bytes)),
+        body_bytes: Some(shared(file, bytes)),
         id: p.id,
         parent: p.parent,
         redo_child: p.redo_child,
@@ -652,7 +654,19 @@ fn read_snap(payload: &[u8]) -> Option<Decoded> {
     })
 }
 
-fn decoded(s: SnapV2, body_bytes: Option<Arc<[u8]>>) -> Decoded {
+/// `bytes` kept for the next save: in place where they lie inside `file` (the bytes being
+/// loaded), else copied.
+fn shared(file: Option<&Arc<Vec<u8>>>, bytes: &[u8]) -> SharedBytes {
+    file.and_then(|f| {
+        // Where `bytes` start in `f`, if they do: a range of addresses inside `f`'s own is a
+        // part of it (live allocations do not overlap).
+        let from = (bytes.as_ptr() as usize).checked_sub(f.as_ptr() as usize)?;
+        SharedBytes::part(f, from, from.checked_add(bytes.len())?)
+    })
+    .unwrap_or_else(|| SharedBytes::whole(bytes.to_vec()))
+}
+
+fn decoded(s: SnapV2, body_bytes: Option<SharedBytes>) -> Decoded {
     Decoded {
         body_bytes,
         id: s.id,
@@ -685,9 +699,18 @@ pub fn decode(
     bytes: &[u8],
     on_snapshot: impl FnMut(usize, usize),
 ) -> Result<History, FileError> {
+    decode_shared(path, &Arc::new(bytes.to_vec()), on_snapshot)
+}
+
+/// [`decode`] of bytes it keeps: each snapshot's body stays in place in them for the next save.
+pub(crate) fn decode_shared(
+    path: &Path,
+    file: &Arc<Vec<u8>>,
+    on_snapshot: impl FnMut(usize, usize),
+) -> Result<History, FileError> {
     std::thread::scope(|s| {
         let (tx, rx) = std::sync::mpsc::sync_channel(64);
-        s.spawn(move || read_chunks(bytes, tx));
+        s.spawn(move || read_chunks(file, tx));
         build(path, rx, on_snapshot)
     })
 }
@@ -959,7 +982,7 @@ mod tests {
         };
         let (mut accepted, mut refused) = (0, 0);
         for payload in &payloads {
-            let fast = read_snap(payload);
+            let fast = read_snap(payload, None);
             assert!(fast.is_some(), "an intact payload takes the fast path");
             assert!(same(&fast, &by_serde(payload)));
             for _ in 0..1500 {
@@ -973,7 +996,7 @@ mod tests {
                         v.remove(at);
                     }
                 }
-                let fast = read_snap(&v);
+                let fast = read_snap(&v, None);
                 assert!(same(&fast, &by_serde(&v)), "variant of {} bytes", v.len());
                 match fast {
                     Some(_) => accepted += 1,
@@ -982,7 +1005,7 @@ mod tests {
             }
         }
         assert!(matches!(
-            read_snap(&payloads[3]).unwrap().body,
+            read_snap(&payloads[3], None).unwrap().body,
             Body::Delta(Err(ref e)) if e.contains("outside its palette")
         ));
         // Both outcomes are exercised.
