@@ -666,7 +666,7 @@ impl Prepared {
         // By point; at one neighbour a removal comes before an addition, as they are applied.
         change.sort_unstable();
         // No point gains more boundary edges than a point may have (the parent's have at most
-        // that many), before any is added: a point's list is rewritten on every insert.
+        // that many), checked before any list is built: this bounds the work on each.
         if let Some(run) = change
             .chunk_by(|x, y| x.point() == y.point())
             .find(|run| run.iter().filter(|c| c.added()).count() > MAX_ARCS)
