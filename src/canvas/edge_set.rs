@@ -161,6 +161,10 @@ impl EdgeSet {
             list.extend(now.iter().filter(|&&b| !gone.iter().any(|e| e.1 == b)));
             list.extend(new.iter().map(|e| e.1));
             list.sort_unstable();
+            debug_assert!(
+                list.windows(2).all(|w| w[0] < w[1]),
+                "an added edge was there"
+            );
             writes.push((low, (!list.is_empty()).then(|| Uppers::of(&list))));
         }
         debug_assert!(self.len >= removed.len());
