@@ -61,7 +61,7 @@ use super::delta::SnapshotDelta;
 use super::edge_set::EdgeSet;
 use super::guard;
 use super::hashing::{FastMap, FastSet};
-use super::mesh::{Mesh, Tri, Walk, eval, limit, locate, morton};
+use super::mesh::{Mesh, TRI_ID_LIMIT, Tri, Unreplaced, Walk, eval, limit, locate, morton};
 use super::stroke_mesh::{SegmentGrid, StrokeField};
 use super::triangulation::{Cdt, barycentric, orientation, sector_keys, to_dvec, to_point};
 use super::{Canvas, CanvasError, ColorArcs};
@@ -617,8 +617,10 @@ fn composite_in(
     };
     // The new triangles overlapping, or not meeting the mesh along the ring, would be a bug
     // in the local triangulation; like the folds above, the stroke is redone.
-    let Some(replaced) = mesh.replace(&region, new_tris, size) else {
-        return Ok(Outcome::Retry);
+    let replaced = match mesh.replace(&region, new_tris, size) {
+        Ok(replaced) => replaced,
+        Err(Unreplaced::Untiled) => return Ok(Outcome::Retry),
+        Err(Unreplaced::OutOfIds) => return Err(CanvasError::TooManyTriangles(TRI_ID_LIMIT)),
     };
     let ids = replaced.ids;
     delta.tris_removed = replaced.removed;
@@ -1423,6 +1425,32 @@ mod tests {
             },
             samples: at.iter().map(|&(x, y)| Sample::new(x, y)).collect(),
         }
+    }
+
+    /// A stroke that would need triangle ids past the last one is one clear error, not a
+    /// retry reported as a triangulation failure; the canvas is untouched.
+    #[test]
+    fn a_stroke_past_the_last_triangle_id_is_one_clear_error() {
+        let mut canvas = Canvas::blank(400.0, 400.0, Rgba::WHITE).unwrap();
+        canvas.mesh.next_tri = TRI_ID_LIMIT - 1;
+        let stroke = hard(
+            20.0,
+            Rgba([0.9, 0.1, 0.1, 1.0]),
+            &[(100.0, 100.0), (300.0, 200.0)],
+        );
+        let e = canvas.paint(&stroke).unwrap_err();
+        assert!(
+            matches!(e, CanvasError::TooManyTriangles(TRI_ID_LIMIT)),
+            "{e}"
+        );
+        assert_eq!(
+            e.to_string(),
+            "the canvas has used up its 4294967295 triangle ids"
+        );
+        assert_eq!(canvas.mesh.next_tri, TRI_ID_LIMIT - 1);
+        // Below the limit the same stroke paints.
+        canvas.mesh.next_tri = 1_000;
+        assert!(canvas.paint(&stroke).is_ok());
     }
 
     fn done(outcome: Result<Outcome, CanvasError>) -> Canvas {

@@ -110,6 +110,16 @@ impl Tri {
     }
 }
 
+/// Why [`Mesh::replace`] wrote nothing.
+#[derive(Debug, PartialEq)]
+pub(crate) enum Unreplaced {
+    /// The new triangles do not tile the region (a fault of the local triangulation, which a
+    /// retry of the stroke may not repeat).
+    Untiled,
+    /// The triangle ids would pass [`TRI_ID_LIMIT`] (no retry helps).
+    OutOfIds,
+}
+
 /// What [`Mesh::replace`] did.
 pub(crate) struct Replaced {
     /// The new triangles' ids, in the order they were given.
@@ -438,10 +448,11 @@ impl Mesh {
 
     /// Replaces the triangles `old` (a region of this mesh) by `new`, which tile the same area
     /// (their neighbours need not be linked), and returns the new triangles' ids with the
-    /// change as a snapshot delta sees it (see [`Replaced`]); `None`, with nothing written,
-    /// when `new` overlaps itself, does not have the region's boundary (on a canvas of `size`,
-    /// see [`Rings::match_up`]), or the region's ring does not match the mesh around it, or the
-    /// triangle ids would reach [`TRI_ID_LIMIT`].
+    /// change as a snapshot delta sees it (see [`Replaced`]). Nothing is written when `new`
+    /// overlaps itself, does not have the region's boundary (on a canvas of `size`, see
+    /// [`Rings::match_up`]), or the region's ring does not match the mesh around it
+    /// ([`Unreplaced::Untiled`]), or when the triangle ids would pass [`TRI_ID_LIMIT`]
+    /// ([`Unreplaced::OutOfIds`]).
     ///
     /// Most of a region's triangles come back with the same corners (those outside the stroke,
     /// and under it wherever no new boundary passes): such a triangle keeps its old id, and when
@@ -457,7 +468,7 @@ impl Mesh {
         old: &FastMap<u64, Tri>,
         new: Vec<Tri>,
         size: DVec2,
-    ) -> Option<Replaced> {
+    ) -> Result<Replaced, Unreplaced> {
         // Corners rotated so the smallest id comes first (orientation kept).
         let canonical = |v: [u32; 3]| {
             let k = (0..3).min_by_key(|&k| v[k]).expect("three corners");
@@ -505,13 +516,14 @@ impl Mesh {
             })
             .collect();
         if next_tri > TRI_ID_LIMIT {
-            return None;
+            return Err(Unreplaced::OutOfIds);
         }
 
         let mut new: Vec<(u64, Tri)> = ids.iter().copied().zip(new).collect();
-        link_among(&mut new).ok()?;
+        link_among(&mut new).map_err(|_| Unreplaced::Untiled)?;
         let mut rings = Rings::default();
-        let outer = link_replacement(&self.tris, old, &mut new, Some(&mut rings)).ok()?;
+        let outer = link_replacement(&self.tris, old, &mut new, Some(&mut rings))
+            .map_err(|_| Unreplaced::Untiled)?;
         // New triangles that leave part of the region uncovered (soak SEED=67: a thin stroke
         // whose local triangulation dropped a point's whole fan) would leave the triangles
         // outside naming neighbours that are gone: the stroke is redone instead.
@@ -528,7 +540,7 @@ impl Mesh {
                 .copied()
         };
         if !rings.match_up(&mut pos, size) {
-            return None;
+            return Err(Unreplaced::Untiled);
         }
 
         // One pass over the new triangles for both the writes and what a delta lists: a
@@ -575,7 +587,7 @@ impl Mesh {
         removed.sort_unstable();
         self.tris.write_sorted(spare.map(|id| (id, None)));
         self.next_tri = next_tri;
-        Some(Replaced {
+        Ok(Replaced {
             ids,
             removed,
             added,
@@ -879,7 +891,7 @@ mod tests {
             let mut less = again();
             less.remove(gone);
             assert!(
-                m.replace(&region, less, size).is_none(),
+                m.replace(&region, less, size).err() == Some(Unreplaced::Untiled),
                 "without triangle {gone}"
             );
             assert!(m.tris.ptr_eq(&mesh.tris));
@@ -887,8 +899,49 @@ mod tests {
         let mut m = mesh.clone();
         let mut more = again();
         more.push(more[0]);
-        assert!(m.replace(&region, more, size).is_none());
+        assert_eq!(
+            m.replace(&region, more, size).err(),
+            Some(Unreplaced::Untiled)
+        );
         assert!(m.tris.ptr_eq(&mesh.tris));
+    }
+
+    /// A replacement that needs more fresh triangle ids than are left below the limit is
+    /// refused as such (no retry helps), with the mesh as it was; one that just fits is taken.
+    #[test]
+    fn a_replacement_past_the_last_triangle_id_is_refused() {
+        let canvas = Canvas::blank(120.0, 80.0, Rgba::WHITE).unwrap();
+        let size = canvas.size();
+        let (id, t) = canvas
+            .mesh
+            .tris
+            .iter()
+            .next()
+            .map(|(i, t)| (i, *t))
+            .unwrap();
+        let region: FastMap<u64, Tri> = [(id, t)].into_iter().collect();
+        // The triangle split at its centroid (a new point): three triangles, two fresh ids.
+        let m_id = 1000;
+        let m_pos = (t.p[0] + t.p[1] + t.p[2]) / 3.0;
+        let split = || -> Vec<Tri> {
+            (0..3)
+                .map(|k| {
+                    let j = (k + 1) % 3;
+                    Tri::unlinked([t.v[k], t.v[j], m_id], [t.p[k], t.p[j], m_pos], [t.c[0]; 3])
+                })
+                .collect()
+        };
+        let mut m = canvas.mesh.clone();
+        m.next_tri = TRI_ID_LIMIT - 1;
+        assert_eq!(
+            m.replace(&region, split(), size).err(),
+            Some(Unreplaced::OutOfIds)
+        );
+        assert!(m.tris.ptr_eq(&canvas.mesh.tris));
+        m.next_tri = TRI_ID_LIMIT - 2;
+        let done = m.replace(&region, split(), size).expect("two ids are left");
+        assert_eq!(done.ids.len(), 3);
+        assert_eq!(m.next_tri, TRI_ID_LIMIT);
     }
 
     /// The memory figures depend on it: corners, positions, colours and `u32` neighbours, no

@@ -66,6 +66,8 @@ pub enum CanvasError {
     Vectorize(#[from] VectorizeError),
     #[error("the canvas would exceed {0} points")]
     TooManyPoints(usize),
+    #[error("the canvas has used up its {0} triangle ids")]
+    TooManyTriangles(u64),
     #[error("point {0} would have more than {max} boundary edges", max = arcs::MAX_ARCS)]
     TooManyArcs(u32),
     #[error("the triangulator rejected a point: {0}")]
