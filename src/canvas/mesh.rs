@@ -130,24 +130,6 @@ pub(crate) struct Replaced {
     pub added: Vec<(u64, [u32; 3])>,
 }
 
-/// The directed edges of triangles given as (id, corners), each to the triangle on its left;
-/// `Err` names an edge that occurs twice (the triangles overlap).
-pub(crate) fn directed_edges(
-    tris: impl ExactSizeIterator<Item = (u64, [u32; 3])>,
-) -> Result<FastMap<(u32, u32), u64>, (u32, u32)> {
-    let mut left_of: FastMap<(u32, u32), u64> = FastMap::default();
-    left_of.reserve(3 * tris.len());
-    for (id, v) in tris {
-        for k in 0..3 {
-            let e = (v[k], v[(k + 1) % 3]);
-            if left_of.insert(e, id).is_some() {
-                return Err(e);
-            }
-        }
-    }
-    Ok(left_of)
-}
-
 /// The boundaries of a replaced region and of its replacement (see [`link_replacement`]).
 #[derive(Default)]
 pub(crate) struct Rings {
@@ -236,8 +218,9 @@ impl EdgesOf {
 
 /// Links the neighbours of `added` (triangles with their ids; any neighbours they name are
 /// forgotten) among themselves: across each edge that another of them has reversed, that one.
-/// The others stay unlinked for [`link_replacement`]. `Err` names a directed edge that two of them have (they overlap).
-/// Loading does this on its reading thread, and the rest on the builder's.
+/// The others stay unlinked for [`link_replacement`]. `Err` names a directed edge that two of
+/// them have (they overlap). Loading does this on its reading thread, and the rest on the
+/// builder's; a snapshot stored whole is linked by it alone.
 ///
 /// One map entry per undirected edge, looked up once from each side: the first triangle to
 /// reach an edge leaves its place (index, edge, direction), the second links the two. Before,

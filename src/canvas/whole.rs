@@ -25,7 +25,7 @@ use glam::DVec2;
 
 use super::arcs::{MAX_ARCS, arc_key_of_corner};
 use super::check::check_point_arcs;
-use super::mesh::{Mesh, NO_TRI, TRI_ID_LIMIT, Tri, directed_edges, indexed, morton};
+use super::mesh::{Mesh, TRI_ID_LIMIT, Tri, indexed, link_among, morton};
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge, EdgeSet, MAX_CANVAS_SIZE, SnapshotDelta};
 use crate::color::Rgba;
@@ -130,7 +130,8 @@ pub(crate) fn build(
     if d.next_tri > TRI_ID_LIMIT {
         return Err(bad("has more triangle ids than a canvas may"));
     }
-    let mut corners: Vec<[DVec2; 3]> = Vec::with_capacity(tris.len());
+    // Unlinked, their colours found below once the tiling is proved.
+    let mut list: Vec<(u64, Tri)> = Vec::with_capacity(tris.len());
     let mut area = 0.0;
     let mut prev: Option<u64> = None;
     for &(id, v) in tris {
@@ -151,23 +152,12 @@ pub(crate) fn build(
             return Err(CheckError::DegenerateTriangle(v));
         }
         area += (p[1] - p[0]).perp_dot(p[2] - p[0]) * 0.5;
-        corners.push(p);
+        list.push((id, Tri::unlinked(v, p, [Rgba::TRANSPARENT; 3])));
     }
     // Neighbours: across each directed edge, the triangle with it reversed. An edge with none
     // is on the border; count those leaving the corner (0, 0) along the bottom side, and the
     // triangle edges (each once) that are boundary edges.
-    let left_of = directed_edges(tris.iter().copied())
-        .map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
-    let neighbours: Vec<[u64; 3]> = tris
-        .iter()
-        .map(|&(_, v)| {
-            [0, 1, 2].map(|k| {
-                let (a, b) = (v[k], v[(k + 1) % 3]);
-                left_of.get(&(b, a)).copied().unwrap_or(NO_TRI)
-            })
-        })
-        .collect();
-    drop(left_of);
+    link_among(&mut list).map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
     let (w, h) = (size.x, size.y);
     let on_border = |a: DVec2, b: DVec2| {
         (a.x == 0.0 && b.x == 0.0)
@@ -176,11 +166,11 @@ pub(crate) fn build(
             || (a.y == h && b.y == h)
     };
     let (mut from_corner, mut constrained) = (0usize, 0usize);
-    for (i, &(_, v)) in tris.iter().enumerate() {
+    for (_, t) in &list {
         for k in 0..3 {
-            let (a, b) = (v[k], v[(k + 1) % 3]);
-            if neighbours[i][k] == NO_TRI {
-                let (pa, pb) = (corners[i][k], corners[i][(k + 1) % 3]);
+            let (a, b) = t.edge(k);
+            if t.neighbour(k).is_none() {
+                let (pa, pb) = (t.p[k], t.p[(k + 1) % 3]);
                 if !on_border(pa, pb) {
                     return Err(CheckError::Gap((a.min(b), a.max(b))));
                 }
@@ -227,14 +217,10 @@ pub(crate) fn build(
         })
     };
     let mut tri_map = Dense::new();
-    tri_map.write_sorted(tris.iter().zip(&corners).zip(neighbours.iter()).map(
-        |((&(id, v), &p), &n)| {
-            let c = [0, 1, 2].map(|k| color(v[k], p[k], p[(k + 1) % 3]));
-            let mut t = Tri::unlinked(v, p, c);
-            (0..3).for_each(|k| t.set_neighbour(k, n[k]));
-            (id, Some(t))
-        },
-    ));
+    tri_map.write_sorted(list.into_iter().map(|(id, mut t)| {
+        t.c = [0, 1, 2].map(|k| color(t.v[k], t.p[k], t.p[(k + 1) % 3]));
+        (id, Some(t))
+    }));
     // Entry triangles: one per point, in order, a triangle it is a corner of.
     if d.vertex_tri.len() != n {
         return Err(CheckError::UnusedPoint(
