@@ -468,7 +468,6 @@ impl Canvas {
         // Boundary edges whose triangles changed, or that are new, are still triangle edges.
         let is_boundary =
             |a: u32, b: u32| look.arcs(a).is_some_and(|x| x.keys().any(|k| k == Some(b)));
-        let added_has = |a: u32, b: u32| new_edges.has(a, b);
         // A removed triangle's edge: the parent's triangle across it is the only other one that
         // had it, kept unless it is removed too. (Here and below the cheapest tests come first:
         // the arcs lookup is the dear one.)
@@ -476,14 +475,14 @@ impl Canvas {
             for k in 0..3 {
                 let (a, b) = r.edge(k);
                 let kept_across = r.neighbour(k).is_some_and(|o| !removed.contains_key(&o));
-                if !kept_across && !added_has(a, b) && is_boundary(a, b) {
+                if !kept_across && !new_edges.has(a, b) && is_boundary(a, b) {
                     return Err(CheckError::EdgeNotConstrained((a.min(b), a.max(b))));
                 }
             }
         }
         for &(a, b) in &d.edges_added {
             let kept = |e| self.keeps_edge(&removed, e);
-            if !added_has(a, b) && is_boundary(a, b) && !kept((a, b)) && !kept((b, a)) {
+            if !new_edges.has(a, b) && is_boundary(a, b) && !kept((a, b)) && !kept((b, a)) {
                 return Err(CheckError::EdgeNotConstrained((a.min(b), a.max(b))));
             }
         }
@@ -1207,16 +1206,19 @@ mod tests {
         d.next_tri = from + added + 1;
         let e = a.apply_delta(&d).unwrap_err().to_string();
         assert!(e.contains("beyond the parent's"), "{e}");
-        // An empty delta keeps the next id.
-        let keep = SnapshotDelta {
-            next_tri: from + 1,
+        // A delta that adds nothing keeps the next id.
+        let mut keep = SnapshotDelta {
+            next_tri: from,
             ..SnapshotDelta::default()
         };
-        assert!(a.apply_delta(&keep).is_err());
+        assert!(a.apply_delta(&keep).unwrap().identical(&a));
+        keep.next_tri = from + 1;
+        let e = a.apply_delta(&keep).unwrap_err().to_string();
+        assert!(e.contains("beyond the parent's"), "{e}");
     }
 
     /// A delta that gives a point more boundary edges than a point may have is refused before
-    /// any is added (each insert rewrites the point's list), whatever its arcs say.
+    /// any point's list is built, whatever its arcs say.
     #[test]
     fn a_delta_may_not_give_a_point_too_many_boundary_edges() {
         let parent = Canvas::blank(400.0, 400.0, Rgba::WHITE)
