@@ -106,6 +106,14 @@ impl SharedBytes {
     }
 }
 
+#[cfg(test)]
+impl SharedBytes {
+    /// Whether these bytes lie in `buf` itself (not in a copy of it).
+    pub(crate) fn lies_in(&self, buf: &Arc<Vec<u8>>) -> bool {
+        Arc::ptr_eq(&self.buf, buf)
+    }
+}
+
 impl std::ops::Deref for SharedBytes {
     type Target = [u8];
 

@@ -1012,6 +1012,31 @@ mod tests {
         assert!(accepted > 100 && refused > 100, "{accepted} {refused}");
     }
 
+    /// A load keeps every snapshot's body for the next save in place in the bytes it read, not
+    /// as a copy, and the save writes them back unchanged.
+    #[test]
+    fn a_load_keeps_the_bodies_in_place_in_the_file() {
+        let mut history = History::new(Canvas::blank(100.0, 100.0, Rgba::WHITE).unwrap());
+        history
+            .paint(soft(20.0, 30.0, 9.0, Rgba::new(0.9, 0.1, 0.1, 1.0)))
+            .unwrap();
+        history
+            .paint(soft(40.0, 60.0, 7.0, Rgba::new(0.1, 0.3, 0.9, 0.6)))
+            .unwrap();
+        let file = Arc::new(encode(&history));
+        let loaded = decode_shared(Path::new("t.tri"), &file, |_, _| {}).unwrap();
+        assert_eq!(loaded.len(), 3);
+        for (id, node) in loaded.timeline() {
+            let body = node.encoded.0.get().expect("a loaded body is kept");
+            assert!(body.lies_in(&file), "snapshot {id}'s body was copied");
+        }
+        assert!(encode(&loaded) == *file);
+        // Bytes from elsewhere are copied.
+        let elsewhere = encode_value(&1u32);
+        assert!(!shared(Some(&file), &elsewhere).lies_in(&file));
+        assert_eq!(&*shared(Some(&file), &elsewhere), &elsewhere[..]);
+    }
+
     /// The save writes a `SNAP` payload as the prefix's encoding followed by the body's; that
     /// must be exactly the encoding of the whole [`SnapV2`], which readers decode.
     #[test]
