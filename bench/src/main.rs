@@ -1,16 +1,16 @@
-//! History benchmark (issue "Persistent history"): commit times, their growth with the canvas,
+//! History benchmark: commit times, their growth with the canvas,
 //! memory with and without the history, and undo/redo/jump times. Prints JSON.
 //!
 //! ```text
-//! cargo run --release --bin tripaint-bench -- all            # everything, one JSON object
-//! cargo run --release --bin tripaint-bench -- commits 1000 zooming|flat
-//! cargo run --release --bin tripaint-bench -- memory 1000 keep|drop
-//! cargo run --release --bin tripaint-bench -- diff 1000
-//! cargo run --release --bin tripaint-bench -- file
-//! cargo run --release --bin tripaint-bench -- save OUT.tri [1000]   # the benchmark's painting, to profile load
+//! cargo run --release -p tripaint-bench -- all            # everything, one JSON object
+//! cargo run --release -p tripaint-bench -- commits 1000 zooming|flat
+//! cargo run --release -p tripaint-bench -- memory 1000 keep|drop
+//! cargo run --release -p tripaint-bench -- diff 1000
+//! cargo run --release -p tripaint-bench -- file
+//! cargo run --release -p tripaint-bench -- save OUT.tri [1000]   # the benchmark's painting, to profile load
 //! ```
-//! It lives in `src/bin` rather than `examples/` so that it builds without the test-only
-//! `imbl/small-chunks` feature (shrunk tree nodes) that dev-dependencies turn on.
+//! It is a package of its own rather than an example so that it builds without the test-only
+//! `imbl/small-chunks` feature (shrunk tree nodes) that the library's dev-dependencies turn on.
 
 use std::time::Instant;
 
