@@ -9,9 +9,10 @@
 //! [`install_quiet_hook`].
 //!
 //! A triangulator that loops instead of panicking (spade 2.15.1 tracing a segment through a
-//! folded sliver rotates around one vertex forever, soak SEED=38) cannot be caught that way:
-//! [`within`] runs a job (compositing's retries, and the first try of a deep-zoom stroke) on a
-//! worker thread and gives up waiting after a time limit.
+//! folded sliver rotates around one vertex forever; the regression test
+//! `a_try_that_never_finishes_is_given_up_and_redone`) cannot be caught that way: [`within`]
+//! runs a job (compositing's retries, and the first try of a deep-zoom stroke) on a worker
+//! thread and gives up waiting after a time limit.
 
 use std::cell::{Cell, RefCell};
 use std::panic::{AssertUnwindSafe, catch_unwind};
