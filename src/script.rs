@@ -30,10 +30,8 @@
 //! names where the problem is: a JSON path such as `events[2].stroke.brush` (indices count from
 //! 0) and, for errors found while reading the JSON, its line and column.
 
-use std::cell::RefCell;
 use std::fmt;
 use std::io;
-use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
 
 use glam::DVec2;
@@ -212,9 +210,7 @@ struct VersionProbe {
 #[serde(deny_unknown_fields)]
 struct WireScript {
     version: u32,
-    #[serde(deserialize_with = "de_canvas")]
     canvas: WireCanvas,
-    #[serde(deserialize_with = "de_events")]
     events: Vec<WireEvent>,
 }
 
@@ -229,7 +225,6 @@ struct WireCanvas {
 #[derive(Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 enum WireEvent {
-    #[serde(deserialize_with = "de_stroke")]
     Stroke(WireStroke),
     Undo(u32),
     Redo(u32),
@@ -239,11 +234,8 @@ enum WireEvent {
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct WireStroke {
-    #[serde(deserialize_with = "de_brush")]
     brush: WireBrush,
-    #[serde(deserialize_with = "de_view")]
     view: WireView,
-    #[serde(deserialize_with = "de_points")]
     points: Vec<WirePoint>,
 }
 
@@ -327,128 +319,56 @@ impl<'de> Deserialize<'de> for WirePoint {
     }
 }
 
-// ---------------------------------------------------------------------------------------------
-// Where in the document an error happened.
-//
-// The `de_*` functions below push a path segment while their part of the document is read and
-// pop it only when that succeeds, so after a failed parse the stack names the innermost part
-// that failed. Nothing in the wire types recovers from an error (no untagged enums), so the stack
-// is exact. It is per thread because deserialization runs on the calling thread.
-
-enum Segment {
-    Key(&'static str),
-    Index(usize),
+/// Parses the wire types; an error names the innermost part of the document that failed (a path
+/// such as `events[2].stroke.brush`, empty at the top level) and its line and column.
+fn parse_wire(text: &str) -> Result<WireScript, ScriptError> {
+    let mut de = serde_json::Deserializer::from_str(text);
+    let wire = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let mut segments: Vec<_> = e.path().iter().cloned().collect();
+        let inner = e.into_inner();
+        // An unknown field is a fault of the object that holds it; the message names the field.
+        if let Some(serde_path_to_error::Segment::Map { key }) = segments.last()
+            && inner
+                .to_string()
+                .starts_with(&format!("unknown field `{key}`"))
+        {
+            segments.pop();
+        }
+        json_error(json_path(&segments), &inner)
+    })?;
+    de.end().map_err(|e| json_error(String::new(), &e))?;
+    Ok(wire)
 }
 
-thread_local! {
-    static PATH: RefCell<Vec<Segment>> = const { RefCell::new(Vec::new()) };
-}
-
-fn push_segment(segment: Segment) {
-    PATH.with(|p| p.borrow_mut().push(segment));
-}
-
-fn pop_segment() {
-    PATH.with(|p| p.borrow_mut().pop());
-}
-
-fn take_path() -> String {
-    PATH.with(|p| {
-        let mut out = String::new();
-        for segment in p.borrow_mut().drain(..) {
-            match segment {
-                Segment::Key(key) if out.is_empty() => out.push_str(key),
-                Segment::Key(key) => {
+/// `events[2].stroke.brush`: keys joined by dots, list indices in brackets.
+fn json_path(segments: &[serde_path_to_error::Segment]) -> String {
+    use serde_path_to_error::Segment;
+    let mut out = String::new();
+    for segment in segments {
+        match segment {
+            Segment::Seq { index } => out.push_str(&format!("[{index}]")),
+            Segment::Map { key: name } | Segment::Enum { variant: name } => {
+                if !out.is_empty() {
                     out.push('.');
-                    out.push_str(key);
                 }
-                Segment::Index(i) => out.push_str(&format!("[{i}]")),
+                out.push_str(name);
             }
-        }
-        out
-    })
-}
-
-fn tracked<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
-    key: &'static str,
-    deserializer: D,
-) -> Result<T, D::Error> {
-    push_segment(Segment::Key(key));
-    let value = T::deserialize(deserializer)?;
-    pop_segment();
-    Ok(value)
-}
-
-/// A list whose elements are tracked by index.
-fn tracked_list<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
-    key: &'static str,
-    deserializer: D,
-) -> Result<Vec<T>, D::Error> {
-    struct ListVisitor<T>(PhantomData<T>);
-    impl<'de, T: Deserialize<'de>> Visitor<'de> for ListVisitor<T> {
-        type Value = Vec<T>;
-        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-            f.write_str("a list")
-        }
-        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<T>, A::Error> {
-            let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(4096));
-            loop {
-                push_segment(Segment::Index(out.len()));
-                let next = seq.next_element()?;
-                pop_segment();
-                match next {
-                    Some(value) => out.push(value),
-                    None => return Ok(out),
-                }
-            }
+            Segment::Unknown => out.push_str(if out.is_empty() { "?" } else { ".?" }),
         }
     }
-    push_segment(Segment::Key(key));
-    let list = deserializer.deserialize_seq(ListVisitor(PhantomData))?;
-    pop_segment();
-    Ok(list)
+    out
 }
 
-fn de_canvas<'de, D: Deserializer<'de>>(d: D) -> Result<WireCanvas, D::Error> {
-    tracked("canvas", d)
-}
-
-fn de_events<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<WireEvent>, D::Error> {
-    tracked_list("events", d)
-}
-
-fn de_stroke<'de, D: Deserializer<'de>>(d: D) -> Result<WireStroke, D::Error> {
-    tracked("stroke", d)
-}
-
-fn de_brush<'de, D: Deserializer<'de>>(d: D) -> Result<WireBrush, D::Error> {
-    tracked("brush", d)
-}
-
-fn de_view<'de, D: Deserializer<'de>>(d: D) -> Result<WireView, D::Error> {
-    tracked("view", d)
-}
-
-fn de_points<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<WirePoint>, D::Error> {
-    tracked_list("points", d)
-}
-
-fn parse_wire(text: &str) -> Result<WireScript, ScriptError> {
-    take_path(); // Clear whatever an earlier parse on this thread left.
-    let mut de = serde_json::Deserializer::from_str(text);
-    let result = WireScript::deserialize(&mut de).and_then(|wire| de.end().map(|()| wire));
-    let path = take_path();
-    result.map_err(|e| {
-        let full = e.to_string();
-        let suffix = format!(" at line {} column {}", e.line(), e.column());
-        let message = full.strip_suffix(&suffix).unwrap_or(&full).to_string();
-        ScriptError::Json {
-            path,
-            message,
-            line: e.line(),
-            column: e.column(),
-        }
-    })
+fn json_error(path: String, e: &serde_json::Error) -> ScriptError {
+    let full = e.to_string();
+    let suffix = format!(" at line {} column {}", e.line(), e.column());
+    let message = full.strip_suffix(&suffix).unwrap_or(&full).to_string();
+    ScriptError::Json {
+        path,
+        message,
+        line: e.line(),
+        column: e.column(),
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -894,7 +814,7 @@ mod tests {
     fn unknown_things_are_errors() {
         let e = err(&edited(r#""kind": "hard""#, r#""kind": "spray""#));
         assert!(
-            e.contains("events[0].stroke.brush: unknown variant `spray`"),
+            e.contains("events[0].stroke.brush.kind: unknown variant `spray`"),
             "{e}"
         );
         assert!(e.contains("expected `hard` or `soft`"), "{e}");
@@ -1002,12 +922,12 @@ mod tests {
         // serde_json rejects numbers that overflow f64 rather than reading infinity.
         let e = err(&edited("[100.0, 100.0]", "[1e400, 100.0]"));
         assert!(
-            e.starts_with("events[0].stroke.points[0]: number out of range at line 6"),
+            e.starts_with("events[0].stroke.points[0][0]: number out of range at line 6"),
             "{e}"
         );
         let e = err(&edited(r#""width": 1000.0"#, r#""width": -1e400"#));
         assert!(
-            e.starts_with("canvas: number out of range at line 2"),
+            e.starts_with("canvas.width: number out of range at line 2"),
             "{e}"
         );
         let e = err(&edited(r#""width": 1000.0"#, r#""width": 1e300"#));
@@ -1028,9 +948,12 @@ mod tests {
             "{e}"
         );
         let e = err(&edited("\"jump\": 3", "\"jump\": 1e30"));
-        assert!(e.contains("events[4]: invalid type: floating point"), "{e}");
+        assert!(
+            e.contains("events[4].jump: invalid type: floating point"),
+            "{e}"
+        );
         let e = err(&edited("\"jump\": 3", "\"jump\": NaN"));
-        assert!(e.contains("events[4]: expected value at line"), "{e}");
+        assert!(e.contains("events[4].jump: expected value at line"), "{e}");
     }
 
     #[test]
@@ -1038,10 +961,10 @@ mod tests {
         let e = err(&format!("{PROMPT_EXAMPLE} x"));
         assert_eq!(e, "trailing characters at line 11 column 5");
         let e = err(&PROMPT_EXAMPLE.replace("[[300.0, 300.0], [700.0", "[[300.0, 300.0] [700.0"));
-        // The separator is read with the next element.
+        // The separator belongs to the list, not to either element.
         assert_eq!(
             e,
-            "events[1].stroke.points[1]: expected `,` or `]` at line 9 column 42"
+            "events[1].stroke.points: expected `,` or `]` at line 9 column 42"
         );
         let e = err("");
         assert_eq!(e, "EOF while parsing a value at line 1 column 0");

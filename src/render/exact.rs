@@ -1,9 +1,11 @@
-//! Exact orientation test on f64 points (Shewchuk's filtered predicate with an exact fallback).
+//! Exact orientation test on f64 points, for the rasterizer's inside tests.
 //!
 //! The rasterizer decides "is this sample inside this triangle edge" with these tests, so the
 //! answer is the sign of the *exact* determinant of the (already rounded) f64 pixel coordinates:
 //! two triangles sharing an edge always see a sample on opposite sides, and a sample exactly on
-//! the edge is settled by the tie rule alone.
+//! the edge is settled by the tie rule alone. The exact part is Shewchuk's adaptive predicate
+//! from the `robust` crate; the rasterizer inlines the cheap filter itself (with
+//! [`CCW_ERRBOUND_A`]) because it evaluates edge functions incrementally along a row.
 
 use glam::DVec2;
 
@@ -11,20 +13,6 @@ use glam::DVec2;
 const EPS: f64 = f64::EPSILON * 0.5;
 /// Relative error bound of the plain f64 evaluation of the orientation determinant.
 pub(crate) const CCW_ERRBOUND_A: f64 = (3.0 + 16.0 * EPS) * EPS;
-
-#[inline]
-fn two_sum(a: f64, b: f64) -> (f64, f64) {
-    let s = a + b;
-    let bb = s - a;
-    let err = (a - (s - bb)) + (b - bb);
-    (s, err)
-}
-
-#[inline]
-fn two_prod(a: f64, b: f64) -> (f64, f64) {
-    let p = a * b;
-    (p, a.mul_add(b, -p))
-}
 
 /// Sign (1, 0 or -1) of `(b - a) x (p - a)`: positive when `p` lies to the left of `a -> b`
 /// (counter-clockwise in x-right, y-up axes). Exact for finite inputs whose pairwise products
@@ -44,53 +32,18 @@ pub fn orient2d_sign(a: DVec2, b: DVec2, p: DVec2) -> i8 {
     }
 }
 
-/// The exact sign of the orientation determinant, by summing its six products as an exact
-/// floating-point expansion. Slow path of [`orient2d_sign`].
+/// The exact sign of the orientation determinant. Slow path of [`orient2d_sign`].
 #[cold]
 pub fn orient2d_exact(a: DVec2, b: DVec2, p: DVec2) -> i8 {
-    // (bx - ax)(py - ay) - (by - ay)(px - ax) = bx py - bx ay - ax py - by px + by ax + ay px
-    // (the ax ay terms cancel exactly).
-    let products = [
-        two_prod(b.x, p.y),
-        two_prod(-b.x, a.y),
-        two_prod(-a.x, p.y),
-        two_prod(-b.y, p.x),
-        two_prod(b.y, a.x),
-        two_prod(a.y, p.x),
-    ];
-    let mut e = [0.0f64; 12];
-    let mut len = 0;
-    for (hi, lo) in products {
-        grow_expansion(&mut e, &mut len, lo);
-        grow_expansion(&mut e, &mut len, hi);
+    let c = |q: DVec2| robust::Coord { x: q.x, y: q.y };
+    let det = robust::orient2d(c(a), c(b), c(p));
+    if det > 0.0 {
+        1
+    } else if det < 0.0 {
+        -1
+    } else {
+        0
     }
-    // Nonoverlapping expansion in increasing magnitude with zeros removed: the last component
-    // carries the sign.
-    match len {
-        0 => 0,
-        _ if e[len - 1] > 0.0 => 1,
-        _ => -1,
-    }
-}
-
-/// Adds `b` to the expansion `e[..len]` exactly (Shewchuk's GROW-EXPANSION with zero
-/// elimination).
-fn grow_expansion(e: &mut [f64; 12], len: &mut usize, b: f64) {
-    let mut q = b;
-    let mut out = 0;
-    for i in 0..*len {
-        let (s, h) = two_sum(q, e[i]);
-        if h != 0.0 {
-            e[out] = h;
-            out += 1;
-        }
-        q = s;
-    }
-    if q != 0.0 {
-        e[out] = q;
-        out += 1;
-    }
-    *len = out;
 }
 
 #[cfg(test)]

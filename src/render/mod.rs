@@ -14,7 +14,7 @@ pub mod fidelity;
 pub mod image;
 pub mod reference;
 
-use std::sync::Mutex;
+use rayon::prelude::*;
 
 pub use cpu::{RenderOptions, Wireframe, render, render_rows};
 pub use image::{Image, RenderError};
@@ -33,33 +33,8 @@ where
     if width == 0 || pixels.is_empty() {
         return;
     }
-    let chunks: Vec<(u32, &mut [T])> = pixels
-        .chunks_mut(width * chunk_rows)
+    pixels
+        .par_chunks_mut(width * chunk_rows)
         .enumerate()
-        .map(|(i, c)| (y0 + (i * chunk_rows) as u32, c))
-        .collect();
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(chunks.len());
-    if threads <= 1 {
-        for (y, c) in chunks {
-            f(y, c);
-        }
-        return;
-    }
-    let queue = Mutex::new(chunks.into_iter());
-    std::thread::scope(|s| {
-        for _ in 0..threads {
-            s.spawn(|| {
-                loop {
-                    // Take the lock only to pop the next chunk.
-                    let next = queue.lock().unwrap_or_else(|e| e.into_inner()).next();
-                    match next {
-                        Some((y, c)) => f(y, c),
-                        None => break,
-                    }
-                }
-            });
-        }
-    });
+        .for_each(|(i, c)| f(y0 + (i * chunk_rows) as u32, c));
 }
