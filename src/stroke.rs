@@ -67,6 +67,14 @@ pub struct View {
 }
 
 impl View {
+    /// A 1000 x 1000 window at zoom 1 centred on (500, 500): the whole of a default canvas.
+    pub const DEFAULT: View = View {
+        center: DVec2::new(500.0, 500.0),
+        zoom: 1.0,
+        width: 1000,
+        height: 1000,
+    };
+
     /// Canvas point -> screen pixel coordinates (origin top-left, y down), computed relative to
     /// the view centre so that a view at zoom 10^12 keeps full precision.
     pub fn to_screen(&self, p: DVec2) -> DVec2 {
@@ -128,6 +136,68 @@ pub struct Stroke {
     pub brush: Brush,
     pub view: View,
     pub samples: Vec<Sample>,
+}
+
+impl Stroke {
+    /// A stroke of the hard brush; finish it with [`StrokeBuilder::through`].
+    pub fn hard(radius: f64, color: Rgba) -> StrokeBuilder {
+        StrokeBuilder::new(BrushKind::Hard, radius, color)
+    }
+
+    /// A stroke of the soft brush (opaque within `hardness * radius`).
+    pub fn soft(radius: f64, hardness: f64, color: Rgba) -> StrokeBuilder {
+        StrokeBuilder::new(BrushKind::Soft { hardness }, radius, color)
+    }
+}
+
+/// Builds a [`Stroke`]: `Stroke::hard(6.0, colour).at(centre, 1e9).through([(x, y), ...])`.
+///
+/// The view defaults to [`View::DEFAULT`], a 1000 x 1000 window at zoom 1 centred on
+/// (500, 500): the whole of a default canvas.
+#[derive(Clone, Copy, Debug)]
+pub struct StrokeBuilder {
+    brush: Brush,
+    view: View,
+}
+
+impl StrokeBuilder {
+    pub fn new(kind: BrushKind, radius: f64, color: Rgba) -> StrokeBuilder {
+        StrokeBuilder {
+            brush: Brush {
+                kind,
+                radius,
+                color,
+            },
+            view: View::DEFAULT,
+        }
+    }
+
+    /// Painted through a view centred on `center` at `zoom` (the window size is kept).
+    pub fn at(mut self, center: DVec2, zoom: f64) -> StrokeBuilder {
+        self.view.center = center;
+        self.view.zoom = zoom;
+        self
+    }
+
+    /// Painted through `view`.
+    pub fn view(mut self, view: View) -> StrokeBuilder {
+        self.view = view;
+        self
+    }
+
+    /// The stroke through `points` at full pressure.
+    pub fn through(self, points: impl IntoIterator<Item = (f64, f64)>) -> Stroke {
+        self.samples(points.into_iter().map(|(x, y)| Sample::new(x, y)))
+    }
+
+    /// The stroke through `samples` (positions with pressures).
+    pub fn samples(self, samples: impl IntoIterator<Item = Sample>) -> Stroke {
+        Stroke {
+            brush: self.brush,
+            view: self.view,
+            samples: samples.into_iter().collect(),
+        }
+    }
 }
 
 /// Why a stroke cannot be painted. Each message is one line a user can act on.
@@ -387,6 +457,35 @@ fn ramp(d: f64, inner: f64, outer: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_builder_fills_every_field() {
+        let red = Rgba::new(1.0, 0.0, 0.0, 0.5);
+        let s = Stroke::soft(12.0, 0.25, red)
+            .at(DVec2::new(3.0, 4.0), 1e9)
+            .through([(3.0, 4.0), (3.0 + 1e-9, 4.0)]);
+        assert_eq!(
+            s,
+            Stroke {
+                brush: Brush {
+                    kind: BrushKind::Soft { hardness: 0.25 },
+                    radius: 12.0,
+                    color: red,
+                },
+                view: View {
+                    center: DVec2::new(3.0, 4.0),
+                    zoom: 1e9,
+                    width: 1000,
+                    height: 1000,
+                },
+                samples: vec![Sample::new(3.0, 4.0), Sample::new(3.0 + 1e-9, 4.0)],
+            }
+        );
+        let dot = Stroke::hard(5.0, red).samples([Sample::with_pressure(1.0, 2.0, 0.5)]);
+        assert_eq!(dot.view, View::DEFAULT);
+        assert_eq!(dot.brush.kind, BrushKind::Hard);
+        assert_eq!(dot.samples, vec![Sample::with_pressure(1.0, 2.0, 0.5)]);
+    }
 
     fn view() -> View {
         View {

@@ -22,7 +22,7 @@ use tripaint::render::cpu::{RenderOptions, render};
 use tripaint::render::fidelity::{FidelityReport, compare, pixel_diff};
 use tripaint::render::image::Image;
 use tripaint::render::reference::reference_image;
-use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
+use tripaint::stroke::{Stroke, View};
 
 const SIZE: f64 = 500.0;
 #[path = "support/fidelity_common.rs"]
@@ -152,15 +152,11 @@ fn deep_painting(soft_share: f64) -> Vec<Stroke> {
     let mut strokes: Vec<Stroke> = (0..6)
         .map(|_| random_stroke(&mut rng, base, 120.0, soft_share))
         .collect();
-    strokes.push(Stroke {
-        brush: Brush {
-            kind: BrushKind::Hard,
-            radius: 60.0,
-            color: Rgba::new(0.2, 0.5, 0.8, 1.0),
-        },
-        view: base,
-        samples: vec![Sample::new(200.0, 250.0), Sample::new(300.0, 250.0)],
-    });
+    strokes.push(
+        Stroke::hard(60.0, Rgba::new(0.2, 0.5, 0.8, 1.0))
+            .view(base)
+            .through([(200.0, 250.0), (300.0, 250.0)]),
+    );
     for zoom in DEEP {
         let view = view_at(center, zoom);
         strokes.extend((0..12).map(|_| random_stroke(&mut rng, view, 120.0, soft_share)));
@@ -199,15 +195,9 @@ fn deep_zoom_hard_strokes_match_the_brush_model_at_their_own_zoom() {
 }
 
 fn soft_stroke(radius: f64, hardness: f64, pts: &[(f64, f64)]) -> Stroke {
-    Stroke {
-        brush: Brush {
-            kind: BrushKind::Soft { hardness },
-            radius,
-            color: Rgba::new(0.1, 0.2, 0.9, 1.0),
-        },
-        view: view_at(DVec2::splat(SIZE / 2.0), 1.0),
-        samples: pts.iter().map(|&(x, y)| Sample::new(x, y)).collect(),
-    }
+    Stroke::soft(radius, hardness, Rgba::new(0.1, 0.2, 0.9, 1.0))
+        .view(view_at(DVec2::splat(SIZE / 2.0), 1.0))
+        .through(pts.iter().copied())
 }
 
 /// The mesh's colour and the brush model's colour at `p`, over white, as RGBA8.

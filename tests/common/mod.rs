@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use glam::DVec2;
 use tripaint::canvas::Canvas;
 use tripaint::color::Rgba;
-use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
+use tripaint::stroke::{BrushKind, Stroke, StrokeBuilder, View};
 
 pub const RED: Rgba = Rgba([1.0, 0.0, 0.0, 1.0]);
 pub const BLUE: Rgba = Rgba([0.0, 0.0, 1.0, 1.0]);
@@ -19,29 +19,20 @@ pub fn view_at(center: DVec2, zoom: f64) -> View {
     View {
         center,
         zoom,
-        width: 1000,
-        height: 1000,
+        ..View::DEFAULT
     }
 }
 
 pub fn stroke(kind: BrushKind, radius: f64, color: Rgba, pts: &[(f64, f64)]) -> Stroke {
-    Stroke {
-        brush: Brush {
-            kind,
-            radius,
-            color,
-        },
-        view: view_at(DVec2::new(500.0, 500.0), 1.0),
-        samples: pts.iter().map(|&(x, y)| Sample::new(x, y)).collect(),
-    }
+    StrokeBuilder::new(kind, radius, color).through(pts.iter().copied())
 }
 
 pub fn hard(radius: f64, color: Rgba, pts: &[(f64, f64)]) -> Stroke {
-    stroke(BrushKind::Hard, radius, color, pts)
+    Stroke::hard(radius, color).through(pts.iter().copied())
 }
 
 pub fn soft(radius: f64, hardness: f64, color: Rgba, pts: &[(f64, f64)]) -> Stroke {
-    stroke(BrushKind::Soft { hardness }, radius, color, pts)
+    Stroke::soft(radius, hardness, color).through(pts.iter().copied())
 }
 
 /// Samples along an arc of a circle, from `a0` to `a1` radians.
