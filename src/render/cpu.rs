@@ -949,49 +949,4 @@ mod tests {
         assert_eq!(img.get(15, 19), half);
         assert_eq!(img.get(15, 20), half);
     }
-
-    /// `cargo test --release --lib render::cpu::tests::bench_1000px_20k_triangles -- --ignored --nocapture`
-    #[test]
-    #[ignore]
-    fn bench_1000px_20k_triangles() {
-        let tris = grid_mesh(0.0, 100, 10.0, Rgba::WHITE, true);
-        assert_eq!(tris.len(), 20000);
-        let view = View {
-            center: v(500.0, 500.0),
-            zoom: 1.0,
-            width: 1000,
-            height: 1000,
-        };
-        for (name, opts) in [
-            ("4x4", RenderOptions::default()),
-            (
-                "4x4 + wireframe",
-                RenderOptions {
-                    wireframe: Some(Wireframe {
-                        triangle_edges: tris
-                            .iter()
-                            .flat_map(|t| [[t.p[0], t.p[1]], [t.p[1], t.p[2]], [t.p[2], t.p[0]]])
-                            .collect(),
-                        boundary_edges: Vec::new(),
-                        points: tris.iter().map(|t| t.p[0]).collect(),
-                    }),
-                    ..Default::default()
-                },
-            ),
-        ] {
-            let mut best = f64::INFINITY;
-            for _ in 0..5 {
-                let t = std::time::Instant::now();
-                let img = render(&tris, &view, &opts);
-                best = best.min(t.elapsed().as_secs_f64());
-                assert_eq!(img.pixels.len(), 1_000_000);
-            }
-            println!(
-                "render 1000x1000, {} triangles, {name}: {:.1} ms (best of 5, {} threads)",
-                tris.len(),
-                best * 1e3,
-                std::thread::available_parallelism().map_or(1, |n| n.get())
-            );
-        }
-    }
 }
