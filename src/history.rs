@@ -145,6 +145,26 @@ pub enum HistoryError {
     Canvas(#[from] CanvasError),
 }
 
+/// The tree of snapshots: every stroke adds a child of the current snapshot, undo and redo move
+/// along the tree, and nothing is ever dropped.
+///
+/// ```
+/// use tripaint::canvas::Canvas;
+/// use tripaint::color::Rgba;
+/// use tripaint::history::History;
+/// use tripaint::stroke::Stroke;
+///
+/// let mut h = History::new(Canvas::blank(1000.0, 1000.0, Rgba::WHITE)?);
+/// let blue = Rgba::new(0.0, 0.0, 1.0, 1.0);
+/// let first = h.paint(Stroke::hard(10.0, blue).through([(100.0, 100.0), (900.0, 100.0)]))?;
+/// assert!(h.undo()); // back on the blank canvas
+/// let branch = h.paint(Stroke::soft(30.0, 0.5, blue).through([(500.0, 500.0)]))?;
+/// assert_eq!(h.branches().len(), 2); // the first stroke is kept on its own branch
+/// h.jump(first)?;
+/// assert_eq!(h.current_id(), first);
+/// assert_ne!(first, branch);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Clone, Debug)]
 pub struct History {
     nodes: Vec<Node>,

@@ -974,9 +974,8 @@ mod tests {
 
     #[test]
     fn load_names_the_file() {
-        let dir = std::env::temp_dir().join(format!("tripaint-script-test-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("bad.json");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.json");
         std::fs::write(&path, edited(r#""radius": 40.0"#, r#""radius": 0"#)).unwrap();
         let e = Script::load(&path).unwrap_err().to_string();
         assert_eq!(
@@ -986,7 +985,7 @@ mod tests {
                 path.display()
             )
         );
-        let e = Script::load(&dir.join("missing.json"))
+        let e = Script::load(&dir.path().join("missing.json"))
             .unwrap_err()
             .to_string();
         assert!(
@@ -998,7 +997,6 @@ mod tests {
             Script::load(&path).unwrap(),
             Script::from_json(PROMPT_EXAMPLE).unwrap()
         );
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     mod props {

@@ -200,7 +200,7 @@ fn random_histories_round_trip_exactly() {
         assert_same(&edited, &io::v2::decode(&path, &warm, |_, _| {}).unwrap());
     }
     assert!(branched, "seed {seed}: no history branched");
-    let leftovers: Vec<_> = std::fs::read_dir(&dir.0)
+    let leftovers: Vec<_> = std::fs::read_dir(dir.dir())
         .unwrap()
         .flatten()
         .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
@@ -943,7 +943,7 @@ fn saving_never_loses_the_old_file() {
             0o640
         );
     }
-    let names: Vec<_> = std::fs::read_dir(&dir.0)
+    let names: Vec<_> = std::fs::read_dir(dir.dir())
         .unwrap()
         .flatten()
         .map(|e| e.file_name())

@@ -276,6 +276,22 @@ impl Canvas {
     /// equal canvas. Invalid input is an error, and so is the triangulator panicking on some
     /// geometry that compositing could not work around: that panic is caught here (see
     /// [`guard`]), so the document the caller holds is never lost.
+    ///
+    /// ```
+    /// use tripaint::canvas::Canvas;
+    /// use tripaint::color::Rgba;
+    /// use tripaint::stroke::Stroke;
+    ///
+    /// let blank = Canvas::blank(1000.0, 1000.0, Rgba::WHITE)?;
+    /// let red = Rgba::new(1.0, 0.0, 0.0, 1.0);
+    /// let painted = blank.paint(&Stroke::hard(20.0, red).through([(300.0, 500.0), (700.0, 500.0)]))?;
+    /// let at = |c: &Canvas, x, y| c.color_at(glam::DVec2::new(x, y)).unwrap();
+    /// assert_eq!(at(&painted, 500.0, 500.0), red); // inside the stroke: its colour
+    /// assert_eq!(at(&painted, 500.0, 560.0), Rgba::WHITE); // beyond its 20 px radius
+    /// assert_eq!(at(&blank, 500.0, 500.0), Rgba::WHITE); // the old snapshot is untouched
+    /// painted.check()?; // every invariant holds
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn paint(&self, stroke: &Stroke) -> Result<Canvas, CanvasError> {
         self.paint_with_delta(stroke).map(|(canvas, _)| canvas)
     }

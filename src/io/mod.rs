@@ -108,6 +108,25 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
 }
 
 /// Reads a history of any readable version; `on_snapshot(done, total)` reports progress.
+///
+/// ```
+/// use tripaint::canvas::Canvas;
+/// use tripaint::color::Rgba;
+/// use tripaint::history::History;
+/// use tripaint::stroke::Stroke;
+///
+/// let mut h = History::new(Canvas::blank(800.0, 600.0, Rgba::WHITE)?);
+/// h.paint(Stroke::hard(8.0, Rgba::new(0.9, 0.2, 0.1, 0.7)).through([(100.0, 100.0), (700.0, 500.0)]))?;
+/// h.undo();
+/// let dir = tempfile::tempdir()?;
+/// let path = dir.path().join("painting.tri");
+/// tripaint::io::save(&h, &path)?;
+/// let loaded = tripaint::io::load(&path, |_done, _total| {})?;
+/// assert_eq!(loaded.len(), 2); // the whole history, the undone stroke included
+/// assert_eq!(loaded.current_id(), 0); // and where it stood
+/// assert_eq!(loaded.canvas(1)?, h.canvas(1)?); // snapshots round trip exactly
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn load(path: &Path, on_snapshot: impl FnMut(usize, usize)) -> Result<History, FileError> {
     let io = |error| FileError::Io {
         path: path.into(),

@@ -157,13 +157,10 @@ mod tests {
                 );
             }
         }
-        let dir = std::env::temp_dir().join(format!("tripaint-render-png-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("round_trip.png");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("round_trip.png");
         img.write_png(&path).unwrap();
         let back = Image::read_png(&path).unwrap();
-        std::fs::remove_file(&path).ok();
-        std::fs::remove_dir(&dir).ok();
         assert_eq!(back, img);
     }
 

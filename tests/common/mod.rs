@@ -94,24 +94,25 @@ pub fn env(name: &str, default: u64) -> u64 {
         .unwrap_or(default)
 }
 
-/// A scratch folder `tripaint-NAME-PID` under the system temp dir, removed on drop.
-pub struct Scratch(pub PathBuf);
+/// A scratch folder under the system temp dir, removed on drop.
+pub struct Scratch(tempfile::TempDir);
 
 impl Scratch {
     pub fn new(name: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!("tripaint-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        Scratch(dir)
+        Scratch(
+            tempfile::Builder::new()
+                .prefix(&format!("tripaint-{name}-"))
+                .tempdir()
+                .expect("a scratch folder"),
+        )
     }
 
     pub fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
+        self.0.path().join(name)
     }
-}
 
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+    /// The folder itself.
+    pub fn dir(&self) -> &std::path::Path {
+        self.0.path()
     }
 }
