@@ -925,7 +925,7 @@ fn soak() {
     let strokes: usize = env_or("STROKES", 400);
     // Spade's assertions, caught and handled by compositing, stay silent; anything else prints
     // one line (and the step that panicked reports it as a failure).
-    tripaint::canvas::guard::install_quiet_hook("soak");
+    tripaint::canvas::install_quiet_hook("soak");
     let limit = std::env::var("SOAK_SECONDS")
         .ok()
         .map(|s| Duration::from_secs_f64(s.parse().expect("SOAK_SECONDS")));

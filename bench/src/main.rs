@@ -465,7 +465,7 @@ fn memory_in_child(strokes: usize, keep: bool) -> Value {
 
 fn main() {
     // A stroke that trips the triangulator is retried silently, as in `tripaint`.
-    tripaint::canvas::guard::install_quiet_hook("tripaint-bench");
+    tripaint::canvas::install_quiet_hook("tripaint-bench");
     let args: Vec<String> = std::env::args().skip(1).collect();
     let arg = |i: usize| args.get(i).map(String::as_str);
     let n = |i: usize, d: usize| arg(i).and_then(|s| s.parse().ok()).unwrap_or(d);

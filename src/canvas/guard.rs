@@ -115,7 +115,7 @@ pub fn is_quiet() -> bool {
     DEPTH.with(|d| d.get() > 0)
 }
 
-/// Replaces the panic hook with one that is silent inside [`quietly`] and otherwise prints
+/// Replaces the panic hook with one that is silent inside `quietly` and otherwise prints
 /// `prefix: internal error: MESSAGE (at FILE:LINE)` on one line.
 pub fn install_quiet_hook(prefix: &'static str) {
     std::panic::set_hook(Box::new(move |info| {

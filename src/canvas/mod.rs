@@ -1,8 +1,8 @@
 //! The canvas (paper section 3): mesh points, boundary edges and colour arcs, as an immutable
 //! value.
 //!
-//! A [`Canvas`] is cheap to clone (O(1): persistent collections, [`dense`] tries for everything
-//! keyed by id and an [`edge_set`] trie for the boundary edges, and a shared cached
+//! A [`Canvas`] is cheap to clone (O(1): persistent collections, `dense` tries for everything
+//! keyed by id and an `edge_set` trie for the boundary edges, and a shared cached
 //! triangulation) and [`Canvas::paint`] returns a new canvas, leaving the old one untouched.
 //!
 //! * **Points** have stable ids `0, 1, 2, ...` in creation order; a point never moves and is
@@ -22,11 +22,11 @@ pub mod arcs;
 pub mod check;
 mod composite;
 pub mod delta;
-pub mod dense;
-pub mod edge_set;
-pub mod guard;
+pub(crate) mod dense;
+pub(crate) mod edge_set;
+pub(crate) mod guard;
 pub(crate) mod hashing;
-pub mod mesh;
+pub(crate) mod mesh;
 pub mod stroke_mesh;
 pub mod triangulation;
 mod whole;
@@ -41,8 +41,9 @@ use crate::vectorize::VectorizeError;
 pub use arcs::ColorArcs;
 pub use check::CheckError;
 pub use delta::SnapshotDelta;
-pub use dense::Dense;
-pub use edge_set::EdgeSet;
+pub(crate) use dense::Dense;
+pub(crate) use edge_set::EdgeSet;
+pub use guard::install_quiet_hook;
 use mesh::Mesh;
 pub use stroke_mesh::StrokeMesh;
 use triangulation::{Cdt, mesh_from_cdt, to_point};
@@ -275,7 +276,7 @@ impl Canvas {
     /// A stroke wholly outside the canvas, or too thin to cover a pixel of its view, returns an
     /// equal canvas. Invalid input is an error, and so is the triangulator panicking on some
     /// geometry that compositing could not work around: that panic is caught here (see
-    /// [`guard`]), so the document the caller holds is never lost.
+    /// `guard`), so the document the caller holds is never lost.
     ///
     /// ```
     /// use tripaint::canvas::Canvas;

@@ -106,7 +106,7 @@ impl std::error::Error for Violation {}
 
 pub fn main() -> ExitCode {
     // Panics the library catches and handles stay silent; any other is one line, like every error.
-    tripaint::canvas::guard::install_quiet_hook("tripaint");
+    tripaint::canvas::install_quiet_hook("tripaint");
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         // Help and version go to stdout as usual; a usage error is one line, like every error.

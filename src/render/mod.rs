@@ -3,15 +3,17 @@
 //! * [`cpu`]: the reference mesh renderer. Each [`RenderTri`] is shaded by linear interpolation
 //!   of its corner colours in premultiplied space and rasterized with stratified supersampling,
 //!   in the view's pixel space, with exact orientation tests so that a tiling shows no seams.
-//! * [`reference`](mod@reference): an independent raster of the brush model itself (no mesh), the ground truth
+//! * `reference` (feature `testing`): an independent raster of the brush model itself (no mesh), the ground truth
 //!   the mesh renderer is compared against.
-//! * [`fidelity`]: that comparison, as numbers.
+//! * `fidelity` (feature `testing`): that comparison, as numbers.
 //! * [`image`]: the RGBA8 image type and PNG I/O.
 
 pub mod cpu;
 mod exact;
+#[cfg(feature = "testing")]
 pub mod fidelity;
 pub mod image;
+#[cfg(feature = "testing")]
 pub mod reference;
 
 use rayon::prelude::*;
