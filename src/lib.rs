@@ -18,4 +18,6 @@ pub mod io;
 pub mod render;
 pub mod script;
 pub mod stroke;
+#[cfg(feature = "testing")]
+pub mod testing;
 pub mod vectorize;

@@ -19,80 +19,14 @@ use serde_json::{Value, json};
 use tripaint::canvas::Canvas;
 use tripaint::color::Rgba;
 use tripaint::history::History;
-use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
-
-/// xorshift64*: deterministic strokes without a dependency.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
-    }
-}
+use tripaint::stroke::Stroke;
+use tripaint::testing::{StrokeGen, Zooms};
 
 const SIZE: f64 = 1000.0;
 
-/// A random stroke: hard or soft, opaque or translucent, radius 4-40 px, 15-60 samples on a
-/// smooth random walk; at a log-uniform zoom in 1..10^4 somewhere on the canvas when zooming.
-fn random_stroke(rng: &mut Rng, zooming: bool) -> Stroke {
-    let zoom = if zooming {
-        10f64.powf(rng.range(0.0, 4.0))
-    } else {
-        1.0
-    };
-    let center = DVec2::new(rng.range(0.0, SIZE), rng.range(0.0, SIZE));
-    let view = View {
-        center,
-        zoom,
-        width: 1000,
-        height: 800,
-    };
-    let n = rng.range(15.0, 61.0) as usize;
-    let mut p = DVec2::new(rng.range(-300.0, 300.0), rng.range(-250.0, 250.0));
-    let mut heading = rng.range(0.0, std::f64::consts::TAU);
-    let step = rng.range(2.0, 8.0);
-    let samples = (0..n)
-        .map(|_| {
-            heading += rng.range(-0.4, 0.4);
-            p += DVec2::new(heading.cos(), heading.sin()) * step;
-            let q = center + p / zoom;
-            Sample::with_pressure(q.x, q.y, rng.range(0.5, 1.0))
-        })
-        .collect();
-    let kind = if rng.next() < 0.5 {
-        BrushKind::Hard
-    } else {
-        BrushKind::Soft {
-            hardness: rng.range(0.0, 0.9),
-        }
-    };
-    let alpha = if rng.next() < 0.5 {
-        1.0
-    } else {
-        rng.range(0.2, 0.9) as f32
-    };
-    let color = Rgba::new(
-        rng.next() as f32,
-        rng.next() as f32,
-        rng.next() as f32,
-        alpha,
-    );
-    Stroke {
-        brush: Brush {
-            kind,
-            radius: rng.range(4.0, 40.0),
-            color,
-        },
-        view,
-        samples,
-    }
+/// The benchmark's stroke: `testing::StrokeGen::short`, at a zoom in 1..10^4 when zooming.
+fn random_stroke(rng: &mut StrokeGen, zooming: bool) -> Stroke {
+    rng.short(if zooming { Zooms::UpTo1e4 } else { Zooms::One })
 }
 
 fn blank() -> Canvas {
@@ -120,7 +54,7 @@ fn summary(mut ms: Vec<f64>) -> Value {
 }
 
 fn commits(strokes: usize, zooming: bool) -> Value {
-    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut rng = StrokeGen::new(0x9E37_79B9_7F4A_7C15, SIZE);
     let mut history = History::new(blank());
     let mut times = Vec::with_capacity(strokes);
     for _ in 0..strokes {
@@ -148,7 +82,7 @@ fn commits(strokes: usize, zooming: bool) -> Value {
             json!({
                 "stroke": i,
                 "ms": times[i],
-                "soft": matches!(s.brush.kind, BrushKind::Soft { .. }),
+                "soft": matches!(s.brush.kind, tripaint::stroke::BrushKind::Soft { .. }),
                 "radius_px": s.brush.radius,
                 "zoom": s.view.zoom,
                 "alpha": s.brush.color.0[3],
@@ -172,23 +106,10 @@ fn commits(strokes: usize, zooming: bool) -> Value {
 
 /// The same fixed stroke committed on canvases of 100, 1000 and 5000 zooming strokes.
 fn scaling() -> Value {
-    let mut rng = Rng(0xD1B5_4A32_D192_ED03);
-    let fixed = Stroke {
-        brush: Brush {
-            kind: BrushKind::Soft { hardness: 0.4 },
-            radius: 20.0,
-            color: Rgba::new(0.8, 0.2, 0.3, 0.7),
-        },
-        view: View {
-            center: DVec2::new(420.0, 610.0),
-            zoom: 10.0,
-            width: 1000,
-            height: 800,
-        },
-        samples: (0..40)
-            .map(|i| Sample::new(400.0 + i as f64 * 1.0, 600.0 + (i as f64 * 0.2).sin() * 8.0))
-            .collect(),
-    };
+    let mut rng = StrokeGen::new(0xD1B5_4A32_D192_ED03, SIZE);
+    let fixed = Stroke::soft(20.0, 0.4, Rgba::new(0.8, 0.2, 0.3, 0.7))
+        .at(DVec2::new(420.0, 610.0), 10.0)
+        .through((0..40).map(|i| (400.0 + i as f64, 600.0 + (i as f64 * 0.2).sin() * 8.0)));
     let mut canvas = blank();
     let mut painted = 0;
     let mut rows = Vec::new();
@@ -245,7 +166,7 @@ fn peak_rss_kb() -> u64 {
 }
 
 fn memory(strokes: usize, keep: bool) -> Value {
-    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut rng = StrokeGen::new(0x9E37_79B9_7F4A_7C15, SIZE);
     let base = peak_rss_kb();
     if keep {
         let mut history = History::new(blank());
@@ -268,7 +189,7 @@ fn memory(strokes: usize, keep: bool) -> Value {
 
 /// A history of `strokes` zooming strokes from the generator seeded with `seed`.
 fn zooming_history(seed: u64, strokes: usize) -> History {
-    let mut rng = Rng(seed);
+    let mut rng = StrokeGen::new(seed, SIZE);
     let mut history = History::new(blank());
     for _ in 0..strokes {
         history
@@ -374,7 +295,7 @@ fn file(strokes: usize) -> Value {
     );
     // Warm: what a save costs in an editor that saves as it goes, one more stroke since the
     // last save (the other snapshots' encodings are kept from it).
-    let mut rng = Rng(0x5A7E);
+    let mut rng = StrokeGen::new(0x5A7E, SIZE);
     let mut going_on = history.clone();
     timed_save(&going_on);
     let save_after_a_stroke_ms = median(
