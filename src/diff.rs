@@ -6,9 +6,12 @@
 //! [`naive_diff`] compares everything; tests check the two agree and that
 //! [`CanvasDiff::apply`] turns `a` into `b` exactly.
 //!
-//! Point ids are per history: in two branches the same id may name different points. A point
-//! whose id exists in both with another position is reported as changed (moved), which keeps
-//! the diff exact for branches and for unrelated paintings alike.
+//! Points never move: a stroke only adds and removes points. But point ids are per history
+//! and reused, so in two sibling branches (or two unrelated paintings) one id may name two
+//! different points. Such a point is reported as what it is: the old one removed and the new
+//! one added. The boundary edges and colour arcs hanging on that id name other geometry too, so
+//! they are reported as removed and added as well, even where their ids compare equal
+//! ([`split_reused_ids`]). Every list is sorted, so the fast and the naive diff agree exactly.
 
 use crate::canvas::dense::DiffItem as MapItem;
 use crate::canvas::edge_set::DiffItem as SetItem;
@@ -23,11 +26,11 @@ use crate::history::{History, SnapshotId};
 pub struct CanvasDiff {
     pub points_added: Vec<(u32, DVec2)>,
     pub points_removed: Vec<u32>,
-    pub points_moved: Vec<(u32, DVec2)>,
     pub edges_added: Vec<Edge>,
     pub edges_removed: Vec<Edge>,
     pub arcs_added: Vec<(u32, ColorArcs)>,
     pub arcs_removed: Vec<u32>,
+    /// Arcs of a point both snapshots have, with other colours.
     pub arcs_changed: Vec<(u32, ColorArcs)>,
 }
 
@@ -36,7 +39,6 @@ pub struct CanvasDiff {
 pub struct DiffCounts {
     pub points_added: usize,
     pub points_removed: usize,
-    pub points_moved: usize,
     pub edges_added: usize,
     pub edges_removed: usize,
     pub arcs_added: usize,
@@ -50,7 +52,10 @@ pub fn diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
     a.points().diff_each(b.points(), |item| match item {
         MapItem::Add(k, &p) => d.points_added.push((k, p)),
         MapItem::Remove(k, _) => d.points_removed.push(k),
-        MapItem::Update { key, new, .. } => d.points_moved.push((key, *new)),
+        MapItem::Update { key, new, .. } => {
+            d.points_removed.push(key);
+            d.points_added.push((key, *new));
+        }
     });
     for item in a.edges().diff(b.edges()) {
         match item {
@@ -63,6 +68,7 @@ pub fn diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
         MapItem::Remove(k, _) => d.arcs_removed.push(k),
         MapItem::Update { key, new, .. } => d.arcs_changed.push((key, new.clone())),
     });
+    split_reused_ids(&mut d, a, b);
     d
 }
 
@@ -73,11 +79,15 @@ pub fn naive_diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
     for (k, &p) in pb.iter() {
         match pa.get(&k) {
             None => d.points_added.push((k, p)),
-            Some(&q) if q != p => d.points_moved.push((k, p)),
+            Some(&q) if q != p => {
+                d.points_removed.push(k);
+                d.points_added.push((k, p));
+            }
             Some(_) => {}
         }
     }
-    d.points_removed = pa.keys().filter(|k| !pb.contains_key(k)).collect();
+    d.points_removed
+        .extend(pa.keys().filter(|k| !pb.contains_key(k)));
     d.edges_added = b
         .edges()
         .iter()
@@ -97,7 +107,56 @@ pub fn naive_diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
         }
     }
     d.arcs_removed = aa.keys().filter(|k| !ab.contains_key(k)).collect();
+    split_reused_ids(&mut d, a, b);
     d
+}
+
+/// Completes a diff whose points were compared by id: for every id that names one point in `a`
+/// and another in `b` (already listed as removed and added), the edges and arcs on that id are
+/// other geometry too, so they become removed and added even where they compare equal by id.
+/// Then every list is sorted. [`CanvasDiff::apply`] removes before it adds, so the result still
+/// turns `a` into `b`.
+fn split_reused_ids(d: &mut CanvasDiff, a: &Canvas, b: &Canvas) {
+    let added: std::collections::HashSet<u32> = d.points_added.iter().map(|&(k, _)| k).collect();
+    let reused: std::collections::HashSet<u32> = d
+        .points_removed
+        .iter()
+        .copied()
+        .filter(|k| added.contains(k))
+        .collect();
+    if !reused.is_empty() {
+        let touches = |&(x, y): &Edge| reused.contains(&x) || reused.contains(&y);
+        for e in a.edges().iter().filter(touches) {
+            if b.edges().contains(&e) {
+                d.edges_removed.push(e);
+                d.edges_added.push(e);
+            }
+        }
+        let changed: Vec<(u32, ColorArcs)> = std::mem::take(&mut d.arcs_changed);
+        for (k, v) in changed {
+            if reused.contains(&k) {
+                d.arcs_removed.push(k);
+                d.arcs_added.push((k, v));
+            } else {
+                d.arcs_changed.push((k, v));
+            }
+        }
+        for &k in &reused {
+            if let (Some(v), Some(w)) = (a.arcs().get(&k), b.arcs().get(&k))
+                && v == w
+            {
+                d.arcs_removed.push(k);
+                d.arcs_added.push((k, v.clone()));
+            }
+        }
+    }
+    d.points_added.sort_by_key(|&(k, _)| k);
+    d.points_removed.sort_unstable();
+    d.edges_added.sort_unstable();
+    d.edges_removed.sort_unstable();
+    d.arcs_added.sort_by_key(|&(k, _)| k);
+    d.arcs_removed.sort_unstable();
+    d.arcs_changed.sort_by_key(|&(k, _)| k);
 }
 
 impl CanvasDiff {
@@ -109,7 +168,6 @@ impl CanvasDiff {
         DiffCounts {
             points_added: self.points_added.len(),
             points_removed: self.points_removed.len(),
-            points_moved: self.points_moved.len(),
             edges_added: self.edges_added.len(),
             edges_removed: self.edges_removed.len(),
             arcs_added: self.arcs_added.len(),
@@ -125,7 +183,7 @@ impl CanvasDiff {
         for k in &self.points_removed {
             points.remove(k);
         }
-        for &(k, p) in self.points_added.iter().chain(&self.points_moved) {
+        for &(k, p) in &self.points_added {
             points.insert(k, p);
         }
         let mut edges = a.edges().clone();
@@ -156,8 +214,6 @@ impl CanvasDiff {
         let mut pts: Vec<DVec2> = Vec::new();
         let at = |c: &Canvas, k: u32| c.points().get(&k).copied();
         pts.extend(self.points_added.iter().map(|&(_, p)| p));
-        pts.extend(self.points_moved.iter().map(|&(_, p)| p));
-        pts.extend(self.points_moved.iter().filter_map(|&(k, _)| at(a, k)));
         pts.extend(self.points_removed.iter().filter_map(|&k| at(a, k)));
         for &(x, y) in self.edges_added.iter() {
             pts.extend([at(b, x), at(b, y)].into_iter().flatten());

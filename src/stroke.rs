@@ -147,7 +147,7 @@ pub enum StrokeError {
     Hardness(f64),
     #[error("brush colour {0:?} must have every channel within [0, 1]")]
     Color([f32; 4]),
-    #[error("zoom {0} is outside the supported range 1e-9 to 1e13")]
+    #[error("zoom {} is outside the supported range 1e-9 to 1e13", short_number(*.0))]
     Zoom(f64),
     #[error("view size {0}x{1} must be between 1 and 65536 pixels")]
     ViewSize(u32, u32),
@@ -155,6 +155,15 @@ pub enum StrokeError {
     FarAway { index: usize },
     #[error("stroke has {0} samples, more than the supported 1,000,000")]
     TooManySamples(usize),
+}
+
+/// `v` in plain notation when that is short, else in scientific notation (`1e20`).
+fn short_number(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e16).contains(&v.abs()) || !v.is_finite() {
+        v.to_string()
+    } else {
+        format!("{v:e}")
+    }
 }
 
 /// Largest brush radius in screen pixels.

@@ -3,6 +3,8 @@
 use std::path::PathBuf;
 use std::process::Command;
 
+use tripaint::render::image::Image;
+
 fn tmp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("tripaint-cli-diff-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -91,7 +93,7 @@ fn every_image_mode_writes_a_png_of_the_right_size() {
             "{mode}: {}",
             String::from_utf8_lossy(&out.stderr)
         );
-        let img = tripaint::render::image::Image::read_png(&png).unwrap();
+        let img = Image::read_png(&png).unwrap();
         assert_eq!((img.width, img.height), (width, 100), "{mode}");
     }
 }
@@ -107,4 +109,83 @@ fn bad_arguments_are_one_line_errors() {
     assert!(err.contains("999"), "{err}");
     let out = tripaint(&["diff", f, "/nonexistent/x.tri"]);
     assert_eq!(out.status.code(), Some(2));
+}
+
+fn render(file: &str, at: &str, png: &std::path::Path, view: &str, size: &str) -> Image {
+    let out = tripaint(&[
+        "render",
+        file,
+        "--at",
+        at,
+        "-o",
+        png.to_str().unwrap(),
+        "--view",
+        view,
+        "--size",
+        size,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Image::read_png(png).unwrap()
+}
+
+fn is_grey(p: [u8; 4]) -> bool {
+    p[0] == p[1] && p[1] == p[2]
+}
+
+/// Highlight tints what changed and greys out the rest: it differs from a plain render, every
+/// pixel whose colour changed is tinted, and every other pixel is grey (the mesh around a
+/// stroke is retriangulated, but where the colours stayed, nothing is marked).
+#[test]
+fn highlight_marks_only_what_changed() {
+    let file = painted("highlight.tri");
+    let f = file.to_str().unwrap();
+    let (view, size) = ("500,500,0.2", "200,200");
+    let a = render(f, "1", &tmp("hl-a.png"), view, size);
+    let b = render(f, "2", &tmp("hl-b.png"), view, size);
+    let png = tmp("hl.png");
+    let out = tripaint(&[
+        "diff",
+        f,
+        f,
+        "--at-a",
+        "1",
+        "--at-b",
+        "2",
+        "--image",
+        png.to_str().unwrap(),
+        "--view",
+        view,
+        "--size",
+        size,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let hl = Image::read_png(&png).unwrap();
+    assert_eq!((hl.width, hl.height), (200, 200));
+    assert_ne!(hl, b, "highlight is not a plain render");
+    let (mut changed, mut unchanged) = (0, 0);
+    for ((&pa, &pb), &ph) in a.pixels.iter().zip(&b.pixels).zip(&hl.pixels) {
+        if pa != pb {
+            changed += 1;
+            assert!(
+                !is_grey(ph),
+                "a changed pixel is grey: {pa:?} -> {pb:?}, shown {ph:?}"
+            );
+            assert!(ph[3] >= 128, "{ph:?}");
+        } else {
+            unchanged += 1;
+            assert!(is_grey(ph), "an unchanged pixel {pb:?} is marked: {ph:?}");
+            assert_eq!(ph[3], pb[3]);
+        }
+    }
+    // undo.json's second stroke is a soft one of radius 120 around (320..420, 620..660).
+    assert!(changed > 500 && unchanged > 20000, "{changed} {unchanged}");
+    assert!(!is_grey(hl.get(74, 128)), "the stroke's centre is marked");
 }

@@ -105,6 +105,8 @@ fn random_script() -> Script {
             events.push(Event::Jump(12));
         }
     }
+    // Every undo and redo must be possible in full (`tripaint paint` refuses one that is not).
+    events.push(Event::Undo(2));
     events.push(Event::Redo(2));
     Script {
         canvas: CanvasSpec {

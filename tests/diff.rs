@@ -6,7 +6,10 @@ mod common;
 use common::*;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
+use std::collections::BTreeSet;
 use tripaint::diff::{common_snapshot, diff, merge_boxes, naive_diff, stroke_path};
+
+use glam::DVec2;
 use tripaint::history::History;
 use tripaint::stroke::{BrushKind, Stroke};
 
@@ -71,7 +74,7 @@ fn adjacent_snapshots_differ_by_one_stroke() {
     h.paint(hard(10.0, BLUE, &[(600.0, 600.0)])).unwrap();
     let d = diff(h.canvas(1).unwrap(), h.canvas(2).unwrap());
     assert!(!d.points_added.is_empty());
-    assert!(d.points_removed.is_empty() && d.points_moved.is_empty());
+    assert!(d.points_removed.is_empty());
     let regions = d.regions(h.canvas(1).unwrap(), h.canvas(2).unwrap(), 5.0);
     assert_eq!(regions.len(), 1, "{regions:?}");
     let [x0, y0, x1, y1] = regions[0];
@@ -114,4 +117,39 @@ fn overlapping_boxes_merge() {
         [2.5, 2.5, 4.0, 4.0],
     ]);
     assert_eq!(merged, vec![[0.0, 0.0, 4.0, 4.0], [10.0, 10.0, 11.0, 11.0]]);
+}
+
+/// Sibling branches reuse point ids for different points: the diff reports those points as
+/// removed and added (points never move), and what it reports as removed and added is exactly
+/// the positions one snapshot has and the other lacks.
+#[test]
+fn sibling_branches_match_points_by_position() {
+    let mut h = History::new(blank());
+    h.paint(hard(10.0, RED, &[(200.0, 200.0)])).unwrap();
+    h.paint(soft(12.0, 0.4, BLUE, &[(300.0, 300.0), (360.0, 320.0)]))
+        .unwrap();
+    h.undo();
+    h.paint(hard(14.0, BLUE, &[(700.0, 300.0), (720.0, 380.0)]))
+        .unwrap();
+    let (a, b) = (h.canvas(2).unwrap(), h.canvas(3).unwrap());
+    let d = diff(a, b);
+    assert_eq!(d, naive_diff(a, b));
+    assert_eq!(&d.apply(a).unwrap(), b);
+    let key = |p: DVec2| (p.x.to_bits(), p.y.to_bits());
+    let positions = |c: &tripaint::canvas::Canvas| -> BTreeSet<(u64, u64)> {
+        c.points().values().map(|&p| key(p)).collect()
+    };
+    let (pa, pb) = (positions(a), positions(b));
+    let removed: BTreeSet<(u64, u64)> = d
+        .points_removed
+        .iter()
+        .map(|k| key(a.points()[k]))
+        .collect();
+    let added: BTreeSet<(u64, u64)> = d.points_added.iter().map(|&(_, p)| key(p)).collect();
+    assert_eq!(removed, pa.difference(&pb).copied().collect());
+    assert_eq!(added, pb.difference(&pa).copied().collect());
+    assert_eq!(d.counts().points_removed, d.points_removed.len());
+    // Ids really were reused, or this test would not test anything.
+    let ids_a: BTreeSet<u32> = d.points_removed.iter().copied().collect();
+    assert!(d.points_added.iter().any(|(k, _)| ids_a.contains(k)));
 }

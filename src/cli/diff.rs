@@ -9,44 +9,53 @@ use serde_json::{Value, json};
 
 use tripaint::canvas::Canvas;
 use tripaint::diff::{CanvasDiff, common_snapshot, diff, merge_boxes, stroke_path};
+use tripaint::export::png;
 use tripaint::history::{History, SnapshotId};
-use tripaint::render::cpu::{RenderOptions, render};
+use tripaint::render::cpu::{RenderOptions, render_rows};
 use tripaint::render::image::Image;
 use tripaint::stroke::View;
 
+use super::output::{count, number, stroke_json};
+
 #[derive(Args)]
+#[command(after_long_help = "Examples:\n  \
+    tripaint diff painting.tri painting.tri --at-a 3 --at-b 5\n  \
+    tripaint diff old.tri new.tri --json\n  \
+    tripaint diff a.tri b.tri --image d.png --view 500,500,0.5 --size 800,600 --mode onion")]
 pub struct DiffArgs {
+    /// The painting before (.tri).
     a: PathBuf,
+    /// The painting after (.tri); may be A itself, compared at other snapshots.
     b: PathBuf,
     /// Snapshot of A (default: its current one).
-    #[arg(long)]
+    #[arg(long, value_name = "ID")]
     at_a: Option<SnapshotId>,
     /// Snapshot of B (default: its current one).
-    #[arg(long)]
+    #[arg(long, value_name = "ID")]
     at_b: Option<SnapshotId>,
     /// Print counts, strokes in between and changed regions as JSON.
     #[arg(long)]
     json: bool,
     /// Draw the comparison to this PNG (needs --view and --size).
-    #[arg(long, requires_all = ["view", "size"])]
+    #[arg(long, value_name = "PNG", requires_all = ["view", "size"])]
     image: Option<PathBuf>,
     /// View centre and zoom for --image: CX,CY,ZOOM.
-    #[arg(long, value_parser = super::parse_view)]
+    #[arg(long, value_parser = super::parse_view, allow_hyphen_values = true)]
     view: Option<(f64, f64, f64)>,
     /// Image size for --image: W,H (side-by-side doubles the width).
-    #[arg(long, value_parser = super::parse_size)]
+    #[arg(long, value_parser = super::parse_size, allow_hyphen_values = true)]
     size: Option<(u32, u32)>,
-    /// How --image shows the difference.
-    #[arg(long, value_enum, default_value_t = Mode::Highlight)]
-    mode: Mode,
-    /// Opacity of B over A in onion mode.
-    #[arg(long, default_value_t = 0.5)]
-    opacity: f32,
+    /// How --image shows the difference [default: highlight].
+    #[arg(long, value_enum)]
+    mode: Option<Mode>,
+    /// Opacity of B over A in onion mode, within [0, 1] [default: 0.5].
+    #[arg(long)]
+    opacity: Option<f32>,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Mode {
-    /// B, with the changed regions outlined and everything else dimmed.
+    /// B, with what changed from A tinted and everything else greyed out.
     Highlight,
     /// A and B next to each other.
     SideBySide,
@@ -57,9 +66,24 @@ enum Mode {
 }
 
 pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<&'static History>) -> Result<()> {
-    if !(0.0..=1.0).contains(&args.opacity) {
-        bail!("--opacity {} must be within [0, 1]", args.opacity);
+    if args.image.is_none() {
+        let given = [
+            ("--mode", args.mode.is_some()),
+            ("--opacity", args.opacity.is_some()),
+            ("--view", args.view.is_some()),
+            ("--size", args.size.is_some()),
+        ];
+        if let Some((name, _)) = given.iter().find(|(_, g)| *g) {
+            bail!("{name} applies only to a picture: add --image PNG (with --view and --size)");
+        }
     }
+    let mode = args.mode.unwrap_or(Mode::Highlight);
+    let opacity = match args.opacity {
+        Some(_) if mode != Mode::Onion => bail!("--opacity applies only to --mode onion"),
+        Some(o) if !(0.0..=1.0).contains(&o) => bail!("--opacity {o} must be within [0, 1]"),
+        Some(o) => o,
+        None => 0.5,
+    };
     let same_file = args.a == args.b;
     let ha = load(&args.a)?;
     let hb = if same_file { ha } else { load(&args.b)? };
@@ -125,18 +149,16 @@ pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<&'static History>) -> 
             width: w,
             height: h,
         };
-        picture(ca, cb, &view, &regions, args.mode, args.opacity).write_png(path)?;
+        write_picture(path, ca, cb, &view, mode, opacity)?;
     }
 
     let summary = |h: &History, ids: &[SnapshotId]| -> Vec<Value> {
         ids.iter()
             .map(|&id| {
-                let s = h.node(id).ok().and_then(|n| n.stroke.clone());
+                let stroke = h.node(id).ok().and_then(|n| n.stroke.as_deref());
                 json!({
                     "snapshot": id,
-                    "brush": s.as_ref().map(|s| format!("{:?}", s.brush.kind)),
-                    "radius": s.as_ref().map(|s| s.brush.radius),
-                    "zoom": s.as_ref().map(|s| s.view.zoom),
+                    "stroke": stroke.map(stroke_json),
                 })
             })
             .collect()
@@ -173,15 +195,21 @@ fn print_text(
         return;
     }
     match common {
-        Some((x, y)) => println!(
-            "common snapshot {x} (B: {y}); {undone} strokes only in A, {applied} strokes only in B"
-        ),
+        Some((x, y)) => {
+            let shared = if x == y {
+                format!("snapshot {x}")
+            } else {
+                format!("snapshot {x} of A, {y} of B")
+            };
+            println!(
+                "last shared state: {shared}; {} only in A, {} only in B",
+                count(undone, "stroke"),
+                count(applied, "stroke")
+            );
+        }
         None => println!("unrelated paintings: compared as wholes"),
     }
-    println!(
-        "points  +{} -{} moved {}",
-        c.points_added, c.points_removed, c.points_moved
-    );
+    println!("points  +{} -{}", c.points_added, c.points_removed);
     println!("edges   +{} -{}", c.edges_added, c.edges_removed);
     println!(
         "arcs    +{} -{} changed {}",
@@ -189,84 +217,93 @@ fn print_text(
     );
     for r in regions {
         println!(
-            "changed region [{:.6}, {:.6}] - [{:.6}, {:.6}]",
-            r[0], r[1], r[2], r[3]
+            "changed region [{}, {}] - [{}, {}]",
+            number(r[0]),
+            number(r[1]),
+            number(r[2]),
+            number(r[3])
         );
     }
 }
 
-fn picture(
+/// Draws the comparison into the PNG `path`, streamed in bands like `tripaint render`, so memory
+/// stays flat in the image size: each band of A and of B is rendered, combined and encoded before
+/// the next.
+fn write_picture(
+    path: &Path,
     a: &Canvas,
     b: &Canvas,
     view: &View,
-    regions: &[[f64; 4]],
     mode: Mode,
     opacity: f32,
-) -> Image {
+) -> Result<()> {
     let opts = RenderOptions::default();
-    let ra = render(a.triangulation().triangles(), view, &opts);
-    let rb = render(b.triangulation().triangles(), view, &opts);
+    let (ta, tb) = (a.triangulation().triangles(), b.triangulation().triangles());
     let (w, h) = (view.width, view.height);
+    let band = |y0: u32, rows: u32| -> Image {
+        let ra = render_rows(ta, view, &opts, y0, rows);
+        let rb = render_rows(tb, view, &opts, y0, rows);
+        combine(&ra, &rb, mode, opacity)
+    };
+    let out_width = if mode == Mode::SideBySide { w * 2 } else { w };
+    let bar = super::progress(h as usize, "drawing");
+    let result = png::save_bands(path, (out_width, h), None, band, |done, _| {
+        bar.set_position(u64::from(done));
+    });
+    bar.finish_and_clear();
+    Ok(result?)
+}
+
+/// One band of the side-by-side, onion or difference picture from the same band of A and B.
+fn combine(ra: &Image, rb: &Image, mode: Mode, opacity: f32) -> Image {
+    let (w, h) = (ra.width, ra.height);
     match mode {
         Mode::SideBySide => {
             let mut out = Image::new(w * 2, h);
             for y in 0..h {
-                for x in 0..w {
-                    out.pixels[(y * 2 * w + x) as usize] = ra.get(x, y);
-                    out.pixels[(y * 2 * w + w + x) as usize] = rb.get(x, y);
-                }
+                let row = &mut out.pixels[(y * 2 * w) as usize..((y + 1) * 2 * w) as usize];
+                row[..w as usize].copy_from_slice(ra.row(y));
+                row[w as usize..].copy_from_slice(rb.row(y));
             }
             out
         }
-        Mode::Onion => {
+        Mode::Onion | Mode::Difference | Mode::Highlight => {
             let mut out = Image::new(w, h);
-            for (o, (pa, pb)) in out.pixels.iter_mut().zip(ra.pixels.iter().zip(&rb.pixels)) {
-                *o = std::array::from_fn(|i| {
-                    (f32::from(pa[i]) * (1.0 - opacity) + f32::from(pb[i]) * opacity).round() as u8
-                });
-            }
-            out
-        }
-        Mode::Difference => {
-            let mut out = Image::new(w, h);
-            for (o, (pa, pb)) in out.pixels.iter_mut().zip(ra.pixels.iter().zip(&rb.pixels)) {
-                let d = |i: usize| (pa[i].abs_diff(pb[i]) as u32 * 4).min(255) as u8;
-                *o = [d(0), d(1), d(2), 255];
-            }
-            out
-        }
-        Mode::Highlight => {
-            let screen: Vec<[f64; 4]> = regions
-                .iter()
-                .map(|r| {
-                    let lo = view.to_screen(DVec2::new(r[0], r[1]));
-                    let hi = view.to_screen(DVec2::new(r[2], r[3]));
-                    // At least a few pixels, so a change at deep zoom is still visible.
-                    let c = (lo + hi) * 0.5;
-                    let half = ((hi - lo) * 0.5).max(DVec2::splat(3.0));
-                    [c.x - half.x, c.y - half.y, c.x + half.x, c.y + half.y]
-                })
-                .collect();
-            let mut out = rb;
-            for y in 0..h {
-                for x in 0..w {
-                    let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
-                    let inside = |r: &[f64; 4], m: f64| {
-                        px >= r[0] - m && px <= r[2] + m && py >= r[1] - m && py <= r[3] + m
-                    };
-                    let p = &mut out.pixels[(y * w + x) as usize];
-                    if screen.iter().any(|r| inside(r, 0.0)) {
-                        continue;
+            for (o, (&pa, &pb)) in out.pixels.iter_mut().zip(ra.pixels.iter().zip(&rb.pixels)) {
+                *o = match mode {
+                    Mode::Onion => std::array::from_fn(|i| {
+                        (f32::from(pa[i]) * (1.0 - opacity) + f32::from(pb[i]) * opacity).round()
+                            as u8
+                    }),
+                    Mode::Highlight if pa != pb => tint(pb),
+                    Mode::Highlight => grey(pb),
+                    _ => {
+                        let d = |i: usize| (u32::from(pa[i].abs_diff(pb[i])) * 4).min(255) as u8;
+                        [d(0), d(1), d(2), 255]
                     }
-                    if screen.iter().any(|r| inside(r, 2.0)) {
-                        *p = [255, 0, 200, 255];
-                    } else {
-                        // Dim: towards mid grey, keeping a hint of the painting.
-                        *p = [p[0] / 3 + 85, p[1] / 3 + 85, p[2] / 3 + 85, p[3].max(128)];
-                    }
-                }
+                };
             }
             out
         }
     }
+}
+
+/// A changed pixel of B: 40% of the way to magenta, at least half opaque so that it shows on a
+/// transparent canvas too.
+fn tint(p: [u8; 4]) -> [u8; 4] {
+    let mix = |v: u8, m: f32| (f32::from(v) + (m - f32::from(v)) * 0.4).round() as u8;
+    [
+        mix(p[0], 255.0),
+        mix(p[1], 0.0),
+        mix(p[2], 204.0),
+        p[3].max(128),
+    ]
+}
+
+/// An unchanged pixel: its luma, pulled towards mid grey, so that the painting stays
+/// recognisable but carries no hue.
+fn grey(p: [u8; 4]) -> [u8; 4] {
+    let luma = 0.299 * f32::from(p[0]) + 0.587 * f32::from(p[1]) + 0.114 * f32::from(p[2]);
+    let v = (90.0 + 0.4 * luma).round() as u8;
+    [v, v, v, p[3]]
 }

@@ -1,6 +1,8 @@
 //! Subcommands of the `tripaint` binary. Each one is a small function over the library.
 
 mod diff;
+mod interrupt;
+mod output;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -29,64 +31,90 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Apply a stroke script and save the painting with its whole history.
+    #[command(after_long_help = "Example:\n  \
+        tripaint paint examples/scripts/hello.json -o hello.tri --report timings.json")]
     Paint {
+        /// The stroke script to apply (JSON, see schema/stroke-script.schema.json).
         script: PathBuf,
-        #[arg(short, long)]
+        /// Where to save the painting (.tri).
+        #[arg(short, long, value_name = "TRI")]
         output: PathBuf,
-        /// Write per-stroke timings and counts as JSON.
+        /// Replace the output if it exists (and with it, its whole history).
         #[arg(long)]
+        force: bool,
+        /// Write per-stroke timings and counts as JSON.
+        #[arg(long, value_name = "JSON")]
         report: Option<PathBuf>,
     },
     /// Render a snapshot to PNG.
+    #[command(after_long_help = "Example:\n  \
+        tripaint render hello.tri -o hello.png --view 500,500,0.8 --size 800,800")]
     Render {
+        /// The painting (.tri).
         file: PathBuf,
-        #[arg(short, long)]
+        /// Where to write the image (.png).
+        #[arg(short, long, value_name = "PNG")]
         output: PathBuf,
         /// View centre and zoom (screen pixels per canvas unit): CX,CY,ZOOM.
-        #[arg(long, value_parser = parse_view)]
+        #[arg(long, value_parser = parse_view, allow_hyphen_values = true)]
         view: (f64, f64, f64),
         /// Image size in pixels: W,H.
-        #[arg(long, value_parser = parse_size)]
+        #[arg(long, value_parser = parse_size, allow_hyphen_values = true)]
         size: (u32, u32),
         /// Draw triangles, boundary edges and points over the painting.
         #[arg(long)]
         wireframe: bool,
         /// Snapshot id (default: the current one).
-        #[arg(long)]
+        #[arg(long, value_name = "ID")]
         at: Option<SnapshotId>,
     },
     /// Export a snapshot: mesh JSON (.json), Gouraud-shaded PDF (.pdf) or flat-shaded SVG
     /// (.svg), chosen by the output's extension.
+    #[command(after_long_help = "Examples:\n  \
+        tripaint export hello.tri -o hello.pdf\n  \
+        tripaint export hello.tri -o mesh.json --at 2")]
     Export {
+        /// The painting (.tri).
         file: PathBuf,
-        #[arg(short, long)]
+        /// Where to write it: .json, .pdf or .svg.
+        #[arg(short, long, value_name = "FILE")]
         output: PathBuf,
         /// Snapshot id (default: the current one).
-        #[arg(long)]
+        #[arg(long, value_name = "ID")]
         at: Option<SnapshotId>,
     },
     /// Compare two versions of a painting (two files, or one file at two snapshots).
     Diff(diff::DiffArgs),
     /// Print counts for a snapshot.
+    #[command(after_long_help = "Example:\n  tripaint stats hello.tri --json --at 1")]
     Stats {
+        /// The painting (.tri).
         file: PathBuf,
+        /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
-        #[arg(long)]
+        /// Snapshot id (default: the current one).
+        #[arg(long, value_name = "ID")]
         at: Option<SnapshotId>,
     },
     /// Validate every invariant of a snapshot (exit 1 naming the first violation).
+    #[command(after_long_help = "Example:\n  tripaint check hello.tri --all")]
     Check {
+        /// The painting (.tri).
         file: PathBuf,
-        #[arg(long)]
+        /// Snapshot id (default: the current one).
+        #[arg(long, value_name = "ID")]
         at: Option<SnapshotId>,
         /// Check every snapshot in the file.
         #[arg(long, conflicts_with = "at")]
         all: bool,
     },
     /// Print the history tree.
+    #[command(after_long_help = "Example:\n  tripaint history hello.tri --json")]
     History {
+        /// The painting (.tri).
         file: PathBuf,
+        /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -115,21 +143,11 @@ pub fn main() -> ExitCode {
             return ExitCode::SUCCESS;
         }
         Err(e) => {
-            // clap's message up to its usage block, on one line.
-            let text = e.to_string();
-            let words: Vec<&str> = text
-                .lines()
-                .take_while(|l| !l.trim().is_empty())
-                .map(str::trim)
-                .collect();
-            let line = words.join(" ");
-            eprintln!(
-                "tripaint: {} (see --help)",
-                line.trim_start_matches("error: ")
-            );
+            eprintln!("tripaint: {} (see --help)", one_line(&e.to_string()));
             return ExitCode::from(2);
         }
     };
+    interrupt::install();
     match run(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -144,13 +162,51 @@ pub fn main() -> ExitCode {
     }
 }
 
+/// clap's message on one line: everything before its usage block, its tips ("a similar
+/// subcommand exists: 'render'") included, the parts joined with "; " and a list (after "the
+/// following required arguments were not provided:") with ", ".
+fn one_line(text: &str) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut list: Option<Vec<&str>> = None;
+    for line in text.lines().map(str::trim) {
+        if line.starts_with("Usage:") || line.starts_with("For more information") {
+            break;
+        }
+        if line.is_empty() {
+            if let (Some(items), Some(last)) = (list.take(), parts.last_mut()) {
+                last.push(' ');
+                last.push_str(&items.join(", "));
+            }
+            continue;
+        }
+        match &mut list {
+            Some(items) => items.push(line),
+            None => {
+                let line = line
+                    .trim_start_matches("error: ")
+                    .trim_start_matches("tip: ");
+                parts.push(line.to_string());
+                if line.ends_with(':') {
+                    list = Some(Vec::new());
+                }
+            }
+        }
+    }
+    if let (Some(items), Some(last)) = (list, parts.last_mut()) {
+        last.push(' ');
+        last.push_str(&items.join(", "));
+    }
+    parts.join("; ")
+}
+
 fn run(command: Command) -> Result<()> {
     match command {
         Command::Paint {
             script,
             output,
+            force,
             report,
-        } => paint(&script, &output, report.as_deref()),
+        } => paint(&script, &output, force, report.as_deref()),
         Command::Render {
             file,
             output,
@@ -167,10 +223,21 @@ fn run(command: Command) -> Result<()> {
     }
 }
 
+/// `CX,CY,ZOOM`, the zoom within the range strokes may be painted at, so everything that
+/// takes a view accepts the same ones.
 pub(crate) fn parse_view(s: &str) -> Result<(f64, f64, f64), String> {
+    use tripaint::stroke::{MAX_ZOOM, MIN_ZOOM};
     let v: Vec<f64> = parse_list(s, 3)?;
     if v[2] <= 0.0 {
         return Err("zoom must be greater than 0".into());
+    }
+    if !(MIN_ZOOM..=MAX_ZOOM).contains(&v[2]) {
+        return Err(format!(
+            "zoom {} is outside the supported range {} to {}",
+            output::number(v[2]),
+            output::number(MIN_ZOOM),
+            output::number(MAX_ZOOM)
+        ));
     }
     Ok((v[0], v[1], v[2]))
 }
@@ -247,7 +314,15 @@ struct PaintReport {
     total_ms: f64,
 }
 
-fn paint(script_path: &Path, output: &Path, report: Option<&Path>) -> Result<()> {
+fn paint(script_path: &Path, output: &Path, force: bool, report: Option<&Path>) -> Result<()> {
+    refuse_painting_as_script(script_path)?;
+    if !force && output.exists() {
+        bail!(
+            "{} exists; paint writes a new painting with its own history, so it would replace \
+             that one and its whole history (pass --force to replace it)",
+            output.display()
+        );
+    }
     let script = Script::load(script_path)?;
     let spec = &script.canvas;
     let blank = Canvas::blank(spec.width, spec.height, spec.background)?;
@@ -261,49 +336,77 @@ fn paint(script_path: &Path, output: &Path, report: Option<&Path>) -> Result<()>
     let mut reports = Vec::new();
     let started = Instant::now();
     for (i, event) in script.events.into_iter().enumerate() {
-        match event {
-            Event::Stroke(stroke) => {
-                let t = Instant::now();
-                history
-                    .paint(stroke)
-                    .with_context(|| format!("event {i}"))?;
-                let ms = t.elapsed().as_secs_f64() * 1e3;
-                let s = history.current().stats();
-                reports.push(StrokeReport {
-                    index: i,
-                    ms,
-                    points: s.points,
-                    boundary_edges: s.boundary_edges,
-                    triangles: s.triangles,
-                });
-                bar.inc(1);
-            }
-            Event::Undo(n) => {
-                for _ in 0..n {
-                    if !history.undo() {
-                        break;
-                    }
-                }
-            }
-            Event::Redo(n) => {
-                for _ in 0..n {
-                    if !history.redo() {
-                        break;
-                    }
-                }
-            }
-            Event::Jump(id) => history.jump(id).with_context(|| format!("event {i}"))?,
+        let at = || format!("{}: events[{i}]", script_path.display());
+        if let Event::Stroke(stroke) = event {
+            let t = Instant::now();
+            history.paint(stroke).with_context(at)?;
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            let s = history.current().stats();
+            reports.push(StrokeReport {
+                index: i,
+                ms,
+                points: s.points,
+                boundary_edges: s.boundary_edges,
+                triangles: s.triangles,
+            });
+            bar.inc(1);
+        } else {
+            apply_step(&mut history, &event).with_context(at)?;
         }
     }
     let total_ms = started.elapsed().as_secs_f64() * 1e3;
     bar.finish_and_clear();
+    interrupt::clean_on_interrupt(output);
     tripaint::io::save(&history, output)?;
     if let Some(path) = report {
         let json = serde_json::to_string_pretty(&PaintReport {
             strokes: reports,
             total_ms,
         })?;
+        interrupt::clean_on_interrupt(path);
         tripaint::io::write_atomically(path, json.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// A painting handed to `paint`, which takes a stroke script: say so, rather than that the file
+/// is not valid UTF-8 or JSON.
+fn refuse_painting_as_script(path: &Path) -> Result<()> {
+    use std::io::Read;
+    let mut head = [0u8; 8];
+    let is_painting = std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok()
+        && &head == tripaint::io::MAGIC;
+    if is_painting {
+        bail!(
+            "{} is a painting (.tri), but paint takes a stroke script (.json); to look at a \
+             painting use render, export, stats or history",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+/// An undo, redo or jump of a script. Every step must be possible in full, as a jump to a
+/// snapshot that does not exist already was: `undo N` needs N strokes above the blank canvas,
+/// `redo N` N steps to redo. A script that asks for more is a mistake worth reporting, not a
+/// step to skip in silence.
+fn apply_step(history: &mut History, event: &Event) -> Result<()> {
+    let (n, verb, step): (u32, &str, fn(&mut History) -> bool) = match *event {
+        Event::Undo(n) => (n, "undo", History::undo),
+        Event::Redo(n) => (n, "redo", History::redo),
+        Event::Jump(id) => return Ok(history.jump(id)?),
+        Event::Stroke(_) => return Ok(()),
+    };
+    let from = history.current_id();
+    for done in 0..n {
+        if !step(history) {
+            bail!(
+                "{verb} {n}: only {} to {verb} from snapshot {from}",
+                output::count(done as usize, "step")
+            );
+        }
     }
     Ok(())
 }
@@ -330,6 +433,7 @@ fn render(
         ..RenderOptions::default()
     };
     // Rendered in bands streamed into the PNG encoder: memory stays at a few bands.
+    interrupt::clean_on_interrupt(output);
     let bar = progress(height as usize, "rendering");
     let result = tripaint::export::png::save(output, tris, &view, &opts, None, |done, _| {
         bar.set_position(done as u64);
@@ -345,6 +449,7 @@ fn export(file: &Path, output: &Path, at: Option<SnapshotId>) -> Result<()> {
     })?;
     let history = load(file)?;
     let canvas = snapshot(history, at)?;
+    interrupt::clean_on_interrupt(output);
     let bar = progress(canvas.stats().triangles, "exporting");
     let result = tripaint::export::export(canvas, output, format, |done, total| {
         bar.set_length(total);
@@ -448,7 +553,8 @@ fn check(file: &Path, at: Option<SnapshotId>, all: bool) -> Result<()> {
     } else {
         format!("snapshot {}", ids[0])
     };
-    println!("ok: {what} pass every check");
+    let verb = if ids.len() == 1 { "passes" } else { "pass" };
+    println!("ok: {what} {verb} every check");
     Ok(())
 }
 
@@ -458,18 +564,7 @@ fn history(file: &Path, json: bool) -> Result<()> {
         .timeline()
         .map(|(id, node)| {
             let s = node.canvas.stats();
-            let stroke = node.stroke.as_ref().map(|st| {
-                serde_json::json!({
-                    "brush": match st.brush.kind {
-                        tripaint::stroke::BrushKind::Hard => "hard",
-                        tripaint::stroke::BrushKind::Soft { .. } => "soft",
-                    },
-                    "radius": st.brush.radius,
-                    "color": st.brush.color.0,
-                    "zoom": st.view.zoom,
-                    "samples": st.samples.len(),
-                })
-            });
+            let stroke = node.stroke.as_deref().map(output::stroke_json);
             serde_json::json!({
                 "id": id,
                 "parent": node.parent,
@@ -490,21 +585,15 @@ fn history(file: &Path, json: bool) -> Result<()> {
             let mark = if id == history.current_id() { "*" } else { " " };
             let what = match &node.stroke {
                 None => "blank canvas".to_string(),
-                Some(st) => format!(
-                    "{:?} r={} px zoom={:e} {} samples",
-                    st.brush.kind,
-                    st.brush.radius,
-                    st.view.zoom,
-                    st.samples.len()
-                ),
+                Some(st) => output::stroke_text(st),
             };
             let s = node.canvas.stats();
             println!(
-                "{mark}{:indent$}{id}: {what}  ({} points, {} edges, {} triangles)",
+                "{mark}{:indent$}{id}: {what}  ({}, {}, {})",
                 "",
-                s.points,
-                s.boundary_edges,
-                s.triangles,
+                output::count(s.points, "point"),
+                output::count(s.boundary_edges, "edge"),
+                output::count(s.triangles, "triangle"),
                 indent = depth.min(40)
             );
         }

@@ -50,8 +50,9 @@ impl Format {
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
     #[error(
-        "cannot tell the export format of {}: the name must end in .json, .pdf or .svg",
-        path.display()
+        "cannot tell the export format of {}: the name must end in .json, .pdf or .svg{}",
+        path.display(),
+        format_hint(path)
     )]
     UnknownFormat { path: PathBuf },
     #[error("cannot write {}: {source}", path.display())]
@@ -59,6 +60,20 @@ pub enum ExportError {
         path: PathBuf,
         source: std::io::Error,
     },
+}
+
+/// Where the user asked for a raster image, the command that makes one.
+fn format_hint(path: &Path) -> &'static str {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("png" | "jpg" | "jpeg" | "webp" | "tif" | "tiff" | "bmp") => {
+            " (for an image, use `tripaint render FILE -o IMAGE.png --view CX,CY,ZOOM --size W,H`)"
+        }
+        _ => "",
+    }
 }
 
 /// Writes `canvas` to `path` in `format`, atomically. `progress(done, total)` is called as

@@ -13,7 +13,7 @@ use std::sync::mpsc;
 
 use crate::render::RenderTri;
 use crate::render::cpu::{self, RenderOptions};
-use crate::render::image::RenderError;
+use crate::render::image::{Image, RenderError};
 use crate::stroke::View;
 
 use super::AtomicFile;
@@ -35,9 +35,25 @@ pub fn encode<W: Write>(
     opts: &RenderOptions,
     band_rows: u32,
     out: W,
+    progress: impl FnMut(u32, u32),
+) -> Result<(), String> {
+    let bands = |y0, rows| cpu::render_rows(tris, view, opts, y0, rows);
+    encode_bands(view.width, view.height, band_rows, bands, out, progress)
+}
+
+/// Writes a `width x height` RGBA PNG to `out` from the bands `band(y0, rows)` returns, asked
+/// for in order, `band_rows` rows at a time (at least 1). Each band must be `width` pixels wide
+/// and hold `rows` rows, fewer only for the last. The next band is produced on another thread
+/// while the previous one is encoded, and at most a few bands are alive at once, so memory does
+/// not grow with the image. `progress(rows_done, rows_total)` is called after each band.
+pub fn encode_bands<W: Write>(
+    width: u32,
+    height: u32,
+    band_rows: u32,
+    band: impl Fn(u32, u32) -> Image + Sync,
+    out: W,
     mut progress: impl FnMut(u32, u32),
 ) -> Result<(), String> {
-    let (width, height) = (view.width, view.height);
     if width == 0 || height == 0 {
         return Err(format!("image is {width}x{height}, PNG needs at least 1x1"));
     }
@@ -52,20 +68,28 @@ pub fn encode<W: Write>(
     std::thread::scope(|s| {
         // One band in the channel while the next renders and the previous is encoded.
         let (tx, rx) = mpsc::sync_channel(1);
+        let band = &band;
         s.spawn(move || {
             for y0 in (0..height).step_by(band_rows as usize) {
-                let band = cpu::render_rows(tris, view, opts, y0, band_rows);
-                if tx.send(band).is_err() {
+                let rows = band_rows.min(height - y0);
+                if tx.send(band(y0, rows)).is_err() {
                     break; // The encoder failed and hung up.
                 }
             }
         });
         let mut done = 0u32;
-        for band in rx {
+        for b in rx {
+            let expected = band_rows.min(height - done);
+            if b.width != width || b.height != expected {
+                return Err(format!(
+                    "band at row {done} is {}x{}, expected {width}x{expected}",
+                    b.width, b.height
+                ));
+            }
             stream
-                .write_all(band.pixels.as_flattened())
+                .write_all(b.pixels.as_flattened())
                 .map_err(|e| e.to_string())?;
-            done += band.height;
+            done += b.height;
             progress(done, height);
         }
         Ok::<(), String>(())
@@ -91,6 +115,25 @@ pub fn save(
     let band_rows = band_rows.unwrap_or_else(|| default_band_rows(view.width));
     let mut file = AtomicFile::create(path).map_err(|e| fail(e.to_string()))?;
     encode(tris, view, opts, band_rows, file.writer(), progress).map_err(fail)?;
+    file.commit().map_err(|e| fail(e.to_string()))
+}
+
+/// [`encode_bands`] into the file `path`, atomically, `band_rows` defaulting to
+/// [`default_band_rows`] of `width`.
+pub fn save_bands(
+    path: &Path,
+    (width, height): (u32, u32),
+    band_rows: Option<u32>,
+    band: impl Fn(u32, u32) -> Image + Sync,
+    progress: impl FnMut(u32, u32),
+) -> Result<(), RenderError> {
+    let fail = |err: String| RenderError::WritePng {
+        path: path.to_path_buf(),
+        err,
+    };
+    let band_rows = band_rows.unwrap_or_else(|| default_band_rows(width));
+    let mut file = AtomicFile::create(path).map_err(|e| fail(e.to_string()))?;
+    encode_bands(width, height, band_rows, band, file.writer(), progress).map_err(fail)?;
     file.commit().map_err(|e| fail(e.to_string()))
 }
 

@@ -110,6 +110,7 @@ pub fn validate(root: &Value, s: &Value, doc: &Value, at: &str) -> Result<(), St
                     "number" => doc.is_number(),
                     "integer" => doc.as_f64().is_some_and(|v| v.fract() == 0.0),
                     "null" => doc.is_null(),
+                    "boolean" => doc.is_boolean(),
                     t => panic!("{at}: type {t}"),
                 });
                 if !ok {
