@@ -14,7 +14,7 @@ use glam::DVec2;
 use serde_json::{Value, json};
 use tripaint::canvas::Canvas;
 use tripaint::color::Rgba;
-use tripaint::export::{pdf, svg};
+use tripaint::export::pdf;
 use tripaint::history::History;
 use tripaint::render::cpu::{self, RenderOptions};
 use tripaint::render::fidelity;
@@ -555,6 +555,11 @@ fn pdf_matches_render(tri: &Path, name: &str) {
     let canvas = history.current();
     check_pdf(std::fs::read(&out).unwrap(), canvas);
     if !pdftoppm_available() {
+        // CI installs poppler (.ci/run): there, a missing pdftoppm is a failure, not a pass.
+        assert!(
+            std::env::var("CI").is_err(),
+            "pdftoppm (Debian package poppler-utils) is not installed under CI=true"
+        );
         eprintln!(
             "notice: pdftoppm (Debian package poppler-utils) is not installed; the PDF's \
              structure was checked but it was not rendered"
@@ -594,6 +599,7 @@ fn pdf_matches_render(tri: &Path, name: &str) {
     eprintln!("{name}: poppler vs tripaint render: mean |diff| {mean:.3}/255, {report:?}");
     assert!(mean < 2.0, "mean difference {mean}/255");
     assert!(report.p99_far <= 8.0, "{report:?}");
+    assert!(report.far_within_3 >= 0.99, "{report:?}");
 }
 
 #[test]
@@ -607,60 +613,307 @@ fn pdf_export_on_a_translucent_background_is_composited_over_white() {
 }
 
 #[test]
-fn svg_export_is_one_flat_polygon_per_triangle() {
-    for tri in [hello(), translucent()] {
-        let dir = scratch("svg");
-        let out = dir.join("painting.svg");
-        ok(&["export", s(tri), "-o", s(&out)]);
-        let text = std::fs::read_to_string(&out).unwrap();
-        let history = load(tri);
-        let canvas = history.current();
-        let (w, h) = (canvas.width(), canvas.height());
-        assert!(text.starts_with("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<svg "));
-        assert!(text.ends_with("</svg>\n"));
-        assert!(text.contains(&format!(
-            r#"width="{w}" height="{h}" viewBox="0 0 {w} {h}">"#
-        )));
-        let opaque_bg = canvas.background().alpha() >= 1.0;
-        assert_eq!(text.contains("<rect "), opaque_bg);
-        let polygons: Vec<&str> = text
-            .lines()
-            .filter(|l| l.starts_with("<polygon "))
-            .collect();
-        let tris: Vec<_> = canvas
-            .triangulation()
-            .triangles()
-            .iter()
-            .filter(|t| svg::flat_color(t.c).to_rgba8()[3] > 0)
-            .collect();
-        assert_eq!(polygons.len(), tris.len());
-        for (line, t) in polygons.iter().zip(tris) {
-            let attr = |name: &str| {
-                let at = line
-                    .find(&format!(" {name}=\""))
-                    .map(|i| i + name.len() + 3)?;
-                Some(&line[at..at + line[at..].find('"').unwrap()])
-            };
-            let pts: Vec<f64> = attr("points")
-                .unwrap()
-                .split([' ', ','])
-                .map(|v| v.parse().unwrap())
-                .collect();
-            let want: Vec<f64> = t.p.iter().flat_map(|p| [p.x, p.y]).collect();
-            assert_eq!(pts, want, "{line}");
-            let c = svg::flat_color(t.c).to_rgba8();
-            let hex = format!("#{:02x}{:02x}{:02x}", c[0], c[1], c[2]);
-            assert_eq!(attr("fill"), Some(hex.as_str()), "{line}");
-            if c[3] == 255 {
-                assert_eq!(attr("stroke"), Some(hex.as_str()), "{line}");
-                assert_eq!(attr("fill-opacity"), None);
-            } else {
-                assert_eq!(attr("stroke"), None, "{line}");
-                let a: f64 = attr("fill-opacity").unwrap().parse().unwrap();
-                assert!((a - c[3] as f64 / 255.0).abs() < 1e-4, "{line}");
+fn pdf_export_of_overlapping_strokes() {
+    pdf_matches_render(overlapping(), "pdf-overlapping");
+}
+
+/// A view of the deep-zoom painting at 10^9 as a normal-sized page, through pdftoppm.
+#[test]
+fn pdf_export_of_a_deep_view() {
+    let dir = scratch("pdf-deep");
+    let out = dir.join("detail.pdf");
+    let view = View {
+        center: DVec2::new(500.0, 500.0),
+        zoom: 1e9,
+        width: 320,
+        height: 240,
+    };
+    let mut args = vec![
+        "export".to_string(),
+        s(deep_zoom()).into(),
+        "-o".into(),
+        s(&out).into(),
+    ];
+    args.extend(view_args(&view));
+    ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let text = String::from_utf8_lossy(&std::fs::read(&out).unwrap()).into_owned();
+    assert!(text.contains("/MediaBox [0 0 320 240]"), "{text}");
+    if !pdftoppm_available() {
+        assert!(
+            std::env::var("CI").is_err(),
+            "pdftoppm missing under CI=true"
+        );
+        return;
+    }
+    let status = Command::new("pdftoppm")
+        .args([
+            "-r",
+            "72",
+            "-png",
+            "-singlefile",
+            s(&out),
+            s(&dir.join("poppler")),
+        ])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let poppler = Image::read_png(&dir.join("poppler.png")).unwrap();
+    let history = load(deep_zoom());
+    let canvas = history.current();
+    let (mut cpu, view) = cpu_render(deep_zoom(), canvas, Some(view), &dir);
+    // The page is opaque: composite the render over the PDF's backdrop.
+    let b = pdf::backdrop(canvas.background()).to_rgba8().map(f64::from);
+    for p in &mut cpu.pixels {
+        let a = f64::from(p[3]) / 255.0;
+        for i in 0..3 {
+            p[i] = (f64::from(p[i]) * a + b[i] * (1.0 - a)).round() as u8;
+        }
+        p[3] = 255;
+    }
+    let near = near_hard_edge_mask(canvas.size(), &strokes(&history), &view, 2.0);
+    let report = fidelity::compare(&poppler, &cpu, &near);
+    eprintln!("pdf-deep: poppler vs tripaint render: {report:?}");
+    assert_meets_the_bar(&report);
+}
+
+/// A painting on an opaque background with hard, soft, translucent and overlapping strokes, so
+/// that many triangles carry colours a single gradient cannot fill.
+fn overlapping() -> &'static Path {
+    static PATH: OnceLock<PathBuf> = OnceLock::new();
+    PATH.get_or_init(|| {
+        let dir = scratch("overlapping");
+        let view = json!({"center": [200.0, 150.0], "zoom": 1.0, "width": 400, "height": 300});
+        let stroke = |kind: Value, color: [f64; 4], points: Value| {
+            let mut brush = kind;
+            brush["color"] = json!(color);
+            json!({"stroke": {"brush": brush, "view": view, "points": points}})
+        };
+        let script = json!({
+            "version": 1,
+            "canvas": {"width": 400.0, "height": 300.0, "background": [0.95, 0.93, 0.88, 1.0]},
+            "events": [
+                stroke(json!({"kind": "soft", "radius": 70.0, "hardness": 0.1}),
+                       [0.9, 0.2, 0.1, 0.8], json!([[40.0, 60.0], [200.0, 140.0], [360.0, 80.0]])),
+                stroke(json!({"kind": "hard", "radius": 28.0}),
+                       [0.1, 0.2, 0.9, 0.6], json!([[80.0, 260.0], [220.0, 120.0], [330.0, 240.0]])),
+                stroke(json!({"kind": "soft", "radius": 55.0, "hardness": 0.5}),
+                       [0.2, 0.8, 0.3, 1.0], json!([[120.0, 20.0], [160.0, 280.0]])),
+                stroke(json!({"kind": "soft", "radius": 90.0, "hardness": 0.0}),
+                       [0.5, 0.1, 0.6, 0.5], json!([[20.0, 200.0], [380.0, 170.0]])),
+                stroke(json!({"kind": "hard", "radius": 12.0}),
+                       [1.0, 0.95, 0.2, 1.0], json!([[300.0, 30.0], [290.0, 280.0]]))
+            ]
+        });
+        let path = dir.join("overlapping.json");
+        std::fs::write(&path, script.to_string()).unwrap();
+        let tri = dir.join("overlapping.tri");
+        ok(&["paint", s(&path), "-o", s(&tri)]);
+        tri
+    })
+}
+
+/// `examples/scripts/deep-zoom.json` painted: details at zoom 1 to 10^12 around (500, 500).
+fn deep_zoom() -> &'static Path {
+    static PATH: OnceLock<PathBuf> = OnceLock::new();
+    PATH.get_or_init(|| {
+        let tri = scratch("deep-zoom").join("deep-zoom.tri");
+        ok(&[
+            "paint",
+            s(&root().join("examples/scripts/deep-zoom.json")),
+            "-o",
+            s(&tri),
+        ]);
+        tri
+    })
+}
+
+/// The SVG at `path` rasterized by resvg at one pixel per user unit, as straight RGBA8.
+fn resvg_render(path: &Path) -> Image {
+    use resvg::{tiny_skia, usvg};
+    let data = std::fs::read(path).unwrap();
+    let tree = usvg::Tree::from_data(&data, &usvg::Options::default(), &Default::default())
+        .expect("resvg parses the SVG");
+    let size = tree.size().to_int_size();
+    let mut pixmap = tiny_skia::Pixmap::new(size.width(), size.height()).unwrap();
+    resvg::render(&tree, tiny_skia::Transform::default(), &mut pixmap.as_mut());
+    let bytes = pixmap.take_demultiplied();
+    Image {
+        width: size.width(),
+        height: size.height(),
+        pixels: bytes
+            .chunks_exact(4)
+            .map(|c| [c[0], c[1], c[2], c[3]])
+            .collect(),
+    }
+}
+
+/// `tripaint render` of `tri` through `view` (the whole canvas at 1:1 when `None`).
+fn cpu_render(tri: &Path, canvas: &Canvas, view: Option<View>, dir: &Path) -> (Image, View) {
+    let view = view.unwrap_or(View {
+        center: canvas.size() / 2.0,
+        zoom: 1.0,
+        width: canvas.width() as u32,
+        height: canvas.height() as u32,
+    });
+    let png = dir.join("cpu.png");
+    ok(&[
+        "render",
+        s(tri),
+        "-o",
+        s(&png),
+        "--view",
+        &format!("{},{},{}", view.center.x, view.center.y, view.zoom),
+        "--size",
+        &format!("{},{}", view.width, view.height),
+    ]);
+    (Image::read_png(&png).unwrap(), view)
+}
+
+fn view_args(view: &View) -> [String; 4] {
+    [
+        "--view".into(),
+        format!("{},{},{}", view.center.x, view.center.y, view.zoom),
+        "--size".into(),
+        format!("{},{}", view.width, view.height),
+    ]
+}
+
+/// Exports `tri` as SVG (of `view`, or the whole canvas), rasterizes it with resvg and compares
+/// it with `tripaint render`: the issue's bar is at least 99% of the pixels away from hard edges
+/// within 3/255 and a 99th percentile of at most 8/255.
+fn svg_matches_render(tri: &Path, name: &str, view: Option<View>) -> fidelity::FidelityReport {
+    let dir = scratch(name);
+    let out = dir.join("painting.svg");
+    let mut args: Vec<String> = vec!["export".into(), s(tri).into(), "-o".into(), s(&out).into()];
+    if let Some(v) = &view {
+        args.extend(view_args(v));
+    }
+    ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let history = load(tri);
+    let canvas = history.current();
+    let svg = resvg_render(&out);
+    let (cpu, view) = cpu_render(tri, canvas, view, &dir);
+    assert_eq!((svg.width, svg.height), (cpu.width, cpu.height));
+    let near = near_hard_edge_mask(canvas.size(), &strokes(&history), &view, 2.0);
+    let report = fidelity::compare(&svg, &cpu, &near);
+    eprintln!(
+        "{name}: resvg vs tripaint render: {report:?}, {} bytes",
+        std::fs::metadata(&out).unwrap().len()
+    );
+    report
+}
+
+fn assert_meets_the_bar(report: &fidelity::FidelityReport) {
+    assert!(report.pixels_far_from_edges > 1000, "{report:?}");
+    assert!(report.far_within_3 >= 0.99, "{report:?}");
+    assert!(report.p99_far <= 8.0, "{report:?}");
+}
+
+#[test]
+fn svg_export_looks_like_the_render() {
+    for (tri, name) in [(hello(), "svg-hello"), (overlapping(), "svg-overlapping")] {
+        assert_meets_the_bar(&svg_matches_render(tri, name, None));
+    }
+}
+
+#[test]
+fn svg_export_of_a_deep_view_looks_like_the_render() {
+    let view = View {
+        center: DVec2::new(500.0, 500.0),
+        zoom: 1e9,
+        width: 320,
+        height: 240,
+    };
+    let report = svg_matches_render(deep_zoom(), "svg-deep", Some(view));
+    assert_meets_the_bar(&report);
+    // Coordinates relative to the view: short numbers, never 500.000000001-style ones.
+    let text = std::fs::read_to_string(scratch_file("svg-deep", "painting.svg")).unwrap();
+    assert!(text.contains(r#"viewBox="0 0 320 240""#));
+    assert!(
+        !text.contains("500.0000"),
+        "coordinates are not relative to the view"
+    );
+}
+
+fn scratch_file(name: &str, file: &str) -> PathBuf {
+    std::env::temp_dir()
+        .join(format!("tripaint-export-{}-{name}", std::process::id()))
+        .join(file)
+}
+
+#[test]
+fn svg_is_well_formed_and_shares_its_gradients() {
+    let dir = scratch("svg-structure");
+    let out = dir.join("painting.svg");
+    ok(&["export", s(overlapping()), "-o", s(&out)]);
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.starts_with("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<svg "));
+    assert!(text.ends_with("</svg>\n"));
+    assert!(text.contains(r#"width="400" height="300" viewBox="0 0 400 300">"#));
+    let shared = text.matches(r#"<linearGradient id="s"#).count();
+    let placed: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with(r#"<linearGradient id="g"#))
+        .collect();
+    let referring = placed.iter().filter(|l| l.contains("xlink:href")).count();
+    assert!(
+        shared > 0 && referring > 2 * shared,
+        "{shared} shared, {referring} referring"
+    );
+    // Every reference resolves to a shared stop list; every other gradient has its own stops.
+    for line in &placed {
+        match line.find("xlink:href=\"#s") {
+            Some(at) => {
+                let at = at + 13;
+                let id = &line[at..at + line[at..].find('"').unwrap()];
+                let def = format!(r#"<linearGradient id="{id}" gradientUnits="userSpaceOnUse">"#);
+                assert!(text.contains(&def), "{line}");
             }
+            None => assert!(
+                line.contains("<stop ") && line.contains("userSpaceOnUse"),
+                "{line}"
+            ),
         }
     }
+    let (underlay, cover) = text.split_once(r#"<g class="cover">"#).unwrap();
+    let polygons = |t: &str| -> Vec<String> {
+        t.lines()
+            .filter(|l| l.starts_with("<polygon "))
+            .map(String::from)
+            .collect()
+    };
+    let (under, over) = (polygons(underlay), polygons(cover));
+    let tris = load(overlapping()).current().stats().triangles;
+    assert!(
+        under.len() >= tris,
+        "{} polygons for {tris} triangles",
+        under.len()
+    );
+    // Opaque background: every polygon is opaque, stroked with its own paint in the underlay
+    // and drawn again unstroked in the cover.
+    assert_eq!(under.len(), over.len());
+    for (line, again) in under.iter().zip(&over) {
+        let fill = &line[line.find(" fill=\"").unwrap() + 7..];
+        let fill = &fill[..fill.find('"').unwrap()];
+        assert!(line.contains(&format!(r#" stroke="{fill}""#)), "{line}");
+        assert_eq!(again, &line.replace(&format!(r#" stroke="{fill}""#), ""));
+    }
+    // A view of a JSON mesh is refused.
+    let out = tripaint(&[
+        "export",
+        s(overlapping()),
+        "-o",
+        s(&dir.join("m.json")),
+        "--view",
+        "1,1,1",
+        "--size",
+        "9,9",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains(".svg and .pdf"));
+    let svg = dir.join("v.svg");
+    let out = tripaint(&["export", s(overlapping()), "-o", s(&svg), "--view", "1,1,1"]);
+    assert_eq!(out.status.code(), Some(2), "--view without --size");
 }
 
 #[test]

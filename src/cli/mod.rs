@@ -68,11 +68,12 @@ enum Command {
         #[arg(long, value_name = "ID")]
         at: Option<SnapshotId>,
     },
-    /// Export a snapshot: mesh JSON (.json), Gouraud-shaded PDF (.pdf) or flat-shaded SVG
+    /// Export a snapshot: mesh JSON (.json), Gouraud-shaded PDF (.pdf) or SVG with gradients
     /// (.svg), chosen by the output's extension.
     #[command(after_long_help = "Examples:\n  \
-        tripaint export hello.tri -o hello.pdf\n  \
-        tripaint export hello.tri -o mesh.json --at 2")]
+        tripaint export hello.tri -o hello.svg\n  \
+        tripaint export hello.tri -o mesh.json --at 2\n  \
+        tripaint export deep.tri -o detail.pdf --view 500,500,1e9 --size 800,600")]
     Export {
         /// The painting (.tri).
         file: PathBuf,
@@ -82,6 +83,13 @@ enum Command {
         /// Snapshot id (default: the current one).
         #[arg(long, value_name = "ID")]
         at: Option<SnapshotId>,
+        /// SVG and PDF: export only what this view shows, CX,CY,ZOOM (with --size); the page
+        /// is then one unit per view pixel, its coordinates relative to the view.
+        #[arg(long, value_parser = parse_view, allow_hyphen_values = true, requires = "size")]
+        view: Option<(f64, f64, f64)>,
+        /// With --view: the page size, W,H view pixels.
+        #[arg(long, value_parser = parse_size, allow_hyphen_values = true, requires = "view")]
+        size: Option<(u32, u32)>,
     },
     /// Compare two versions of a painting (two files, or one file at two snapshots).
     Diff(diff::DiffArgs),
@@ -215,7 +223,23 @@ fn run(command: Command) -> Result<()> {
             wireframe,
             at,
         } => render(&file, &output, view, size, wireframe, at),
-        Command::Export { file, output, at } => export(&file, &output, at),
+        Command::Export {
+            file,
+            output,
+            at,
+            view,
+            size,
+        } => {
+            let view = view
+                .zip(size)
+                .map(|((cx, cy, zoom), (width, height))| View {
+                    center: DVec2::new(cx, cy),
+                    zoom,
+                    width,
+                    height,
+                });
+            export(&file, &output, at, view)
+        }
         Command::Diff(args) => diff::run(args, load),
         Command::Stats { file, json, at } => stats(&file, json, at),
         Command::Check { file, at, all } => check(&file, at, all),
@@ -442,7 +466,7 @@ fn render(
     Ok(result?)
 }
 
-fn export(file: &Path, output: &Path, at: Option<SnapshotId>) -> Result<()> {
+fn export(file: &Path, output: &Path, at: Option<SnapshotId>, view: Option<View>) -> Result<()> {
     use tripaint::export::{ExportError, Format};
     let format = Format::from_path(output).ok_or_else(|| ExportError::UnknownFormat {
         path: output.to_path_buf(),
@@ -451,7 +475,7 @@ fn export(file: &Path, output: &Path, at: Option<SnapshotId>) -> Result<()> {
     let canvas = snapshot(history, at)?;
     interrupt::clean_on_interrupt(output);
     let bar = progress(canvas.stats().triangles, "exporting");
-    let result = tripaint::export::export(canvas, output, format, |done, total| {
+    let result = tripaint::export::export_view(canvas, output, format, view, |done, total| {
         bar.set_length(total);
         bar.set_position(done);
     });

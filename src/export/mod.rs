@@ -5,8 +5,10 @@
 //! * [`pdf`]: a one-page PDF whose page is the canvas, filled with a single free-form
 //!   Gouraud-shaded triangle mesh (shading type 4): the exact colour field of the painting, as
 //!   vector data any PDF viewer draws.
-//! * [`svg`]: flat-shaded triangles, one `<polygon>` each (an approximation wherever a
-//!   triangle carries a gradient; see the module for why and how).
+//! * [`svg`]: each triangle as flat colours and linear gradients that reproduce its colour field
+//!   within 1/255 (see the module for how).
+//! * [`frame`]: the page of the vector exports: the whole canvas or a view of it
+//!   (`--view CX,CY,ZOOM --size W,H`), with the triangles clipped to it.
 //! * [`png`]: the CPU renderer's image, rendered in bands and streamed into the PNG encoder, so
 //!   a very large image never has to fit in memory.
 //!
@@ -14,6 +16,7 @@
 //! time, and is renamed over the target only once it is complete and synced, so a failure never
 //! leaves a half-written file behind and the memory used does not grow with the output.
 
+pub mod frame;
 pub mod json;
 pub mod pdf;
 pub mod png;
@@ -24,6 +27,7 @@ use std::path::{Path, PathBuf};
 
 use crate::canvas::Canvas;
 pub(crate) use crate::io::atomic::AtomicFile;
+use crate::stroke::View;
 
 /// The formats `tripaint export` writes, chosen by the output file's extension.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -55,6 +59,12 @@ pub enum ExportError {
         format_hint(path)
     )]
     UnknownFormat { path: PathBuf },
+    #[error(
+        "{}: the mesh export (.json) is always the whole canvas; --view and --size apply to \
+         .svg and .pdf",
+        path.display()
+    )]
+    ViewOfMesh { path: PathBuf },
     #[error("cannot write {}: {source}", path.display())]
     Io {
         path: PathBuf,
@@ -84,6 +94,24 @@ pub fn export(
     format: Format,
     progress: impl FnMut(u64, u64),
 ) -> Result<(), ExportError> {
+    export_view(canvas, path, format, None, progress)
+}
+
+/// [`export`] of what `view` shows (SVG and PDF; the JSON mesh is always the whole canvas and
+/// refuses a view).
+pub fn export_view(
+    canvas: &Canvas,
+    path: &Path,
+    format: Format,
+    view: Option<View>,
+    progress: impl FnMut(u64, u64),
+) -> Result<(), ExportError> {
+    if view.is_some() && format == Format::Json {
+        return Err(ExportError::ViewOfMesh {
+            path: path.to_path_buf(),
+        });
+    }
+    let frame = view.map_or_else(|| frame::Frame::whole(canvas), frame::Frame::of_view);
     let io = |source| ExportError::Io {
         path: path.to_path_buf(),
         source,
@@ -92,8 +120,8 @@ pub fn export(
     let w = file.writer();
     match format {
         Format::Json => json::write(canvas, w, progress),
-        Format::Pdf => pdf::write(canvas, w, progress),
-        Format::Svg => svg::write(canvas, w, progress),
+        Format::Pdf => pdf::write_frame(canvas, &frame, w, progress),
+        Format::Svg => svg::write_frame(canvas, &frame, w, progress),
     }
     .map_err(io)?;
     file.commit().map_err(io)

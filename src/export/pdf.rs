@@ -1,7 +1,9 @@
 //! The painting as a one-page PDF (`tripaint export FILE.tri -o OUT.pdf`).
 //!
-//! The page is the canvas: `width x height` points (one canvas unit is one PDF point, 1/72 in),
-//! with the canvas's y-down coordinates flipped into PDF's y-up page space by the content
+//! The page is the [`Frame`]: the canvas, `width x height` points (one canvas unit is one PDF
+//! point, 1/72 in), or a view (`--view`, `--size`), one point per view pixel, its triangles
+//! clipped to the page and their coordinates relative to the view, so that a detail painted at
+//! zoom 10^9 keeps its precision in the 32-bit mesh. The document's y-down coordinates are flipped into PDF's y-up page space by the content
 //! stream's `cm`. A canvas wider or taller than 14400 units, the page-size limit of Acrobat and
 //! PDF 1.6's implementation notes, is scaled down uniformly so its longer side is 14400 points.
 //!
@@ -28,10 +30,12 @@
 
 use std::io::{self, Write};
 
-use crate::canvas::Canvas;
-use crate::color::Rgba;
+use glam::DVec2;
 
 use super::Counting;
+use super::frame::{Frame, pieces};
+use crate::canvas::Canvas;
+use crate::color::Rgba;
 
 /// Longest page side written, in points.
 pub const MAX_PAGE_SIDE: f64 = 14400.0;
@@ -59,21 +63,42 @@ fn num(v: f64) -> String {
     if v == 0.0 { "0".into() } else { format!("{v}") }
 }
 
-/// Writes the one-page PDF of `canvas`. `progress(done, total)` counts triangles.
-pub fn write(canvas: &Canvas, w: impl Write, mut progress: impl FnMut(u64, u64)) -> io::Result<()> {
+/// `c` (premultiplied, in `[0, 1]`) composited over the opaque `backdrop`, as RGB.
+fn flatten_premultiplied(p: [f64; 4], backdrop: Rgba) -> [f64; 3] {
+    let a = p[3].clamp(0.0, 1.0);
+    std::array::from_fn(|i| (p[i] + (1.0 - a) * backdrop.0[i] as f64).clamp(0.0, 1.0))
+}
+
+/// Writes the one-page PDF of the whole `canvas`. `progress(done, total)` counts triangles.
+pub fn write(canvas: &Canvas, w: impl Write, progress: impl FnMut(u64, u64)) -> io::Result<()> {
+    write_frame(canvas, &Frame::whole(canvas), w, progress)
+}
+
+/// Writes the one-page PDF of what `frame` shows of `canvas`: the page is the frame, one point
+/// per document unit (scaled down to [`MAX_PAGE_SIDE`] if larger). Triangles are clipped to
+/// the frame and the clipped polygons fanned into triangles, their new corners coloured by the
+/// triangle's field, so the mesh is still the exact colour field.
+pub fn write_frame(
+    canvas: &Canvas,
+    frame: &Frame,
+    w: impl Write,
+    mut progress: impl FnMut(u64, u64),
+) -> io::Result<()> {
     let mut w = Counting { inner: w, count: 0 };
     let mut offsets = Vec::new();
-    let (width, height) = (canvas.width(), canvas.height());
+    let (width, height) = (frame.width, frame.height);
     let scale = (MAX_PAGE_SIDE / width.max(height)).min(1.0);
     let (pw, ph) = (width * scale, height * scale);
     let tris = canvas.triangulation().triangles();
     let backdrop = backdrop(canvas.background());
 
-    // The mesh's bounding box, the Decode range: the canvas rectangle, widened for safety should
-    // any point lie outside it.
+    // The mesh's size and bounding box (the Decode range): the page, widened should any corner
+    // lie outside it.
     let (mut x0, mut y0, mut x1, mut y1) = (0.0f64, 0.0f64, width, height);
-    for t in tris {
-        for p in t.p {
+    let mut count = 0u64;
+    for piece in pieces(tris, frame) {
+        count += piece.poly.len() as u64 - 2;
+        for p in &piece.poly {
             (x0, y0, x1, y1) = (x0.min(p.x), y0.min(p.y), x1.max(p.x), y1.max(p.y));
         }
     }
@@ -94,27 +119,7 @@ pub fn write(canvas: &Canvas, w: impl Write, mut progress: impl FnMut(u64, u64))
             num(ph)
         ),
     )?;
-    let mut content = String::from("q\n");
-    if canvas.background().alpha() >= 1.0 {
-        let [r, g, b] = flatten(canvas.background(), backdrop);
-        content += &format!(
-            "{} {} {} rg 0 0 {} {} re f\n",
-            num(r),
-            num(g),
-            num(b),
-            num(pw),
-            num(ph)
-        );
-    }
-    if !tris.is_empty() {
-        content += &format!(
-            "{} 0 0 {} 0 {} cm\n/Sh0 sh\n",
-            num(scale),
-            num(-scale),
-            num(ph)
-        );
-    }
-    content += "Q\n";
+    let content = page_content(canvas, frame, scale, count > 0);
     obj(
         &mut w,
         &format!(
@@ -124,7 +129,7 @@ pub fn write(canvas: &Canvas, w: impl Write, mut progress: impl FnMut(u64, u64))
     )?;
 
     // The shading, streamed.
-    let length = tris.len() as u64 * BYTES_PER_TRIANGLE;
+    let length = count * BYTES_PER_TRIANGLE;
     offsets.push(w.count);
     write!(
         w,
@@ -144,18 +149,23 @@ pub fn write(canvas: &Canvas, w: impl Write, mut progress: impl FnMut(u64, u64))
     };
     let total = tris.len() as u64;
     let mut buf = [0u8; BYTES_PER_TRIANGLE as usize];
-    for (i, t) in tris.iter().enumerate() {
-        for k in 0..3 {
-            let v = &mut buf[k * 15..(k + 1) * 15];
-            v[0] = 0; // Flag 0: every triangle is given by its own three vertices.
-            v[1..5].copy_from_slice(&quantize(t.p[k].x, x0, x1).to_be_bytes());
-            v[5..9].copy_from_slice(&quantize(t.p[k].y, y0, y1).to_be_bytes());
-            for (j, c) in flatten(t.c[k], backdrop).into_iter().enumerate() {
-                let c = (c * 65535.0).round() as u16;
-                v[9 + 2 * j..11 + 2 * j].copy_from_slice(&c.to_be_bytes());
+    for (i, piece) in pieces(tris, frame).enumerate() {
+        // A fan from the first corner: the polygon is convex.
+        for k in 1..piece.poly.len() - 1 {
+            let corners = [piece.poly[0], piece.poly[k], piece.poly[k + 1]];
+            for (j, p) in corners.iter().enumerate() {
+                let v = &mut buf[j * 15..(j + 1) * 15];
+                v[0] = 0; // Flag 0: every triangle is given by its own three vertices.
+                v[1..5].copy_from_slice(&quantize(p.x, x0, x1).to_be_bytes());
+                v[5..9].copy_from_slice(&quantize(p.y, y0, y1).to_be_bytes());
+                let rgb = flatten_premultiplied(piece.field.at(*p), backdrop);
+                for (c, channel) in rgb.into_iter().enumerate() {
+                    let c16 = (channel * 65535.0).round() as u16;
+                    v[9 + 2 * c..11 + 2 * c].copy_from_slice(&c16.to_be_bytes());
+                }
             }
+            w.write_all(&buf)?;
         }
-        w.write_all(&buf)?;
         if i % 4096 == 4095 {
             progress(i as u64 + 1, total);
         }
@@ -182,6 +192,45 @@ pub fn write(canvas: &Canvas, w: impl Write, mut progress: impl FnMut(u64, u64))
     w.flush()?;
     progress(total, total);
     Ok(())
+}
+
+/// The page's content stream: the background over the canvas's part of the page (when it is
+/// opaque), then the mesh, in document coordinates flipped to PDF's y-up page.
+fn page_content(canvas: &Canvas, frame: &Frame, scale: f64, mesh: bool) -> String {
+    let (pw, ph) = (frame.width * scale, frame.height * scale);
+    let mut content = String::from("q\n");
+    if canvas.background().alpha() >= 1.0 {
+        let [r, g, b] = flatten(canvas.background(), backdrop(canvas.background()));
+        let lo = frame.to_doc(DVec2::ZERO).max(DVec2::ZERO) * scale;
+        let hi = frame
+            .to_doc(canvas.size())
+            .min(DVec2::new(frame.width, frame.height))
+            * scale;
+        if lo.x < hi.x && lo.y < hi.y {
+            content += &format!(
+                "{} {} {} rg {} {} {} {} re f\n",
+                num(r),
+                num(g),
+                num(b),
+                num(lo.x),
+                num(ph - hi.y),
+                num(hi.x - lo.x),
+                num(hi.y - lo.y)
+            );
+        }
+    }
+    if mesh {
+        content += &format!(
+            "0 0 {} {} re W n\n{} 0 0 {} 0 {} cm\n/Sh0 sh\n",
+            num(pw),
+            num(ph),
+            num(scale),
+            num(-scale),
+            num(ph)
+        );
+    }
+    content += "Q\n";
+    content
 }
 
 #[cfg(test)]
@@ -224,6 +273,7 @@ mod tests {
         let text = String::from_utf8_lossy(&out);
         assert!(text.contains("/MediaBox [0 0 200 100]"), "{text}");
         assert!(text.contains("1 0 0 -1 0 100 cm"), "{text}");
+        assert!(text.contains("1 1 1 rg 0 0 200 100 re f"), "{text}");
         let n = canvas.stats().triangles as u64;
         assert!(text.contains(&format!("/Length {} >>", n * BYTES_PER_TRIANGLE)));
     }
