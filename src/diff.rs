@@ -11,7 +11,7 @@
 //! different points. Such a point is reported as what it is: the old one removed and the new
 //! one added. The boundary edges and colour arcs hanging on that id name other geometry too, so
 //! they are reported as removed and added as well, even where their ids compare equal
-//! ([`split_reused_ids`]). Every list is sorted, so the fast and the naive diff agree exactly.
+//! (`split_reused_ids`). Every list is sorted, so the fast and the naive diff agree exactly.
 
 use crate::canvas::dense::DiffItem as MapItem;
 use crate::canvas::edge_set::DiffItem as SetItem;

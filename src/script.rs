@@ -977,7 +977,7 @@ mod tests {
                "points": [[300.0"#,
         ));
         assert!(
-            e.starts_with("events[1].stroke.view: zoom 100000000000000000000 is outside"),
+            e.starts_with("events[1].stroke.view: zoom 1e20 is outside"),
             "{e}"
         );
         let e = err(&edited(r#"{"undo": 1}"#, r#"{"undo": 0}"#));

@@ -1,9 +1,11 @@
 //! `tripaint export` (JSON, PDF, SVG) and the streamed PNG of `tripaint render`, end to end
 //! through the binary.
 //!
-//! The PDF is also rendered with poppler's `pdftoppm` when it is installed (`.ci/run` installs
-//! it) and compared with `tripaint render`; without it only the file's structure and the mesh
-//! stream's contents are checked, and a notice says so.
+//! The SVG is rasterized with the `resvg` crate and the PDF with poppler's `pdftoppm`, and both
+//! are compared with `tripaint render` of the same snapshot and view: at least 99% of the pixels
+//! away from hard edges within 3/255, a 99th percentile of at most 8/255. `.ci/run` installs
+//! pdftoppm; without it (outside CI) only the PDF's structure and mesh stream are checked and a
+//! notice says so, and under `CI=true` its absence is a failure.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -512,7 +514,7 @@ fn check_pdf(bytes: Vec<u8>, canvas: &Canvas) {
 
 /// `tripaint render` of the whole canvas at 1:1 (one pixel per canvas unit), composited over
 /// the PDF's backdrop, as RGB.
-fn render_flat(tri: &Path, canvas: &Canvas, dir: &Path) -> Image {
+fn render_flat(tri: &Path, canvas: &Canvas, dir: &Path, zoom: f64) -> Image {
     let (w, h) = (canvas.width(), canvas.height());
     let png = dir.join("render.png");
     ok(&[
@@ -521,9 +523,9 @@ fn render_flat(tri: &Path, canvas: &Canvas, dir: &Path) -> Image {
         "-o",
         s(&png),
         "--view",
-        &format!("{},{},1", w / 2.0, h / 2.0),
+        &format!("{},{},{zoom}", w / 2.0, h / 2.0),
         "--size",
-        &format!("{w},{h}"),
+        &format!("{},{}", (w * zoom).round(), (h * zoom).round()),
     ]);
     let mut img = Image::read_png(&png).unwrap();
     let b = pdf::backdrop(canvas.background())
@@ -546,8 +548,9 @@ fn pdftoppm_available() -> bool {
         .is_ok_and(|o| o.status.success() || !o.stderr.is_empty())
 }
 
-/// Exports `tri` as PDF, checks its structure and, with poppler, that it looks like the render.
-fn pdf_matches_render(tri: &Path, name: &str) {
+/// Exports `tri` as PDF, checks its structure and, with poppler at `dpi`, that it looks like the
+/// render at the same scale.
+fn pdf_matches_render(tri: &Path, name: &str, dpi: u32) {
     let dir = scratch(name);
     let out = dir.join("painting.pdf");
     ok(&["export", s(tri), "-o", s(&out)]);
@@ -567,23 +570,18 @@ fn pdf_matches_render(tri: &Path, name: &str) {
         return;
     }
     let status = Command::new("pdftoppm")
-        .args([
-            "-r",
-            "72",
-            "-png",
-            "-singlefile",
-            s(&out),
-            s(&dir.join("poppler")),
-        ])
+        .args(["-r", &dpi.to_string(), "-png", "-singlefile"])
+        .args([s(&out), s(&dir.join("poppler"))])
         .status()
         .unwrap();
     assert!(status.success());
     let poppler = Image::read_png(&dir.join("poppler.png")).unwrap();
-    let ours = render_flat(tri, canvas, &dir);
+    let zoom = f64::from(dpi) / 72.0;
+    let ours = render_flat(tri, canvas, &dir, zoom);
     assert_eq!((poppler.width, poppler.height), (ours.width, ours.height));
     let view = View {
         center: canvas.size() / 2.0,
-        zoom: 1.0,
+        zoom,
         width: ours.width,
         height: ours.height,
     };
@@ -602,19 +600,25 @@ fn pdf_matches_render(tri: &Path, name: &str) {
     assert!(report.far_within_3 >= 0.99, "{report:?}");
 }
 
+/// The resolution the whole-canvas PDFs are checked at: two pixels per point. At one pixel per
+/// point poppler's Gouraud fill (it splits a triangle until the colours of the parts differ by
+/// less than 3/256, at most 6 levels deep) leaves the overlapping strokes at 98.3% within
+/// 3/255, below the bar; at 144 dpi every painting here is above 99.7%.
+const PDF_DPI: u32 = 144;
+
 #[test]
 fn pdf_export_on_an_opaque_background() {
-    pdf_matches_render(hello(), "pdf-hello");
+    pdf_matches_render(hello(), "pdf-hello", PDF_DPI);
 }
 
 #[test]
 fn pdf_export_on_a_translucent_background_is_composited_over_white() {
-    pdf_matches_render(translucent(), "pdf-translucent");
+    pdf_matches_render(translucent(), "pdf-translucent", PDF_DPI);
 }
 
 #[test]
 fn pdf_export_of_overlapping_strokes() {
-    pdf_matches_render(overlapping(), "pdf-overlapping");
+    pdf_matches_render(overlapping(), "pdf-overlapping", PDF_DPI);
 }
 
 /// A view of the deep-zoom painting at 10^9 as a normal-sized page, through pdftoppm.

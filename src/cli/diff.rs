@@ -65,7 +65,8 @@ enum Mode {
     Difference,
 }
 
-pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<&'static History>) -> Result<()> {
+/// `--mode` and `--opacity` checked: they, `--view` and `--size` only go with `--image`.
+fn picture_options(args: &DiffArgs) -> Result<(Mode, f32)> {
     if args.image.is_none() {
         let given = [
             ("--mode", args.mode.is_some()),
@@ -84,6 +85,11 @@ pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<&'static History>) -> 
         Some(o) => o,
         None => 0.5,
     };
+    Ok((mode, opacity))
+}
+
+pub fn run(args: DiffArgs, load: impl Fn(&Path) -> Result<&'static History>) -> Result<()> {
+    let (mode, opacity) = picture_options(&args)?;
     let same_file = args.a == args.b;
     let ha = load(&args.a)?;
     let hb = if same_file { ha } else { load(&args.b)? };
@@ -246,6 +252,7 @@ fn write_picture(
         combine(&ra, &rb, mode, opacity)
     };
     let out_width = if mode == Mode::SideBySide { w * 2 } else { w };
+    super::interrupt::clean_on_interrupt(path);
     let bar = super::progress(h as usize, "drawing");
     let result = png::save_bands(path, (out_width, h), None, band, |done, _| {
         bar.set_position(u64::from(done));

@@ -142,6 +142,39 @@ pub fn write_frame(
         num(y1)
     )?;
     let start = w.count;
+    write_mesh(
+        &mut w,
+        tris,
+        frame,
+        backdrop,
+        [x0, y0, x1, y1],
+        &mut progress,
+    )?;
+    debug_assert_eq!(w.count - start, length);
+    w.write_all(b"\nendstream\nendobj\n")?;
+    offsets.push(w.count);
+    write!(
+        w,
+        "6 0 obj\n<< /Producer (tripaint {}) >>\nendobj\n",
+        env!("CARGO_PKG_VERSION")
+    )?;
+
+    write_trailer(&mut w, &offsets)?;
+    w.flush()?;
+    progress(tris.len() as u64, tris.len() as u64);
+    Ok(())
+}
+
+/// The mesh stream's triangles: each piece fanned from its first corner (pieces are convex),
+/// every vertex `flag x y r g b` with the coordinates quantized onto `bbox` (`[x0, y0, x1, y1]`).
+fn write_mesh<W: Write>(
+    w: &mut Counting<W>,
+    tris: &[crate::render::RenderTri],
+    frame: &Frame,
+    backdrop: Rgba,
+    [x0, y0, x1, y1]: [f64; 4],
+    progress: &mut impl FnMut(u64, u64),
+) -> io::Result<()> {
     let quantize = |v: f64, lo: f64, hi: f64| -> u32 {
         (((v - lo) / (hi - lo)) * u32::MAX as f64)
             .round()
@@ -150,7 +183,6 @@ pub fn write_frame(
     let total = tris.len() as u64;
     let mut buf = [0u8; BYTES_PER_TRIANGLE as usize];
     for (i, piece) in pieces(tris, frame).enumerate() {
-        // A fan from the first corner: the polygon is convex.
         for k in 1..piece.poly.len() - 1 {
             let corners = [piece.poly[0], piece.poly[k], piece.poly[k + 1]];
             for (j, p) in corners.iter().enumerate() {
@@ -170,18 +202,14 @@ pub fn write_frame(
             progress(i as u64 + 1, total);
         }
     }
-    debug_assert_eq!(w.count - start, length);
-    w.write_all(b"\nendstream\nendobj\n")?;
-    offsets.push(w.count);
-    write!(
-        w,
-        "6 0 obj\n<< /Producer (tripaint {}) >>\nendobj\n",
-        env!("CARGO_PKG_VERSION")
-    )?;
+    Ok(())
+}
 
+/// The cross-reference table of the objects at `offsets`, and the trailer.
+fn write_trailer<W: Write>(w: &mut Counting<W>, offsets: &[u64]) -> io::Result<()> {
     let xref = w.count;
     write!(w, "xref\n0 {}\n0000000000 65535 f \n", offsets.len() + 1)?;
-    for off in &offsets {
+    for off in offsets {
         writeln!(w, "{off:010} 00000 n ")?;
     }
     write!(
@@ -189,8 +217,6 @@ pub fn write_frame(
         "trailer\n<< /Size {} /Root 1 0 R /Info 6 0 R >>\nstartxref\n{xref}\n%%EOF\n",
         offsets.len() + 1
     )?;
-    w.flush()?;
-    progress(total, total);
     Ok(())
 }
 

@@ -69,6 +69,10 @@ pub const MAX_STRIPS: usize = 512;
 /// How far a gradient may reach past the colours of its polygon, in lengths of that polygon's
 /// colour range, when the colour line stays within the colour cube longer.
 const LINE_REACH: f64 = 8.0;
+/// How far straight interpolation between stops may stray from the premultiplied line: half
+/// the tolerance, so that with the strips' error and the stops' 8-bit rounding a colour stays
+/// within 2/255 of the exact one before the renderer's own rounding.
+const STOP_TOLERANCE: f64 = TOLERANCE / 2.0;
 /// Deepest bisection of a gradient's stops (at most `2^MAX_STOP_DEPTH + 1` stops).
 const MAX_STOP_DEPTH: u32 = 6;
 
@@ -239,7 +243,7 @@ fn colour_line(qa: [f64; 4], qb: [f64; 4]) -> (f64, f64) {
 }
 
 /// Stops from premultiplied `qa` (offset 0) to `qb` (offset 1) along which straight
-/// interpolation stays within [`TOLERANCE`] of the premultiplied line.
+/// interpolation stays within [`STOP_TOLERANCE`] of the premultiplied line.
 fn stops(qa: [f64; 4], qb: [f64; 4]) -> Vec<(f64, [u8; 4])> {
     let at = |t: f64| -> [f64; 4] { std::array::from_fn(|i| qa[i] + (qb[i] - qa[i]) * t) };
     let mut offsets = vec![0.0];
@@ -278,7 +282,7 @@ fn bisect(at: &impl Fn(f64) -> [f64; 4], t0: f64, t1: f64, depth: u32, out: &mut
             } else {
                 s * (s0[3] + (s1[3] - s0[3]) * u)
             };
-            (drawn - if i == 3 { a } else { exact[i] }).abs() <= TOLERANCE
+            (drawn - if i == 3 { a } else { exact[i] }).abs() <= STOP_TOLERANCE
         })
     });
     if within || depth >= MAX_STOP_DEPTH || at(t0)[3] <= 0.0 || at(t1)[3] <= 0.0 {
