@@ -4,15 +4,16 @@
 //!
 //! ```text
 //! color, stroke -> vectorize -> canvas (composite, check, delta) -> history -> diff, render,
-//!   io, script -> export
+//!   io, script -> export -> gpu
 //! ```
 //!
-//! The model (everything but `render`) has no GPU or UI types, so it builds, tests and
-//! benchmarks without a window.
+//! The model (everything but `render` and `gpu`) has no GPU or UI types, so it builds, tests
+//! and benchmarks without a window; `gpu` reads snapshots through the model's chunk API.
 pub mod canvas;
 pub mod color;
 pub mod diff;
 pub mod export;
+pub mod gpu;
 pub mod history;
 pub mod io;
 pub mod render;

@@ -512,6 +512,153 @@ fn diff_levels<'a, K: DenseKey, T: PartialEq>(
     }
 }
 
+/// One subtree of a [`Dense`] map (see [`Dense::each_subtree`]): a node and every entry below
+/// it, held by a strong reference. Its [`id`](Subtree::id) is the node's address, which two
+/// versions of the map that share the node have in common; since the handle keeps the node
+/// alive, no other node can take that address while the handle lives.
+pub struct Subtree<T> {
+    node: Child<T>,
+    /// The node's height (0: a leaf).
+    level: u32,
+}
+
+impl<T> Clone for Subtree<T> {
+    fn clone(&self) -> Self {
+        Subtree {
+            node: self.node.clone(),
+            level: self.level,
+        }
+    }
+}
+
+/// A borrowed [`Subtree`], as [`Dense::each_subtree`] hands them out: no reference count is
+/// touched until [`SubtreeRef::to_owned`].
+#[derive(Clone, Copy)]
+pub struct SubtreeRef<'a, T> {
+    node: &'a Child<T>,
+    level: u32,
+}
+
+impl<'a, T> SubtreeRef<'a, T> {
+    /// The node's address: equal for two versions that share the node.
+    pub fn id(&self) -> usize {
+        match self.node {
+            Child::Leaf(l) => Arc::as_ptr(l) as *const () as usize,
+            Child::Branch(b) => Arc::as_ptr(b) as *const () as usize,
+        }
+    }
+
+    /// A handle that keeps the node alive.
+    pub fn to_owned(&self) -> Subtree<T> {
+        Subtree {
+            node: self.node.clone(),
+            level: self.level,
+        }
+    }
+
+    /// The subtree's values in key order.
+    pub fn values(&self) -> SubtreeValues<'a, T> {
+        let mut it = SubtreeValues {
+            stack: Vec::new(),
+            leaf: None,
+        };
+        match self.node {
+            Child::Leaf(l) => it.leaf = Some((&**l, 0)),
+            Child::Branch(b) => it.stack.push((&**b, 0)),
+        }
+        it
+    }
+}
+
+impl<T> Subtree<T> {
+    /// This handle borrowed.
+    pub fn as_ref(&self) -> SubtreeRef<'_, T> {
+        SubtreeRef {
+            node: &self.node,
+            level: self.level,
+        }
+    }
+
+    /// See [`SubtreeRef::id`].
+    pub fn id(&self) -> usize {
+        self.as_ref().id()
+    }
+
+    /// The subtree's values in key order.
+    pub fn values(&self) -> SubtreeValues<'_, T> {
+        self.as_ref().values()
+    }
+}
+
+/// The values of a subtree in key order.
+pub struct SubtreeValues<'a, T> {
+    /// Branches being walked: (children, next slot).
+    stack: Vec<(&'a Branch<T>, usize)>,
+    /// The leaf being walked: (slots, next slot).
+    leaf: Option<(&'a Leaf<T>, usize)>,
+}
+
+impl<'a, T> Iterator for SubtreeValues<'a, T> {
+    type Item = &'a T;
+
+    fn next(&mut self) -> Option<&'a T> {
+        loop {
+            if let Some((l, next)) = &mut self.leaf {
+                while *next < LEAF {
+                    let s = *next;
+                    *next += 1;
+                    if let Some(v) = &l[s] {
+                        return Some(v);
+                    }
+                }
+                self.leaf = None;
+            }
+            let (b, next) = self.stack.last_mut()?;
+            if *next == BRANCH {
+                self.stack.pop();
+                continue;
+            }
+            let s = *next;
+            *next += 1;
+            match &b[s] {
+                None => {}
+                Some(Child::Leaf(l)) => self.leaf = Some((&**l, 0)),
+                Some(Child::Branch(c)) => self.stack.push((&**c, 0)),
+            }
+        }
+    }
+}
+
+impl<K: DenseKey, T: Clone> Dense<K, T> {
+    /// Calls `f` with every subtree of height `level` (0: leaves, 1: branches of leaves, ...),
+    /// in key order; when the whole trie is lower than `level`, with its root alone. The
+    /// subtrees together hold every entry once, and two versions of the map that share a
+    /// subtree hand out the same node, so a cache keyed by [`SubtreeRef::id`] holds it once.
+    pub fn each_subtree<'a>(&'a self, level: u32, mut f: impl FnMut(SubtreeRef<'a, T>)) {
+        fn visit<'a, T>(
+            node: &'a Child<T>,
+            height: u32,
+            level: u32,
+            f: &mut impl FnMut(SubtreeRef<'a, T>),
+        ) {
+            match node {
+                Child::Branch(b) if height > level => {
+                    for c in b.iter().flatten() {
+                        visit(c, height - 1, level, f);
+                    }
+                }
+                _ => f(SubtreeRef {
+                    node,
+                    level: height,
+                }),
+            }
+        }
+        if let Some(root) = &self.root {
+            visit(root, self.depth, level, &mut f);
+        }
+    }
+}
+
 /// Lookups that reuse the last leaf (see [`Dense::cursor`]).
 pub struct Cursor<'a, K, T> {
     map: &'a Dense<K, T>,
@@ -807,5 +954,39 @@ mod tests {
         assert_eq!(a, Dense::new());
         assert_eq!(a.iter().next(), None);
         assert_eq!(a.last_key(), None);
+    }
+
+    #[test]
+    fn subtrees_hold_every_value_once_and_a_write_changes_only_its_own() {
+        let a: Dense<u64, u32> = (0..5000u64).map(|i| (i, i as u32)).collect();
+        for level in 0..4 {
+            let mut values = Vec::new();
+            let mut count = 0;
+            a.each_subtree(level, |t| {
+                count += 1;
+                values.extend(t.values().copied());
+            });
+            assert_eq!(values, (0..5000u32).collect::<Vec<_>>(), "level {level}");
+            // 16 keys a leaf, 16 children a branch; the trie of 5000 keys is 3 levels high.
+            let expected = [5000usize.div_ceil(16), 5000usize.div_ceil(256), 2, 1][level as usize];
+            assert_eq!(count, expected, "level {level}");
+        }
+        let mut b = a.clone();
+        b.insert(3000, 7);
+        let ids = |m: &Dense<u64, u32>| {
+            let mut v = Vec::new();
+            m.each_subtree(1, |t| v.push(t.id()));
+            v
+        };
+        let (ia, ib) = (ids(&a), ids(&b));
+        assert_eq!(ia.len(), ib.len());
+        let changed: Vec<usize> = (0..ia.len()).filter(|&i| ia[i] != ib[i]).collect();
+        assert_eq!(changed, vec![3000 / 256]);
+        // A handle keeps its node, and so its id, alive after every map holding it is gone.
+        let mut kept = Vec::new();
+        b.each_subtree(1, |t| kept.push(t.to_owned()));
+        drop(b);
+        assert_eq!(kept[3000 / 256].values().nth(3000 % 256), Some(&7));
+        assert_eq!(kept[3000 / 256].id(), ib[3000 / 256]);
     }
 }

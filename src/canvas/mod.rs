@@ -46,7 +46,9 @@ pub use edge_set::EdgeSet;
 use mesh::Mesh;
 pub use stroke_mesh::StrokeMesh;
 use triangulation::{Cdt, mesh_from_cdt, to_point};
-pub use triangulation::{RenderTri, Triangulation};
+pub use triangulation::{
+    Bounds, CHUNK_LEVEL, Chunk, ChunkId, ChunkRef, RenderTri, Triangulation,
+};
 
 /// A boundary edge: two point ids, smaller first.
 pub type Edge = (u32, u32);

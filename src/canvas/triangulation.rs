@@ -8,8 +8,16 @@
 //! triangle's corner lies wholly within one arc) but needs no angle arithmetic, so it is exact
 //! at any zoom. Where only part of a point's neighbourhood is at hand, the paper's geometric
 //! rule (`arcs::arc_key_of_corner`) is used instead, with exact orientation predicates.
+//!
+//! Renderers that keep the mesh resident between snapshots (the GPU renderer) read it in
+//! [`Chunk`]s: the subtrees of the persistent triangle trie at one height. A snapshot shares
+//! every subtree a stroke did not write with its parent, so a chunk's [`ChunkId`] (its node's
+//! address) says that two snapshots hold the very same triangles, and a cache keyed by it
+//! uploads only what differs. Triangle ids are handed out in creation order, so a chunk is
+//! mostly the triangles of one stroke, near each other on the canvas.
 
 use super::Dense;
+use super::dense::{Subtree, SubtreeRef};
 use glam::DVec2;
 use spade::handles::FixedDirectedEdgeHandle;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation as _};
@@ -59,6 +67,13 @@ impl<'a> Triangulation<'a> {
         self.mesh.num_triangles()
     }
 
+    /// Calls `f` with every chunk of the triangulation: the subtrees of height `level` of the
+    /// triangle trie ([`CHUNK_LEVEL`] by default), in id order. Together they hold every
+    /// triangle once; nothing is copied or collected.
+    pub fn each_chunk(&self, level: u32, mut f: impl FnMut(ChunkRef<'a>)) {
+        self.mesh.tris.each_subtree(level, |tree| f(ChunkRef { tree }));
+    }
+
     /// Point-id triples of every triangle, counter-clockwise in (x, y), with their colours.
     pub fn indexed_triangles(&self) -> impl Iterator<Item = ([u32; 3], [Rgba; 3])> + 'a {
         self.mesh.tris.values().map(|t| (t.v, t.c))
@@ -73,6 +88,94 @@ impl<'a> Triangulation<'a> {
         let t = self.mesh.locate(p, self.mesh.hint(p, size))?;
         Some(self.mesh.eval(t, p))
     }
+}
+
+/// The default height of a [`Chunk`] in the triangle trie: 1, subtrees of 16 leaves of 16, up
+/// to 256 triangles. A stroke rewrites the leaves of the older triangles it replaces, spread
+/// over the trie by age, so smaller chunks mean less to upload again after a stroke, and more
+/// draw calls a frame.
+pub const CHUNK_LEVEL: u32 = 1;
+
+/// The identity of a [`Chunk`]: the address of its trie node, the same in every snapshot that
+/// shares the node. Unique among live nodes; a [`Chunk`] keeps its node alive, so an id held
+/// beside its chunk is never reused for other triangles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ChunkId(usize);
+
+/// A borrowed chunk of a snapshot's triangles (see [`Triangulation::each_chunk`]).
+#[derive(Clone, Copy)]
+pub struct ChunkRef<'a> {
+    tree: SubtreeRef<'a, Tri>,
+}
+
+/// A chunk of triangles that keeps its trie node (and so its [`ChunkId`]) alive.
+#[derive(Clone)]
+pub struct Chunk {
+    tree: Subtree<Tri>,
+}
+
+/// Axis-aligned bounds in canvas units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounds {
+    pub min: DVec2,
+    pub max: DVec2,
+}
+
+impl Bounds {
+    /// Whether the two overlap (touching counts).
+    pub fn intersects(&self, other: &Bounds) -> bool {
+        self.min.cmple(other.max).all() && other.min.cmple(self.max).all()
+    }
+}
+
+impl<'a> ChunkRef<'a> {
+    pub fn id(&self) -> ChunkId {
+        ChunkId(self.tree.id())
+    }
+
+    /// The chunk's triangles, in id order.
+    pub fn triangles(&self) -> impl Iterator<Item = RenderTri> + use<'a> {
+        self.tree.values().map(|t| RenderTri { p: t.p, c: t.c })
+    }
+
+    /// A handle that keeps the chunk's node alive.
+    pub fn to_owned(&self) -> Chunk {
+        Chunk {
+            tree: self.tree.to_owned(),
+        }
+    }
+
+    /// The bounds of its triangles' corners (`None` for a chunk without triangles, which the
+    /// trie never keeps).
+    pub fn bounds(&self) -> Option<Bounds> {
+        bounds_of(self.tree.values().flat_map(|t| t.p))
+    }
+}
+
+impl Chunk {
+    pub fn as_ref(&self) -> ChunkRef<'_> {
+        ChunkRef {
+            tree: self.tree.as_ref(),
+        }
+    }
+
+    pub fn id(&self) -> ChunkId {
+        self.as_ref().id()
+    }
+
+    /// The chunk's triangles, in id order.
+    pub fn triangles(&self) -> impl Iterator<Item = RenderTri> + '_ {
+        self.as_ref().triangles()
+    }
+}
+
+fn bounds_of(points: impl Iterator<Item = DVec2>) -> Option<Bounds> {
+    points.fold(None, |b: Option<Bounds>, p| {
+        Some(b.map_or(Bounds { min: p, max: p }, |b| Bounds {
+            min: b.min.min(p),
+            max: b.max.max(p),
+        }))
+    })
 }
 
 /// Converts a complete spade triangulation (vertex `i` is point `i`) into a persistent mesh,

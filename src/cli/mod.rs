@@ -54,6 +54,9 @@ enum Command {
         /// Snapshot id (default: the current one).
         #[arg(long)]
         at: Option<SnapshotId>,
+        /// Render with the GPU renderer (wgpu) instead of the CPU reference renderer.
+        #[arg(long)]
+        gpu: bool,
     },
     /// Export a snapshot: mesh JSON (.json), Gouraud-shaded PDF (.pdf) or flat-shaded SVG
     /// (.svg), chosen by the output's extension.
@@ -158,7 +161,8 @@ fn run(command: Command) -> Result<()> {
             size,
             wireframe,
             at,
-        } => render(&file, &output, view, size, wireframe, at),
+            gpu,
+        } => render(&file, &output, view, size, (wireframe, gpu), at),
         Command::Export { file, output, at } => export(&file, &output, at),
         Command::Diff(args) => diff::run(args, load),
         Command::Stats { file, json, at } => stats(&file, json, at),
@@ -313,7 +317,7 @@ fn render(
     output: &Path,
     (cx, cy, zoom): (f64, f64, f64),
     (width, height): (u32, u32),
-    wireframe: bool,
+    (wireframe, gpu): (bool, bool),
     at: Option<SnapshotId>,
 ) -> Result<()> {
     let history = load(file)?;
@@ -324,6 +328,14 @@ fn render(
         width,
         height,
     };
+    if gpu {
+        let opts = tripaint::gpu::DrawOptions {
+            wireframe,
+            ..Default::default()
+        };
+        let image = tripaint::gpu::render_offscreen(canvas, &view, &opts)?;
+        return Ok(image.write_png(output)?);
+    }
     let tris = canvas.triangulation().triangles();
     let opts = RenderOptions {
         wireframe: wireframe.then(|| wireframe_of(canvas, tris)),
