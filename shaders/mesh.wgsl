@@ -59,12 +59,16 @@ fn vs_direct(
     return out;
 }
 
+// At a pixel the triangle covers only in part, the colour is extrapolated to the pixel centre:
+// keep it a valid premultiplied colour.
+fn fill(color: vec4<f32>) -> vec4<f32> {
+    let a = clamp(color.a, 0.0, 1.0);
+    return vec4<f32>(clamp(color.rgb, vec3<f32>(0.0), vec3<f32>(a)), a);
+}
+
 @fragment
 fn fs_fill(in: VsOut) -> @location(0) vec4<f32> {
-    // At a pixel the triangle covers only in part, the colour is extrapolated to the pixel
-    // centre: keep it a valid premultiplied colour.
-    let a = clamp(in.color.a, 0.0, 1.0);
-    return vec4<f32>(clamp(in.color.rgb, vec3<f32>(0.0), vec3<f32>(a)), a);
+    return fill(in.color);
 }
 
 // The CPU renderer's TRIANGLE_EDGE_COLOR, straight alpha.
@@ -72,7 +76,7 @@ const EDGE_COLOR: vec4<f32> = vec4<f32>(0.80, 0.40, 0.40, 0.75);
 
 @fragment
 fn fs_wire(in: VsOut) -> @location(0) vec4<f32> {
-    var c = fs_fill(in);
+    var c = fill(in.color);
     for (var k = 0; k < 3; k++) {
         // Distance in pixels from the pixel centre to the line of edge k: the barycentric
         // coordinate over its gradient's length (both affine in the pixel position).

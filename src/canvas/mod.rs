@@ -45,10 +45,8 @@ pub use dense::Dense;
 pub use edge_set::EdgeSet;
 use mesh::Mesh;
 pub use stroke_mesh::StrokeMesh;
+pub use triangulation::{Bounds, CHUNK_LEVEL, Chunk, ChunkId, ChunkRef, RenderTri, Triangulation};
 use triangulation::{Cdt, mesh_from_cdt, to_point};
-pub use triangulation::{
-    Bounds, CHUNK_LEVEL, Chunk, ChunkId, ChunkRef, RenderTri, Triangulation,
-};
 
 /// A boundary edge: two point ids, smaller first.
 pub type Edge = (u32, u32);

@@ -71,7 +71,9 @@ impl<'a> Triangulation<'a> {
     /// triangle trie ([`CHUNK_LEVEL`] by default), in id order. Together they hold every
     /// triangle once; nothing is copied or collected.
     pub fn each_chunk(&self, level: u32, mut f: impl FnMut(ChunkRef<'a>)) {
-        self.mesh.tris.each_subtree(level, |tree| f(ChunkRef { tree }));
+        self.mesh
+            .tris
+            .each_subtree(level, |tree| f(ChunkRef { tree }));
     }
 
     /// Point-id triples of every triangle, counter-clockwise in (x, y), with their colours.

@@ -21,7 +21,11 @@ pub struct Difference {
 
 /// Compares `gpu` with `cpu` (the same size) away from `cpu`'s hard edges.
 pub fn away_from_edges(gpu: &Image, cpu: &Image) -> Difference {
-    assert_eq!((gpu.width, gpu.height), (cpu.width, cpu.height), "image sizes differ");
+    assert_eq!(
+        (gpu.width, gpu.height),
+        (cpu.width, cpu.height),
+        "image sizes differ"
+    );
     let (w, h) = (cpu.width as i64, cpu.height as i64);
     let (mut sum, mut max, mut n) = (0.0f64, 0.0f64, 0u64);
     for y in 0..h {
@@ -29,7 +33,10 @@ pub fn away_from_edges(gpu: &Image, cpu: &Image) -> Difference {
             if near_edge(cpu, x, y) {
                 continue;
             }
-            let (a, b) = (premultiplied(gpu.get(x as u32, y as u32)), premultiplied(cpu.get(x as u32, y as u32)));
+            let (a, b) = (
+                premultiplied(gpu.get(x as u32, y as u32)),
+                premultiplied(cpu.get(x as u32, y as u32)),
+            );
             n += 1;
             for i in 0..4 {
                 let d = (a[i] - b[i]).abs();
@@ -63,7 +70,12 @@ fn near_edge(img: &Image, x: i64, y: i64) -> bool {
 
 fn premultiplied(p: [u8; 4]) -> [f64; 4] {
     let a = p[3] as f64 / 255.0;
-    [p[0] as f64 * a, p[1] as f64 * a, p[2] as f64 * a, p[3] as f64]
+    [
+        p[0] as f64 * a,
+        p[1] as f64 * a,
+        p[2] as f64 * a,
+        p[3] as f64,
+    ]
 }
 
 #[cfg(test)]
@@ -76,8 +88,24 @@ mod tests {
         let mut gpu = Image::new(20, 10);
         for y in 0..10 {
             for x in 0..20 {
-                cpu.set(x, y, if x < 10 { [0, 0, 0, 255] } else { [255, 255, 255, 255] });
-                gpu.set(x, y, if x < 10 { [2, 2, 2, 255] } else { [255, 255, 255, 255] });
+                cpu.set(
+                    x,
+                    y,
+                    if x < 10 {
+                        [0, 0, 0, 255]
+                    } else {
+                        [255, 255, 255, 255]
+                    },
+                );
+                gpu.set(
+                    x,
+                    y,
+                    if x < 10 {
+                        [2, 2, 2, 255]
+                    } else {
+                        [255, 255, 255, 255]
+                    },
+                );
             }
         }
         // A wild pixel right at the edge does not count.

@@ -226,7 +226,12 @@ fn cross(a: &Corner, b: &Corner, axis: usize, sign: f64, limit: f64) -> f64 {
 
 /// Adds the part of the target outside the canvas rectangle `[0, size]` in `outside` colour:
 /// up to four rectangles around it (the mesh covers the rectangle exactly).
-pub(crate) fn push_outside(size: DVec2, outside: Rgba, target: &Target, out: &mut Vec<DirectVertex>) {
+pub(crate) fn push_outside(
+    size: DVec2,
+    outside: Rgba,
+    target: &Target,
+    out: &mut Vec<DirectVertex>,
+) {
     if outside.alpha() <= 0.0 {
         return;
     }
@@ -372,7 +377,10 @@ mod tests {
         assert!(!out.is_empty() && out.len() % 3 == 0);
         let guard = (t.half * 2.0 + 4.0).as_vec2();
         for v in &out {
-            assert!(v.px[0].abs() <= guard.x && v.px[1].abs() <= guard.y, "{v:?}");
+            assert!(
+                v.px[0].abs() <= guard.x && v.px[1].abs() <= guard.y,
+                "{v:?}"
+            );
             // Colour is the barycentric mix of the corners: green and blue follow corners 1, 2.
             let g = v.bary[1] + v.bary[2];
             assert!((v.color[1] - g).abs() < 1e-5, "{v:?}");
@@ -380,7 +388,14 @@ mod tests {
         }
         // Out of view entirely: nothing.
         let mut none = Vec::new();
-        let far = RenderTri::flat([DVec2::new(1e6, 0.0), DVec2::new(1e6 + 1.0, 0.0), DVec2::new(1e6, 1.0)], Rgba::WHITE);
+        let far = RenderTri::flat(
+            [
+                DVec2::new(1e6, 0.0),
+                DVec2::new(1e6 + 1.0, 0.0),
+                DVec2::new(1e6, 1.0),
+            ],
+            Rgba::WHITE,
+        );
         push_direct(&far, &t, &mut none);
         assert!(none.is_empty());
     }
@@ -394,12 +409,18 @@ mod tests {
         let area: f64 = out
             .chunks(3)
             .map(|v| {
-                let p = v.iter().map(|v| DVec2::new(v.px[0] as f64, v.px[1] as f64)).collect::<Vec<_>>();
+                let p = v
+                    .iter()
+                    .map(|v| DVec2::new(v.px[0] as f64, v.px[1] as f64))
+                    .collect::<Vec<_>>();
                 ((p[1] - p[0]).perp_dot(p[2] - p[0]) / 2.0).abs()
             })
             .sum();
         // Target widened by 2 px a side: 204 x 104; the canvas covers 152 x 72 of it.
-        assert!((area - (204.0 * 104.0 - 152.0 * 72.0)).abs() < 1e-6, "{area}");
+        assert!(
+            (area - (204.0 * 104.0 - 152.0 * 72.0)).abs() < 1e-6,
+            "{area}"
+        );
         let mut none = Vec::new();
         push_outside(DVec2::new(550.0, 520.0), Rgba::TRANSPARENT, &t, &mut none);
         assert!(none.is_empty());

@@ -198,7 +198,8 @@ impl MeshRenderer {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let chunk_data = GrowBuffer::new(device, "tripaint chunk data", wgpu::BufferUsages::STORAGE);
+        let chunk_data =
+            GrowBuffer::new(device, "tripaint chunk data", wgpu::BufferUsages::STORAGE);
         let bind_group = bind_group(device, &pipelines.layout, &globals, &chunk_data.buffer);
         MeshRenderer {
             globals,
@@ -253,7 +254,14 @@ impl MeshRenderer {
         let mut chunk_data: Vec<[f32; 4]> = Vec::new();
         let mut direct: Vec<DirectVertex> = Vec::new();
         self.draws.clear();
-        self.cull_chunks(device, canvas, target, &mut chunk_data, &mut direct, &mut stats);
+        self.cull_chunks(
+            device,
+            canvas,
+            target,
+            &mut chunk_data,
+            &mut direct,
+            &mut stats,
+        );
         geometry::push_outside(canvas.size(), opts.outside, target, &mut direct);
         stats.triangles_direct = direct.len() / 3;
         let mut overlay: Vec<OverlayInstance> = Vec::new();
@@ -264,13 +272,26 @@ impl MeshRenderer {
         self.cache.evict(&mut stats);
 
         let half = target.half.as_vec2();
-        queue.write_buffer(&self.globals, 0, bytemuck::cast_slice(&[half.x, half.y, 0.0, 0.0]));
-        if self.chunk_data.write(device, queue, bytemuck::cast_slice(&chunk_data)) {
-            self.bind_group =
-                bind_group(device, &self.pipelines.layout, &self.globals, &self.chunk_data.buffer);
+        queue.write_buffer(
+            &self.globals,
+            0,
+            bytemuck::cast_slice(&[half.x, half.y, 0.0, 0.0]),
+        );
+        if self
+            .chunk_data
+            .write(device, queue, bytemuck::cast_slice(&chunk_data))
+        {
+            self.bind_group = bind_group(
+                device,
+                &self.pipelines.layout,
+                &self.globals,
+                &self.chunk_data.buffer,
+            );
         }
-        self.direct.write(device, queue, bytemuck::cast_slice(&direct));
-        self.overlay.write(device, queue, bytemuck::cast_slice(&overlay));
+        self.direct
+            .write(device, queue, bytemuck::cast_slice(&direct));
+        self.overlay
+            .write(device, queue, bytemuck::cast_slice(&overlay));
         self.direct_vertices = direct.len() as u32;
         self.overlay_instances = overlay.len() as u32;
         self.wireframe = opts.wireframe;
@@ -308,7 +329,12 @@ impl MeshRenderer {
                 }
             } else {
                 stats.chunks_drawn += 1;
-                chunk_data.push([origin_px.x as f32, origin_px.y as f32, target.zoom as f32, 0.0]);
+                chunk_data.push([
+                    origin_px.x as f32,
+                    origin_px.y as f32,
+                    target.zoom as f32,
+                    0.0,
+                ]);
                 draws.push(ChunkDraw {
                     buffer: r.buffer.clone(),
                     vertices: r.vertices,
@@ -323,14 +349,22 @@ impl MeshRenderer {
         let p = &self.pipelines;
         pass.set_bind_group(0, &self.bind_group, &[]);
         if !self.draws.is_empty() {
-            pass.set_pipeline(if self.wireframe { &p.chunk_wire } else { &p.chunk_fill });
+            pass.set_pipeline(if self.wireframe {
+                &p.chunk_wire
+            } else {
+                &p.chunk_fill
+            });
             for (i, d) in self.draws.iter().enumerate() {
                 pass.set_vertex_buffer(0, d.buffer.slice(..));
                 pass.draw(0..d.vertices, i as u32..i as u32 + 1);
             }
         }
         if self.direct_vertices > 0 {
-            pass.set_pipeline(if self.wireframe { &p.direct_wire } else { &p.direct_fill });
+            pass.set_pipeline(if self.wireframe {
+                &p.direct_wire
+            } else {
+                &p.direct_fill
+            });
             let bytes = u64::from(self.direct_vertices) * size_of::<DirectVertex>() as u64;
             pass.set_vertex_buffer(0, self.direct.buffer.slice(..bytes));
             pass.draw(0..self.direct_vertices, 0..1);
@@ -402,13 +436,26 @@ impl Pipelines {
             }
         };
         let vertex = wgpu::VertexStepMode::Vertex;
-        let chunk = buffer(size_of::<geometry::ChunkVertex>(), vertex, &CHUNK_ATTRIBUTES);
+        let chunk = buffer(
+            size_of::<geometry::ChunkVertex>(),
+            vertex,
+            &CHUNK_ATTRIBUTES,
+        );
         let direct = buffer(size_of::<DirectVertex>(), vertex, &DIRECT_ATTRIBUTES);
         let inst = wgpu::VertexStepMode::Instance;
         let over = buffer(size_of::<OverlayInstance>(), inst, &OVERLAY_ATTRIBUTES);
-        let make = |module: &wgpu::ShaderModule, vs: &str, fs: &str, buf: &wgpu::VertexBufferLayout| {
-            pipeline(device, &pipeline_layout, module, (vs, fs), buf.clone(), format, samples)
-        };
+        let make =
+            |module: &wgpu::ShaderModule, vs: &str, fs: &str, buf: &wgpu::VertexBufferLayout| {
+                pipeline(
+                    device,
+                    &pipeline_layout,
+                    module,
+                    (vs, fs),
+                    buf.clone(),
+                    format,
+                    samples,
+                )
+            };
         Pipelines {
             chunk_fill: make(&mesh, "vs_chunk", "fs_fill", &chunk),
             chunk_wire: make(&mesh, "vs_chunk", "fs_wire", &chunk),

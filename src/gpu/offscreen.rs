@@ -34,15 +34,12 @@ pub struct Gpu {
 impl Gpu {
     /// Opens the first adapter wgpu finds (`WGPU_BACKEND` and friends are honoured).
     pub fn new() -> Result<Gpu, GpuError> {
-        let instance =
-            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-            power_preference: wgpu::PowerPreference::HighPerformance,
-            force_fallback_adapter: false,
-            compatible_surface: None,
-            apply_limit_buckets: false,
-        }))
-        .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
+        // Vulkan, Metal or DX12 first; OpenGL (whose probing complains on a headless machine)
+        // only where none of them has an adapter.
+        let adapter = match adapter(wgpu::Backends::PRIMARY) {
+            Ok(a) => a,
+            Err(_) => adapter(wgpu::Backends::all())?,
+        };
         let info = adapter.get_info();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("tripaint"),
@@ -91,7 +88,8 @@ impl Gpu {
             for x0 in (0..view.width).step_by(tile as usize) {
                 let (w, h) = (tile.min(view.width - x0), tile.min(view.height - y0));
                 let target = Target::tile(view, x0, y0, w, h);
-                let stats = renderer.prepare_target(&self.device, &self.queue, canvas, &target, opts);
+                let stats =
+                    renderer.prepare_target(&self.device, &self.queue, canvas, &target, opts);
                 add_stats(&mut total, &stats);
                 let pixels = self.draw_tile(renderer, &textures, w, h)?;
                 for y in 0..h {
@@ -180,12 +178,28 @@ impl Gpu {
         let mut out = Vec::with_capacity((w * h) as usize);
         for row in data.chunks(row_bytes as usize).take(h as usize) {
             for px in row[..(w * BYTES_PER_PIXEL) as usize].chunks_exact(8) {
-                let c = std::array::from_fn(|i| f16_to_f32(u16::from_le_bytes([px[2 * i], px[2 * i + 1]])));
+                let c = std::array::from_fn(|i| {
+                    f16_to_f32(u16::from_le_bytes([px[2 * i], px[2 * i + 1]]))
+                });
                 out.push(Rgba::from_premultiplied(c).to_rgba8());
             }
         }
         Ok(out)
     }
+}
+
+/// The first adapter of `backends`, unless `WGPU_BACKEND` (and friends) say otherwise.
+fn adapter(backends: wgpu::Backends) -> Result<wgpu::Adapter, GpuError> {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = backends;
+    let instance = wgpu::Instance::new(desc.with_env());
+    pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+        power_preference: wgpu::PowerPreference::HighPerformance,
+        force_fallback_adapter: false,
+        compatible_surface: None,
+        apply_limit_buckets: false,
+    }))
+    .map_err(|e| GpuError::NoAdapter(e.to_string()))
 }
 
 /// The multisampled target and its resolved copy, one tile large.
@@ -253,7 +267,11 @@ fn f16_to_f32(h: u16) -> f32 {
 }
 
 /// Renders `canvas` through `view` on the first adapter found, into a new image.
-pub fn render_offscreen(canvas: &Canvas, view: &View, opts: &DrawOptions) -> Result<Image, GpuError> {
+pub fn render_offscreen(
+    canvas: &Canvas,
+    view: &View,
+    opts: &DrawOptions,
+) -> Result<Image, GpuError> {
     let gpu = Gpu::new()?;
     let mut renderer = gpu.renderer();
     Ok(gpu.render(&mut renderer, canvas, view, opts)?.0)
