@@ -122,8 +122,10 @@ fn assert_matches_within(
         "{name}: mean {mean:.3}/255, max {max}/255 over {:.0}% of pixels, {stats:?}",
         share * 100.0
     );
+    // Wireframe lines are hard edges themselves: fewer pixels are far from every one.
+    let min_share = if wireframe { 0.2 } else { 0.5 };
     assert!(
-        share > 0.5,
+        share > min_share,
         "{name}: only {share} of the pixels are away from hard edges"
     );
     assert!(mean < 1.0, "{name}: mean difference {mean}/255");

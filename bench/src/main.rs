@@ -8,9 +8,12 @@
 //! cargo run --release -p tripaint-bench -- diff 1000
 //! cargo run --release -p tripaint-bench -- file
 //! cargo run --release -p tripaint-bench -- save OUT.tri [1000]   # the benchmark's painting, to profile load
+//! cargo run --release -p tripaint-bench -- gpu [1000]             # the GPU renderer (needs an adapter)
 //! ```
 //! It is a package of its own rather than an example so that it builds without the test-only
 //! `imbl/small-chunks` feature (shrunk tree nodes) that the library's dev-dependencies turn on.
+
+mod gpu;
 
 use std::time::Instant;
 
@@ -476,6 +479,7 @@ fn main() {
         "undo" => undo_redo_jump(),
         "diff" => diffs(n(1, 1000)),
         "file" => file(n(1, 1000)),
+        "gpu" => gpu::gpu(n(1, 1000)),
         "save" => {
             let Some(path) = arg(1) else {
                 eprintln!("tripaint-bench: save needs a file name");
@@ -504,7 +508,7 @@ fn main() {
         }
         other => {
             eprintln!(
-                "tripaint-bench: unknown benchmark `{other}` (all, commits, scaling, memory, undo, diff, file, save)"
+                "tripaint-bench: unknown benchmark `{other}` (all, commits, scaling, memory, undo, diff, file, save, gpu)"
             );
             std::process::exit(2);
         }
