@@ -505,3 +505,93 @@ fn a_big_image_is_drawn_in_tiles_that_meet_exactly() {
         }
     }
 }
+
+#[test]
+fn render_gpu_writes_the_png_the_cpu_path_writes_and_fails_in_one_line_without_an_adapter() {
+    use std::process::Command;
+    let dir = std::env::temp_dir().join(format!("tripaint-gpu-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let file = dir.join("hello.tri");
+    let run = |args: &[&std::ffi::OsStr], env: Option<(&str, &str)>| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_tripaint"));
+        c.args(args);
+        if let Some((k, v)) = env {
+            c.env(k, v);
+        }
+        c.output().expect("the binary runs")
+    };
+    let script = root.join("examples/scripts/hello.json");
+    let out = run(
+        &[
+            "paint".as_ref(),
+            script.as_os_str(),
+            "-o".as_ref(),
+            file.as_os_str(),
+        ],
+        None,
+    );
+    assert!(out.status.success(), "{out:?}");
+    let render_args = |png: &PathBuf| -> Vec<std::ffi::OsString> {
+        [
+            "render",
+            file.to_str().unwrap(),
+            "-o",
+            png.to_str().unwrap(),
+            "--view",
+            "500,500,0.3",
+            "--size",
+            "300,300",
+        ]
+        .map(Into::into)
+        .to_vec()
+    };
+    // With no adapter (no Metal on this machine, or anywhere but macOS): one line, status 2.
+    let none = dir.join("none.png");
+    let mut args = render_args(&none);
+    args.push("--gpu".into());
+    let refs: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    if cfg!(not(target_os = "macos")) {
+        let out = run(&refs, Some(("WGPU_BACKEND", "metal")));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(
+            err.starts_with("tripaint: no GPU adapter available"),
+            "{err}"
+        );
+        assert!(!none.exists());
+    }
+    if gpu().is_none() {
+        return;
+    }
+    let (gpu_png, cpu_png) = (dir.join("gpu.png"), dir.join("cpu.png"));
+    let mut args = render_args(&gpu_png);
+    args.push("--gpu".into());
+    let refs: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    assert!(run(&refs, None).status.success());
+    let args = render_args(&cpu_png);
+    let refs: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    assert!(run(&refs, None).status.success());
+    let (a, b) = (
+        Image::read_png(&gpu_png).unwrap(),
+        Image::read_png(&cpu_png).unwrap(),
+    );
+    let d = compare::away_from_edges(&a, &b);
+    assert!(d.mean_255 < 1.0 && d.compared > 0.5, "{d:?}");
+    // --wireframe reaches the GPU path too.
+    let wire_png = dir.join("wire.png");
+    let mut args = render_args(&wire_png);
+    args.extend(["--gpu".into(), "--wireframe".into()]);
+    let refs: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    assert!(run(&refs, None).status.success());
+    let w = Image::read_png(&wire_png).unwrap();
+    let changed = (0..w.pixels.len())
+        .filter(|&i| w.pixels[i] != a.pixels[i])
+        .count();
+    assert!(
+        changed > w.pixels.len() / 20,
+        "{changed} pixels show the wireframe"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
