@@ -155,14 +155,21 @@ pub fn gpu(strokes: usize) -> Value {
     let paint_s = t.elapsed().as_secs_f64();
     let ids: Vec<u64> = h.timeline().map(|(id, _)| id).collect();
     let last = h.canvas(*ids.last().unwrap()).unwrap();
+    let uploads: Vec<Value> = (0..3)
+        .map(|l| stroke_uploads(&gpu, &h, &ids, l, 50))
+        .collect();
+    let prepare: Vec<Value> = [CHUNK_LEVEL, 2]
+        .iter()
+        .map(|&l| prepare_time(&gpu, last, l))
+        .collect();
     json!({
         "adapter": gpu.adapter,
         "strokes": strokes,
         "triangles": last.stats().triangles,
         "paint_s": paint_s,
-        "stroke_uploads": [0, 1, 2].map(|l| stroke_uploads(&gpu, &h, &ids, l, 50)),
+        "stroke_uploads": uploads,
         "jumps": jumps(&gpu, &h, &ids),
-        "prepare": [CHUNK_LEVEL, 2].map(|l| prepare_time(&gpu, last, l)),
+        "prepare": prepare,
         "gpu_vs_cpu": difference(&gpu, last),
     })
 }

@@ -141,7 +141,8 @@ pub(crate) fn too_coarse(extent: f64, zoom: f64, origin_px: DVec2) -> bool {
     const ULP: f64 = f32::EPSILON as f64;
     let extent_px = extent * zoom;
     let error = ULP * (1.5 * extent_px + 2.0 * origin_px.abs().max_element());
-    !(error <= MAX_ERROR_PX)
+    // A NaN extent or position is too coarse too.
+    error.is_nan() || error > MAX_ERROR_PX
 }
 
 /// A polygon corner while clipping: pixels and barycentric coordinates in the triangle.
