@@ -14,7 +14,7 @@
 //!   f64, in pixels, and handed to the vertex shader per draw. Where a chunk's offsets are too
 //!   coarse for the zoom (f32 keeps 24 bits of the chunk's extent, which at zoom 10^12 is far
 //!   from a pixel), its visible triangles are placed on the CPU instead, in f64 pixels from the
-//!   view centre, clipped in f64 to a band around the view ([`geometry::push_direct`]). At
+//!   view centre, clipped in f64 to a band around the view (`geometry::push_direct`). At
 //!   deep zoom only a few triangles are visible, so this costs little.
 //! * **Shading as the CPU renderer does**: corner colours premultiplied, interpolated linearly,
 //!   written to a non-sRGB target with premultiplied "over" blending; 4x MSAA stands for the
