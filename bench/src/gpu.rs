@@ -62,23 +62,28 @@ fn stroke_uploads(gpu: &Gpu, h: &History, ids: &[u64], level: u32, steps: usize)
     })
 }
 
-/// Uploads of jumps: to an adjacent snapshot, and from the first stroke to the last against
-/// uploading the last from nothing.
+/// Uploads of jumps: to adjacent snapshots (20 pairs from the middle of the history, there and
+/// back), and from the first stroke to the last against uploading the last from nothing.
 fn jumps(gpu: &Gpu, h: &History, ids: &[u64]) -> Value {
     let v = whole_view(512);
     let n = ids.len() - 1;
-    let mut r = gpu.renderer();
-    frame(gpu, &mut r, h.canvas(ids[n / 2]).unwrap(), &v);
-    let adjacent = frame(gpu, &mut r, h.canvas(ids[n / 2 + 1]).unwrap(), &v);
-    let back = frame(gpu, &mut r, h.canvas(ids[n / 2]).unwrap(), &v);
+    let (mut there, mut back) = (Vec::new(), Vec::new());
+    for i in n / 2..n / 2 + 20 {
+        let mut r = gpu.renderer();
+        frame(gpu, &mut r, h.canvas(ids[i]).unwrap(), &v);
+        there.push(frame(gpu, &mut r, h.canvas(ids[i + 1]).unwrap(), &v).bytes_uploaded);
+        back.push(frame(gpu, &mut r, h.canvas(ids[i]).unwrap(), &v).bytes_uploaded);
+    }
     let mut r = gpu.renderer();
     frame(gpu, &mut r, h.canvas(ids[1]).unwrap(), &v);
     let first_to_last = frame(gpu, &mut r, h.canvas(ids[n]).unwrap(), &v);
     let mut fresh = gpu.renderer();
     let from_nothing = frame(gpu, &mut fresh, h.canvas(ids[n]).unwrap(), &v);
+    let mean = |v: &[u64]| v.iter().sum::<u64>() as f64 / v.len() as f64;
     json!({
-        "adjacent": {"chunks": adjacent.chunks_uploaded, "bytes": adjacent.bytes_uploaded},
-        "adjacent_back": {"chunks": back.chunks_uploaded, "bytes": back.bytes_uploaded},
+        "adjacent_mean_bytes": mean(&there),
+        "adjacent_max_bytes": there.iter().max(),
+        "adjacent_back_max_bytes": back.iter().max(),
         "first_to_last": {"chunks": first_to_last.chunks_uploaded, "bytes": first_to_last.bytes_uploaded},
         "last_from_nothing": {"chunks": from_nothing.chunks_uploaded, "bytes": from_nothing.bytes_uploaded},
     })
@@ -99,17 +104,22 @@ fn prepare_time(gpu: &Gpu, c: &Canvas, level: u32) -> Value {
     for (name, v) in [("whole_ms", whole), ("zoomed_50x_ms", close)] {
         frame(gpu, &mut r, c, &v);
         let mut ms = Vec::new();
-        let mut drawn = 0;
+        let mut last = FrameStats::default();
         for _ in 0..50 {
             let t = Instant::now();
             let s = frame(gpu, &mut r, c, &v);
             ms.push(t.elapsed().as_secs_f64() * 1e3);
             assert_eq!(s.chunks_uploaded, 0, "everything is resident");
-            drawn = s.chunks_drawn + s.chunks_direct;
+            last = s;
         }
         ms.sort_by(f64::total_cmp);
-        out[name] =
-            json!({"median": ms[ms.len() / 2], "max": ms[ms.len() - 1], "chunks_drawn": drawn});
+        out[name] = json!({
+            "median": ms[ms.len() / 2],
+            "max": ms[ms.len() - 1],
+            "chunks_drawn": last.chunks_drawn,
+            "chunks_direct": last.chunks_direct,
+            "triangles_direct": last.triangles_direct,
+        });
         // Let the queue drain so the writes do not pile up.
         gpu.wait();
     }

@@ -175,7 +175,19 @@ pub(crate) fn push_direct(t: &RenderTri, target: &Target, out: &mut Vec<DirectVe
     if lo.cmpgt(reach).any() || hi.cmplt(-reach).any() {
         return;
     }
+    let premul = t.c.map(|c| c.premultiplied());
     let guard = target.half * 2.0 + 4.0;
+    if lo.cmpge(-guard).all() && hi.cmple(guard).all() {
+        // Within the band already (most triangles at deep zoom): nothing to clip.
+        for k in 0..3 {
+            out.push(DirectVertex {
+                px: [px[k].x as f32, px[k].y as f32],
+                color: premul[k],
+                bary: std::array::from_fn(|j| f32::from(u8::from(j == k))),
+            });
+        }
+        return;
+    }
     let mut poly: Vec<Corner> = (0..3)
         .map(|k| Corner {
             px: px[k],
@@ -187,7 +199,6 @@ pub(crate) fn push_direct(t: &RenderTri, target: &Target, out: &mut Vec<DirectVe
             poly = clip(&poly, axis, sign, guard[axis]);
         }
     }
-    let premul = t.c.map(|c| c.premultiplied());
     let vertex = |c: &Corner| DirectVertex {
         px: [c.px.x as f32, c.px.y as f32],
         color: std::array::from_fn(|i| {
