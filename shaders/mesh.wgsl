@@ -2,9 +2,10 @@
 // the CPU renderer's), and optionally draws each triangle's edges over the fill (the wireframe).
 //
 // Positions arrive relative to the view centre, so nothing large ever reaches f32:
-// * `vs_chunk`: a resident chunk's vertices are f32 offsets from the chunk's origin, and
-//   `chunks[instance]` holds that origin minus the view centre, already in pixels (computed in
-//   f64 on the CPU each frame) and the zoom;
+// * `vs_chunk`: a resident chunk's vertices are f32 offsets from the origin of their cluster (a
+//   run of CLUSTER_VERTICES vertices), and `chunks[instance + cluster]` holds that origin minus
+//   the view centre, already in pixels (computed in f64 on the CPU each frame), and the zoom;
+//   a cluster that is culled or drawn the other way gets zeros, which collapse it to a point;
 // * `vs_direct`: pixels relative to the view centre, computed in f64 on the CPU (the canvas
 //   outside, and the triangles of chunks whose f32 offsets are too coarse for the zoom).
 
@@ -15,8 +16,11 @@ struct Globals {
 };
 
 @group(0) @binding(0) var<uniform> globals: Globals;
-// Per drawn chunk: (origin - centre) * zoom in pixels (xy), zoom (z).
+// Per cluster of each drawn chunk: (origin - centre) * zoom in pixels (xy), zoom (z).
 @group(0) @binding(1) var<storage, read> chunks: array<vec4<f32>>;
+
+// Three times geometry::CLUSTER_TRIANGLES (a test checks that they agree).
+const CLUSTER_VERTICES: u32 = 96u;
 
 struct VsOut {
     @builtin(position) position: vec4<f32>,
@@ -37,7 +41,7 @@ fn vs_chunk(
     @location(0) offset: vec2<f32>,
     @location(1) color: vec4<f32>,
 ) -> VsOut {
-    let chunk = chunks[instance];
+    let chunk = chunks[instance + vertex / CLUSTER_VERTICES];
     var out: VsOut;
     out.position = to_clip(offset * chunk.z + chunk.xy);
     out.color = color;

@@ -312,8 +312,12 @@ fn a_view_at_zoom_1e12_of_strokes_painted_there_matches_the_cpu_renderer() {
     let c = deep_zoom_canvas();
     let v = view((500.0, 500.0), 1e12, 400, 400);
     let stats = assert_matches_cpu(&g, &c, &v, false, "deep");
-    // The big chunks are far too coarse in f32 at this zoom: they went the f64 way.
-    assert!(stats.chunks_direct > 0, "{stats:?}");
+    assert!(stats.clusters_drawn > 0, "{stats:?}");
+    // Past the edge of the strokes painted at 1e12: the triangles around them, from strokes
+    // painted at 1e9 and coarser, are far too coarse in f32 at this zoom and go the f64 way.
+    let edge = view((500.0 + 4e-10, 500.0 + 1e-10), 1e12, 400, 400);
+    let stats = assert_matches_cpu(&g, &c, &edge, false, "deep-edge");
+    assert!(stats.triangles_direct > 0, "{stats:?}");
     // Panning by whole pixels moves the picture by exactly that: no wobble, no jitter.
     let mut r = g.renderer();
     let opts = DrawOptions::default();
@@ -474,7 +478,7 @@ fn chunks_outside_the_view_are_not_drawn() {
         .render(&mut r, &c, &view((30.0, 30.0), 8.0, 64, 64), &opts)
         .unwrap()
         .1;
-    assert_eq!(all.chunks_drawn + all.chunks_direct, all.chunks_total);
+    assert_eq!((all.chunks_drawn, all.chunks_direct), (all.chunks_total, 0));
     assert!(
         corner.chunks_drawn + corner.chunks_direct < all.chunks_total / 2,
         "{corner:?}"

@@ -124,6 +124,11 @@ pub struct Bounds {
 }
 
 impl Bounds {
+    /// The bounds of `points`, `None` for none.
+    pub fn of(points: impl IntoIterator<Item = DVec2>) -> Option<Bounds> {
+        bounds_of(points.into_iter())
+    }
+
     /// Whether the two overlap (touching counts).
     pub fn intersects(&self, other: &Bounds) -> bool {
         self.min.cmple(other.max).all() && other.min.cmple(self.max).all()

@@ -4,11 +4,10 @@
 
 use std::collections::HashMap;
 
-use glam::DVec2;
 use wgpu::util::DeviceExt;
 
 use super::FrameStats;
-use super::geometry::chunk_mesh;
+use super::geometry::{Cluster, chunk_mesh};
 use crate::canvas::{Bounds, Chunk, ChunkId, ChunkRef};
 
 /// A chunk on the GPU.
@@ -18,9 +17,11 @@ pub(crate) struct Resident {
     pub chunk: Chunk,
     pub buffer: wgpu::Buffer,
     pub vertices: u32,
-    pub origin: DVec2,
     pub bounds: Bounds,
-    pub extent: f64,
+    /// The clusters, in buffer order (see `geometry::chunk_mesh`).
+    pub clusters: Vec<Cluster>,
+    /// The cluster of each of the chunk's triangles, in the chunk's order.
+    pub cluster_of: Vec<u32>,
     pub bytes: u64,
     /// The frame that last used it.
     last_used: u64,
@@ -75,9 +76,9 @@ impl ChunkCache {
                     chunk: chunk.to_owned(),
                     buffer,
                     vertices: mesh.vertices.len() as u32,
-                    origin: mesh.origin,
                     bounds: mesh.bounds,
-                    extent: mesh.extent,
+                    clusters: mesh.clusters,
+                    cluster_of: mesh.cluster_of,
                     bytes,
                     last_used: frame,
                 },

@@ -93,38 +93,88 @@ impl Target {
     }
 }
 
-/// A chunk's vertex data, built once when it becomes resident.
-pub(crate) struct ChunkMesh {
-    pub vertices: Vec<ChunkVertex>,
-    /// The centre of the chunk's bounds: offsets are relative to it.
+/// Triangles per cluster: a chunk's triangles are drawn in spatially coherent groups of this
+/// many (the last one smaller), each with its own origin and bounds. The mesh shader's
+/// `CLUSTER_VERTICES` is three times this.
+pub(crate) const CLUSTER_TRIANGLES: usize = 32;
+
+/// One cluster of a chunk: where its offsets are measured from, and what it covers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Cluster {
+    /// The centre of the cluster's bounds: its vertices' offsets are relative to it.
     pub origin: DVec2,
     pub bounds: Bounds,
     /// The largest offset magnitude of any corner (what f32 rounding is relative to).
     pub extent: f64,
 }
 
-/// Builds the vertex data of `chunk`: three vertices per triangle, in the chunk's order, so
-/// that vertex `i` is corner `i % 3`. `None` for a chunk without triangles.
+/// A chunk's vertex data, built once when it becomes resident.
+pub(crate) struct ChunkMesh {
+    /// Cluster by cluster, three vertices per triangle, so that vertex `i` is corner `i % 3`
+    /// of a triangle of cluster `i / (3 * CLUSTER_TRIANGLES)`.
+    pub vertices: Vec<ChunkVertex>,
+    pub bounds: Bounds,
+    pub clusters: Vec<Cluster>,
+    /// The cluster of each triangle, in the chunk's order (for drawing a cluster from f64).
+    pub cluster_of: Vec<u32>,
+}
+
+/// Builds the vertex data of `chunk`. Triangle ids follow creation and reuse, not space, so a
+/// chunk's triangles can lie all over the canvas: they are sorted along a Z-order curve of
+/// their centroids and cut into clusters of [`CLUSTER_TRIANGLES`], whose bounds are tight
+/// enough to cull and whose offsets are small enough to stay precise. `None` for a chunk
+/// without triangles.
 pub(crate) fn chunk_mesh(chunk: ChunkRef<'_>) -> Option<ChunkMesh> {
     let bounds = chunk.bounds()?;
-    let origin = (bounds.min + bounds.max) * 0.5;
-    let extent = (bounds.max - origin).max_element();
-    let mut vertices = Vec::new();
-    for t in chunk.triangles() {
-        for k in 0..3 {
-            let d = t.p[k] - origin;
-            vertices.push(ChunkVertex {
-                offset: [d.x as f32, d.y as f32],
-                color: t.c[k].premultiplied().map(unorm16),
-            });
+    let tris: Vec<RenderTri> = chunk.triangles().collect();
+    let span = (bounds.max - bounds.min).max(DVec2::splat(f64::MIN_POSITIVE));
+    let key = |t: &RenderTri| {
+        let c = (t.p[0] + t.p[1] + t.p[2]) / 3.0;
+        let q = ((c - bounds.min) / span).clamp(DVec2::ZERO, DVec2::ONE) * 65535.0;
+        interleave(q.x as u16) | (interleave(q.y as u16) << 1)
+    };
+    let mut order: Vec<usize> = (0..tris.len()).collect();
+    order.sort_by_key(|&i| key(&tris[i]));
+    let mut vertices = Vec::with_capacity(3 * tris.len());
+    let mut clusters = Vec::new();
+    let mut cluster_of = vec![0u32; tris.len()];
+    for (k, group) in order.chunks(CLUSTER_TRIANGLES).enumerate() {
+        let corners = group.iter().flat_map(|&i| tris[i].p);
+        let b = Bounds::of(corners).expect("a cluster has triangles");
+        let origin = (b.min + b.max) * 0.5;
+        clusters.push(Cluster {
+            origin,
+            bounds: b,
+            extent: (b.max - origin).max_element(),
+        });
+        for &i in group {
+            cluster_of[i] = k as u32;
+            let t = &tris[i];
+            for c in 0..3 {
+                let d = t.p[c] - origin;
+                vertices.push(ChunkVertex {
+                    offset: [d.x as f32, d.y as f32],
+                    color: t.c[c].premultiplied().map(unorm16),
+                });
+            }
         }
     }
     Some(ChunkMesh {
         vertices,
-        origin,
         bounds,
-        extent,
+        clusters,
+        cluster_of,
     })
+}
+
+/// Bit `i` of `x` at bit `2 i`.
+fn interleave(x: u16) -> u32 {
+    let mut r = u32::from(x);
+    r = (r | (r << 8)) & 0x00FF_00FF;
+    r = (r | (r << 4)) & 0x0F0F_0F0F;
+    r = (r | (r << 2)) & 0x3333_3333;
+    r = (r | (r << 1)) & 0x5555_5555;
+    r
 }
 
 fn unorm16(v: f32) -> u16 {

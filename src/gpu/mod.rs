@@ -9,13 +9,19 @@
 //!   chunks it rewrote, and a jump through the history only the chunks that are not resident.
 //!   No flat triangle list of a snapshot is ever built. Resident chunks are evicted by least
 //!   recent use under a memory budget ([`MeshRenderer::set_budget`]).
-//! * **Camera-relative positions.** A chunk's vertices are f32 offsets from its own origin (the
-//!   centre of its bounds, in f64); each frame the origin minus the view centre is computed in
-//!   f64, in pixels, and handed to the vertex shader per draw. Where a chunk's offsets are too
-//!   coarse for the zoom (f32 keeps 24 bits of the chunk's extent, which at zoom 10^12 is far
-//!   from a pixel), its visible triangles are placed on the CPU instead, in f64 pixels from the
-//!   view centre, clipped in f64 to a band around the view (`geometry::push_direct`). At
-//!   deep zoom only a few triangles are visible, so this costs little.
+//! * **Clusters.** Triangle ids follow creation and reuse, not space, so one chunk's triangles
+//!   can lie all over the canvas. When a chunk is uploaded its triangles are sorted along a
+//!   Z-order curve of their centroids and cut into clusters of 32, each with its own f64 origin
+//!   and bounds; the buffer holds them cluster by cluster. A chunk is one draw; per frame each
+//!   of its clusters gets an entry (its origin in pixels, or zeros that collapse a culled
+//!   cluster to a point), which the vertex shader finds from its vertex index.
+//! * **Camera-relative positions.** A cluster's vertices are f32 offsets from its origin; each
+//!   frame the origin minus the view centre is computed in f64, in pixels, and handed to the
+//!   vertex shader. Where a cluster's offsets are too coarse for the zoom (f32 keeps 24 bits of
+//!   its extent, which at zoom 10^12 is far from a pixel: `geometry::too_coarse`), its visible
+//!   triangles are placed on the CPU instead, in f64 pixels from the view centre, clipped in
+//!   f64 to a band around the view (`geometry::push_direct`). At deep zoom only a few
+//!   triangles are visible, so this costs little.
 //! * **Shading as the CPU renderer does**: corner colours premultiplied, interpolated linearly,
 //!   written to a non-sRGB target with premultiplied "over" blending; 4x MSAA stands for the
 //!   CPU renderer's supersampling. The outside of the canvas is drawn as the target less the
@@ -85,10 +91,14 @@ impl Default for DrawOptions {
 pub struct FrameStats {
     /// Chunks in the snapshot.
     pub chunks_total: usize,
-    /// Chunks drawn from their resident buffers.
+    /// Chunks drawn from their resident buffers (some of their clusters, at least).
     pub chunks_drawn: usize,
-    /// Chunks in view too coarse for the zoom, whose triangles were placed on the CPU.
+    /// Clusters (runs of triangles near each other in a chunk) drawn from resident buffers.
+    pub clusters_drawn: usize,
+    /// Chunks with a cluster in view too coarse in f32 for the zoom, and those clusters, whose
+    /// triangles were placed on the CPU in f64.
     pub chunks_direct: usize,
+    pub clusters_direct: usize,
     /// Triangles (after clipping) placed on the CPU, the canvas outside included.
     pub triangles_direct: usize,
     /// Chunks uploaded this frame, and their bytes.
@@ -160,10 +170,12 @@ struct Pipelines {
     layout: wgpu::BindGroupLayout,
 }
 
-/// One chunk drawn this frame: its buffer (a handle; eviction cannot free it under the draw).
+/// One chunk drawn this frame: its buffer (a handle; eviction cannot free it under the draw)
+/// and the index of its first cluster's entry in the chunk data.
 struct ChunkDraw {
     buffer: wgpu::Buffer,
     vertices: u32,
+    first: u32,
 }
 
 /// Pipelines and the resident chunk cache (see the module docs).
@@ -298,9 +310,10 @@ impl MeshRenderer {
         stats
     }
 
-    /// Makes every chunk of `canvas` resident and sorts those in view: drawn from their buffers
-    /// (one `chunk_data` entry each, the draw's instance index) or, when too coarse for the
-    /// zoom, placed triangle by triangle into `direct`.
+    /// Makes every chunk of `canvas` resident and sorts the clusters of those in view: drawn
+    /// from the chunk's buffer (one `chunk_data` entry per cluster, at the draw's instance
+    /// index plus the cluster's) or, when culled or too coarse for the zoom, collapsed there
+    /// (zeros), the coarse ones placed triangle by triangle into `direct` instead.
     fn cull_chunks(
         &mut self,
         device: &wgpu::Device,
@@ -313,6 +326,7 @@ impl MeshRenderer {
         self.cache.begin_frame();
         let visible = target.canvas_bounds(1.0);
         let (cache, draws) = (&mut self.cache, &mut self.draws);
+        let mut coarse: Vec<bool> = Vec::new();
         canvas.triangulation().each_chunk(self.level, |chunk| {
             stats.chunks_total += 1;
             let Some(r) = cache.get_or_upload(device, chunk, stats) else {
@@ -321,24 +335,41 @@ impl MeshRenderer {
             if !r.bounds.intersects(&visible) {
                 return;
             }
-            let origin_px = target.px(r.origin);
-            if geometry::too_coarse(r.extent, target.zoom, origin_px) {
-                stats.chunks_direct += 1;
-                for t in r.chunk.triangles() {
-                    geometry::push_direct(&t, target, direct);
+            let first = chunk_data.len();
+            coarse.clear();
+            let mut drawn = 0;
+            for c in &r.clusters {
+                let origin_px = target.px(c.origin);
+                let seen = c.bounds.intersects(&visible);
+                let too_coarse = seen && geometry::too_coarse(c.extent, target.zoom, origin_px);
+                coarse.push(too_coarse);
+                if seen && !too_coarse {
+                    drawn += 1;
+                    let (x, y) = (origin_px.x as f32, origin_px.y as f32);
+                    chunk_data.push([x, y, target.zoom as f32, 0.0]);
+                } else {
+                    chunk_data.push([0.0; 4]);
                 }
-            } else {
+            }
+            stats.clusters_drawn += drawn;
+            if drawn > 0 {
                 stats.chunks_drawn += 1;
-                chunk_data.push([
-                    origin_px.x as f32,
-                    origin_px.y as f32,
-                    target.zoom as f32,
-                    0.0,
-                ]);
                 draws.push(ChunkDraw {
                     buffer: r.buffer.clone(),
                     vertices: r.vertices,
+                    first: first as u32,
                 });
+            } else {
+                chunk_data.truncate(first);
+            }
+            if coarse.iter().any(|&c| c) {
+                stats.chunks_direct += 1;
+                stats.clusters_direct += coarse.iter().filter(|&&c| c).count();
+                for (t, &k) in r.chunk.triangles().zip(&r.cluster_of) {
+                    if coarse[k as usize] {
+                        geometry::push_direct(&t, target, direct);
+                    }
+                }
             }
         });
     }
@@ -354,9 +385,9 @@ impl MeshRenderer {
             } else {
                 &p.chunk_fill
             });
-            for (i, d) in self.draws.iter().enumerate() {
+            for d in &self.draws {
                 pass.set_vertex_buffer(0, d.buffer.slice(..));
-                pass.draw(0..d.vertices, i as u32..i as u32 + 1);
+                pass.draw(0..d.vertices, d.first..d.first + 1);
             }
         }
         if self.direct_vertices > 0 {
@@ -549,6 +580,18 @@ mod tests {
     fn every_shader_validates() {
         validate(MESH_SHADER);
         validate(OVERLAY_SHADER);
+    }
+
+    #[test]
+    fn the_shader_clusters_as_the_cpu_does() {
+        let line = format!(
+            "const CLUSTER_VERTICES: u32 = {}u;",
+            3 * geometry::CLUSTER_TRIANGLES
+        );
+        assert!(
+            MESH_SHADER.contains(&line),
+            "the mesh shader lacks `{line}`"
+        );
     }
 
     #[test]

@@ -244,6 +244,8 @@ fn add_stats(total: &mut FrameStats, s: &FrameStats) {
     total.chunks_total = s.chunks_total;
     total.chunks_drawn += s.chunks_drawn;
     total.chunks_direct += s.chunks_direct;
+    total.clusters_drawn += s.clusters_drawn;
+    total.clusters_direct += s.clusters_direct;
     total.triangles_direct += s.triangles_direct;
     total.chunks_uploaded += s.chunks_uploaded;
     total.bytes_uploaded += s.bytes_uploaded;
