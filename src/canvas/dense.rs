@@ -556,6 +556,51 @@ impl<'a, T> SubtreeRef<'a, T> {
         }
     }
 
+    /// The value at `slot` (its key less the subtree's first key), if any.
+    pub fn get(&self, at: usize) -> Option<&'a T> {
+        let mut node = self.node;
+        let mut height = self.level;
+        loop {
+            match node {
+                Child::Branch(b) => {
+                    height -= 1;
+                    node = b[slot(at, height)].as_ref()?;
+                }
+                Child::Leaf(l) => return l[at & LEAF_MASK].as_ref(),
+            }
+        }
+    }
+
+    /// Calls `f` with every entry's slot (its key less the subtree's first key) and value, in
+    /// key order.
+    pub fn for_each_entry(&self, mut f: impl FnMut(usize, &'a T)) {
+        fn visit<'a, T>(
+            node: &'a Child<T>,
+            height: u32,
+            base: usize,
+            f: &mut impl FnMut(usize, &'a T),
+        ) {
+            match node {
+                Child::Leaf(l) => {
+                    for (s, v) in l.iter().enumerate() {
+                        if let Some(v) = v {
+                            f(base + s, v);
+                        }
+                    }
+                }
+                Child::Branch(b) => {
+                    for (s, c) in b.iter().enumerate() {
+                        if let Some(c) = c {
+                            let base = base + (s << (LEAF_BITS + (height - 1) * BRANCH_BITS));
+                            visit(c, height - 1, base, f);
+                        }
+                    }
+                }
+            }
+        }
+        visit(self.node, self.level, 0, &mut f);
+    }
+
     /// The subtree's values in key order.
     pub fn values(&self) -> SubtreeValues<'a, T> {
         let mut it = SubtreeValues {
@@ -988,5 +1033,23 @@ mod tests {
         drop(b);
         assert_eq!(kept[3000 / 256].values().nth(3000 % 256), Some(&7));
         assert_eq!(kept[3000 / 256].id(), ib[3000 / 256]);
+        // Slots are keys less the subtree's first key, for a lookup and a walk alike.
+        let t = kept[3000 / 256].as_ref();
+        assert_eq!(t.get(3000 % 256), Some(&7));
+        assert_eq!(t.get(3001 % 256), Some(&3001));
+        let mut entries = Vec::new();
+        t.for_each_entry(|s, &v| entries.push((s, v)));
+        assert_eq!(entries.len(), 256);
+        assert!(entries.iter().all(|&(s, v)| t.get(s) == Some(&v)));
+        let mut short = a.clone();
+        short.remove(&4999);
+        let mut last = None;
+        short.each_subtree(1, |t| {
+            t.for_each_entry(|s, &v| assert_eq!(t.get(s), Some(&v)));
+            last = Some(t);
+        });
+        let last = last.unwrap();
+        assert_eq!(last.get(4999 % 256), None);
+        assert_eq!(last.get(4998 % 256), Some(&4998));
     }
 }

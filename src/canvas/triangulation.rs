@@ -145,6 +145,18 @@ impl<'a> ChunkRef<'a> {
         self.tree.values().map(|t| RenderTri { p: t.p, c: t.c })
     }
 
+    /// The triangle at `slot` (see [`ChunkRef::for_each_triangle`]), if any.
+    pub fn triangle(&self, slot: usize) -> Option<RenderTri> {
+        self.tree.get(slot).map(|t| RenderTri { p: t.p, c: t.c })
+    }
+
+    /// Calls `f` with each triangle and its slot in the chunk (its id less the chunk's first),
+    /// in id order.
+    pub fn for_each_triangle(&self, mut f: impl FnMut(usize, RenderTri)) {
+        self.tree
+            .for_each_entry(|s, t| f(s, RenderTri { p: t.p, c: t.c }));
+    }
+
     /// A handle that keeps the chunk's node alive.
     pub fn to_owned(&self) -> Chunk {
         Chunk {

@@ -20,8 +20,8 @@ pub(crate) struct Resident {
     pub bounds: Bounds,
     /// The clusters, in buffer order (see `geometry::chunk_mesh`).
     pub clusters: Vec<Cluster>,
-    /// The cluster of each of the chunk's triangles, in the chunk's order.
-    pub cluster_of: Vec<u32>,
+    /// The chunk slots of each cluster's triangles.
+    pub slots: Vec<Vec<u16>>,
     pub bytes: u64,
     /// The frame that last used it.
     last_used: u64,
@@ -78,7 +78,7 @@ impl ChunkCache {
                     vertices: mesh.vertices.len() as u32,
                     bounds: mesh.bounds,
                     clusters: mesh.clusters,
-                    cluster_of: mesh.cluster_of,
+                    slots: mesh.slots,
                     bytes,
                     last_used: frame,
                 },

@@ -115,8 +115,8 @@ pub(crate) struct ChunkMesh {
     pub vertices: Vec<ChunkVertex>,
     pub bounds: Bounds,
     pub clusters: Vec<Cluster>,
-    /// The cluster of each triangle, in the chunk's order (for drawing a cluster from f64).
-    pub cluster_of: Vec<u32>,
+    /// The chunk slots of each cluster's triangles (for drawing a cluster from f64).
+    pub slots: Vec<Vec<u16>>,
 }
 
 /// Builds the vertex data of `chunk`. Triangle ids follow creation and reuse, not space, so a
@@ -126,7 +126,13 @@ pub(crate) struct ChunkMesh {
 /// without triangles.
 pub(crate) fn chunk_mesh(chunk: ChunkRef<'_>) -> Option<ChunkMesh> {
     let bounds = chunk.bounds()?;
-    let tris: Vec<RenderTri> = chunk.triangles().collect();
+    let mut tris: Vec<RenderTri> = Vec::new();
+    let mut slot_of: Vec<u16> = Vec::new();
+    chunk.for_each_triangle(|s, t| {
+        tris.push(t);
+        // Chunks hold 16^(level + 1) slots, at most 2^16 (`MAX_CHUNK_LEVEL`).
+        slot_of.push(s as u16);
+    });
     let span = (bounds.max - bounds.min).max(DVec2::splat(f64::MIN_POSITIVE));
     let key = |t: &RenderTri| {
         let c = (t.p[0] + t.p[1] + t.p[2]) / 3.0;
@@ -137,8 +143,8 @@ pub(crate) fn chunk_mesh(chunk: ChunkRef<'_>) -> Option<ChunkMesh> {
     order.sort_by_key(|&i| key(&tris[i]));
     let mut vertices = Vec::with_capacity(3 * tris.len());
     let mut clusters = Vec::new();
-    let mut cluster_of = vec![0u32; tris.len()];
-    for (k, group) in order.chunks(CLUSTER_TRIANGLES).enumerate() {
+    let mut slots = Vec::new();
+    for group in order.chunks(CLUSTER_TRIANGLES) {
         let corners = group.iter().flat_map(|&i| tris[i].p);
         let b = Bounds::of(corners).expect("a cluster has triangles");
         let origin = (b.min + b.max) * 0.5;
@@ -147,8 +153,8 @@ pub(crate) fn chunk_mesh(chunk: ChunkRef<'_>) -> Option<ChunkMesh> {
             bounds: b,
             extent: (b.max - origin).max_element(),
         });
+        slots.push(group.iter().map(|&i| slot_of[i]).collect());
         for &i in group {
-            cluster_of[i] = k as u32;
             let t = &tris[i];
             for c in 0..3 {
                 let d = t.p[c] - origin;
@@ -163,7 +169,7 @@ pub(crate) fn chunk_mesh(chunk: ChunkRef<'_>) -> Option<ChunkMesh> {
         vertices,
         bounds,
         clusters,
-        cluster_of,
+        slots,
     })
 }
 

@@ -50,6 +50,9 @@ pub use offscreen::{Gpu, render_offscreen};
 pub const MESH_SHADER: &str = include_str!("../../shaders/mesh.wgsl");
 pub const OVERLAY_SHADER: &str = include_str!("../../shaders/overlay.wgsl");
 
+/// The highest chunk level: a chunk's slots (16^(level + 1)) must fit a `u16`.
+pub const MAX_CHUNK_LEVEL: u32 = 3;
+
 /// Bytes of one resident triangle: three vertices of an f32 offset pair and four u16 colours.
 pub const TRIANGLE_BYTES: u64 = 3 * size_of::<geometry::ChunkVertex>() as u64;
 
@@ -237,7 +240,7 @@ impl MeshRenderer {
     /// The trie height of the chunks (see [`crate::canvas::CHUNK_LEVEL`]); changing it makes
     /// every resident chunk stale, so only benchmarks do.
     pub fn set_chunk_level(&mut self, level: u32) {
-        self.level = level;
+        self.level = level.min(MAX_CHUNK_LEVEL);
     }
 
     /// Uploads missing chunks, culls, places what must be placed in f64 and writes the
@@ -365,9 +368,12 @@ impl MeshRenderer {
             if coarse.iter().any(|&c| c) {
                 stats.chunks_direct += 1;
                 stats.clusters_direct += coarse.iter().filter(|&&c| c).count();
-                for (t, &k) in r.chunk.triangles().zip(&r.cluster_of) {
-                    if coarse[k as usize] {
-                        geometry::push_direct(&t, target, direct);
+                let chunk = r.chunk.as_ref();
+                for (k, slots) in r.slots.iter().enumerate() {
+                    if coarse[k] {
+                        for t in slots.iter().filter_map(|&s| chunk.triangle(usize::from(s))) {
+                            geometry::push_direct(&t, target, direct);
+                        }
                     }
                 }
             }
