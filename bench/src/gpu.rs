@@ -105,7 +105,7 @@ fn prepare_time(gpu: &Gpu, c: &Canvas, level: u32) -> Value {
         frame(gpu, &mut r, c, &v);
         let mut ms = Vec::new();
         let mut last = FrameStats::default();
-        for _ in 0..50 {
+        for _ in 0..200 {
             let t = Instant::now();
             let s = frame(gpu, &mut r, c, &v);
             ms.push(t.elapsed().as_secs_f64() * 1e3);
@@ -114,6 +114,7 @@ fn prepare_time(gpu: &Gpu, c: &Canvas, level: u32) -> Value {
         }
         ms.sort_by(f64::total_cmp);
         out[name] = json!({
+            "min": ms[0],
             "median": ms[ms.len() / 2],
             "max": ms[ms.len() - 1],
             "chunks_drawn": last.chunks_drawn,
