@@ -1,8 +1,8 @@
 //! The canvas (paper section 3): mesh points, boundary edges and colour arcs, as an immutable
 //! value.
 //!
-//! A [`Canvas`] is cheap to clone (O(1): persistent collections, [`dense`] tries for everything
-//! keyed by id and an [`edge_set`] trie for the boundary edges, and a shared cached
+//! A [`Canvas`] is cheap to clone (O(1): persistent collections, `dense` tries for everything
+//! keyed by id and an `edge_set` trie for the boundary edges, and a shared cached
 //! triangulation) and [`Canvas::paint`] returns a new canvas, leaving the old one untouched.
 //!
 //! * **Points** have stable ids `0, 1, 2, ...` in creation order; a point never moves and is
@@ -22,11 +22,11 @@ pub mod arcs;
 pub mod check;
 mod composite;
 pub mod delta;
-pub mod dense;
-pub mod edge_set;
-pub mod guard;
+pub(crate) mod dense;
+pub(crate) mod edge_set;
+pub(crate) mod guard;
 pub(crate) mod hashing;
-pub mod mesh;
+pub(crate) mod mesh;
 pub mod stroke_mesh;
 pub mod triangulation;
 mod whole;
@@ -41,8 +41,9 @@ use crate::vectorize::VectorizeError;
 pub use arcs::ColorArcs;
 pub use check::CheckError;
 pub use delta::SnapshotDelta;
-pub use dense::Dense;
-pub use edge_set::EdgeSet;
+pub(crate) use dense::Dense;
+pub(crate) use edge_set::EdgeSet;
+pub use guard::install_quiet_hook;
 use mesh::Mesh;
 pub use stroke_mesh::StrokeMesh;
 pub use triangulation::{Bounds, CHUNK_LEVEL, Chunk, ChunkId, ChunkRef, RenderTri, Triangulation};
@@ -275,7 +276,23 @@ impl Canvas {
     /// A stroke wholly outside the canvas, or too thin to cover a pixel of its view, returns an
     /// equal canvas. Invalid input is an error, and so is the triangulator panicking on some
     /// geometry that compositing could not work around: that panic is caught here (see
-    /// [`guard`]), so the document the caller holds is never lost.
+    /// `guard`), so the document the caller holds is never lost.
+    ///
+    /// ```
+    /// use tripaint::canvas::Canvas;
+    /// use tripaint::color::Rgba;
+    /// use tripaint::stroke::Stroke;
+    ///
+    /// let blank = Canvas::blank(1000.0, 1000.0, Rgba::WHITE)?;
+    /// let red = Rgba::new(1.0, 0.0, 0.0, 1.0);
+    /// let painted = blank.paint(&Stroke::hard(20.0, red).through([(300.0, 500.0), (700.0, 500.0)]))?;
+    /// let at = |c: &Canvas, x, y| c.color_at(glam::DVec2::new(x, y)).unwrap();
+    /// assert_eq!(at(&painted, 500.0, 500.0), red); // inside the stroke: its colour
+    /// assert_eq!(at(&painted, 500.0, 560.0), Rgba::WHITE); // beyond its 20 px radius
+    /// assert_eq!(at(&blank, 500.0, 500.0), Rgba::WHITE); // the old snapshot is untouched
+    /// painted.check()?; // every invariant holds
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn paint(&self, stroke: &Stroke) -> Result<Canvas, CanvasError> {
         self.paint_with_delta(stroke).map(|(canvas, _)| canvas)
     }
