@@ -46,8 +46,8 @@ pub(crate) use edge_set::EdgeSet;
 pub use guard::install_quiet_hook;
 use mesh::Mesh;
 pub use stroke_mesh::StrokeMesh;
+pub use triangulation::{Bounds, CHUNK_LEVEL, Chunk, ChunkId, ChunkRef, RenderTri, Triangulation};
 use triangulation::{Cdt, mesh_from_cdt, to_point};
-pub use triangulation::{RenderTri, Triangulation};
 
 /// A boundary edge: two point ids, smaller first.
 pub type Edge = (u32, u32);

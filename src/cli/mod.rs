@@ -67,6 +67,9 @@ enum Command {
         /// Snapshot id (default: the current one).
         #[arg(long, value_name = "ID")]
         at: Option<SnapshotId>,
+        /// Render with the GPU renderer (wgpu) instead of the CPU reference renderer.
+        #[arg(long)]
+        gpu: bool,
     },
     /// Export a snapshot: mesh JSON (.json), Gouraud-shaded PDF (.pdf) or SVG with gradients
     /// (.svg), chosen by the output's extension.
@@ -222,7 +225,8 @@ fn run(command: Command) -> Result<()> {
             size,
             wireframe,
             at,
-        } => render(&file, &output, view, size, wireframe, at),
+            gpu,
+        } => render(&file, &output, view, size, (wireframe, gpu), at),
         Command::Export {
             file,
             output,
@@ -440,7 +444,7 @@ fn render(
     output: &Path,
     (cx, cy, zoom): (f64, f64, f64),
     (width, height): (u32, u32),
-    wireframe: bool,
+    (wireframe, gpu): (bool, bool),
     at: Option<SnapshotId>,
 ) -> Result<()> {
     let history = load(file)?;
@@ -451,6 +455,15 @@ fn render(
         width,
         height,
     };
+    if gpu {
+        let opts = tripaint::gpu::DrawOptions {
+            wireframe,
+            ..Default::default()
+        };
+        let image = tripaint::gpu::render_offscreen(canvas, &view, &opts)?;
+        interrupt::clean_on_interrupt(output);
+        return Ok(image.write_png(output)?);
+    }
     let tris = canvas.triangulation().triangles();
     let opts = RenderOptions {
         wireframe: wireframe.then(|| wireframe_of(canvas, tris)),
