@@ -78,13 +78,15 @@ enum Command {
         /// The painting (.tri).
         file: PathBuf,
         /// Where to write it: .json, .pdf or .svg.
-        #[arg(short, long, value_name = "FILE")]
+        #[arg(short, long, value_name = "OUT")]
         output: PathBuf,
         /// Snapshot id (default: the current one).
         #[arg(long, value_name = "ID")]
         at: Option<SnapshotId>,
-        /// SVG and PDF: export only what this view shows, CX,CY,ZOOM (with --size); the page
-        /// is then one unit per view pixel, its coordinates relative to the view.
+        /// SVG and PDF: export only what this view shows, CX,CY,ZOOM (with --size).
+        ///
+        /// The page is then one unit per pixel of the view, its coordinates relative to it, so a
+        /// detail painted at zoom 1e9 keeps its precision.
         #[arg(long, value_parser = parse_view, allow_hyphen_values = true, requires = "size")]
         view: Option<(f64, f64, f64)>,
         /// With --view: the page size, W,H view pixels.

@@ -498,19 +498,19 @@ fn write_shape(
             return Ok(());
         }
     }
-    let paint = match &shape.paint {
+    // The paint, and the fill opacity of a translucent flat colour.
+    let (paint, opacity) = match &shape.paint {
         Paint::Flat(q) => {
             let c = straight8(*q);
             if c[3] == 0 {
                 return Ok(());
             }
-            let mut p = hex(c);
-            if c[3] < 255 {
-                p = format!(r#"{p}" fill-opacity="{}"#, num(f64::from(c[3]) / 255.0, 4));
-            }
-            p
+            let opacity = (c[3] < 255).then(|| num(f64::from(c[3]) / 255.0, 4));
+            (hex(c), opacity)
         }
-        Paint::Linear { .. } if layer == Layer::Cover => format!("url(#g{})", *gradients - 1),
+        Paint::Linear { .. } if layer == Layer::Cover => {
+            (format!("url(#g{})", *gradients - 1), None)
+        }
         Paint::Linear { from, to, stops } => {
             let id = *gradients;
             *gradients += 1;
@@ -534,7 +534,7 @@ fn write_shape(
                     r#"<linearGradient id="g{id}" gradientUnits="userSpaceOnUse" {ends}>{text}</linearGradient>"#
                 )?,
             }
-            format!("url(#g{id})")
+            (format!("url(#g{id})"), None)
         }
     };
     let mut points = String::new();
@@ -545,9 +545,11 @@ fn write_shape(
         let _ = write!(points, "{},{}", num(p.x, d), num(p.y, d));
     }
     write!(w, r#"<polygon points="{points}" fill="{paint}""#)?;
+    if let Some(opacity) = opacity {
+        write!(w, r#" fill-opacity="{opacity}""#)?;
+    }
     if opaque && layer == Layer::Underlay {
-        let stroke = paint.split('"').next().unwrap_or(&paint);
-        writeln!(w, r#" stroke="{stroke}"/>"#)
+        writeln!(w, r#" stroke="{paint}"/>"#)
     } else {
         writeln!(w, "/>")
     }
@@ -661,6 +663,26 @@ mod tests {
                 }
             }
             assert!(seen > 400, "{seen}");
+        }
+    }
+
+    #[test]
+    fn a_translucent_canvas_is_drawn_once_unstroked() {
+        let canvas = Canvas::blank(30.0, 20.0, Rgba::new(0.0, 0.5, 0.0, 0.5)).unwrap();
+        let mut out = Vec::new();
+        write(&canvas, &mut out, |_, _| {}).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        assert!(!text.contains("<rect "), "{text}");
+        let polygons: Vec<&str> = text
+            .lines()
+            .filter(|l| l.starts_with("<polygon "))
+            .collect();
+        assert_eq!(polygons.len(), canvas.stats().triangles);
+        for p in polygons {
+            assert!(
+                p.ends_with(r##" fill="#008000" fill-opacity="0.502"/>"##),
+                "{p}"
+            );
         }
     }
 
