@@ -9,10 +9,12 @@
 //!
 //! The model (everything but `render`) has no GPU or UI types, so it builds, tests and
 //! benchmarks without a window.
+pub mod app;
 pub mod canvas;
 pub mod color;
 pub mod diff;
 pub mod export;
+pub mod gpu;
 pub mod history;
 pub mod io;
 pub mod render;

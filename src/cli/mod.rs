@@ -20,14 +20,23 @@ use tripaint::script::{Event, Script};
 use tripaint::stroke::View;
 
 #[derive(Parser)]
-#[command(name = "tripaint", version, about = "Vector painting with triangles")]
+#[command(
+    name = "tripaint",
+    version,
+    about = "Vector painting with triangles",
+    args_conflicts_with_subcommands = true
+)]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    /// A painting to open in the editor (with no subcommand and no file: a new canvas).
+    file: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
 enum Command {
+    /// Open the editor window, on FILE or on a new canvas.
+    Edit { file: Option<PathBuf> },
     /// Apply a stroke script and save the painting with its whole history.
     Paint {
         script: PathBuf,
@@ -130,7 +139,8 @@ pub fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    match run(cli.command) {
+    let command = cli.command.unwrap_or(Command::Edit { file: cli.file });
+    match run(command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             let line = format!("{e:#}").replace('\n', " ");
@@ -146,6 +156,7 @@ pub fn main() -> ExitCode {
 
 fn run(command: Command) -> Result<()> {
     match command {
+        Command::Edit { file } => edit(file),
         Command::Paint {
             script,
             output,
@@ -165,6 +176,14 @@ fn run(command: Command) -> Result<()> {
         Command::Check { file, at, all } => check(&file, at, all),
         Command::History { file, json } => history(&file, json),
     }
+}
+
+fn edit(file: Option<PathBuf>) -> Result<()> {
+    let options = tripaint::app::AppOptions {
+        open: file,
+        recovery: tripaint::app::Recovery::default_location(),
+    };
+    tripaint::app::run(options).map_err(|e| anyhow::anyhow!("cannot open the editor window: {e}"))
 }
 
 pub(crate) fn parse_view(s: &str) -> Result<(f64, f64, f64), String> {

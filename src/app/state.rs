@@ -1,0 +1,391 @@
+//! The editor's state apart from any widget: the document as the worker last published it,
+//! the camera, the tools, the stroke being drawn and the strokes waiting for their commit.
+//!
+//! The widgets in [`super::ui`] read this and call its methods; nothing here draws, so the
+//! editor's behaviour (what a drag paints, what undo does while commits are queued, how the
+//! timeline picks a snapshot) is testable without a window. Input arrives in screen pixels of
+//! the canvas area (origin at its top-left corner).
+//!
+//! A stroke's preview lives in `pending` from mouse-up until the worker publishes the snapshot
+//! that holds it (or drops it), so the stroke never blinks out between release and commit.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use glam::DVec2;
+
+use super::tools::{Gesture, Tool, ToolSettings};
+use super::view::{Camera, CameraError, Viewport};
+use super::worker::{Busy, Command, Document, Event, Recovery, Ticket, WorkerHandle};
+use crate::canvas::Canvas;
+use crate::color::Rgba;
+use crate::history::{History, SnapshotId};
+use crate::stroke::{Stroke, View};
+
+/// How long an information message stays in the status bar (errors stay until the next one).
+const INFO_SECONDS: f64 = 6.0;
+
+/// A line for the status bar.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StatusLine {
+    pub text: String,
+    pub error: bool,
+    pub at: Instant,
+}
+
+/// A stroke sent to the worker whose snapshot is not shown yet.
+#[derive(Clone, Debug)]
+pub struct PendingStroke {
+    pub ticket: Ticket,
+    pub stroke: Stroke,
+}
+
+pub struct Editor {
+    worker: WorkerHandle,
+    /// The document as last published by the worker.
+    pub doc: Document,
+    pub tools: ToolSettings,
+    /// `None` until the canvas area's size is known; then fitted once.
+    pub camera: Option<Camera>,
+    pub viewport: Viewport,
+    /// The snapshot the timeline shows while it is scrubbed (not yet jumped to).
+    pub scrub: Option<SnapshotId>,
+    pub gesture: Option<Gesture>,
+    pub pending: Vec<PendingStroke>,
+    pub wireframe: bool,
+    pub status: Option<StatusLine>,
+    /// How long the last stroke took from release to its snapshot.
+    pub last_commit: Option<Duration>,
+    /// The recovery file, if autosave has one.
+    pub recovery: Option<Recovery>,
+}
+
+impl Editor {
+    /// An editor on `history`; `wake` asks the UI for a repaint from the worker's thread.
+    pub fn new(
+        history: History,
+        path: Option<PathBuf>,
+        recovery: Option<Recovery>,
+        wake: Arc<dyn Fn() + Send + Sync>,
+    ) -> Editor {
+        let doc = Document {
+            history: Arc::new(history.clone()),
+            path: path.clone(),
+            dirty: false,
+            generation: 0,
+            opened: 0,
+        };
+        Editor {
+            worker: WorkerHandle::spawn(history, path, recovery.clone(), wake),
+            doc,
+            tools: ToolSettings::default(),
+            camera: None,
+            viewport: Viewport::of(1.0, 1.0),
+            scrub: None,
+            gesture: None,
+            pending: Vec::new(),
+            wireframe: false,
+            status: None,
+            last_commit: None,
+            recovery,
+        }
+    }
+
+    /// A blank history for File > New: `width x height` canvas units on `background`.
+    pub fn blank(width: f64, height: f64, background: Rgba) -> Result<History, String> {
+        Canvas::blank(width, height, background)
+            .map(History::new)
+            .map_err(|e| e.to_string())
+    }
+
+    // ----- the worker -----
+
+    /// Applies what the worker reported since the last frame. Returns true if anything came.
+    pub fn poll(&mut self) -> bool {
+        let events = self.worker.poll();
+        let any = !events.is_empty();
+        for event in events {
+            self.on_event(event);
+        }
+        if let Some(s) = &self.status
+            && !s.error
+            && s.at.elapsed().as_secs_f64() > INFO_SECONDS
+        {
+            self.status = None;
+        }
+        any
+    }
+
+    fn on_event(&mut self, event: Event) {
+        match event {
+            Event::Changed { doc, finished } => {
+                let replaced = doc.opened != self.doc.opened;
+                self.doc = doc;
+                if let Some((ticket, took)) = finished {
+                    self.pending.retain(|p| p.ticket != ticket);
+                    self.last_commit = Some(took);
+                }
+                if self.scrub.is_some_and(|s| s as usize >= self.doc.history.len()) {
+                    self.scrub = None;
+                }
+                if replaced {
+                    // Another painting: show it whole.
+                    self.camera = None;
+                    self.scrub = None;
+                }
+            }
+            Event::StrokeDropped { ticket, why } => {
+                self.pending.retain(|p| p.ticket != ticket);
+                if why == "cancelled" {
+                    self.info("Stroke cancelled; the painting is unchanged".into());
+                } else {
+                    self.error(format!("stroke not painted: {why}"));
+                }
+            }
+            Event::Saved(path) => self.info(format!("Saved {}", path.display())),
+            Event::Exported(path) => self.info(format!("Exported {}", path.display())),
+            Event::Error(e) => self.error(e),
+        }
+    }
+
+    /// Waits (for tests and scripted use) until no stroke is pending and the worker is idle, or
+    /// `timeout` passes; returns whether it got there.
+    pub fn settle(&mut self, timeout: Duration) -> bool {
+        let start = Instant::now();
+        loop {
+            self.poll();
+            if self.pending.is_empty() && self.worker.busy().is_none() {
+                // Commands after the last commit (undo, save) report within a tick.
+                std::thread::sleep(Duration::from_millis(30));
+                self.poll();
+                if self.pending.is_empty() && self.worker.busy().is_none() {
+                    return true;
+                }
+            }
+            if start.elapsed() > timeout {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// The long job the worker is on, if any.
+    pub fn busy(&self) -> Option<Busy> {
+        self.worker.busy()
+    }
+
+    /// Abandons the stroke being committed now (the document stays as it was).
+    pub fn cancel_commit(&mut self) {
+        if let Some(ticket) = self.busy().and_then(|b| b.ticket) {
+            self.worker.cancel(ticket);
+        }
+    }
+
+    pub fn info(&mut self, text: String) {
+        self.status = Some(StatusLine {
+            text,
+            error: false,
+            at: Instant::now(),
+        });
+    }
+
+    pub fn error(&mut self, text: String) {
+        self.status = Some(StatusLine {
+            text: text.replace('\n', " "),
+            error: true,
+            at: Instant::now(),
+        });
+    }
+
+    // ----- what is shown -----
+
+    pub fn history(&self) -> &History {
+        &self.doc.history
+    }
+
+    /// The snapshot on screen: the scrubbed one, else the current one.
+    pub fn shown_id(&self) -> SnapshotId {
+        self.scrub.unwrap_or(self.doc.history.current_id())
+    }
+
+    pub fn shown_canvas(&self) -> &Canvas {
+        self.doc
+            .history
+            .canvas(self.shown_id())
+            .unwrap_or(self.doc.history.current())
+    }
+
+    /// Sets the canvas area's size; the first time, the camera fits the canvas into it.
+    pub fn set_viewport(&mut self, viewport: Viewport) {
+        self.viewport = viewport;
+        if self.camera.is_none() {
+            self.fit();
+        }
+    }
+
+    pub fn camera(&self) -> Camera {
+        self.camera
+            .unwrap_or_else(|| Camera::fit(self.shown_canvas().size(), self.viewport))
+    }
+
+    /// The view the canvas area shows now.
+    pub fn view(&self) -> View {
+        self.camera().view(self.viewport)
+    }
+
+    /// The canvas point under a screen position.
+    pub fn to_canvas(&self, screen: DVec2) -> DVec2 {
+        self.view().to_canvas(screen)
+    }
+
+    // ----- camera -----
+
+    /// Ctrl+0 / Home: the whole canvas in view.
+    pub fn fit(&mut self) {
+        self.camera = Some(Camera::fit(self.shown_canvas().size(), self.viewport));
+    }
+
+    pub fn pan(&mut self, delta: DVec2) {
+        let mut c = self.camera();
+        c.pan(delta);
+        self.camera = Some(c);
+    }
+
+    /// Zooms by `factor` about the screen point `cursor`; past the engine's range the camera
+    /// stays and the status bar says why.
+    pub fn zoom_about(&mut self, cursor: DVec2, factor: f64) -> Result<(), CameraError> {
+        let mut c = self.camera();
+        let result = c.zoom_about(cursor, factor, self.viewport);
+        match &result {
+            Ok(()) => self.camera = Some(c),
+            Err(e) => self.error(e.to_string()),
+        }
+        result
+    }
+
+    // ----- painting -----
+
+    /// Starts a drag at `screen` with pen `pressure`. The eyedropper picks at once instead.
+    pub fn begin_stroke(&mut self, screen: DVec2, pressure: f64) {
+        let background = self.shown_canvas().background();
+        match self.tools.brush(background) {
+            Some(brush) => {
+                let mut g = Gesture::new(brush, self.view());
+                g.push(screen, pressure);
+                self.gesture = Some(g);
+            }
+            None => self.pick_color(screen),
+        }
+    }
+
+    pub fn extend_stroke(&mut self, screen: DVec2, pressure: f64) {
+        match &mut self.gesture {
+            Some(g) => g.push(screen, pressure),
+            None if self.tools.tool == Tool::Eyedropper => self.pick_color(screen),
+            None => {}
+        }
+    }
+
+    /// Ends the drag: the stroke goes to the worker, its preview stays until it is committed.
+    /// Painting while the timeline shows a past snapshot paints on that snapshot (a branch).
+    pub fn end_stroke(&mut self) -> Option<Ticket> {
+        let stroke = self.gesture.take()?.stroke()?;
+        if let Some(id) = self.scrub.take() {
+            self.worker.send(Command::Jump(id));
+        }
+        if self.tools.tool != Tool::Eraser {
+            let mut c = stroke.brush.color;
+            c.0[3] = self.tools.color.alpha();
+            self.tools.remember(c);
+        }
+        let ticket = self.worker.paint(stroke.clone());
+        self.pending.push(PendingStroke { ticket, stroke });
+        Some(ticket)
+    }
+
+    /// Drops the drag in progress without painting (Escape, or the pointer lost).
+    pub fn abort_stroke(&mut self) {
+        self.gesture = None;
+    }
+
+    /// The eyedropper: the mesh colour under `screen` becomes the brush colour.
+    pub fn pick_color(&mut self, screen: DVec2) {
+        let p = self.to_canvas(screen);
+        match self.shown_canvas().color_at(p) {
+            Some(c) if c.alpha() > 0.0 => {
+                self.tools.color = Rgba([c.0[0], c.0[1], c.0[2], 1.0]);
+            }
+            _ => self.info("Nothing painted there to pick".into()),
+        }
+    }
+
+    // ----- history -----
+
+    /// Leaves the scrubbed snapshot (if any) as the current one first, so undo and redo move
+    /// from what is on screen.
+    fn settle_scrub(&mut self) {
+        if let Some(id) = self.scrub.take() {
+            self.worker.send(Command::Jump(id));
+        }
+    }
+
+    pub fn undo(&mut self) {
+        self.settle_scrub();
+        self.worker.send(Command::Undo);
+    }
+
+    pub fn redo(&mut self) {
+        self.settle_scrub();
+        self.worker.send(Command::Redo);
+    }
+
+    /// Shows snapshot `id` at once (scrubbing); [`Editor::jump`] makes it current.
+    pub fn scrub_to(&mut self, id: SnapshotId) {
+        if (id as usize) < self.doc.history.len() {
+            self.scrub = Some(id);
+        }
+    }
+
+    /// Makes snapshot `id` current.
+    pub fn jump(&mut self, id: SnapshotId) {
+        if (id as usize) < self.doc.history.len() {
+            self.scrub = Some(id);
+            self.settle_scrub();
+        }
+    }
+
+    // ----- files -----
+
+    pub fn is_dirty(&self) -> bool {
+        self.doc.dirty
+    }
+
+    pub fn new_document(&mut self, history: History) {
+        self.pending.clear();
+        self.worker.send(Command::Replace(Box::new(history)));
+    }
+
+    pub fn open(&mut self, path: PathBuf) {
+        self.worker.send(Command::Open(path));
+    }
+
+    pub fn save_to(&mut self, path: PathBuf) {
+        self.settle_scrub();
+        self.worker.send(Command::Save(path));
+    }
+
+    pub fn export(&mut self, path: PathBuf) {
+        let at = self.shown_id();
+        self.worker.send(Command::Export { at, path });
+    }
+
+    /// Restores the recovery file as unsaved work.
+    pub fn restore(&mut self) {
+        self.worker.send(Command::Restore);
+    }
+
+    pub fn discard_recovery(&mut self) {
+        self.worker.send(Command::DiscardRecovery);
+    }
+}

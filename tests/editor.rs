@@ -1,0 +1,321 @@
+//! The editor driven as a user drives it: egui_kittest runs the real app (its wgpu renderer on
+//! lavapipe without a GPU) and feeds it pointer and key events; the tests read the app's state
+//! and the rendered window's pixels.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use egui::{Event, Modifiers, PointerButton, Pos2};
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use glam::DVec2;
+
+use tripaint::app::{AppOptions, Recovery, TripaintApp};
+use tripaint::color::Rgba;
+use tripaint::history::History;
+
+const SIZE: [f32; 2] = [1000.0, 700.0];
+
+fn app(options: AppOptions) -> Harness<'static, TripaintApp> {
+    let mut h = Harness::builder()
+        .with_size(SIZE)
+        .wgpu()
+        .build_eframe(move |cc| TripaintApp::new(cc, options));
+    // The first frames lay the panels out and fit the camera.
+    h.run_steps(3);
+    h
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("tripaint-editor-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Steps the app until `done` holds (the worker runs in real time), or fails after a while.
+fn step_until(h: &mut Harness<'_, TripaintApp>, what: &str, done: impl Fn(&TripaintApp) -> bool) {
+    let start = Instant::now();
+    while !done(h.state()) {
+        assert!(start.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(10));
+        h.step();
+    }
+    h.step();
+}
+
+fn settled(app: &TripaintApp) -> bool {
+    app.editor.pending.is_empty() && app.editor.busy().is_none()
+}
+
+/// The window position (egui points) of canvas point `p`.
+fn window_pos(h: &Harness<'_, TripaintApp>, p: DVec2) -> Pos2 {
+    let app = h.state();
+    let rect = app.canvas_frame.expect("the canvas was laid out").rect;
+    let s = app.editor.view().to_screen(p);
+    Pos2::new(rect.min.x + s.x as f32, rect.min.y + s.y as f32)
+}
+
+/// Drags the primary button through canvas points `path`, as a mouse does.
+fn drag(h: &mut Harness<'_, TripaintApp>, path: &[DVec2]) {
+    let pts: Vec<Pos2> = path.iter().map(|&p| window_pos(h, p)).collect();
+    h.event(Event::PointerMoved(pts[0]));
+    h.step();
+    h.event(Event::PointerButton {
+        pos: pts[0],
+        button: PointerButton::Primary,
+        pressed: true,
+        modifiers: Modifiers::NONE,
+    });
+    h.step();
+    for &p in &pts[1..] {
+        h.event(Event::PointerMoved(p));
+        h.step();
+    }
+    h.event(Event::PointerButton {
+        pos: *pts.last().unwrap(),
+        button: PointerButton::Primary,
+        pressed: false,
+        modifiers: Modifiers::NONE,
+    });
+    h.step();
+}
+
+/// A horizontal stroke across the canvas at height `y`.
+fn paint_line(h: &mut Harness<'_, TripaintApp>, y: f64) {
+    let path: Vec<DVec2> = (0..=10)
+        .map(|i| DVec2::new(300.0 + 60.0 * i as f64, y))
+        .collect();
+    drag(h, &path);
+    step_until(h, "the commit", settled);
+}
+
+/// The rendered pixel at canvas point `p`.
+fn pixel(h: &mut Harness<'_, TripaintApp>, p: DVec2) -> [u8; 4] {
+    let pos = window_pos(h, p);
+    let ppp = h.ctx.pixels_per_point();
+    let image = h.render().expect("the window renders");
+    image
+        .get_pixel((pos.x * ppp) as u32, (pos.y * ppp) as u32)
+        .0
+}
+
+fn set_color(h: &mut Harness<'_, TripaintApp>, c: Rgba) {
+    h.state_mut().editor.tools.color = c;
+    h.state_mut().editor.tools.size = 10.0;
+}
+
+fn key(h: &mut Harness<'_, TripaintApp>, modifiers: Modifiers, key: egui::Key) {
+    h.key_press_modifiers(modifiers, key);
+    h.step();
+}
+
+fn same_history(a: &History, b: &History) {
+    assert_eq!(a.len(), b.len());
+    assert_eq!(a.current_id(), b.current_id());
+    for ((_, x), (_, y)) in a.timeline().zip(b.timeline()) {
+        assert_eq!(x.parent, y.parent);
+        assert_eq!(x.stroke, y.stroke);
+        assert!(x.canvas == y.canvas);
+    }
+}
+
+const RED: Rgba = Rgba([0.9, 0.1, 0.1, 1.0]);
+const BLUE: Rgba = Rgba([0.1, 0.2, 0.9, 1.0]);
+
+fn close(a: [u8; 4], b: [u8; 4]) -> bool {
+    a.iter().zip(b).all(|(&x, y)| x.abs_diff(y) <= 3)
+}
+
+#[test]
+fn a_drag_paints_a_stroke_that_undo_removes_and_redo_brings_back() {
+    let mut h = app(AppOptions::default());
+    let on = DVec2::new(600.0, 400.0);
+    let white = pixel(&mut h, on);
+    assert!(close(white, [255, 255, 255, 255]), "{white:?}");
+    set_color(&mut h, RED);
+    paint_line(&mut h, 400.0);
+    let app = h.state();
+    assert_eq!(app.editor.history().len(), 2);
+    assert_eq!(app.editor.history().current_id(), 1);
+    assert_eq!(app.editor.shown_canvas().color_at(on), Some(RED));
+    assert!(app.editor.is_dirty());
+    let red = pixel(&mut h, on);
+    assert!(close(red, RED.to_rgba8()), "the canvas under the stroke shows {red:?}");
+    // Off the stroke the canvas stays white.
+    assert!(close(pixel(&mut h, DVec2::new(600.0, 300.0)), [255; 4]));
+    h.snapshot("editor_after_one_stroke");
+
+    key(&mut h, Modifiers::COMMAND, egui::Key::Z);
+    step_until(&mut h, "undo", |a| a.editor.history().current_id() == 0);
+    assert!(close(pixel(&mut h, on), [255; 4]));
+    key(&mut h, Modifiers::COMMAND | Modifiers::SHIFT, egui::Key::Z);
+    step_until(&mut h, "redo", |a| a.editor.history().current_id() == 1);
+    assert!(close(pixel(&mut h, on), RED.to_rgba8()));
+    key(&mut h, Modifiers::COMMAND, egui::Key::Z);
+    step_until(&mut h, "undo", |a| a.editor.history().current_id() == 0);
+    key(&mut h, Modifiers::COMMAND, egui::Key::Y);
+    step_until(&mut h, "Ctrl+Y redo", |a| a.editor.history().current_id() == 1);
+}
+
+#[test]
+fn the_timeline_shows_a_chosen_snapshot_and_painting_there_makes_a_branch() {
+    let mut h = app(AppOptions::default());
+    set_color(&mut h, RED);
+    paint_line(&mut h, 200.0);
+    set_color(&mut h, BLUE);
+    paint_line(&mut h, 400.0);
+    paint_line(&mut h, 600.0);
+    assert_eq!(h.state().editor.history().len(), 4);
+
+    h.get_by_label("snapshot").set_value_accesskit(1.0);
+    h.step();
+    step_until(&mut h, "the jump", |a| a.editor.history().current_id() == 1);
+    assert_eq!(h.state().editor.shown_id(), 1);
+    // Snapshot 1 has the red line and not the blue ones.
+    assert!(close(pixel(&mut h, DVec2::new(600.0, 200.0)), RED.to_rgba8()));
+    assert!(close(pixel(&mut h, DVec2::new(600.0, 400.0)), [255; 4]));
+
+    // Painting there starts a branch beside 2 -> 3.
+    set_color(&mut h, RED);
+    paint_line(&mut h, 500.0);
+    let history = h.state().editor.history();
+    assert_eq!(history.len(), 5);
+    assert_eq!(history.node(4).unwrap().parent, Some(1));
+    assert_eq!(history.node(1).unwrap().children, vec![2, 4]);
+    assert_eq!(history.branches(), vec![3, 4]);
+    h.snapshot("editor_branch");
+}
+
+#[test]
+fn undo_then_paint_branches_and_nothing_is_lost() {
+    let mut h = app(AppOptions::default());
+    set_color(&mut h, RED);
+    paint_line(&mut h, 300.0);
+    paint_line(&mut h, 500.0);
+    key(&mut h, Modifiers::COMMAND, egui::Key::Z);
+    step_until(&mut h, "undo", |a| a.editor.history().current_id() == 1);
+    set_color(&mut h, BLUE);
+    paint_line(&mut h, 400.0);
+    let history = h.state().editor.history();
+    assert_eq!(history.len(), 4);
+    assert_eq!(history.current_id(), 3);
+    assert_eq!(history.node(1).unwrap().children, vec![2, 3]);
+    // The undone stroke is still in its branch.
+    assert_eq!(
+        history.canvas(2).unwrap().color_at(DVec2::new(600.0, 500.0)),
+        Some(RED)
+    );
+    assert!(close(pixel(&mut h, DVec2::new(600.0, 400.0)), BLUE.to_rgba8()));
+    assert!(close(pixel(&mut h, DVec2::new(600.0, 500.0)), [255; 4]));
+}
+
+#[test]
+fn save_then_open_restores_the_same_history() {
+    let dir = temp_dir("save");
+    let file = dir.join("painting.tri");
+    let mut h = app(AppOptions::default());
+    set_color(&mut h, RED);
+    paint_line(&mut h, 300.0);
+    key(&mut h, Modifiers::COMMAND, egui::Key::Z);
+    step_until(&mut h, "undo", |a| a.editor.history().current_id() == 0);
+    paint_line(&mut h, 500.0);
+    // The file dialog's answer, given directly; later saves go to the same file with Ctrl+S.
+    h.state_mut().editor.save_to(file.clone());
+    step_until(&mut h, "the save", |a| !a.editor.is_dirty());
+    paint_line(&mut h, 600.0);
+    assert!(h.state().editor.is_dirty());
+    key(&mut h, Modifiers::COMMAND, egui::Key::S);
+    step_until(&mut h, "Ctrl+S", |a| !a.editor.is_dirty() && settled(a));
+    let painted = h.state().editor.history().clone();
+    assert_eq!(painted.len(), 4);
+
+    // Opened at start, as `tripaint FILE.tri` does.
+    let mut opened = app(AppOptions {
+        open: Some(file.clone()),
+        recovery: None,
+    });
+    step_until(&mut opened, "the load", |a| a.editor.history().len() == 4);
+    same_history(&painted, opened.state().editor.history());
+    assert_eq!(opened.state().editor.doc.path.as_deref(), Some(file.as_path()));
+    assert!(!opened.state().editor.is_dirty());
+    assert!(close(pixel(&mut opened, DVec2::new(600.0, 600.0)), RED.to_rgba8()));
+
+    // Dropped on the window, a file opens too.
+    let mut dropped = app(AppOptions::default());
+    dropped.input_mut().dropped_files.push(egui::DroppedFile {
+        path: Some(file.clone()),
+        ..Default::default()
+    });
+    dropped.step();
+    step_until(&mut dropped, "the dropped file", |a| a.editor.history().len() == 4);
+    same_history(&painted, dropped.state().editor.history());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn autosave_recovery_restores_the_history_after_a_crash() {
+    let dir = temp_dir("recovery");
+    let recovery = Recovery::new(dir.join("recovery.tri"));
+    let options = AppOptions {
+        open: None,
+        recovery: Some(recovery.clone()),
+    };
+    let mut h = app(options.clone());
+    set_color(&mut h, BLUE);
+    paint_line(&mut h, 300.0);
+    paint_line(&mut h, 450.0);
+    let painted = h.state().editor.history().clone();
+    step_until(&mut h, "the autosave", |_| recovery.pending().is_some());
+    // The process dies without asking about the unsaved changes.
+    drop(h);
+
+    let mut next = app(options);
+    next.get_by_label("Restore").click();
+    next.step();
+    step_until(&mut next, "the restore", |a| a.editor.history().len() == 3);
+    same_history(&painted, next.state().editor.history());
+    assert!(next.state().editor.is_dirty(), "restored work is not saved yet");
+    assert!(close(pixel(&mut next, DVec2::new(600.0, 450.0)), BLUE.to_rgba8()));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn zoom_stops_at_the_engine_limit_with_a_message() {
+    let mut h = app(AppOptions::default());
+    let at = window_pos(&h, DVec2::new(600.0, 400.0));
+    let before = h.state().editor.to_canvas(DVec2::new(1.0, 1.0));
+    let _ = before;
+    h.event(Event::PointerMoved(at));
+    for _ in 0..200 {
+        h.event(Event::MouseWheel {
+            unit: egui::MouseWheelUnit::Line,
+            delta: egui::vec2(0.0, 1.0),
+            phase: egui::TouchPhase::Move,
+            source: egui::MouseWheelSource::Unknown,
+            modifiers: Modifiers::NONE,
+        });
+        h.step();
+    }
+    let editor = &h.state().editor;
+    let zoom = editor.view().zoom;
+    assert!(zoom >= 1e12 && zoom <= tripaint::stroke::MAX_ZOOM, "zoom {zoom}");
+    let status = editor.status.as_ref().expect("a message");
+    assert!(status.error && status.text.contains("deepest zoom"), "{}", status.text);
+    // Still about the cursor: the canvas point under it stayed.
+    let rect = h.state().canvas_frame.unwrap().rect;
+    let px = DVec2::new((at.x - rect.min.x) as f64, (at.y - rect.min.y) as f64);
+    let under = editor.to_canvas(px);
+    assert!((under - DVec2::new(600.0, 400.0)).length() < 1e-3, "{under}");
+    // Painting works at that zoom: a short stroke lands where the cursor is.
+    set_color(&mut h, RED);
+    let p0 = h.state().editor.to_canvas(px);
+    let p1 = h.state().editor.to_canvas(px + DVec2::new(40.0, 0.0));
+    drag(&mut h, &[p0, p1]);
+    step_until(&mut h, "the deep commit", settled);
+    let editor = &h.state().editor;
+    assert_eq!(editor.history().len(), 2, "{:?}", editor.status);
+    assert_eq!(editor.shown_canvas().color_at((p0 + p1) * 0.5), Some(RED));
+    key(&mut h, Modifiers::COMMAND, egui::Key::Num0);
+    assert!(h.state().editor.view().zoom < 1.0);
+}
