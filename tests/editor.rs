@@ -105,6 +105,15 @@ fn set_color(h: &mut Harness<'_, TripaintApp>, c: Rgba) {
     h.state_mut().editor.tools.size = 10.0;
 }
 
+/// Checks the window against its snapshot image in tests/snapshots/ (written with
+/// UPDATE_SNAPSHOTS=1); the status bar, whose timings vary, is masked.
+fn snapshot(h: &mut Harness<'_, TripaintApp>, name: &str) {
+    h.step();
+    let status = h.state().status_rect.expect("the status bar was laid out");
+    h.mask(status);
+    h.snapshot(name);
+}
+
 fn key(h: &mut Harness<'_, TripaintApp>, modifiers: Modifiers, key: egui::Key) {
     h.key_press_modifiers(modifiers, key);
     h.step();
@@ -117,6 +126,20 @@ fn same_history(a: &History, b: &History) {
         assert_eq!(x.parent, y.parent);
         assert_eq!(x.stroke, y.stroke);
         assert!(x.canvas == y.canvas);
+    }
+}
+
+/// A file dropped on the window, as the integration hands it over.
+#[derive(Debug)]
+struct Dropped(PathBuf);
+
+impl egui::DroppedFile for Dropped {
+    fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
     }
 }
 
@@ -144,7 +167,7 @@ fn a_drag_paints_a_stroke_that_undo_removes_and_redo_brings_back() {
     assert!(close(red, RED.to_rgba8()), "the canvas under the stroke shows {red:?}");
     // Off the stroke the canvas stays white.
     assert!(close(pixel(&mut h, DVec2::new(600.0, 300.0)), [255; 4]));
-    h.snapshot("editor_after_one_stroke");
+    snapshot(&mut h, "editor_after_one_stroke");
 
     key(&mut h, Modifiers::COMMAND, egui::Key::Z);
     step_until(&mut h, "undo", |a| a.editor.history().current_id() == 0);
@@ -184,7 +207,7 @@ fn the_timeline_shows_a_chosen_snapshot_and_painting_there_makes_a_branch() {
     assert_eq!(history.node(4).unwrap().parent, Some(1));
     assert_eq!(history.node(1).unwrap().children, vec![2, 4]);
     assert_eq!(history.branches(), vec![3, 4]);
-    h.snapshot("editor_branch");
+    snapshot(&mut h, "editor_branch");
 }
 
 #[test]
@@ -243,10 +266,10 @@ fn save_then_open_restores_the_same_history() {
 
     // Dropped on the window, a file opens too.
     let mut dropped = app(AppOptions::default());
-    dropped.input_mut().dropped_files.push(egui::DroppedFile {
-        path: Some(file.clone()),
-        ..Default::default()
-    });
+    dropped
+        .input_mut()
+        .dropped_files
+        .push(std::sync::Arc::new(Dropped(file.clone())));
     dropped.step();
     step_until(&mut dropped, "the dropped file", |a| a.editor.history().len() == 4);
     same_history(&painted, dropped.state().editor.history());
@@ -284,8 +307,6 @@ fn autosave_recovery_restores_the_history_after_a_crash() {
 fn zoom_stops_at_the_engine_limit_with_a_message() {
     let mut h = app(AppOptions::default());
     let at = window_pos(&h, DVec2::new(600.0, 400.0));
-    let before = h.state().editor.to_canvas(DVec2::new(1.0, 1.0));
-    let _ = before;
     h.event(Event::PointerMoved(at));
     for _ in 0..200 {
         h.event(Event::MouseWheel {
@@ -307,7 +328,20 @@ fn zoom_stops_at_the_engine_limit_with_a_message() {
     let px = DVec2::new((at.x - rect.min.x) as f64, (at.y - rect.min.y) as f64);
     let under = editor.to_canvas(px);
     assert!((under - DVec2::new(600.0, 400.0)).length() < 1e-3, "{under}");
-    // Painting works at that zoom: a short stroke lands where the cursor is.
+    // Back out to about 10^12 (twelve notches of 1.2 are a factor 8.9) and paint there: a
+    // short stroke lands where the cursor is.
+    for _ in 0..12 {
+        h.event(Event::MouseWheel {
+            unit: egui::MouseWheelUnit::Line,
+            delta: egui::vec2(0.0, -1.0),
+            phase: egui::TouchPhase::Move,
+            source: egui::MouseWheelSource::Unknown,
+            modifiers: Modifiers::NONE,
+        });
+        h.step();
+    }
+    let zoom = h.state().editor.view().zoom;
+    assert!((5e11..2e12).contains(&zoom), "zoom {zoom}");
     set_color(&mut h, RED);
     let p0 = h.state().editor.to_canvas(px);
     let p1 = h.state().editor.to_canvas(px + DVec2::new(40.0, 0.0));
@@ -315,7 +349,130 @@ fn zoom_stops_at_the_engine_limit_with_a_message() {
     step_until(&mut h, "the deep commit", settled);
     let editor = &h.state().editor;
     assert_eq!(editor.history().len(), 2, "{:?}", editor.status);
+    assert!(close(pixel(&mut h, (p0 + p1) * 0.5), RED.to_rgba8()));
+    let editor = &h.state().editor;
     assert_eq!(editor.shown_canvas().color_at((p0 + p1) * 0.5), Some(RED));
     key(&mut h, Modifiers::COMMAND, egui::Key::Num0);
     assert!(h.state().editor.view().zoom < 1.0);
+}
+
+/// The bench's zooming-stroke generator (bench/src/main.rs), so the measurement scrubs the same
+/// kind of history as the other figures.
+mod zooming {
+    use glam::DVec2;
+    use tripaint::color::Rgba;
+    use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
+
+    pub struct Rng(pub u64);
+
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+
+        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.next()
+        }
+    }
+
+    pub fn stroke(rng: &mut Rng) -> Stroke {
+        let zoom = 10f64.powf(rng.range(0.0, 4.0));
+        let center = DVec2::new(rng.range(0.0, 1000.0), rng.range(0.0, 1000.0));
+        let view = View {
+            center,
+            zoom,
+            width: 1000,
+            height: 800,
+        };
+        let n = rng.range(15.0, 61.0) as usize;
+        let mut p = DVec2::new(rng.range(-300.0, 300.0), rng.range(-250.0, 250.0));
+        let mut heading = rng.range(0.0, std::f64::consts::TAU);
+        let step = rng.range(2.0, 8.0);
+        let samples = (0..n)
+            .map(|_| {
+                heading += rng.range(-0.4, 0.4);
+                p += DVec2::new(heading.cos(), heading.sin()) * step;
+                let q = center + p / zoom;
+                Sample::with_pressure(q.x, q.y, rng.range(0.5, 1.0))
+            })
+            .collect();
+        let kind = if rng.next() < 0.5 {
+            BrushKind::Hard
+        } else {
+            BrushKind::Soft {
+                hardness: rng.range(0.0, 0.9),
+            }
+        };
+        let color = Rgba::new(
+            rng.range(0.0, 1.0) as f32,
+            rng.range(0.0, 1.0) as f32,
+            rng.range(0.0, 1.0) as f32,
+            if rng.next() < 0.5 { 1.0 } else { rng.range(0.3, 1.0) as f32 },
+        );
+        Stroke {
+            brush: Brush {
+                kind,
+                radius: rng.range(4.0, 40.0),
+                color,
+            },
+            view,
+            samples,
+        }
+    }
+}
+
+/// Frame times while scrubbing a 1000-zooming-stroke history end to end and back, the
+/// timeline's path (`Editor::scrub_to` per frame). Not a check: it prints figures.
+/// `cargo test --release --test editor scrub_frame_times -- --ignored --nocapture`
+/// (TRIPAINT_SCRUB_STROKES sets the number of strokes).
+#[test]
+#[ignore]
+fn scrub_frame_times() {
+    let strokes: usize = std::env::var("TRIPAINT_SCRUB_STROKES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1000);
+    let mut rng = zooming::Rng(0x9E37_79B9_7F4A_7C15);
+    let blank = tripaint::canvas::Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
+    let mut history = History::new(blank);
+    for _ in 0..strokes {
+        history.paint(zooming::stroke(&mut rng)).expect("stroke paints");
+    }
+    let dir = temp_dir("scrub");
+    let file = dir.join("zooming.tri");
+    tripaint::io::save(&history, &file).unwrap();
+    let mut h = app(AppOptions {
+        open: Some(file),
+        recovery: None,
+    });
+    step_until(&mut h, "the load", |a| a.editor.history().len() == strokes + 1);
+    h.render().unwrap();
+    let ids: Vec<u64> = (0..=strokes as u64).chain((0..=strokes as u64).rev()).collect();
+    let (mut frame, mut cpu) = (Vec::new(), Vec::new());
+    for &id in &ids {
+        let t = Instant::now();
+        h.state_mut().editor.scrub_to(id);
+        h.step();
+        let ui = t.elapsed();
+        h.render().unwrap();
+        frame.push(t.elapsed().as_secs_f64() * 1e3);
+        cpu.push((ui + h.state().last_prepare().cpu).as_secs_f64() * 1e3);
+    }
+    let pct = |v: &mut Vec<f64>, q: f64| {
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * q).round() as usize]
+    };
+    println!(
+        "scrub {} frames over {} snapshots: frame p50 {:.2} ms p95 {:.2} ms; CPU part (ui + prepare) p50 {:.2} ms p95 {:.2} ms",
+        ids.len(),
+        strokes + 1,
+        pct(&mut frame, 0.5),
+        pct(&mut frame, 0.95),
+        pct(&mut cpu, 0.5),
+        pct(&mut cpu, 0.95)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 
 use glam::DVec2;
 
+use super::compare::Compare;
 use super::tools::{Gesture, Tool, ToolSettings};
 use super::view::{Camera, CameraError, Viewport};
 use super::worker::{Busy, Command, Document, Event, Recovery, Ticket, WorkerHandle};
@@ -54,6 +55,8 @@ pub struct Editor {
     pub gesture: Option<Gesture>,
     pub pending: Vec<PendingStroke>,
     pub wireframe: bool,
+    /// The compare view, when on: the shown snapshot against another.
+    pub compare: Option<Compare>,
     pub status: Option<StatusLine>,
     /// How long the last stroke took from release to its snapshot.
     pub last_commit: Option<Duration>,
@@ -86,6 +89,7 @@ impl Editor {
             gesture: None,
             pending: Vec::new(),
             wireframe: false,
+            compare: None,
             status: None,
             last_commit: None,
             recovery,
@@ -133,6 +137,7 @@ impl Editor {
                     // Another painting: show it whole.
                     self.camera = None;
                     self.scrub = None;
+                    self.compare = None;
                 }
             }
             Event::StrokeDropped { ticket, why } => {
@@ -387,5 +392,104 @@ impl Editor {
 
     pub fn discard_recovery(&mut self) {
         self.worker.send(Command::DiscardRecovery);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn editor() -> Editor {
+        let h = Editor::blank(200.0, 100.0, Rgba::WHITE).unwrap();
+        let mut e = Editor::new(h, None, None, Arc::new(|| {}));
+        e.set_viewport(Viewport::of(400.0, 200.0));
+        e
+    }
+
+    fn line(e: &mut Editor, y: f64) {
+        let s = |x: f64| e.view().to_screen(DVec2::new(x, y));
+        let (a, b) = (s(50.0), s(150.0));
+        e.begin_stroke(a, 1.0);
+        e.extend_stroke((a + b) * 0.5, 1.0);
+        e.extend_stroke(b, 1.0);
+        e.end_stroke().expect("a stroke");
+    }
+
+    #[test]
+    fn the_preview_stays_until_the_snapshot_is_published() {
+        let mut e = editor();
+        e.tools.color = Rgba::new(0.0, 0.5, 0.0, 1.0);
+        line(&mut e, 30.0);
+        line(&mut e, 60.0);
+        // Both strokes are pending at once, in order, and the document is not yet changed.
+        assert_eq!(e.pending.len(), 2);
+        assert!(e.pending[0].ticket < e.pending[1].ticket);
+        assert!(e.settle(Duration::from_secs(60)));
+        assert!(e.pending.is_empty());
+        assert_eq!(e.history().len(), 3);
+        assert_eq!(
+            e.shown_canvas().color_at(DVec2::new(100.0, 60.0)),
+            Some(Rgba::new(0.0, 0.5, 0.0, 1.0))
+        );
+        assert_eq!(e.tools.recent[0], Rgba::new(0.0, 0.5, 0.0, 1.0));
+        assert!(e.last_commit.is_some());
+    }
+
+    #[test]
+    fn painting_on_a_scrubbed_snapshot_branches_from_it() {
+        let mut e = editor();
+        line(&mut e, 30.0);
+        line(&mut e, 60.0);
+        assert!(e.settle(Duration::from_secs(60)));
+        e.scrub_to(1);
+        assert_eq!(e.shown_id(), 1);
+        assert_eq!(e.history().current_id(), 2, "scrubbing does not jump yet");
+        line(&mut e, 80.0);
+        assert!(e.settle(Duration::from_secs(60)));
+        let h = e.history();
+        assert_eq!(h.len(), 4);
+        assert_eq!(h.node(3).unwrap().parent, Some(1));
+        assert_eq!(e.shown_id(), 3);
+        // Undo from there goes back to 1; the other branch is intact.
+        e.undo();
+        assert!(e.settle(Duration::from_secs(60)));
+        assert_eq!(e.history().current_id(), 1);
+        assert_eq!(e.history().branches(), vec![2, 3]);
+    }
+
+    #[test]
+    fn the_eyedropper_picks_the_mesh_colour_and_ignores_the_outside() {
+        let mut e = editor();
+        e.tools.color = Rgba::new(0.2, 0.3, 0.4, 1.0);
+        line(&mut e, 50.0);
+        assert!(e.settle(Duration::from_secs(60)));
+        e.tools.color = Rgba::BLACK;
+        e.tools.tool = Tool::Eyedropper;
+        let on = e.view().to_screen(DVec2::new(100.0, 50.0));
+        e.begin_stroke(on, 1.0);
+        assert!(e.gesture.is_none());
+        assert_eq!(e.tools.color, Rgba::new(0.2, 0.3, 0.4, 1.0));
+        let outside = e.view().to_screen(DVec2::new(-50.0, 50.0));
+        e.pick_color(outside);
+        assert_eq!(e.tools.color, Rgba::new(0.2, 0.3, 0.4, 1.0));
+        assert!(e.status.as_ref().is_some_and(|s| !s.error));
+    }
+
+    #[test]
+    fn a_refused_stroke_shows_an_error_and_leaves_the_document() {
+        let mut e = editor();
+        e.tools.size = f64::NAN;
+        assert_eq!(e.tools.brush(Rgba::WHITE).unwrap().radius, 12.0);
+        // The tools never make a bad brush, so break the gesture itself.
+        let on = e.view().to_screen(DVec2::new(100.0, 50.0));
+        e.begin_stroke(on, 1.0);
+        if let Some(g) = &mut e.gesture {
+            g.brush.radius = 0.0;
+        }
+        e.end_stroke();
+        assert!(e.settle(Duration::from_secs(60)));
+        assert_eq!(e.history().len(), 1);
+        let s = e.status.as_ref().expect("an error line");
+        assert!(s.error && s.text.contains("radius"), "{}", s.text);
     }
 }

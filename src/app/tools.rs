@@ -80,8 +80,12 @@ impl ToolSettings {
     /// The brush a painting tool paints with on a canvas of `background`; `None` for the
     /// eyedropper, which does not paint.
     pub fn brush(&self, background: Rgba) -> Option<Brush> {
+        // A setting that is not a number falls back to its default rather than reaching the
+        // engine (clamp keeps NaN).
+        let or = |v: f64, default: f64| if v.is_finite() { v } else { default };
+        let defaults = ToolSettings::default();
         let soft = BrushKind::Soft {
-            hardness: self.hardness.clamp(0.0, 1.0),
+            hardness: or(self.hardness, defaults.hardness).clamp(0.0, 1.0),
         };
         let (kind, base) = match self.tool {
             Tool::Brush => (BrushKind::Hard, self.color),
@@ -95,10 +99,10 @@ impl ToolSettings {
             Tool::Eyedropper => return None,
         };
         let [r, g, b, a] = base.0;
-        let alpha = (a as f64 * self.opacity.clamp(0.0, 1.0)) as f32;
+        let alpha = (a as f64 * or(self.opacity, 1.0).clamp(0.0, 1.0)) as f32;
         Some(Brush {
             kind,
-            radius: self.size.clamp(MIN_SIZE_PX, MAX_RADIUS_PX),
+            radius: or(self.size, defaults.size).clamp(MIN_SIZE_PX, MAX_RADIUS_PX),
             color: Rgba([r, g, b, alpha]),
         })
     }

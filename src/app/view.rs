@@ -14,9 +14,9 @@ use crate::stroke::{MAX_ZOOM, MIN_ZOOM, View};
 /// Why the camera refused to move.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum CameraError {
-    #[error("zoom {0:.3e} is beyond the deepest zoom the engine paints at ({MAX_ZOOM:.0e})")]
+    #[error("zoom {0:.3e} is beyond the deepest zoom the engine paints at ({max:.0e})", max = MAX_ZOOM)]
     TooDeep(f64),
-    #[error("zoom {0:.3e} is below the smallest zoom the engine paints at ({MIN_ZOOM:.0e})")]
+    #[error("zoom {0:.3e} is below the smallest zoom the engine paints at ({min:.0e})", min = MIN_ZOOM)]
     TooFar(f64),
 }
 

@@ -96,57 +96,38 @@ pub fn show(
     }
 }
 
-fn handle_input(
+/// Wheel events of this frame as notches (lines), whatever unit the platform sent.
+fn wheel_notches(i: &egui::InputState) -> f64 {
+    i.events
+        .iter()
+        .filter_map(|e| match e {
+            egui::Event::MouseWheel { unit, delta, .. } => Some(match unit {
+                egui::MouseWheelUnit::Line => delta.y as f64,
+                egui::MouseWheelUnit::Point => delta.y as f64 / 50.0,
+                egui::MouseWheelUnit::Page => delta.y as f64 * 10.0,
+            }),
+            _ => None,
+        })
+        .sum()
+}
+
+/// Pan (middle-drag, Space-drag, or any primary drag when `primary_pans`) and zoom about the
+/// cursor (wheel, pinch).
+pub fn navigate(
     ui: &egui::Ui,
     editor: &mut Editor,
     response: &egui::Response,
     to_px: &dyn Fn(Pos2) -> DVec2,
     ppp: f64,
+    primary_pans: bool,
 ) {
-    let (space, alt, pressure, moves, wheel, pinch, primary_down, press_origin) = ui.input(|i| {
-        let pressure = i.events.iter().rev().find_map(|e| match e {
-            egui::Event::Touch { force, .. } => *force,
-            _ => None,
-        });
-        let moves: Vec<Pos2> = i
-            .events
-            .iter()
-            .filter_map(|e| match e {
-                egui::Event::PointerMoved(p) => Some(*p),
-                _ => None,
-            })
-            .collect();
-        let wheel: f64 = i
-            .events
-            .iter()
-            .filter_map(|e| match e {
-                egui::Event::MouseWheel { unit, delta, .. } => Some(match unit {
-                    egui::MouseWheelUnit::Line => delta.y as f64,
-                    egui::MouseWheelUnit::Point => delta.y as f64 / 50.0,
-                    egui::MouseWheelUnit::Page => delta.y as f64 * 10.0,
-                }),
-                _ => None,
-            })
-            .sum();
-        (
-            i.key_down(Key::Space),
-            i.modifiers.alt,
-            pressure,
-            moves,
-            wheel,
-            i.zoom_delta() as f64,
-            i.pointer.primary_down(),
-            i.pointer.press_origin(),
-        )
-    });
-    let pressure = pressure.map_or(1.0, |f| f as f64);
-
-    // Pan: middle-drag, or Space with the primary button.
-    if response.dragged_by(PointerButton::Middle) || (space && response.dragged_by(PointerButton::Primary)) {
+    let (space, wheel, pinch) =
+        ui.input(|i| (i.key_down(Key::Space), wheel_notches(i), i.zoom_delta() as f64));
+    let primary = response.dragged_by(PointerButton::Primary) && (space || primary_pans);
+    if response.dragged_by(PointerButton::Middle) || primary {
         let d = response.drag_delta();
         editor.pan(DVec2::new(d.x as f64, d.y as f64) * ppp);
     }
-    // Zoom about the cursor (the wheel, or a pinch / Ctrl+wheel that egui reports as zoom).
     if let Some(pos) = response.hover_pos() {
         let mut factor = WHEEL_ZOOM.powf(wheel);
         if pinch != 1.0 && wheel == 0.0 {
@@ -156,24 +137,60 @@ fn handle_input(
             let _ = editor.zoom_about(to_px(pos), factor);
         }
     }
+}
+
+fn handle_input(
+    ui: &egui::Ui,
+    editor: &mut Editor,
+    response: &egui::Response,
+    to_px: &dyn Fn(Pos2) -> DVec2,
+    ppp: f64,
+) {
+    navigate(ui, editor, response, to_px, ppp, false);
+    let (space, alt, pressure, moves, primary_down, primary_pressed, press_origin) =
+        ui.input(|i| {
+            // A pen reports its pressure as a touch's force.
+            let pressure = i.events.iter().rev().find_map(|e| match e {
+                egui::Event::Touch { force, .. } => *force,
+                _ => None,
+            });
+            let moves: Vec<Pos2> = i
+                .events
+                .iter()
+                .filter_map(|e| match e {
+                    egui::Event::PointerMoved(p) => Some(*p),
+                    _ => None,
+                })
+                .collect();
+            (
+                i.key_down(Key::Space),
+                i.modifiers.alt,
+                pressure,
+                moves,
+                i.pointer.primary_down(),
+                i.pointer.primary_pressed(),
+                i.pointer.press_origin(),
+            )
+        });
+    let pressure = pressure.map_or(1.0, |f| f as f64);
 
     // Paint: from the press on the canvas until the button comes up.
     let painting_tool = editor.tools.tool != Tool::Eyedropper && !alt;
     if editor.gesture.is_none() {
         let pressed_here = response.is_pointer_button_down_on() && primary_down && !space;
-        if pressed_here && ui.input(|i| i.pointer.primary_pressed()) {
-            let origin = press_origin.or(response.interact_pointer_pos());
-            if let Some(origin) = origin {
+        if pressed_here && primary_pressed {
+            if let Some(origin) = press_origin.or(response.interact_pointer_pos()) {
                 if painting_tool {
                     editor.begin_stroke(to_px(origin), pressure);
                 } else {
                     editor.pick_color(to_px(origin));
                 }
             }
-        } else if pressed_here && !painting_tool {
-            if let Some(p) = response.interact_pointer_pos() {
-                editor.pick_color(to_px(p));
-            }
+        } else if pressed_here
+            && !painting_tool
+            && let Some(p) = response.interact_pointer_pos()
+        {
+            editor.pick_color(to_px(p));
         }
     }
     if editor.gesture.is_some() {

@@ -6,6 +6,7 @@
 //! replace an unsaved document (new, open, drop, close) first asks Save / Discard / Cancel.
 
 pub mod canvas;
+pub mod compare;
 pub mod history_panel;
 pub mod paint_callback;
 pub mod panels;
@@ -50,6 +51,7 @@ enum Dialog {
 pub struct TripaintApp {
     pub editor: Editor,
     history_panel: HistoryPanel,
+    compare_cache: compare::CompareCache,
     dialog: Option<Dialog>,
     /// Close the window once the save in flight has finished.
     close_after_save: bool,
@@ -58,6 +60,8 @@ pub struct TripaintApp {
     report: Arc<Mutex<PrepareReport>>,
     /// Where the canvas area was last frame (egui points), for tests that aim at it.
     pub canvas_frame: Option<CanvasFrame>,
+    /// Where the status bar was last frame (its timings change from run to run: tests mask it).
+    pub status_rect: Option<egui::Rect>,
 }
 
 impl TripaintApp {
@@ -80,12 +84,14 @@ impl TripaintApp {
         TripaintApp {
             editor,
             history_panel: HistoryPanel::default(),
+            compare_cache: compare::CompareCache::default(),
             dialog,
             close_after_save: false,
             allow_close: false,
             title: String::new(),
             report: Arc::new(Mutex::new(PrepareReport::default())),
             canvas_frame: None,
+            status_rect: None,
         }
     }
 
@@ -231,7 +237,8 @@ impl TripaintApp {
             i.raw
                 .dropped_files
                 .iter()
-                .filter_map(|f| f.path.clone())
+                .map(|f| f.path().to_path_buf())
+                .filter(|p| !p.as_os_str().is_empty())
                 .collect()
         });
         if let Some(path) = dropped.into_iter().next() {
@@ -306,7 +313,7 @@ impl TripaintApp {
             return;
         };
         let mut close = false;
-        let modal = egui::Modal::new(egui::Id::new("tripaint-dialog")).show(ctx, |ui| match dialog {
+        let modal = egui::Modal::new(egui::Id::unique("tripaint-dialog")).show(ctx, |ui| match dialog.clone() {
             Dialog::New {
                 mut width,
                 mut height,
@@ -354,7 +361,7 @@ impl TripaintApp {
                     if ui.button("Save").clicked() {
                         close = true;
                         if self.save() {
-                            match then {
+                            match then.clone() {
                                 Then::Close => self.close_after_save = true,
                                 other => self.run(other),
                             }
@@ -411,9 +418,10 @@ impl eframe::App for TripaintApp {
         self.window_events(&ctx);
         egui::Panel::top("menu").show(ui, |ui| self.menu(ui));
         let frame = self.canvas_frame;
-        egui::Panel::bottom("status").show(ui, |ui| {
+        let status = egui::Panel::bottom("status").show(ui, |ui| {
             panels::status_bar(ui, &mut self.editor, frame)
         });
+        self.status_rect = Some(status.response.rect);
         egui::Panel::left("tools")
             .resizable(false)
             .default_size(170.0)
@@ -422,10 +430,18 @@ impl eframe::App for TripaintApp {
             .resizable(true)
             .default_size(230.0)
             .show(ui, |ui| {
+                egui::CollapsingHeader::new("Compare")
+                    .default_open(false)
+                    .show(ui, |ui| compare::controls(ui, &mut self.editor));
+                ui.separator();
                 history_panel::show(ui, &mut self.editor, &mut self.history_panel)
             });
-        egui::CentralPanel::no_frame().show(ui, |ui| {
-            self.canvas_frame = Some(canvas::show(ui, &mut self.editor, &self.report));
+        egui::CentralPanel::no_frame().show(ui, |ui| match self.editor.compare {
+            Some(c) => {
+                self.canvas_frame = None;
+                compare::show(ui, &mut self.editor, c, &mut self.compare_cache, &self.report);
+            }
+            None => self.canvas_frame = Some(canvas::show(ui, &mut self.editor, &self.report)),
         });
         self.dialogs(&ctx);
         // Keep frames coming while something is in flight, so progress shows.

@@ -1,0 +1,244 @@
+//! The compare view (see [`crate::app::compare`]): the shown snapshot against another, side by
+//! side through the GPU renderer, or as an onion skin, a per-pixel difference (both from CPU
+//! renders of the two snapshots, cached until the view or the pair changes), or the changed
+//! triangles tinted over a greyed-out picture. Pan and zoom work as on the canvas; painting is
+//! off while comparing.
+
+use std::sync::{Arc, Mutex};
+
+use egui::{Color32, Pos2, Rect, Sense, TextureHandle, TextureOptions};
+use glam::DVec2;
+
+use super::canvas::{OUTSIDE, color32, navigate};
+use super::paint_callback::{CanvasCallback, PrepareReport, Slot};
+use crate::app::compare::{Compare, CompareMode, changed_triangles, difference, onion};
+use crate::app::state::Editor;
+use crate::app::view::Viewport;
+use crate::canvas::{Canvas, RenderTri};
+use crate::gpu::DrawOptions;
+use crate::history::SnapshotId;
+use crate::render::{Image, RenderOptions, render};
+use crate::stroke::View;
+
+/// Most changed triangles the highlight draws (beyond, the rest are left out and said so).
+const MAX_HIGHLIGHT: usize = 400_000;
+const TINT: [f32; 3] = [1.0, 0.45, 0.0];
+
+/// What the compare view keeps between frames.
+#[derive(Default)]
+pub struct CompareCache {
+    images: Option<(ImageKey, TextureHandle, usize)>,
+    changed: Option<((u64, SnapshotId, SnapshotId), Arc<Vec<RenderTri>>)>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct ImageKey {
+    opened: u64,
+    a: SnapshotId,
+    b: SnapshotId,
+    view: View,
+    mode: CompareMode,
+    onion: f32,
+}
+
+/// The controls, in the history panel.
+pub fn controls(ui: &mut egui::Ui, editor: &mut Editor) {
+    let mut on = editor.compare.is_some();
+    if ui.checkbox(&mut on, "Compare with another snapshot").changed() {
+        let other = editor.history().current_id().saturating_sub(1);
+        editor.compare = on.then_some(Compare {
+            other,
+            mode: CompareMode::SideBySide,
+            onion: 0.5,
+        });
+    }
+    let last = editor.history().len().saturating_sub(1) as SnapshotId;
+    let Some(c) = &mut editor.compare else {
+        return;
+    };
+    ui.add(egui::Slider::new(&mut c.other, 0..=last.max(1)).text("other snapshot"));
+    c.other = c.other.min(last);
+    for mode in CompareMode::ALL {
+        ui.radio_value(&mut c.mode, mode, mode.label());
+    }
+    if c.mode == CompareMode::Onion {
+        ui.add(egui::Slider::new(&mut c.onion, 0.0..=1.0).text("onion"));
+    }
+}
+
+/// The compare view filling `ui`.
+pub fn show(
+    ui: &mut egui::Ui,
+    editor: &mut Editor,
+    compare: Compare,
+    cache: &mut CompareCache,
+    report: &Arc<Mutex<PrepareReport>>,
+) {
+    let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
+    let ppp = ui.ctx().pixels_per_point() as f64;
+    let side = compare.mode == CompareMode::SideBySide;
+    let area = if side {
+        Rect::from_min_size(rect.min, egui::vec2(rect.width() / 2.0, rect.height()))
+    } else {
+        rect
+    };
+    editor.set_viewport(Viewport::of(
+        area.width() as f64 * ppp,
+        area.height() as f64 * ppp,
+    ));
+    let local = |p: Pos2| {
+        let x = if side && p.x > area.max.x { p.x - area.width() } else { p.x };
+        DVec2::new((x - area.min.x) as f64, (p.y - area.min.y) as f64) * ppp
+    };
+    navigate(ui, editor, &response, &local, ppp, true);
+    let a_id = editor.shown_id();
+    let b_id = compare.other;
+    let (Ok(a), Ok(b)) = (editor.history().canvas(a_id), editor.history().canvas(b_id)) else {
+        return;
+    };
+    let (a, b) = (a.clone(), b.clone());
+    let view = editor.view();
+    let draw = |slot: Slot, canvas: &Canvas, r: Rect| {
+        ui.painter().add(egui_wgpu::Callback::new_paint_callback(
+            r,
+            CanvasCallback {
+                slot,
+                canvas: canvas.clone(),
+                view,
+                options: DrawOptions {
+                    wireframe: editor.wireframe,
+                    outside: OUTSIDE,
+                    ..DrawOptions::default()
+                },
+                report: report.clone(),
+            },
+        ));
+    };
+    let label = |text: String, at: Pos2| {
+        ui.painter().text(
+            at + egui::vec2(8.0, 8.0),
+            egui::Align2::LEFT_TOP,
+            text,
+            egui::FontId::proportional(14.0),
+            Color32::WHITE,
+        );
+    };
+    match compare.mode {
+        CompareMode::SideBySide => {
+            let right = Rect::from_min_size(area.right_top(), area.size());
+            draw(Slot::Main, &a, area);
+            draw(Slot::Second, &b, right);
+            label(format!("#{a_id}"), area.min);
+            label(format!("#{b_id}"), right.min);
+        }
+        CompareMode::Onion | CompareMode::Difference => {
+            let key = ImageKey {
+                opened: editor.doc.opened,
+                a: a_id,
+                b: b_id,
+                view,
+                mode: compare.mode,
+                onion: compare.onion,
+            };
+            if cache.images.as_ref().is_none_or(|(k, _, _)| *k != key) {
+                let (image, changed) = picture(&a, &b, &view, compare);
+                let texture = ui.ctx().load_texture(
+                    "tripaint-compare",
+                    egui::ColorImage::from_rgba_unmultiplied(
+                        [image.width as usize, image.height as usize],
+                        image.pixels.as_flattened(),
+                    ),
+                    TextureOptions::NEAREST,
+                );
+                cache.images = Some((key, texture, changed));
+            }
+            if let Some((_, texture, changed)) = &cache.images {
+                ui.painter().image(
+                    texture.id(),
+                    area,
+                    Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
+                    Color32::WHITE,
+                );
+                if compare.mode == CompareMode::Difference {
+                    label(format!("#{a_id} against #{b_id}: {changed} pixels differ"), area.min);
+                }
+            }
+        }
+        CompareMode::Highlight => {
+            draw(Slot::Main, &b, area);
+            let pair = (editor.doc.opened, a_id, b_id);
+            if cache.changed.as_ref().is_none_or(|(k, _)| *k != pair) {
+                cache.changed = Some((pair, Arc::new(changed_triangles(&a, &b))));
+            }
+            let changed = cache.changed.as_ref().map(|(_, c)| c.clone()).unwrap_or_default();
+            let painter = ui.painter_at(area);
+            painter.rect_filled(area, 0.0, Color32::from_rgba_unmultiplied(110, 110, 110, 170));
+            let drawn = highlight(&painter, &changed, &view, area, ppp);
+            label(
+                format!("{} triangles of #{b_id} not in #{a_id}{}", changed.len(),
+                    if drawn < changed.len() { format!(" ({drawn} in view drawn)") } else { String::new() }),
+                area.min,
+            );
+        }
+    }
+}
+
+/// The two snapshots rendered on the CPU and combined as the mode says.
+fn picture(a: &Canvas, b: &Canvas, view: &View, compare: Compare) -> (Image, usize) {
+    let opts = RenderOptions {
+        samples_per_axis: 2,
+        wireframe: None,
+        outside: OUTSIDE,
+    };
+    let (ia, ib) = std::thread::scope(|s| {
+        let ja = s.spawn(|| render(a.triangulation().triangles(), view, &opts));
+        let ib = render(b.triangulation().triangles(), view, &opts);
+        (ja.join().unwrap_or_else(|_| Image::new(view.width, view.height)), ib)
+    });
+    match compare.mode {
+        CompareMode::Onion => (onion(&ia, &ib, compare.onion), 0),
+        _ => difference(&ia, &ib),
+    }
+}
+
+/// Draws the triangles in view, tinted; returns how many it drew.
+fn highlight(
+    painter: &egui::Painter,
+    tris: &[RenderTri],
+    view: &View,
+    area: Rect,
+    ppp: f64,
+) -> usize {
+    let to_pt = |p: DVec2| {
+        let s = view.to_screen(p) / ppp;
+        Pos2::new(area.min.x + s.x as f32, area.min.y + s.y as f32)
+    };
+    let (lo, hi) = (view.to_canvas(DVec2::ZERO), view.to_canvas(DVec2::new(view.width as f64, view.height as f64)));
+    let mut mesh = egui::Mesh::default();
+    let mut drawn = 0;
+    for t in tris {
+        let tlo = t.p[0].min(t.p[1]).min(t.p[2]);
+        let thi = t.p[0].max(t.p[1]).max(t.p[2]);
+        if thi.x < lo.x || thi.y < lo.y || tlo.x > hi.x || tlo.y > hi.y {
+            continue;
+        }
+        if drawn == MAX_HIGHLIGHT {
+            break;
+        }
+        drawn += 1;
+        let base = mesh.vertices.len() as u32;
+        for i in 0..3 {
+            let [r, g, b, _] = t.c[i].0;
+            let tinted = crate::color::Rgba::new(
+                r * 0.5 + TINT[0] * 0.5,
+                g * 0.5 + TINT[1] * 0.5,
+                b * 0.5 + TINT[2] * 0.5,
+                1.0,
+            );
+            mesh.colored_vertex(to_pt(t.p[i]), color32(tinted));
+        }
+        mesh.add_triangle(base, base + 1, base + 2);
+    }
+    painter.add(egui::Shape::mesh(mesh));
+    drawn
+}
