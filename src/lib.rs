@@ -4,11 +4,12 @@
 //!
 //! ```text
 //! color, stroke -> vectorize -> canvas (composite, check, delta) -> history -> diff, render,
-//!   io, script -> export
+//!   io, script -> export -> gpu -> app
 //! ```
 //!
-//! The model (everything but `render`) has no GPU or UI types, so it builds, tests and
-//! benchmarks without a window.
+//! The model (everything but `render`, `gpu` and `app`) has no GPU or UI types, so it builds,
+//! tests and benchmarks without a window; `gpu` reads snapshots through the model's chunk API,
+//! and `app`, the editor window, comes last.
 pub mod app;
 pub mod canvas;
 pub mod color;
