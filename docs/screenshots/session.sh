@@ -16,7 +16,7 @@ XDG_STATE_HOME=$work xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
   for _ in $(seq 1 120); do xdotool search --name tripaint >/dev/null 2>&1 && break; sleep 0.5; done
   sleep 4
   win=$(xdotool search --name tripaint | head -1)
-  xdotool windowactivate --sync $win || true
+  xdotool windowfocus $win || true
   shot() { sleep ${2:-1.5}; import -window root "$out/$1.png"; }
   shot editor-figure1
   # Paint a stroke with the soft brush across the letters, screenshot while dragging.

@@ -26,10 +26,10 @@ pub fn show(ui: &mut egui::Ui, editor: &mut Editor, panel: &mut HistoryPanel) {
     ui.heading("History");
     timeline(ui, editor);
     ui.horizontal(|ui| {
-        if ui.button("⟲ Undo").on_hover_text("Ctrl+Z").clicked() {
+        if ui.button("Undo").on_hover_text("Ctrl+Z").clicked() {
             editor.undo();
         }
-        if ui.button("⟳ Redo").on_hover_text("Ctrl+Shift+Z / Ctrl+Y").clicked() {
+        if ui.button("Redo").on_hover_text("Ctrl+Shift+Z / Ctrl+Y").clicked() {
             editor.redo();
         }
     });

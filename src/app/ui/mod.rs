@@ -261,8 +261,8 @@ impl TripaintApp {
             p.file_name().map_or(p.display().to_string(), |n| n.to_string_lossy().into())
         });
         let title = format!(
-            "{}{name} — tripaint",
-            if self.editor.is_dirty() { "● " } else { "" }
+            "{}{name} - tripaint",
+            if self.editor.is_dirty() { "* " } else { "" }
         );
         if title != self.title {
             ctx.send_viewport_cmd(ViewportCommand::Title(title.clone()));
@@ -275,19 +275,19 @@ impl TripaintApp {
     fn menu(&mut self, ui: &mut egui::Ui) {
         egui::MenuBar::new().ui(ui, |ui| {
             ui.menu_button("File", |ui| {
-                if ui.button("New…  Ctrl+N").clicked() {
+                if ui.button("New...  Ctrl+N").clicked() {
                     self.guarded(Then::New);
                 }
-                if ui.button("Open…  Ctrl+O").clicked() {
+                if ui.button("Open...  Ctrl+O").clicked() {
                     self.guarded(Then::Open(None));
                 }
                 if ui.button("Save  Ctrl+S").clicked() {
                     self.save();
                 }
-                if ui.button("Save as…  Ctrl+Shift+S").clicked() {
+                if ui.button("Save as...  Ctrl+Shift+S").clicked() {
                     self.save_as();
                 }
-                if ui.button("Export shown snapshot…").clicked() {
+                if ui.button("Export shown snapshot...").clicked() {
                     self.export();
                 }
             });

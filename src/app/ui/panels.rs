@@ -65,7 +65,7 @@ fn zoom_text(zoom: f64) -> String {
     if (0.01..10_000.0).contains(&zoom) {
         format!("{:.1}%", zoom * 100.0)
     } else {
-        format!("{zoom:.3e}×")
+        format!("{zoom:.3e}x")
     }
 }
 
@@ -80,7 +80,7 @@ pub fn status_bar(ui: &mut egui::Ui, editor: &mut Editor, frame: Option<CanvasFr
                 let digits = (view.zoom.log10().ceil().max(0.0) as usize + 1).min(15);
                 ui.label(format!("x {:.*}  y {:.*}", digits, p.x, digits, p.y))
             }
-            None => ui.label("x –  y –"),
+            None => ui.label("x -  y -"),
         };
         ui.separator();
         let s = editor.shown_canvas().stats();
@@ -123,7 +123,7 @@ pub fn status_bar(ui: &mut egui::Ui, editor: &mut Editor, frame: Option<CanvasFr
             ui.separator();
         }
         if editor.is_dirty() {
-            ui.label(RichText::new("● unsaved").color(Color32::from_rgb(230, 160, 60)));
+            ui.label(RichText::new("* unsaved").color(Color32::from_rgb(230, 160, 60)));
             ui.separator();
         }
         if let Some(s) = &editor.status {
