@@ -191,7 +191,8 @@ fn the_timeline_shows_a_chosen_snapshot_and_painting_there_makes_a_branch() {
     paint_line(&mut h, 600.0);
     assert_eq!(h.state().editor.history().len(), 4);
 
-    h.get_by_label("snapshot").set_value_accesskit(1.0);
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "snapshot")
+        .set_value_accesskit(1.0);
     h.step();
     step_until(&mut h, "the jump", |a| a.editor.history().current_id() == 1);
     assert_eq!(h.state().editor.shown_id(), 1);
