@@ -368,10 +368,10 @@ mod zooming {
 
     impl Rng {
         fn next(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
         }
 
         fn range(&mut self, lo: f64, hi: f64) -> f64 {
@@ -407,11 +407,16 @@ mod zooming {
                 hardness: rng.range(0.0, 0.9),
             }
         };
+        let alpha = if rng.next() < 0.5 {
+            1.0
+        } else {
+            rng.range(0.2, 0.9) as f32
+        };
         let color = Rgba::new(
-            rng.range(0.0, 1.0) as f32,
-            rng.range(0.0, 1.0) as f32,
-            rng.range(0.0, 1.0) as f32,
-            if rng.next() < 0.5 { 1.0 } else { rng.range(0.3, 1.0) as f32 },
+            rng.next() as f32,
+            rng.next() as f32,
+            rng.next() as f32,
+            alpha,
         );
         Stroke {
             brush: Brush {
@@ -436,15 +441,23 @@ fn scrub_frame_times() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(1000);
-    let mut rng = zooming::Rng(0x9E37_79B9_7F4A_7C15);
-    let blank = tripaint::canvas::Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
-    let mut history = History::new(blank);
-    for _ in 0..strokes {
-        history.paint(zooming::stroke(&mut rng)).expect("stroke paints");
-    }
     let dir = temp_dir("scrub");
-    let file = dir.join("zooming.tri");
-    tripaint::io::save(&history, &file).unwrap();
+    let file = match std::env::var_os("TRIPAINT_SCRUB_FILE") {
+        // A history painted beforehand (docs/notes/zooming-script.py and a release build).
+        Some(f) => PathBuf::from(f),
+        None => {
+            let mut rng = zooming::Rng(0x9E37_79B9_7F4A_7C15);
+            let blank = tripaint::canvas::Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
+            let mut history = History::new(blank);
+            for _ in 0..strokes {
+                history.paint(zooming::stroke(&mut rng)).expect("stroke paints");
+            }
+            let file = dir.join("zooming.tri");
+            tripaint::io::save(&history, &file).unwrap();
+            file
+        }
+    };
+    let strokes = tripaint::io::load(&file, |_, _| {}).unwrap().len() - 1;
     let mut h = app(AppOptions {
         open: Some(file),
         recovery: None,

@@ -30,16 +30,25 @@ XDG_STATE_HOME=$work xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
   xdotool key w
   shot editor-wireframe
   xdotool key w
-  # Zoom into the R a million times (wheel notches of 1.2).
-  xdotool mousemove 520 330
-  for _ in $(seq 1 76); do xdotool click 4; done
+  # Zoom a million times into the left edge of the R (X11 delivers two wheel steps of 1.2 per
+  # click here, so 38 clicks are 1.44^38 = 1.06e6), then paint across the edge there.
+  xdotool mousemove 561 420
+  for _ in $(seq 1 38); do xdotool click 4; sleep 0.05; done
   xdotool key b
-  xdotool mousemove 450 330 mousedown 1 mousemove 520 360 mousemove 600 330 mouseup 1
-  shot editor-deep-zoom 2
+  sleep 1
+  xdotool mousemove 500 380 mousedown 1
+  for x in $(seq 500 10 640); do xdotool mousemove $x $((380 + (x - 500) / 3)); sleep 0.03; done
+  xdotool mouseup 1
+  shot editor-deep-zoom 3
   xdotool key Home
   # Undo three times.
-  xdotool key ctrl+z ctrl+z ctrl+z
+  xdotool key ctrl+z; sleep 0.3; xdotool key ctrl+z; sleep 0.3; xdotool key ctrl+z
   shot editor-undo 2
+  # Compare the undone-to snapshot with the last one: open the Compare section, switch it on
+  # and pick "Changed triangles".
+  xdotool mousemove 1100 37 click 1
+  sleep 1
+  shot editor-compare-controls 0.5
   kill $pid
 ' "$bin" "$out" "$work"
 rm -rf "$work"

@@ -154,12 +154,15 @@ mod tests {
         let changed = changed_triangles(&b, &c);
         assert!(!changed.is_empty());
         assert!(changed.len() < c.triangulation().num_triangles());
-        // Every changed triangle touches the second stroke's neighbourhood, none the first's.
-        let first = DVec2::new(25.0, 20.0);
-        for t in &changed {
-            let centre = (t.p[0] + t.p[1] + t.p[2]) / 3.0;
-            assert!((centre - first).length() > 8.0, "{centre}");
-        }
+        // The second dab's centre lies in a changed triangle; the middle of the first stroke,
+        // which the second does not reach, in none.
+        let contains = |t: &RenderTri, p: DVec2| {
+            let side = |a: DVec2, b: DVec2| (b - a).perp_dot(p - a);
+            let s = [side(t.p[0], t.p[1]), side(t.p[1], t.p[2]), side(t.p[2], t.p[0])];
+            s.iter().all(|&v| v >= 0.0) || s.iter().all(|&v| v <= 0.0)
+        };
+        assert!(changed.iter().any(|t| contains(t, DVec2::new(80.0, 80.0))));
+        assert!(!changed.iter().any(|t| contains(t, DVec2::new(24.0, 20.0))));
         let black = changed
             .iter()
             .filter(|t| t.c.iter().all(|c| *c == Rgba::BLACK))
