@@ -37,7 +37,10 @@ fn temp_dir(name: &str) -> PathBuf {
 fn step_until(h: &mut Harness<'_, TripaintApp>, what: &str, done: impl Fn(&TripaintApp) -> bool) {
     let start = Instant::now();
     while !done(h.state()) {
-        assert!(start.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "timed out waiting for {what}"
+        );
         std::thread::sleep(Duration::from_millis(10));
         h.step();
     }
@@ -164,7 +167,10 @@ fn a_drag_paints_a_stroke_that_undo_removes_and_redo_brings_back() {
     assert_eq!(app.editor.shown_canvas().color_at(on), Some(RED));
     assert!(app.editor.is_dirty());
     let red = pixel(&mut h, on);
-    assert!(close(red, RED.to_rgba8()), "the canvas under the stroke shows {red:?}");
+    assert!(
+        close(red, RED.to_rgba8()),
+        "the canvas under the stroke shows {red:?}"
+    );
     // Off the stroke the canvas stays white.
     assert!(close(pixel(&mut h, DVec2::new(600.0, 300.0)), [255; 4]));
     snapshot(&mut h, "editor_after_one_stroke");
@@ -178,7 +184,9 @@ fn a_drag_paints_a_stroke_that_undo_removes_and_redo_brings_back() {
     key(&mut h, Modifiers::COMMAND, egui::Key::Z);
     step_until(&mut h, "undo", |a| a.editor.history().current_id() == 0);
     key(&mut h, Modifiers::COMMAND, egui::Key::Y);
-    step_until(&mut h, "Ctrl+Y redo", |a| a.editor.history().current_id() == 1);
+    step_until(&mut h, "Ctrl+Y redo", |a| {
+        a.editor.history().current_id() == 1
+    });
 }
 
 #[test]
@@ -197,7 +205,10 @@ fn the_timeline_shows_a_chosen_snapshot_and_painting_there_makes_a_branch() {
     step_until(&mut h, "the jump", |a| a.editor.history().current_id() == 1);
     assert_eq!(h.state().editor.shown_id(), 1);
     // Snapshot 1 has the red line and not the blue ones.
-    assert!(close(pixel(&mut h, DVec2::new(600.0, 200.0)), RED.to_rgba8()));
+    assert!(close(
+        pixel(&mut h, DVec2::new(600.0, 200.0)),
+        RED.to_rgba8()
+    ));
     assert!(close(pixel(&mut h, DVec2::new(600.0, 400.0)), [255; 4]));
 
     // Painting there starts a branch beside 2 -> 3.
@@ -227,10 +238,16 @@ fn undo_then_paint_branches_and_nothing_is_lost() {
     assert_eq!(history.node(1).unwrap().children, vec![2, 3]);
     // The undone stroke is still in its branch.
     assert_eq!(
-        history.canvas(2).unwrap().color_at(DVec2::new(600.0, 500.0)),
+        history
+            .canvas(2)
+            .unwrap()
+            .color_at(DVec2::new(600.0, 500.0)),
         Some(RED)
     );
-    assert!(close(pixel(&mut h, DVec2::new(600.0, 400.0)), BLUE.to_rgba8()));
+    assert!(close(
+        pixel(&mut h, DVec2::new(600.0, 400.0)),
+        BLUE.to_rgba8()
+    ));
     assert!(close(pixel(&mut h, DVec2::new(600.0, 500.0)), [255; 4]));
 }
 
@@ -261,9 +278,15 @@ fn save_then_open_restores_the_same_history() {
     });
     step_until(&mut opened, "the load", |a| a.editor.history().len() == 4);
     same_history(&painted, opened.state().editor.history());
-    assert_eq!(opened.state().editor.doc.path.as_deref(), Some(file.as_path()));
+    assert_eq!(
+        opened.state().editor.doc.path.as_deref(),
+        Some(file.as_path())
+    );
     assert!(!opened.state().editor.is_dirty());
-    assert!(close(pixel(&mut opened, DVec2::new(600.0, 600.0)), RED.to_rgba8()));
+    assert!(close(
+        pixel(&mut opened, DVec2::new(600.0, 600.0)),
+        RED.to_rgba8()
+    ));
 
     // Dropped on the window, a file opens too.
     let mut dropped = app(AppOptions::default());
@@ -272,7 +295,9 @@ fn save_then_open_restores_the_same_history() {
         .dropped_files
         .push(std::sync::Arc::new(Dropped(file.clone())));
     dropped.step();
-    step_until(&mut dropped, "the dropped file", |a| a.editor.history().len() == 4);
+    step_until(&mut dropped, "the dropped file", |a| {
+        a.editor.history().len() == 4
+    });
     same_history(&painted, dropped.state().editor.history());
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -299,8 +324,14 @@ fn autosave_recovery_restores_the_history_after_a_crash() {
     next.step();
     step_until(&mut next, "the restore", |a| a.editor.history().len() == 3);
     same_history(&painted, next.state().editor.history());
-    assert!(next.state().editor.is_dirty(), "restored work is not saved yet");
-    assert!(close(pixel(&mut next, DVec2::new(600.0, 450.0)), BLUE.to_rgba8()));
+    assert!(
+        next.state().editor.is_dirty(),
+        "restored work is not saved yet"
+    );
+    assert!(close(
+        pixel(&mut next, DVec2::new(600.0, 450.0)),
+        BLUE.to_rgba8()
+    ));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -321,14 +352,24 @@ fn zoom_stops_at_the_engine_limit_with_a_message() {
     }
     let editor = &h.state().editor;
     let zoom = editor.view().zoom;
-    assert!(zoom >= 1e12 && zoom <= tripaint::stroke::MAX_ZOOM, "zoom {zoom}");
+    assert!(
+        zoom >= 1e12 && zoom <= tripaint::stroke::MAX_ZOOM,
+        "zoom {zoom}"
+    );
     let status = editor.status.as_ref().expect("a message");
-    assert!(status.error && status.text.contains("deepest zoom"), "{}", status.text);
+    assert!(
+        status.error && status.text.contains("deepest zoom"),
+        "{}",
+        status.text
+    );
     // Still about the cursor: the canvas point under it stayed.
     let rect = h.state().canvas_frame.unwrap().rect;
     let px = DVec2::new((at.x - rect.min.x) as f64, (at.y - rect.min.y) as f64);
     let under = editor.to_canvas(px);
-    assert!((under - DVec2::new(600.0, 400.0)).length() < 1e-3, "{under}");
+    assert!(
+        (under - DVec2::new(600.0, 400.0)).length() < 1e-3,
+        "{under}"
+    );
     // Back out to about 10^12 (twelve notches of 1.2 are a factor 8.9) and paint there: a
     // short stroke lands where the cursor is.
     for _ in 0..12 {
@@ -450,7 +491,9 @@ fn scrub_frame_times() {
             let blank = tripaint::canvas::Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
             let mut history = History::new(blank);
             for _ in 0..strokes {
-                history.paint(zooming::stroke(&mut rng)).expect("stroke paints");
+                history
+                    .paint(zooming::stroke(&mut rng))
+                    .expect("stroke paints");
             }
             let file = dir.join("zooming.tri");
             tripaint::io::save(&history, &file).unwrap();
@@ -462,9 +505,13 @@ fn scrub_frame_times() {
         open: Some(file),
         recovery: None,
     });
-    step_until(&mut h, "the load", |a| a.editor.history().len() == strokes + 1);
+    step_until(&mut h, "the load", |a| {
+        a.editor.history().len() == strokes + 1
+    });
     h.render().unwrap();
-    let ids: Vec<u64> = (0..=strokes as u64).chain((0..=strokes as u64).rev()).collect();
+    let ids: Vec<u64> = (0..=strokes as u64)
+        .chain((0..=strokes as u64).rev())
+        .collect();
     let (mut frame, mut cpu) = (Vec::new(), Vec::new());
     for &id in &ids {
         let t = Instant::now();

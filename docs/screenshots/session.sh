@@ -30,11 +30,19 @@ XDG_STATE_HOME=$work xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
   xdotool key w
   shot editor-wireframe
   xdotool key w
-  # Zoom a million times into the left edge of the R (X11 delivers two wheel steps of 1.2 per
-  # click here, so 38 clicks are 1.44^38 = 1.06e6), then paint across the edge there.
-  xdotool mousemove 561 420
-  for _ in $(seq 1 38); do xdotool click 4; sleep 0.05; done
+  # Zoom into the left edge of the R: 19 clicks (X11 delivers two wheel steps of 1.2 per
+  # click here) are a factor 1000; paint across the edge there, then 19 more (a million in
+  # all) and paint again.
   xdotool key b
+  xdotool mousemove 561 420
+  for _ in $(seq 1 19); do xdotool click 4; sleep 0.05; done
+  sleep 1
+  xdotool mousemove 420 300 mousedown 1
+  for x in $(seq 420 10 900); do xdotool mousemove $x $((300 + (x - 420) / 3)); sleep 0.03; done
+  xdotool mouseup 1
+  shot editor-zoom-1000 3
+  xdotool mousemove 561 420
+  for _ in $(seq 1 19); do xdotool click 4; sleep 0.05; done
   sleep 1
   xdotool mousemove 500 380 mousedown 1
   for x in $(seq 500 10 640); do xdotool mousemove $x $((380 + (x - 500) / 3)); sleep 0.03; done
@@ -48,7 +56,8 @@ XDG_STATE_HOME=$work xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
   # and pick "Changed triangles".
   xdotool mousemove 1100 37 click 1
   sleep 1
-  shot editor-compare-controls 0.5
+  xdotool mousemove 1084 64 click 1
+  shot editor-compare 2
   kill $pid
 ' "$bin" "$out" "$work"
 rm -rf "$work"

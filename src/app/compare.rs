@@ -56,7 +56,9 @@ pub fn onion(a: &Image, b: &Image, t: f32) -> Image {
         .pixels
         .iter()
         .zip(&b.pixels)
-        .map(|(p, q)| std::array::from_fn(|i| (p[i] as f32 * (1.0 - t) + q[i] as f32 * t).round() as u8))
+        .map(|(p, q)| {
+            std::array::from_fn(|i| (p[i] as f32 * (1.0 - t) + q[i] as f32 * t).round() as u8)
+        })
         .collect();
     Image {
         width: a.width,
@@ -145,11 +147,12 @@ mod tests {
             samples: vec![Sample::new(20.0, 20.0), Sample::new(30.0, 20.0)],
         };
         let b = a.paint(&stroke).unwrap();
-        let c = b.paint(&Stroke {
-            samples: vec![Sample::new(80.0, 80.0)],
-            ..stroke.clone()
-        })
-        .unwrap();
+        let c = b
+            .paint(&Stroke {
+                samples: vec![Sample::new(80.0, 80.0)],
+                ..stroke.clone()
+            })
+            .unwrap();
         assert!(changed_triangles(&b, &b).is_empty());
         let changed = changed_triangles(&b, &c);
         assert!(!changed.is_empty());
@@ -158,7 +161,11 @@ mod tests {
         // which the second does not reach, in none.
         let contains = |t: &RenderTri, p: DVec2| {
             let side = |a: DVec2, b: DVec2| (b - a).perp_dot(p - a);
-            let s = [side(t.p[0], t.p[1]), side(t.p[1], t.p[2]), side(t.p[2], t.p[0])];
+            let s = [
+                side(t.p[0], t.p[1]),
+                side(t.p[1], t.p[2]),
+                side(t.p[2], t.p[0]),
+            ];
             s.iter().all(|&v| v >= 0.0) || s.iter().all(|&v| v <= 0.0)
         };
         assert!(changed.iter().any(|t| contains(t, DVec2::new(80.0, 80.0))));

@@ -130,7 +130,10 @@ impl Editor {
                     self.pending.retain(|p| p.ticket != ticket);
                     self.last_commit = Some(took);
                 }
-                if self.scrub.is_some_and(|s| s as usize >= self.doc.history.len()) {
+                if self
+                    .scrub
+                    .is_some_and(|s| s as usize >= self.doc.history.len())
+                {
                     self.scrub = None;
                 }
                 if replaced {

@@ -90,12 +90,10 @@ impl ToolSettings {
         let (kind, base) = match self.tool {
             Tool::Brush => (BrushKind::Hard, self.color),
             Tool::SoftBrush => (soft, self.color),
-            Tool::Eraser => (BrushKind::Hard, Rgba([
-                background.0[0],
-                background.0[1],
-                background.0[2],
-                1.0,
-            ])),
+            Tool::Eraser => (
+                BrushKind::Hard,
+                Rgba([background.0[0], background.0[1], background.0[2], 1.0]),
+            ),
             Tool::Eyedropper => return None,
         };
         let [r, g, b, a] = base.0;

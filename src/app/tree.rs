@@ -94,6 +94,12 @@ mod tests {
         }
         let t = TreeLayout::of(&h);
         assert_eq!((t.lanes, t.depth), (1, 5000));
-        assert_eq!(t.places[5000], Place { depth: 5000, lane: 0 });
+        assert_eq!(
+            t.places[5000],
+            Place {
+                depth: 5000,
+                lane: 0
+            }
+        );
     }
 }

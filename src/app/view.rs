@@ -181,7 +181,13 @@ mod tests {
 
     #[test]
     fn viewport_sizes_are_whole_and_positive() {
-        assert_eq!(Viewport::of(0.2, 10.6), Viewport { width: 1, height: 11 });
+        assert_eq!(
+            Viewport::of(0.2, 10.6),
+            Viewport {
+                width: 1,
+                height: 11
+            }
+        );
         assert_eq!(Viewport::of(f64::NAN, 1e9).width, 1);
         assert_eq!(Viewport::of(f64::NAN, 1e9).height, 65536);
     }

@@ -16,8 +16,8 @@
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex};
 use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
@@ -40,7 +40,10 @@ pub struct Ticket(pub u64);
 #[derive(Debug)]
 pub enum Command {
     /// Paint a stroke on the current snapshot.
-    Paint { ticket: Ticket, stroke: Stroke },
+    Paint {
+        ticket: Ticket,
+        stroke: Stroke,
+    },
     Undo,
     Redo,
     Jump(SnapshotId),
@@ -53,7 +56,10 @@ pub enum Command {
     /// Save the document to `path` (which becomes its file).
     Save(PathBuf),
     /// Export snapshot `at` to `path` (format by extension: png, pdf, svg, json).
-    Export { at: SnapshotId, path: PathBuf },
+    Export {
+        at: SnapshotId,
+        path: PathBuf,
+    },
     /// Forget the recovery file (the user discarded what it held).
     DiscardRecovery,
 }
@@ -82,7 +88,10 @@ pub enum Event {
         finished: Option<(Ticket, Duration)>,
     },
     /// A stroke was not painted: the engine refused it, or the user cancelled it.
-    StrokeDropped { ticket: Ticket, why: String },
+    StrokeDropped {
+        ticket: Ticket,
+        why: String,
+    },
     Saved(PathBuf),
     Exported(PathBuf),
     /// A one-line error for the status bar.
@@ -661,11 +670,17 @@ mod tests {
         assert_eq!(doc.history.current_id(), 2);
         // The second stroke was painted over the first.
         assert_eq!(doc.history.node(2).unwrap().parent, Some(1));
-        assert_eq!(doc.history.current().color_at(DVec2::new(33.0, 50.0)), Some(blue));
+        assert_eq!(
+            doc.history.current().color_at(DVec2::new(33.0, 50.0)),
+            Some(blue)
+        );
         let (doc, _) = next_doc(&w);
         assert_eq!(doc.history.current_id(), 1);
         assert!(doc.dirty);
-        assert_eq!(doc.history.current().color_at(DVec2::new(31.0, 50.0)), Some(red));
+        assert_eq!(
+            doc.history.current().color_at(DVec2::new(31.0, 50.0)),
+            Some(red)
+        );
     }
 
     #[test]
@@ -748,7 +763,10 @@ mod tests {
         let (saved_doc, _) = next_doc(&w);
         assert!(!saved_doc.dirty);
         assert_eq!(saved_doc.path.as_deref(), Some(file.as_path()));
-        assert!(recovery.pending().is_none(), "a save removes the recovery file");
+        assert!(
+            recovery.pending().is_none(),
+            "a save removes the recovery file"
+        );
         assert_eq!(io::load(&file, |_, _| {}).unwrap().len(), 2);
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -121,8 +121,13 @@ pub fn navigate(
     ppp: f64,
     primary_pans: bool,
 ) {
-    let (space, wheel, pinch) =
-        ui.input(|i| (i.key_down(Key::Space), wheel_notches(i), i.zoom_delta() as f64));
+    let (space, wheel, pinch) = ui.input(|i| {
+        (
+            i.key_down(Key::Space),
+            wheel_notches(i),
+            i.zoom_delta() as f64,
+        )
+    });
     let primary = response.dragged_by(PointerButton::Primary) && (space || primary_pans);
     if response.dragged_by(PointerButton::Middle) || primary {
         let d = response.drag_delta();
@@ -253,7 +258,11 @@ pub fn stroke_shapes(
             if i > 0 {
                 let (q, rq) = (pts[i - 1], radius(i - 1));
                 let w = (r + rq).max(1.0);
-                if w.is_finite() && w <= 2.0 * MAX_PREVIEW_RADIUS && q.x.abs() < 1e6 && p.x.abs() < 1e6 {
+                if w.is_finite()
+                    && w <= 2.0 * MAX_PREVIEW_RADIUS
+                    && q.x.abs() < 1e6
+                    && p.x.abs() < 1e6
+                {
                     shapes.push(Shape::line_segment([q, p], Line::new(w, c)));
                 }
             }

@@ -44,7 +44,10 @@ struct ImageKey {
 /// The controls, in the history panel.
 pub fn controls(ui: &mut egui::Ui, editor: &mut Editor) {
     let mut on = editor.compare.is_some();
-    if ui.checkbox(&mut on, "Compare with another snapshot").changed() {
+    if ui
+        .checkbox(&mut on, "Compare with another snapshot")
+        .changed()
+    {
         let other = editor.history().current_id().saturating_sub(1);
         editor.compare = on.then_some(Compare {
             other,
@@ -87,7 +90,11 @@ pub fn show(
         area.height() as f64 * ppp,
     ));
     let local = |p: Pos2| {
-        let x = if side && p.x > area.max.x { p.x - area.width() } else { p.x };
+        let x = if side && p.x > area.max.x {
+            p.x - area.width()
+        } else {
+            p.x
+        };
         DVec2::new((x - area.min.x) as f64, (p.y - area.min.y) as f64) * ppp
     };
     navigate(ui, editor, &response, &local, ppp, true);
@@ -160,7 +167,10 @@ pub fn show(
                     Color32::WHITE,
                 );
                 if compare.mode == CompareMode::Difference {
-                    label(format!("#{a_id} against #{b_id}: {changed} pixels differ"), area.min);
+                    label(
+                        format!("#{a_id} against #{b_id}: {changed} pixels differ"),
+                        area.min,
+                    );
                 }
             }
         }
@@ -170,13 +180,28 @@ pub fn show(
             if cache.changed.as_ref().is_none_or(|(k, _)| *k != pair) {
                 cache.changed = Some((pair, Arc::new(changed_triangles(&a, &b))));
             }
-            let changed = cache.changed.as_ref().map(|(_, c)| c.clone()).unwrap_or_default();
+            let changed = cache
+                .changed
+                .as_ref()
+                .map(|(_, c)| c.clone())
+                .unwrap_or_default();
             let painter = ui.painter_at(area);
-            painter.rect_filled(area, 0.0, Color32::from_rgba_unmultiplied(110, 110, 110, 170));
+            painter.rect_filled(
+                area,
+                0.0,
+                Color32::from_rgba_unmultiplied(110, 110, 110, 170),
+            );
             let drawn = highlight(&painter, &changed, &view, area, ppp);
             label(
-                format!("{} triangles of #{b_id} not in #{a_id}{}", changed.len(),
-                    if drawn < changed.len() { format!(" ({drawn} in view drawn)") } else { String::new() }),
+                format!(
+                    "{} triangles of #{b_id} not in #{a_id}{}",
+                    changed.len(),
+                    if drawn < changed.len() {
+                        format!(" ({drawn} in view drawn)")
+                    } else {
+                        String::new()
+                    }
+                ),
                 area.min,
             );
         }
@@ -193,7 +218,11 @@ fn picture(a: &Canvas, b: &Canvas, view: &View, compare: Compare) -> (Image, usi
     let (ia, ib) = std::thread::scope(|s| {
         let ja = s.spawn(|| render(a.triangulation().triangles(), view, &opts));
         let ib = render(b.triangulation().triangles(), view, &opts);
-        (ja.join().unwrap_or_else(|_| Image::new(view.width, view.height)), ib)
+        (
+            ja.join()
+                .unwrap_or_else(|_| Image::new(view.width, view.height)),
+            ib,
+        )
     });
     match compare.mode {
         CompareMode::Onion => (onion(&ia, &ib, compare.onion), 0),
@@ -213,7 +242,10 @@ fn highlight(
         let s = view.to_screen(p) / ppp;
         Pos2::new(area.min.x + s.x as f32, area.min.y + s.y as f32)
     };
-    let (lo, hi) = (view.to_canvas(DVec2::ZERO), view.to_canvas(DVec2::new(view.width as f64, view.height as f64)));
+    let (lo, hi) = (
+        view.to_canvas(DVec2::ZERO),
+        view.to_canvas(DVec2::new(view.width as f64, view.height as f64)),
+    );
     let mut mesh = egui::Mesh::default();
     let mut drawn = 0;
     for t in tris {

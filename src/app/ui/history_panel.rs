@@ -29,7 +29,11 @@ pub fn show(ui: &mut egui::Ui, editor: &mut Editor, panel: &mut HistoryPanel) {
         if ui.button("Undo").on_hover_text("Ctrl+Z").clicked() {
             editor.undo();
         }
-        if ui.button("Redo").on_hover_text("Ctrl+Shift+Z / Ctrl+Y").clicked() {
+        if ui
+            .button("Redo")
+            .on_hover_text("Ctrl+Shift+Z / Ctrl+Y")
+            .clicked()
+        {
             editor.redo();
         }
     });
@@ -118,13 +122,20 @@ fn tree(ui: &mut egui::Ui, editor: &mut Editor, layout: &TreeLayout) {
                 }
                 painter.circle_stroke(p, NODE, Line::new(1.0, Color32::from_black_alpha(160)));
                 if id == current {
-                    painter.circle_stroke(p, NODE + 4.0, Line::new(2.0, ui.visuals().selection.stroke.color));
+                    painter.circle_stroke(
+                        p,
+                        NODE + 4.0,
+                        Line::new(2.0, ui.visuals().selection.stroke.color),
+                    );
                 }
                 if id == shown && shown != current {
                     painter.circle_stroke(p, NODE + 4.0, Line::new(1.5, Color32::YELLOW));
                 }
             }
-            if let Some(pos) = response.interact_pointer_pos().filter(|_| response.clicked()) {
+            if let Some(pos) = response
+                .interact_pointer_pos()
+                .filter(|_| response.clicked())
+            {
                 clicked = nearest(layout, rect, pos);
             }
             if let Some(pos) = response.hover_pos()

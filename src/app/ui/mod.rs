@@ -45,7 +45,9 @@ enum Dialog {
     },
     Unsaved(Then),
     /// A recovery file from a session that did not end cleanly.
-    Recovery { belongs_to: Option<PathBuf> },
+    Recovery {
+        belongs_to: Option<PathBuf>,
+    },
 }
 
 pub struct TripaintApp {
@@ -257,9 +259,15 @@ impl TripaintApp {
             self.allow_close = true;
             ctx.send_viewport_cmd(ViewportCommand::Close);
         }
-        let name = self.editor.doc.path.as_ref().map_or("untitled".to_string(), |p| {
-            p.file_name().map_or(p.display().to_string(), |n| n.to_string_lossy().into())
-        });
+        let name = self
+            .editor
+            .doc
+            .path
+            .as_ref()
+            .map_or("untitled".to_string(), |p| {
+                p.file_name()
+                    .map_or(p.display().to_string(), |n| n.to_string_lossy().into())
+            });
         let title = format!(
             "{}{name} - tripaint",
             if self.editor.is_dirty() { "* " } else { "" }
@@ -313,88 +321,90 @@ impl TripaintApp {
             return;
         };
         let mut close = false;
-        let modal = egui::Modal::new(egui::Id::unique("tripaint-dialog")).show(ctx, |ui| match dialog.clone() {
-            Dialog::New {
-                mut width,
-                mut height,
-                mut background,
-            } => {
-                ui.heading("New painting");
-                ui.horizontal(|ui| {
-                    ui.label("Width");
-                    ui.add(egui::DragValue::new(&mut width).range(1.0..=1e9));
-                    ui.label("Height");
-                    ui.add(egui::DragValue::new(&mut height).range(1.0..=1e9));
-                });
-                ui.horizontal(|ui| {
-                    ui.label("Background");
-                    ui.color_edit_button_srgb(&mut background);
-                });
-                self.dialog = Some(Dialog::New {
-                    width,
-                    height,
-                    background,
-                });
-                ui.horizontal(|ui| {
-                    if ui.button("Create").clicked() {
-                        let bg = Rgba::new(
-                            background[0] as f32 / 255.0,
-                            background[1] as f32 / 255.0,
-                            background[2] as f32 / 255.0,
-                            1.0,
-                        );
-                        match Editor::blank(width, height, bg) {
-                            Ok(h) => self.editor.new_document(h),
-                            Err(e) => self.editor.error(e),
+        let modal = egui::Modal::new(egui::Id::unique("tripaint-dialog")).show(ctx, |ui| {
+            match dialog.clone() {
+                Dialog::New {
+                    mut width,
+                    mut height,
+                    mut background,
+                } => {
+                    ui.heading("New painting");
+                    ui.horizontal(|ui| {
+                        ui.label("Width");
+                        ui.add(egui::DragValue::new(&mut width).range(1.0..=1e9));
+                        ui.label("Height");
+                        ui.add(egui::DragValue::new(&mut height).range(1.0..=1e9));
+                    });
+                    ui.horizontal(|ui| {
+                        ui.label("Background");
+                        ui.color_edit_button_srgb(&mut background);
+                    });
+                    self.dialog = Some(Dialog::New {
+                        width,
+                        height,
+                        background,
+                    });
+                    ui.horizontal(|ui| {
+                        if ui.button("Create").clicked() {
+                            let bg = Rgba::new(
+                                background[0] as f32 / 255.0,
+                                background[1] as f32 / 255.0,
+                                background[2] as f32 / 255.0,
+                                1.0,
+                            );
+                            match Editor::blank(width, height, bg) {
+                                Ok(h) => self.editor.new_document(h),
+                                Err(e) => self.editor.error(e),
+                            }
+                            close = true;
                         }
-                        close = true;
-                    }
-                    if ui.button("Cancel").clicked() {
-                        close = true;
-                    }
-                });
-            }
-            Dialog::Unsaved(then) => {
-                ui.heading("Unsaved changes");
-                ui.label("The painting has changes that are not saved.");
-                ui.horizontal(|ui| {
-                    if ui.button("Save").clicked() {
-                        close = true;
-                        if self.save() {
-                            match then.clone() {
-                                Then::Close => self.close_after_save = true,
-                                other => self.run(other),
+                        if ui.button("Cancel").clicked() {
+                            close = true;
+                        }
+                    });
+                }
+                Dialog::Unsaved(then) => {
+                    ui.heading("Unsaved changes");
+                    ui.label("The painting has changes that are not saved.");
+                    ui.horizontal(|ui| {
+                        if ui.button("Save").clicked() {
+                            close = true;
+                            if self.save() {
+                                match then.clone() {
+                                    Then::Close => self.close_after_save = true,
+                                    other => self.run(other),
+                                }
                             }
                         }
-                    }
-                    if ui.button("Discard").clicked() {
-                        close = true;
-                        self.run(then.clone());
-                        if then == Then::Close {
-                            ctx.send_viewport_cmd(ViewportCommand::Close);
+                        if ui.button("Discard").clicked() {
+                            close = true;
+                            self.run(then.clone());
+                            if then == Then::Close {
+                                ctx.send_viewport_cmd(ViewportCommand::Close);
+                            }
                         }
-                    }
-                    if ui.button("Cancel").clicked() {
-                        close = true;
-                    }
-                });
-            }
-            Dialog::Recovery { belongs_to } => {
-                ui.heading("Restore unsaved work?");
-                ui.label(match &belongs_to {
-                    Some(p) => format!("tripaint kept unsaved changes to {}.", p.display()),
-                    None => "tripaint kept an unsaved painting from the last session.".into(),
-                });
-                ui.horizontal(|ui| {
-                    if ui.button("Restore").clicked() {
-                        self.editor.restore();
-                        close = true;
-                    }
-                    if ui.button("Discard").clicked() {
-                        self.editor.discard_recovery();
-                        close = true;
-                    }
-                });
+                        if ui.button("Cancel").clicked() {
+                            close = true;
+                        }
+                    });
+                }
+                Dialog::Recovery { belongs_to } => {
+                    ui.heading("Restore unsaved work?");
+                    ui.label(match &belongs_to {
+                        Some(p) => format!("tripaint kept unsaved changes to {}.", p.display()),
+                        None => "tripaint kept an unsaved painting from the last session.".into(),
+                    });
+                    ui.horizontal(|ui| {
+                        if ui.button("Restore").clicked() {
+                            self.editor.restore();
+                            close = true;
+                        }
+                        if ui.button("Discard").clicked() {
+                            self.editor.discard_recovery();
+                            close = true;
+                        }
+                    });
+                }
             }
         });
         // An answer may have opened the next dialog (Unsaved then New): keep that one.
@@ -418,9 +428,8 @@ impl eframe::App for TripaintApp {
         self.window_events(&ctx);
         egui::Panel::top("menu").show(ui, |ui| self.menu(ui));
         let frame = self.canvas_frame;
-        let status = egui::Panel::bottom("status").show(ui, |ui| {
-            panels::status_bar(ui, &mut self.editor, frame)
-        });
+        let status = egui::Panel::bottom("status")
+            .show(ui, |ui| panels::status_bar(ui, &mut self.editor, frame));
         self.status_rect = Some(status.response.rect);
         egui::Panel::left("tools")
             .resizable(false)
@@ -439,7 +448,13 @@ impl eframe::App for TripaintApp {
         egui::CentralPanel::no_frame().show(ui, |ui| match self.editor.compare {
             Some(c) => {
                 self.canvas_frame = None;
-                compare::show(ui, &mut self.editor, c, &mut self.compare_cache, &self.report);
+                compare::show(
+                    ui,
+                    &mut self.editor,
+                    c,
+                    &mut self.compare_cache,
+                    &self.report,
+                );
             }
             None => self.canvas_frame = Some(canvas::show(ui, &mut self.editor, &self.report)),
         });
