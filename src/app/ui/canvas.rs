@@ -69,7 +69,6 @@ pub fn show(
             options: DrawOptions {
                 wireframe: editor.wireframe,
                 outside: OUTSIDE,
-                ..DrawOptions::default()
             },
             report: report.clone(),
         },

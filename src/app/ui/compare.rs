@@ -89,6 +89,7 @@ pub fn show(
         area.width() as f64 * ppp,
         area.height() as f64 * ppp,
     ));
+    // Both halves of side by side map the pointer to the same view.
     let local = |p: Pos2| {
         let x = if side && p.x > area.max.x {
             p.x - area.width()
@@ -98,113 +99,150 @@ pub fn show(
         DVec2::new((x - area.min.x) as f64, (p.y - area.min.y) as f64) * ppp
     };
     navigate(ui, editor, &response, &local, ppp, true);
-    let a_id = editor.shown_id();
-    let b_id = compare.other;
+    let (a_id, b_id) = (editor.shown_id(), compare.other);
     let (Ok(a), Ok(b)) = (editor.history().canvas(a_id), editor.history().canvas(b_id)) else {
         return;
     };
-    let (a, b) = (a.clone(), b.clone());
-    let view = editor.view();
-    let draw = |slot: Slot, canvas: &Canvas, r: Rect| {
-        ui.painter().add(egui_wgpu::Callback::new_paint_callback(
-            r,
-            CanvasCallback {
-                slot,
-                canvas: canvas.clone(),
-                view,
-                options: DrawOptions {
-                    wireframe: editor.wireframe,
-                    outside: OUTSIDE,
-                    ..DrawOptions::default()
-                },
-                report: report.clone(),
-            },
-        ));
+    let f = Frame {
+        ui,
+        area,
+        view: editor.view(),
+        ppp,
+        wireframe: editor.wireframe,
+        report,
+        opened: editor.doc.opened,
+        ids: (a_id, b_id),
+        a: a.clone(),
+        b: b.clone(),
     };
-    let label = |text: String, at: Pos2| {
-        ui.painter().text(
+    match compare.mode {
+        CompareMode::SideBySide => {
+            let right = Rect::from_min_size(area.right_top(), area.size());
+            f.draw(Slot::Main, &f.a, area);
+            f.draw(Slot::Second, &f.b, right);
+            f.label(format!("#{a_id}"), area.min);
+            f.label(format!("#{b_id}"), right.min);
+        }
+        CompareMode::Onion | CompareMode::Difference => f.pictures(compare, cache),
+        CompareMode::Highlight => f.changed(cache),
+    }
+}
+
+/// One frame of the compare view: where it draws and the two snapshots.
+struct Frame<'a> {
+    ui: &'a egui::Ui,
+    area: Rect,
+    view: View,
+    ppp: f64,
+    wireframe: bool,
+    report: &'a Arc<Mutex<PrepareReport>>,
+    opened: u64,
+    ids: (SnapshotId, SnapshotId),
+    a: Canvas,
+    b: Canvas,
+}
+
+impl Frame<'_> {
+    /// Draws `canvas` in `r` through the GPU renderer of `slot`.
+    fn draw(&self, slot: Slot, canvas: &Canvas, r: Rect) {
+        self.ui
+            .painter()
+            .add(egui_wgpu::Callback::new_paint_callback(
+                r,
+                CanvasCallback {
+                    slot,
+                    canvas: canvas.clone(),
+                    view: self.view,
+                    options: DrawOptions {
+                        wireframe: self.wireframe,
+                        outside: OUTSIDE,
+                    },
+                    report: self.report.clone(),
+                },
+            ));
+    }
+
+    fn label(&self, text: String, at: Pos2) {
+        self.ui.painter().text(
             at + egui::vec2(8.0, 8.0),
             egui::Align2::LEFT_TOP,
             text,
             egui::FontId::proportional(14.0),
             Color32::WHITE,
         );
-    };
-    match compare.mode {
-        CompareMode::SideBySide => {
-            let right = Rect::from_min_size(area.right_top(), area.size());
-            draw(Slot::Main, &a, area);
-            draw(Slot::Second, &b, right);
-            label(format!("#{a_id}"), area.min);
-            label(format!("#{b_id}"), right.min);
-        }
-        CompareMode::Onion | CompareMode::Difference => {
-            let key = ImageKey {
-                opened: editor.doc.opened,
-                a: a_id,
-                b: b_id,
-                view,
-                mode: compare.mode,
-                onion: compare.onion,
-            };
-            if cache.images.as_ref().is_none_or(|(k, _, _)| *k != key) {
-                let (image, changed) = picture(&a, &b, &view, compare);
-                let texture = ui.ctx().load_texture(
-                    "tripaint-compare",
-                    egui::ColorImage::from_rgba_unmultiplied(
-                        [image.width as usize, image.height as usize],
-                        image.pixels.as_flattened(),
-                    ),
-                    TextureOptions::NEAREST,
-                );
-                cache.images = Some((key, texture, changed));
-            }
-            if let Some((_, texture, changed)) = &cache.images {
-                ui.painter().image(
-                    texture.id(),
-                    area,
-                    Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
-                    Color32::WHITE,
-                );
-                if compare.mode == CompareMode::Difference {
-                    label(
-                        format!("#{a_id} against #{b_id}: {changed} pixels differ"),
-                        area.min,
-                    );
-                }
-            }
-        }
-        CompareMode::Highlight => {
-            draw(Slot::Main, &b, area);
-            let pair = (editor.doc.opened, a_id, b_id);
-            if cache.changed.as_ref().is_none_or(|(k, _)| *k != pair) {
-                cache.changed = Some((pair, Arc::new(changed_triangles(&a, &b))));
-            }
-            let changed = cache
-                .changed
-                .as_ref()
-                .map(|(_, c)| c.clone())
-                .unwrap_or_default();
-            let painter = ui.painter_at(area);
-            painter.rect_filled(
-                area,
-                0.0,
-                Color32::from_rgba_unmultiplied(110, 110, 110, 170),
-            );
-            let drawn = highlight(&painter, &changed, &view, area, ppp);
-            label(
-                format!(
-                    "{} triangles of #{b_id} not in #{a_id}{}",
-                    changed.len(),
-                    if drawn < changed.len() {
-                        format!(" ({drawn} in view drawn)")
-                    } else {
-                        String::new()
-                    }
+    }
+
+    /// Onion skin or difference: CPU renders of both snapshots, kept while nothing changes.
+    fn pictures(&self, compare: Compare, cache: &mut CompareCache) {
+        let (a_id, b_id) = self.ids;
+        let key = ImageKey {
+            opened: self.opened,
+            a: a_id,
+            b: b_id,
+            view: self.view,
+            mode: compare.mode,
+            onion: compare.onion,
+        };
+        if cache.images.as_ref().is_none_or(|(k, _, _)| *k != key) {
+            let (image, changed) = picture(&self.a, &self.b, &self.view, compare);
+            let texture = self.ui.ctx().load_texture(
+                "tripaint-compare",
+                egui::ColorImage::from_rgba_unmultiplied(
+                    [image.width as usize, image.height as usize],
+                    image.pixels.as_flattened(),
                 ),
-                area.min,
+                TextureOptions::NEAREST,
             );
+            cache.images = Some((key, texture, changed));
         }
+        if let Some((_, texture, changed)) = &cache.images {
+            self.ui.painter().image(
+                texture.id(),
+                self.area,
+                Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
+                Color32::WHITE,
+            );
+            if compare.mode == CompareMode::Difference {
+                self.label(
+                    format!("#{a_id} against #{b_id}: {changed} pixels differ"),
+                    self.area.min,
+                );
+            }
+        }
+    }
+
+    /// The other snapshot greyed out, with its triangles that the shown one lacks tinted.
+    fn changed(&self, cache: &mut CompareCache) {
+        let (a_id, b_id) = self.ids;
+        self.draw(Slot::Main, &self.b, self.area);
+        let pair = (self.opened, a_id, b_id);
+        if cache.changed.as_ref().is_none_or(|(k, _)| *k != pair) {
+            cache.changed = Some((pair, Arc::new(changed_triangles(&self.a, &self.b))));
+        }
+        let changed = cache
+            .changed
+            .as_ref()
+            .map(|(_, c)| c.clone())
+            .unwrap_or_default();
+        let painter = self.ui.painter_at(self.area);
+        painter.rect_filled(
+            self.area,
+            0.0,
+            Color32::from_rgba_unmultiplied(110, 110, 110, 170),
+        );
+        let drawn = highlight(&painter, &changed, &self.view, self.area, self.ppp);
+        let partial = if drawn < changed.len() {
+            format!(" ({drawn} in view drawn)")
+        } else {
+            String::new()
+        };
+        self.label(
+            format!(
+                "{} triangles of #{b_id} not in #{a_id}{partial}",
+                changed.len()
+            ),
+            self.area.min,
+        );
     }
 }
 
