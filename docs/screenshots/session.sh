@@ -58,6 +58,10 @@ XDG_STATE_HOME=$work xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
   sleep 1
   xdotool mousemove 1084 64 click 1
   shot editor-compare 2
+  xdotool mousemove 1036 175 click 1
+  shot editor-compare-changed 2
+  xdotool mousemove 1036 152 click 1
+  shot editor-compare-difference 4
   kill $pid
 ' "$bin" "$out" "$work"
 rm -rf "$work"

@@ -49,6 +49,8 @@ pub fn controls(ui: &mut egui::Ui, editor: &mut Editor) {
         .changed()
     {
         let other = editor.history().current_id().saturating_sub(1);
+        // The view changes shape (two halves for side by side): fit it again.
+        editor.camera = None;
         editor.compare = on.then_some(Compare {
             other,
             mode: CompareMode::SideBySide,
