@@ -105,8 +105,8 @@ fn key(t: &RenderTri) -> [u64; 12] {
         k[2 * i] = t.p[i].x.to_bits();
         k[2 * i + 1] = t.p[i].y.to_bits();
         let c = t.c[i].0;
-        k[6 + 2 * i] = (c[0].to_bits() as u64) << 32 | c[1].to_bits() as u64;
-        k[7 + 2 * i] = (c[2].to_bits() as u64) << 32 | c[3].to_bits() as u64;
+        k[6 + 2 * i] = ((c[0].to_bits() as u64) << 32) | c[1].to_bits() as u64;
+        k[7 + 2 * i] = ((c[2].to_bits() as u64) << 32) | c[3].to_bits() as u64;
     }
     k
 }

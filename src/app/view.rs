@@ -93,10 +93,10 @@ impl Camera {
         viewport: Viewport,
     ) -> Result<(), CameraError> {
         let zoom = self.zoom * factor;
-        if !(zoom <= MAX_ZOOM) {
+        if zoom.is_nan() || zoom > MAX_ZOOM {
             return Err(CameraError::TooDeep(zoom));
         }
-        if !(zoom >= MIN_ZOOM) {
+        if zoom < MIN_ZOOM {
             return Err(CameraError::TooFar(zoom));
         }
         let view = self.view(viewport);

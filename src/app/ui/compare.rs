@@ -299,15 +299,15 @@ fn highlight(
         }
         drawn += 1;
         let base = mesh.vertices.len() as u32;
-        for i in 0..3 {
-            let [r, g, b, _] = t.c[i].0;
+        for (&p, c) in t.p.iter().zip(&t.c) {
+            let [r, g, b, _] = c.0;
             let tinted = crate::color::Rgba::new(
                 r * 0.5 + TINT[0] * 0.5,
                 g * 0.5 + TINT[1] * 0.5,
                 b * 0.5 + TINT[2] * 0.5,
                 1.0,
             );
-            mesh.colored_vertex(to_pt(t.p[i]), color32(tinted));
+            mesh.colored_vertex(to_pt(p), color32(tinted));
         }
         mesh.add_triangle(base, base + 1, base + 2);
     }
