@@ -353,7 +353,7 @@ fn zoom_stops_at_the_engine_limit_with_a_message() {
     let editor = &h.state().editor;
     let zoom = editor.view().zoom;
     assert!(
-        zoom >= 1e12 && zoom <= tripaint::stroke::MAX_ZOOM,
+        (1e12..=tripaint::stroke::MAX_ZOOM).contains(&zoom),
         "zoom {zoom}"
     );
     let status = editor.status.as_ref().expect("a message");
