@@ -24,11 +24,14 @@ use crate::stroke::View;
 const MAX_HIGHLIGHT: usize = 400_000;
 const TINT: [f32; 3] = [1.0, 0.45, 0.0];
 
+/// Which document (its `opened` count) and which two snapshots a cached result is of.
+type Pair = (u64, SnapshotId, SnapshotId);
+
 /// What the compare view keeps between frames.
 #[derive(Default)]
 pub struct CompareCache {
     images: Option<(ImageKey, TextureHandle, usize)>,
-    changed: Option<((u64, SnapshotId, SnapshotId), Arc<Vec<RenderTri>>)>,
+    changed: Option<(Pair, Arc<Vec<RenderTri>>)>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
