@@ -4,11 +4,13 @@
 //!
 //! ```text
 //! color, stroke -> vectorize -> canvas (composite, check, delta) -> history -> diff, render,
-//!   io, script -> export -> gpu
+//!   io, script -> export -> gpu -> app
 //! ```
 //!
-//! The model (everything but `render` and `gpu`) has no GPU or UI types, so it builds, tests
-//! and benchmarks without a window; `gpu` reads snapshots through the model's chunk API.
+//! The model (everything but `render`, `gpu` and `app`) has no GPU or UI types, so it builds,
+//! tests and benchmarks without a window; `gpu` reads snapshots through the model's chunk API,
+//! and `app`, the editor window, comes last.
+pub mod app;
 pub mod canvas;
 pub mod color;
 pub mod diff;

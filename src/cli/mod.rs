@@ -22,14 +22,27 @@ use tripaint::script::{Event, Script};
 use tripaint::stroke::View;
 
 #[derive(Parser)]
-#[command(name = "tripaint", version, about = "Vector painting with triangles")]
+#[command(
+    name = "tripaint",
+    version,
+    about = "Vector painting with triangles",
+    args_conflicts_with_subcommands = true
+)]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    /// A painting to open in the editor (with no subcommand and no file: a new canvas).
+    file: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
 enum Command {
+    /// Open the editor window, on FILE or on a new canvas.
+    #[command(after_long_help = "Examples:\n  tripaint edit\n  tripaint edit hello.tri")]
+    Edit {
+        /// The painting to open (.tri); a new canvas when left out.
+        file: Option<PathBuf>,
+    },
     /// Apply a stroke script and save the painting with its whole history.
     #[command(after_long_help = "Example:\n  \
         tripaint paint examples/scripts/hello.json -o hello.tri --report timings.json")]
@@ -161,7 +174,8 @@ pub fn main() -> ExitCode {
         }
     };
     interrupt::install();
-    match run(cli.command) {
+    let command = cli.command.unwrap_or(Command::Edit { file: cli.file });
+    match run(command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             let line = format!("{e:#}").replace('\n', " ");
@@ -214,6 +228,7 @@ fn one_line(text: &str) -> String {
 
 fn run(command: Command) -> Result<()> {
     match command {
+        Command::Edit { file } => edit(file),
         Command::Paint {
             script,
             output,
@@ -251,6 +266,14 @@ fn run(command: Command) -> Result<()> {
         Command::Check { file, at, all } => check(&file, at, all),
         Command::History { file, json } => history(&file, json),
     }
+}
+
+fn edit(file: Option<PathBuf>) -> Result<()> {
+    let options = tripaint::app::AppOptions {
+        open: file,
+        recovery: tripaint::app::Recovery::default_location(),
+    };
+    tripaint::app::run(options).map_err(|e| anyhow::anyhow!("cannot open the editor window: {e}"))
 }
 
 /// `CX,CY,ZOOM`, the zoom within the range strokes may be painted at, so everything that

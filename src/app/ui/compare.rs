@@ -1,0 +1,319 @@
+//! The compare view (see [`crate::app::compare`]): the shown snapshot against another, side by
+//! side through the GPU renderer, or as an onion skin, a per-pixel difference (both from CPU
+//! renders of the two snapshots, cached until the view or the pair changes), or the changed
+//! triangles tinted over a greyed-out picture. Pan and zoom work as on the canvas; painting is
+//! off while comparing.
+
+use std::sync::{Arc, Mutex};
+
+use egui::{Color32, Pos2, Rect, Sense, TextureHandle, TextureOptions};
+use glam::DVec2;
+
+use super::canvas::{OUTSIDE, color32, navigate};
+use super::paint_callback::{CanvasCallback, PrepareReport, Slot};
+use crate::app::compare::{Compare, CompareMode, changed_triangles, difference, onion};
+use crate::app::state::Editor;
+use crate::app::view::Viewport;
+use crate::canvas::{Canvas, RenderTri};
+use crate::gpu::DrawOptions;
+use crate::history::SnapshotId;
+use crate::render::{Image, RenderOptions, render};
+use crate::stroke::View;
+
+/// Most changed triangles the highlight draws (beyond, the rest are left out and said so).
+const MAX_HIGHLIGHT: usize = 400_000;
+const TINT: [f32; 3] = [1.0, 0.45, 0.0];
+
+/// Which document (its `opened` count) and which two snapshots a cached result is of.
+type Pair = (u64, SnapshotId, SnapshotId);
+
+/// What the compare view keeps between frames.
+#[derive(Default)]
+pub struct CompareCache {
+    images: Option<(ImageKey, TextureHandle, usize)>,
+    changed: Option<(Pair, Arc<Vec<RenderTri>>)>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct ImageKey {
+    opened: u64,
+    a: SnapshotId,
+    b: SnapshotId,
+    view: View,
+    mode: CompareMode,
+    onion: f32,
+}
+
+/// The controls, in the history panel.
+pub fn controls(ui: &mut egui::Ui, editor: &mut Editor) {
+    let mut on = editor.compare.is_some();
+    if ui
+        .checkbox(&mut on, "Compare with another snapshot")
+        .changed()
+    {
+        let other = editor.history().current_id().saturating_sub(1);
+        // The view changes shape (two halves for side by side): fit it again.
+        editor.camera = None;
+        editor.compare = on.then_some(Compare {
+            other,
+            mode: CompareMode::SideBySide,
+            onion: 0.5,
+        });
+    }
+    let last = editor.history().len().saturating_sub(1) as SnapshotId;
+    let Some(c) = &mut editor.compare else {
+        return;
+    };
+    ui.add(egui::Slider::new(&mut c.other, 0..=last.max(1)).text("other snapshot"));
+    c.other = c.other.min(last);
+    for mode in CompareMode::ALL {
+        ui.radio_value(&mut c.mode, mode, mode.label());
+    }
+    if c.mode == CompareMode::Onion {
+        ui.add(egui::Slider::new(&mut c.onion, 0.0..=1.0).text("onion"));
+    }
+}
+
+/// The compare view filling `ui`.
+pub fn show(
+    ui: &mut egui::Ui,
+    editor: &mut Editor,
+    compare: Compare,
+    cache: &mut CompareCache,
+    report: &Arc<Mutex<PrepareReport>>,
+) {
+    let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
+    let ppp = ui.ctx().pixels_per_point() as f64;
+    let side = compare.mode == CompareMode::SideBySide;
+    let area = if side {
+        Rect::from_min_size(rect.min, egui::vec2(rect.width() / 2.0, rect.height()))
+    } else {
+        rect
+    };
+    editor.set_viewport(Viewport::of(
+        area.width() as f64 * ppp,
+        area.height() as f64 * ppp,
+    ));
+    // Both halves of side by side map the pointer to the same view.
+    let local = |p: Pos2| {
+        let x = if side && p.x > area.max.x {
+            p.x - area.width()
+        } else {
+            p.x
+        };
+        DVec2::new((x - area.min.x) as f64, (p.y - area.min.y) as f64) * ppp
+    };
+    navigate(ui, editor, &response, &local, ppp, true);
+    let (a_id, b_id) = (editor.shown_id(), compare.other);
+    let (Ok(a), Ok(b)) = (editor.history().canvas(a_id), editor.history().canvas(b_id)) else {
+        return;
+    };
+    let f = Frame {
+        ui,
+        area,
+        view: editor.view(),
+        ppp,
+        wireframe: editor.wireframe,
+        report,
+        opened: editor.doc.opened,
+        ids: (a_id, b_id),
+        a: a.clone(),
+        b: b.clone(),
+    };
+    match compare.mode {
+        CompareMode::SideBySide => {
+            let right = Rect::from_min_size(area.right_top(), area.size());
+            f.draw(Slot::Main, &f.a, area);
+            f.draw(Slot::Second, &f.b, right);
+            f.label(format!("#{a_id}"), area.min);
+            f.label(format!("#{b_id}"), right.min);
+        }
+        CompareMode::Onion | CompareMode::Difference => f.pictures(compare, cache),
+        CompareMode::Highlight => f.changed(cache),
+    }
+}
+
+/// One frame of the compare view: where it draws and the two snapshots.
+struct Frame<'a> {
+    ui: &'a egui::Ui,
+    area: Rect,
+    view: View,
+    ppp: f64,
+    wireframe: bool,
+    report: &'a Arc<Mutex<PrepareReport>>,
+    opened: u64,
+    ids: (SnapshotId, SnapshotId),
+    a: Canvas,
+    b: Canvas,
+}
+
+impl Frame<'_> {
+    /// Draws `canvas` in `r` through the GPU renderer of `slot`.
+    fn draw(&self, slot: Slot, canvas: &Canvas, r: Rect) {
+        self.ui
+            .painter()
+            .add(egui_wgpu::Callback::new_paint_callback(
+                r,
+                CanvasCallback {
+                    slot,
+                    canvas: canvas.clone(),
+                    view: self.view,
+                    options: DrawOptions {
+                        wireframe: self.wireframe,
+                        outside: OUTSIDE,
+                    },
+                    report: self.report.clone(),
+                },
+            ));
+    }
+
+    fn label(&self, text: String, at: Pos2) {
+        self.ui.painter().text(
+            at + egui::vec2(8.0, 8.0),
+            egui::Align2::LEFT_TOP,
+            text,
+            egui::FontId::proportional(14.0),
+            Color32::WHITE,
+        );
+    }
+
+    /// Onion skin or difference: CPU renders of both snapshots, kept while nothing changes.
+    fn pictures(&self, compare: Compare, cache: &mut CompareCache) {
+        let (a_id, b_id) = self.ids;
+        let key = ImageKey {
+            opened: self.opened,
+            a: a_id,
+            b: b_id,
+            view: self.view,
+            mode: compare.mode,
+            onion: compare.onion,
+        };
+        if cache.images.as_ref().is_none_or(|(k, _, _)| *k != key) {
+            let (image, changed) = picture(&self.a, &self.b, &self.view, compare);
+            let texture = self.ui.ctx().load_texture(
+                "tripaint-compare",
+                egui::ColorImage::from_rgba_unmultiplied(
+                    [image.width as usize, image.height as usize],
+                    image.pixels.as_flattened(),
+                ),
+                TextureOptions::NEAREST,
+            );
+            cache.images = Some((key, texture, changed));
+        }
+        if let Some((_, texture, changed)) = &cache.images {
+            self.ui.painter().image(
+                texture.id(),
+                self.area,
+                Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
+                Color32::WHITE,
+            );
+            if compare.mode == CompareMode::Difference {
+                self.label(
+                    format!("#{a_id} against #{b_id}: {changed} pixels differ"),
+                    self.area.min,
+                );
+            }
+        }
+    }
+
+    /// The other snapshot greyed out, with its triangles that the shown one lacks tinted.
+    fn changed(&self, cache: &mut CompareCache) {
+        let (a_id, b_id) = self.ids;
+        self.draw(Slot::Main, &self.b, self.area);
+        let pair = (self.opened, a_id, b_id);
+        if cache.changed.as_ref().is_none_or(|(k, _)| *k != pair) {
+            cache.changed = Some((pair, Arc::new(changed_triangles(&self.a, &self.b))));
+        }
+        let changed = cache
+            .changed
+            .as_ref()
+            .map(|(_, c)| c.clone())
+            .unwrap_or_default();
+        let painter = self.ui.painter_at(self.area);
+        painter.rect_filled(
+            self.area,
+            0.0,
+            Color32::from_rgba_unmultiplied(110, 110, 110, 170),
+        );
+        let drawn = highlight(&painter, &changed, &self.view, self.area, self.ppp);
+        let partial = if drawn < changed.len() {
+            format!(" ({drawn} in view drawn)")
+        } else {
+            String::new()
+        };
+        self.label(
+            format!(
+                "{} triangles of #{b_id} not in #{a_id}{partial}",
+                changed.len()
+            ),
+            self.area.min,
+        );
+    }
+}
+
+/// The two snapshots rendered on the CPU and combined as the mode says.
+fn picture(a: &Canvas, b: &Canvas, view: &View, compare: Compare) -> (Image, usize) {
+    let opts = RenderOptions {
+        samples_per_axis: 2,
+        wireframe: None,
+        outside: OUTSIDE,
+    };
+    let (ia, ib) = std::thread::scope(|s| {
+        let ja = s.spawn(|| render(a.triangulation().triangles(), view, &opts));
+        let ib = render(b.triangulation().triangles(), view, &opts);
+        (
+            ja.join()
+                .unwrap_or_else(|_| Image::new(view.width, view.height)),
+            ib,
+        )
+    });
+    match compare.mode {
+        CompareMode::Onion => (onion(&ia, &ib, compare.onion), 0),
+        _ => difference(&ia, &ib),
+    }
+}
+
+/// Draws the triangles in view, tinted; returns how many it drew.
+fn highlight(
+    painter: &egui::Painter,
+    tris: &[RenderTri],
+    view: &View,
+    area: Rect,
+    ppp: f64,
+) -> usize {
+    let to_pt = |p: DVec2| {
+        let s = view.to_screen(p) / ppp;
+        Pos2::new(area.min.x + s.x as f32, area.min.y + s.y as f32)
+    };
+    let (lo, hi) = (
+        view.to_canvas(DVec2::ZERO),
+        view.to_canvas(DVec2::new(view.width as f64, view.height as f64)),
+    );
+    let mut mesh = egui::Mesh::default();
+    let mut drawn = 0;
+    for t in tris {
+        let tlo = t.p[0].min(t.p[1]).min(t.p[2]);
+        let thi = t.p[0].max(t.p[1]).max(t.p[2]);
+        if thi.x < lo.x || thi.y < lo.y || tlo.x > hi.x || tlo.y > hi.y {
+            continue;
+        }
+        if drawn == MAX_HIGHLIGHT {
+            break;
+        }
+        drawn += 1;
+        let base = mesh.vertices.len() as u32;
+        for (&p, c) in t.p.iter().zip(&t.c) {
+            let [r, g, b, _] = c.0;
+            let tinted = crate::color::Rgba::new(
+                r * 0.5 + TINT[0] * 0.5,
+                g * 0.5 + TINT[1] * 0.5,
+                b * 0.5 + TINT[2] * 0.5,
+                1.0,
+            );
+            mesh.colored_vertex(to_pt(p), color32(tinted));
+        }
+        mesh.add_triangle(base, base + 1, base + 2);
+    }
+    painter.add(egui::Shape::mesh(mesh));
+    drawn
+}
