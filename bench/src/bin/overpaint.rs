@@ -1,0 +1,231 @@
+//! Overpainting benchmark (issue 21): long strokes painted the way people paint, over the same
+//! place again and again, with the whole history kept. Prints one JSON object.
+//!
+//! ```text
+//! cargo run --release -p tripaint-bench --bin overpaint -- flat 1000 [MAX_RSS_GB]     # the paper's non-zooming case: every stroke through the centre
+//! cargo run --release -p tripaint-bench --bin overpaint -- zooming 1000 [MAX_RSS_GB]  # the same strokes at a random zoom in 1..10^4
+//! cargo run --release -p tripaint-bench --bin overpaint -- trace flat|zooming N OUT.csv   # per stroke: triangles, commit ms, cumulative s (Figure 10)
+//! ```
+//!
+//! A stroke: full pressure, radius 4-40 px, 150-2400 px long (on screen, at its zoom), a gentle
+//! curve through the canvas centre (flat) or through a random point (zooming); half of them
+//! opaque, half hard and half soft, on a 1000 x 1000 canvas. The run stops early (and says so)
+//! when the process's resident memory passes `MAX_RSS_GB` (default 8), so that the case the
+//! issue measured at 18 GB cannot take a shared machine down.
+
+use std::time::Instant;
+
+use glam::DVec2;
+use serde_json::{Value, json};
+use tripaint::canvas::Canvas;
+use tripaint::color::Rgba;
+use tripaint::history::History;
+use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
+
+/// xorshift64*: deterministic strokes without a dependency.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next()
+    }
+}
+
+const SIZE: f64 = 1000.0;
+
+/// A long stroke through `centre` (flat: the canvas centre, at zoom 1; zooming: a random point
+/// at a log-uniform zoom in 1..10^4), samples 4 px apart on screen along a gentle arc.
+fn long_stroke(rng: &mut Rng, zooming: bool) -> Stroke {
+    let zoom = if zooming {
+        10f64.powf(rng.range(0.0, 4.0))
+    } else {
+        1.0
+    };
+    let centre = if zooming {
+        DVec2::new(rng.range(0.0, SIZE), rng.range(0.0, SIZE))
+    } else {
+        DVec2::splat(SIZE / 2.0)
+    };
+    let view = View {
+        center: centre,
+        zoom,
+        width: 1000,
+        height: 1000,
+    };
+    let length = rng.range(150.0, 2400.0);
+    let heading = rng.range(0.0, std::f64::consts::TAU);
+    let bend = rng.range(-1.0, 1.0) / length;
+    let n = (length / 4.0).ceil() as usize + 1;
+    // From -length/2 to +length/2 along the arc, so that the middle sample is the centre.
+    let samples = (0..n)
+        .map(|i| {
+            let s = (i as f64 / (n - 1) as f64 - 0.5) * length;
+            let a = heading + bend * s;
+            let q = centre + DVec2::new(a.cos(), a.sin()) * s / zoom;
+            Sample::with_pressure(q.x, q.y, 1.0)
+        })
+        .collect();
+    let kind = if rng.next() < 0.5 {
+        BrushKind::Hard
+    } else {
+        BrushKind::Soft {
+            hardness: rng.range(0.0, 0.9),
+        }
+    };
+    let alpha = if rng.next() < 0.5 {
+        1.0
+    } else {
+        rng.range(0.2, 0.9) as f32
+    };
+    let color = Rgba::new(
+        rng.next() as f32,
+        rng.next() as f32,
+        rng.next() as f32,
+        alpha,
+    );
+    Stroke {
+        brush: Brush {
+            kind,
+            radius: rng.range(4.0, 40.0),
+            color,
+        },
+        view,
+        samples,
+    }
+}
+
+fn status_kb(field: &str) -> u64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix(field))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// One stroke's commit.
+struct Row {
+    ms: f64,
+    triangles: usize,
+    points: usize,
+}
+
+/// Paints `strokes` long strokes into a history, stopping early past `max_rss_kb`.
+fn paint(strokes: usize, zooming: bool, max_rss_kb: u64) -> (History, Vec<Row>, bool) {
+    let mut rng = Rng(0x2545_F491_4F6C_DD1D);
+    let blank = Canvas::blank(SIZE, SIZE, Rgba::WHITE).expect("a valid canvas");
+    let mut history = History::new(blank);
+    let mut rows = Vec::with_capacity(strokes);
+    for _ in 0..strokes {
+        let s = long_stroke(&mut rng, zooming);
+        let t = Instant::now();
+        history.paint(s).expect("stroke paints");
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let st = history.current().stats();
+        rows.push(Row {
+            ms,
+            triangles: st.triangles,
+            points: st.points,
+        });
+        if status_kb("VmRSS:") > max_rss_kb {
+            return (history, rows, true);
+        }
+    }
+    (history, rows, false)
+}
+
+fn run(strokes: usize, zooming: bool, max_rss_kb: u64) -> Value {
+    let (history, rows, stopped) = paint(strokes, zooming, max_rss_kb);
+    let mut ms: Vec<f64> = rows.iter().map(|r| r.ms).collect();
+    ms.sort_by(f64::total_cmp);
+    let at = |n: usize| rows.get(n.wrapping_sub(1)).map(|r| r.triangles);
+    let st = history.current().stats();
+    let ratio = match (at(1000), at(500)) {
+        (Some(a), Some(b)) => json!(a as f64 / b as f64),
+        _ => Value::Null,
+    };
+    json!({
+        "mode": if zooming { "zooming" } else { "flat" },
+        "strokes": rows.len(),
+        "stopped_at_memory_limit": stopped,
+        "commit_ms": {
+            "p50": percentile(&ms, 0.5),
+            "p95": percentile(&ms, 0.95),
+            "p99": percentile(&ms, 0.99),
+            "max": ms.last().copied().unwrap_or(0.0),
+            "total_s": ms.iter().sum::<f64>() / 1e3,
+        },
+        "triangles_at": {
+            "50": at(50), "100": at(100), "200": at(200), "500": at(500), "1000": at(1000),
+        },
+        "triangles_1000_over_500": ratio,
+        "points": st.points,
+        "boundary_edges": st.boundary_edges,
+        "triangles": st.triangles,
+        "snapshots": history.len(),
+        "peak_rss_mb": status_kb("VmHWM:") / 1024,
+    })
+}
+
+fn trace(strokes: usize, zooming: bool, out: &str) -> Value {
+    let (_, rows, stopped) = paint(strokes, zooming, 8 << 20);
+    let mut csv = String::from("stroke,triangles,points,commit_ms,cumulative_s\n");
+    let mut total = 0.0;
+    for (i, r) in rows.iter().enumerate() {
+        total += r.ms / 1e3;
+        csv.push_str(&format!(
+            "{},{},{},{:.3},{:.4}\n",
+            i + 1,
+            r.triangles,
+            r.points,
+            r.ms,
+            total
+        ));
+    }
+    std::fs::write(out, csv).expect("the trace file is writable");
+    json!({"written": out, "strokes": rows.len(), "stopped_at_memory_limit": stopped})
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let arg = |i: usize| args.get(i).map(String::as_str);
+    let num = |i: usize, d: f64| arg(i).and_then(|s| s.parse().ok()).unwrap_or(d);
+    let zooming = |i: usize| match arg(i) {
+        Some("zooming") => Some(true),
+        Some("flat") => Some(false),
+        _ => None,
+    };
+    let out = match (arg(0), zooming(0), zooming(1)) {
+        (Some("trace"), _, Some(z)) => match arg(3) {
+            Some(path) => trace(num(2, 1000.0) as usize, z, path),
+            None => {
+                eprintln!("usage: overpaint trace flat|zooming N OUT.csv");
+                std::process::exit(2);
+            }
+        },
+        (_, Some(z), _) => {
+            let max_kb = (num(2, 8.0) * 1024.0 * 1024.0) as u64;
+            run(num(1, 1000.0) as usize, z, max_kb)
+        }
+        _ => {
+            eprintln!("usage: overpaint flat|zooming N [MAX_RSS_GB] | trace flat|zooming N OUT.csv");
+            std::process::exit(2);
+        }
+    };
+    println!("{}", serde_json::to_string_pretty(&out).expect("JSON"));
+}

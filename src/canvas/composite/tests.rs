@@ -1,0 +1,268 @@
+//! Tests of the compositing pipeline's phases.
+
+use glam::DVec2;
+
+use super::region::{Interior, StrokeCells, affected_region};
+use super::{Outcome, composite_in};
+use crate::canvas::hashing::FastMap;
+use crate::canvas::mesh::{TRI_ID_LIMIT, Tri, morton};
+use crate::canvas::stroke_mesh::StrokeField;
+use crate::canvas::{Canvas, CanvasError};
+use crate::color::Rgba;
+use crate::stroke::Stroke;
+use crate::stroke::{Brush, BrushKind, Sample, View};
+use crate::vectorize::vectorize;
+use crate::vectorize::{Contour, Contours, Level, Shape};
+
+fn hard(radius: f64, color: Rgba, at: &[(f64, f64)]) -> Stroke {
+    Stroke {
+        brush: Brush {
+            kind: BrushKind::Hard,
+            radius,
+            color,
+        },
+        view: View {
+            center: DVec2::new(500.0, 500.0),
+            zoom: 1.0,
+            width: 1000,
+            height: 1000,
+        },
+        samples: at.iter().map(|&(x, y)| Sample::new(x, y)).collect(),
+    }
+}
+
+/// A stroke that would need triangle ids past the last one is one clear error, not a
+/// retry reported as a triangulation failure; the canvas is untouched.
+#[test]
+fn a_stroke_past_the_last_triangle_id_is_one_clear_error() {
+    let mut canvas = Canvas::blank(400.0, 400.0, Rgba::WHITE).unwrap();
+    canvas.mesh.next_tri = TRI_ID_LIMIT - 1;
+    let stroke = hard(
+        20.0,
+        Rgba([0.9, 0.1, 0.1, 1.0]),
+        &[(100.0, 100.0), (300.0, 200.0)],
+    );
+    let e = canvas.paint(&stroke).unwrap_err();
+    assert!(
+        matches!(e, CanvasError::TooManyTriangles(TRI_ID_LIMIT)),
+        "{e}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "the canvas has used up its 4294967295 triangle ids"
+    );
+    assert_eq!(canvas.mesh.next_tri, TRI_ID_LIMIT - 1);
+    // Below the limit the same stroke paints.
+    canvas.mesh.next_tri = 1_000;
+    assert!(canvas.paint(&stroke).is_ok());
+}
+
+fn done(outcome: Result<Outcome, CanvasError>) -> Canvas {
+    match outcome {
+        Ok(Outcome::Done(done)) => done.0,
+        Ok(Outcome::Retry) => panic!("a retry"),
+        Ok(Outcome::RingTouched) => panic!("the ring was touched"),
+        Err(e) => panic!("{e}"),
+    }
+}
+
+type Arcs = Vec<(Option<u32>, [u32; 4])>;
+
+/// Each point's arcs as a sorted list (the two paths may list a point's arcs in another
+/// order).
+fn sorted_arcs(c: &Canvas) -> Vec<(u32, Arcs)> {
+    c.arcs
+        .iter()
+        .map(|(id, a)| {
+            let mut l: Vec<_> =
+                a.0.iter()
+                    .map(|&(k, c)| (k, c.0.map(f32::to_bits)))
+                    .collect();
+            l.sort_unstable();
+            (id, l)
+        })
+        .collect()
+}
+
+/// A blank canvas with an `n` x `n` grid of small hard dots from `origin`, 20 px apart,
+/// dot `(i, j)` in `color(i, j)`: dense old geometry.
+fn dotted(n: usize, origin: f64, color: impl Fn(usize, usize) -> Rgba) -> Canvas {
+    let mut base = Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
+    for i in 0..n {
+        for j in 0..n {
+            let at = (origin + 20.0 * i as f64, origin + 20.0 * j as f64);
+            base = base.paint(&hard(6.0, color(i, j), &[at])).unwrap();
+        }
+    }
+    base
+}
+
+/// The region and interior `stroke` splits off `base`, and the canvas after it by the
+/// local path and by the whole-canvas path.
+fn both_paths(base: &Canvas, stroke: &Stroke) -> (FastMap<u64, Tri>, Interior, Canvas, Canvas) {
+    let contours = vectorize(stroke, base.size).unwrap();
+    let field = StrokeField::new(stroke, &contours);
+    let (region, interior) = affected_region(base, &contours, Some(&field)).unwrap();
+    let local = done(composite_in(base, stroke, &contours, false));
+    let full = done(composite_in(base, stroke, &contours, true));
+    (region, interior, local, full)
+}
+
+/// `a` and `b` differ by less than `tol` (in 1/255) at the grid points `range` x `range`,
+/// `step` apart.
+fn look_alike(a: &Canvas, b: &Canvas, range: std::ops::RangeInclusive<u32>, step: usize, tol: f32) {
+    for y in range.clone().step_by(step) {
+        for x in range.clone().step_by(step) {
+            let p = DVec2::new(x as f64, y as f64);
+            let (ca, cb) = (a.color_at(p).unwrap(), b.color_at(p).unwrap());
+            assert!(ca.max_diff_255(cb) < tol, "{p}: {ca:?} vs {cb:?}");
+        }
+    }
+}
+
+/// Old geometry deep inside a hard stroke keeps its triangles and takes the colour the full
+/// path gives it: the same points, boundaries and arcs, the same colour everywhere.
+#[test]
+fn a_hard_stroke_recolours_its_interior_in_place_as_the_full_path_colours_it() {
+    // Dense old geometry: a grid of small dots in two colours.
+    let base = dotted(8, 430.0, |i, j| match (i + j) % 2 {
+        0 => Rgba::new(1.0, 0.0, 0.0, 1.0),
+        _ => Rgba::new(0.0, 0.0, 1.0, 0.7),
+    });
+    let brush = Rgba::new(0.1, 0.8, 0.2, 0.5);
+    let stroke = hard(90.0, brush, &[(500.0, 490.0), (505.0, 510.0)]);
+    let (region, interior, local, full) = both_paths(&base, &stroke);
+    // Most of the dots lie deep inside: their triangles are the interior.
+    assert!(
+        interior.tris.len() > region.len(),
+        "interior {} of {} triangles",
+        interior.tris.len(),
+        interior.tris.len() + region.len()
+    );
+    local.check().unwrap();
+    full.check().unwrap();
+    assert_eq!(local.points, full.points);
+    assert_eq!(local.edges, full.edges);
+    assert_eq!(sorted_arcs(&local), sorted_arcs(&full));
+    // The interior's triangles are the old ones, recoloured.
+    for (id, t) in &interior.tris {
+        let now = local.mesh.tris[id];
+        assert_eq!(now.v, t.v);
+        assert_eq!(now.c, t.c.map(|c| brush.with_coverage(1.0).over(c)));
+    }
+    look_alike(&local, &full, 400..=600, 7, 1e-3);
+}
+
+/// Inside a soft stroke's core the cover is full too: the old triangles there are kept and
+/// recoloured, and the canvas looks as the full path paints it.
+#[test]
+fn a_soft_stroke_recolours_the_interior_of_its_core_in_place() {
+    let base = dotted(6, 450.0, |i, j| {
+        Rgba::new(0.2 * (i % 3) as f32, 0.5, 0.15 * j as f32, 1.0)
+    });
+    let brush = Rgba::new(0.9, 0.1, 0.3, 0.6);
+    let mut stroke = hard(150.0, brush, &[(500.0, 500.0), (505.0, 505.0)]);
+    stroke.brush.kind = BrushKind::Soft { hardness: 0.8 };
+    let (region, interior, local, full) = both_paths(&base, &stroke);
+    assert!(
+        interior.tris.len() > 200,
+        "interior {} of {} triangles",
+        interior.tris.len(),
+        interior.tris.len() + region.len()
+    );
+    local.check().unwrap();
+    for (id, t) in &interior.tris {
+        assert_eq!(local.mesh.tris[id].c, t.c.map(|c| brush.over(c)));
+    }
+    // At most 1/255.
+    look_alike(&local, &full, 350..=650, 9, 1.0f32.next_up());
+}
+
+/// The grid's cells: inside, near the contour, outside; and the two triangle tests.
+#[test]
+fn the_spatial_index_holds_every_eighth_point_under_its_key() {
+    use crate::canvas::check::CheckError;
+    use crate::canvas::mesh::SPATIAL_STRIDE;
+    use crate::canvas::triangulation::barycentric;
+    let stroke = hard(
+        20.0,
+        Rgba::new(0.2, 0.4, 0.8, 0.7),
+        &[(200.0, 300.0), (500.0, 600.0), (800.0, 400.0)],
+    );
+    let blank = Canvas::blank(1000.0, 1000.0, Rgba::WHITE).expect("a canvas");
+    let canvas = blank.paint(&stroke).expect("paints");
+    let n = canvas.points.len() as u32;
+    assert!(n > 3 * SPATIAL_STRIDE, "{n} points");
+    let want: Vec<(u128, u32)> = (0..n)
+        .step_by(SPATIAL_STRIDE as usize)
+        .map(|id| (morton(canvas.points[&id], canvas.size), id))
+        .collect();
+    let mut have: Vec<(u128, u32)> = canvas.mesh.spatial.keys().copied().collect();
+    have.sort_unstable_by_key(|&(_, id)| id);
+    assert_eq!(have, want);
+    canvas.check().expect("valid");
+    // Every point is found from the index: the walk from the hint reaches its triangle.
+    for (id, &p) in canvas.points.iter() {
+        let t = canvas.mesh.locate(p, canvas.mesh.hint(p, canvas.size));
+        let t = t.unwrap_or_else(|| panic!("point {id} not located"));
+        let w = barycentric(canvas.mesh.tris[&t].p, p);
+        assert!(w.iter().all(|&w| w >= -1e-9), "point {id}: {w:?}");
+    }
+    // A missing or misplaced entry is caught.
+    let mut broken = canvas.clone();
+    let first = *broken.mesh.spatial.keys().next().expect("an entry");
+    broken.mesh.spatial.remove(&first);
+    assert!(matches!(
+        broken.check(),
+        Err(CheckError::SpatialIndex { .. })
+    ));
+    broken.mesh.spatial.insert((first.0 ^ 1, first.1), ());
+    assert!(matches!(
+        broken.check(),
+        Err(CheckError::SpatialIndex { .. })
+    ));
+    let mut broken = canvas.clone();
+    broken.mesh.spatial.insert((first.0, 1), ());
+    assert!(matches!(
+        broken.check(),
+        Err(CheckError::SpatialIndex { .. })
+    ));
+}
+
+#[test]
+fn stroke_cells_tell_inside_from_near_the_contour() {
+    let square = |lo: f64, hi: f64| Contour {
+        level: Level::Outer,
+        points: vec![
+            DVec2::new(lo, lo),
+            DVec2::new(hi, lo),
+            DVec2::new(hi, hi),
+            DVec2::new(lo, hi),
+        ],
+    };
+    // A square ring: 0..128 with a hole 48..80 (the hole runs the other way round).
+    let mut hole = square(48.0, 80.0);
+    hole.points.reverse();
+    let contours = Contours {
+        shape: Shape::Hard,
+        grid_step: 1.0,
+        contours: vec![square(0.0, 128.0), hole],
+    };
+    let cells = StrokeCells::new(&contours);
+    let tri =
+        |x: f64, y: f64, s: f64| [DVec2::new(x, y), DVec2::new(x + s, y), DVec2::new(x, y + s)];
+    assert!(cells.holds(tri(10.0, 10.0, 20.0)));
+    assert!(cells.holds(tri(84.0, 60.0, 10.0)));
+    assert!(cells.meets(tri(10.0, 10.0, 20.0)));
+    // Within a raster step of the outer contour, of the hole's, across it, inside the hole.
+    assert!(!cells.holds(tri(0.5, 10.0, 5.0)));
+    assert!(cells.holds(tri(2.5, 10.0, 5.0)));
+    assert!(cells.meets(tri(0.5, 10.0, 5.0)));
+    assert!(!cells.holds(tri(40.0, 60.0, 8.5)));
+    assert!(cells.meets(tri(40.0, 60.0, 8.5)));
+    assert!(!cells.holds(tri(50.0, 60.0, 10.0)));
+    assert!(!cells.meets(tri(50.0, 60.0, 10.0)));
+    // Outside the stroke altogether.
+    assert!(!cells.meets(tri(140.0, 10.0, 5.0)));
+    assert!(!cells.holds(tri(140.0, 10.0, 5.0)));
+}
