@@ -223,7 +223,9 @@ fn main() {
             run(num(1, 1000.0) as usize, z, max_kb)
         }
         _ => {
-            eprintln!("usage: overpaint flat|zooming N [MAX_RSS_GB] | trace flat|zooming N OUT.csv");
+            eprintln!(
+                "usage: overpaint flat|zooming N [MAX_RSS_GB] | trace flat|zooming N OUT.csv"
+            );
             std::process::exit(2);
         }
     };
