@@ -11,7 +11,9 @@
 //! curve through the canvas centre (flat) or through a random point (zooming); half of them
 //! opaque, half hard and half soft, on a 1000 x 1000 canvas. The run stops early (and says so)
 //! when the process's resident memory passes `MAX_RSS_GB` (default 8), so that the case the
-//! issue measured at 18 GB cannot take a shared machine down.
+//! issue measured at 18 GB cannot take a shared machine down. Commit times are given as wall
+//! time and as the committing thread's CPU time (`commit_cpu_ms`), which a busy shared machine
+//! does not inflate.
 
 use std::time::Instant;
 
@@ -118,9 +120,22 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
+/// This thread's CPU time in milliseconds: what a commit costs, whatever else the machine runs
+/// (commits below zoom 10^6 run on the calling thread).
+fn thread_cpu_ms() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid out-pointer for the duration of the call.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    t.tv_sec as f64 * 1e3 + t.tv_nsec as f64 / 1e6
+}
+
 /// One stroke's commit.
 struct Row {
     ms: f64,
+    cpu_ms: f64,
     triangles: usize,
     points: usize,
 }
@@ -133,12 +148,13 @@ fn paint(strokes: usize, zooming: bool, max_rss_kb: u64) -> (History, Vec<Row>, 
     let mut rows = Vec::with_capacity(strokes);
     for _ in 0..strokes {
         let s = long_stroke(&mut rng, zooming);
-        let t = Instant::now();
+        let (t, cpu) = (Instant::now(), thread_cpu_ms());
         history.paint(s).expect("stroke paints");
-        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let (ms, cpu_ms) = (t.elapsed().as_secs_f64() * 1e3, thread_cpu_ms() - cpu);
         let st = history.current().stats();
         rows.push(Row {
             ms,
+            cpu_ms,
             triangles: st.triangles,
             points: st.points,
         });
@@ -151,8 +167,16 @@ fn paint(strokes: usize, zooming: bool, max_rss_kb: u64) -> (History, Vec<Row>, 
 
 fn run(strokes: usize, zooming: bool, max_rss_kb: u64) -> Value {
     let (history, rows, stopped) = paint(strokes, zooming, max_rss_kb);
-    let mut ms: Vec<f64> = rows.iter().map(|r| r.ms).collect();
-    ms.sort_by(f64::total_cmp);
+    let summary = |mut ms: Vec<f64>| {
+        ms.sort_by(f64::total_cmp);
+        json!({
+            "p50": percentile(&ms, 0.5),
+            "p95": percentile(&ms, 0.95),
+            "p99": percentile(&ms, 0.99),
+            "max": ms.last().copied().unwrap_or(0.0),
+            "total_s": ms.iter().sum::<f64>() / 1e3,
+        })
+    };
     let at = |n: usize| rows.get(n.wrapping_sub(1)).map(|r| r.triangles);
     let st = history.current().stats();
     let ratio = match (at(1000), at(500)) {
@@ -163,13 +187,8 @@ fn run(strokes: usize, zooming: bool, max_rss_kb: u64) -> Value {
         "mode": if zooming { "zooming" } else { "flat" },
         "strokes": rows.len(),
         "stopped_at_memory_limit": stopped,
-        "commit_ms": {
-            "p50": percentile(&ms, 0.5),
-            "p95": percentile(&ms, 0.95),
-            "p99": percentile(&ms, 0.99),
-            "max": ms.last().copied().unwrap_or(0.0),
-            "total_s": ms.iter().sum::<f64>() / 1e3,
-        },
+        "commit_ms": summary(rows.iter().map(|r| r.ms).collect()),
+        "commit_cpu_ms": summary(rows.iter().map(|r| r.cpu_ms).collect()),
         "triangles_at": {
             "50": at(50), "100": at(100), "200": at(200), "500": at(500), "1000": at(1000),
         },
@@ -184,16 +203,16 @@ fn run(strokes: usize, zooming: bool, max_rss_kb: u64) -> Value {
 
 fn trace(strokes: usize, zooming: bool, out: &str) -> Value {
     let (_, rows, stopped) = paint(strokes, zooming, 8 << 20);
-    let mut csv = String::from("stroke,triangles,points,commit_ms,cumulative_s\n");
+    let mut csv = String::from("stroke,triangles,points,commit_cpu_ms,cumulative_cpu_s\n");
     let mut total = 0.0;
     for (i, r) in rows.iter().enumerate() {
-        total += r.ms / 1e3;
+        total += r.cpu_ms / 1e3;
         csv.push_str(&format!(
             "{},{},{},{:.3},{:.4}\n",
             i + 1,
             r.triangles,
             r.points,
-            r.ms,
+            r.cpu_ms,
             total
         ));
     }
