@@ -140,12 +140,18 @@ impl CanvasDiff {
         for (k, v) in self.arcs_added.iter().chain(&self.arcs_changed) {
             arcs.insert(*k, v.clone());
         }
-        Canvas::from_parts(
+        // Ids are never reused: the next one is past both canvases' points.
+        let next_point = points
+            .last_key()
+            .map_or(0, |k| k.saturating_add(1))
+            .max(a.next_point());
+        Canvas::from_parts_by_id(
             a.size(),
             a.background(),
-            points.values().copied().collect(),
+            points.iter().map(|(k, &p)| (k, p)).collect(),
             edges.iter().collect(),
-            arcs.values().cloned().collect(),
+            arcs.iter().map(|(k, v)| (k, v.clone())).collect(),
+            next_point,
         )
     }
 

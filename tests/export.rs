@@ -158,10 +158,12 @@ fn check_mesh_json(doc: &Value, canvas: &Canvas, stats: &Value) {
     assert_eq!(tris.len() as u64, stats["triangles"].as_u64().unwrap());
     assert_eq!(arcs.len(), points.len());
 
-    // Points: ids 0.. in order, coordinates bit for bit.
+    // Points: the canvas's ids in order (with gaps where points were removed), coordinates
+    // bit for bit.
+    let ids: Vec<u32> = canvas.points().keys().collect();
     for (i, p) in points.iter().enumerate() {
-        assert_eq!(id(&p["id"]), i as u32);
-        let q = canvas.points()[&(i as u32)];
+        assert_eq!(id(&p["id"]), ids[i]);
+        let q = canvas.points()[&ids[i]];
         assert_eq!(
             (
                 p["x"].as_f64().unwrap().to_bits(),
@@ -171,7 +173,7 @@ fn check_mesh_json(doc: &Value, canvas: &Canvas, stats: &Value) {
             "point {i}"
         );
     }
-    let n = points.len() as u32;
+    let n = canvas.next_point();
 
     // Boundary edges: the canvas's, sorted, smaller id first.
     let got: Vec<(u32, u32)> = edges
@@ -195,7 +197,7 @@ fn check_mesh_json(doc: &Value, canvas: &Canvas, stats: &Value) {
     // null key of a point without boundary edges); colours exact.
     for (i, entry) in arcs.iter().enumerate() {
         let point = id(&entry["point"]);
-        assert_eq!(point, i as u32);
+        assert_eq!(point, ids[i]);
         let model = &canvas.arcs()[&point];
         let list = entry["arcs"].as_array().unwrap();
         assert_eq!(list.len(), model.len());

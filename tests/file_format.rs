@@ -151,10 +151,10 @@ fn random_histories_round_trip_exactly() {
             if payload.is_empty() {
                 continue; // END
             }
-            let (snap, _): (io::v2::SnapV2, usize) =
+            let (snap, _): (io::v3::SnapV3, usize) =
                 bincode::serde::decode_from_slice(payload, bincode::config::standard()).unwrap();
             assert!(
-                matches!(snap.body, io::v2::BodyV2::Delta(_)),
+                matches!(snap.body, io::v3::BodyV3::Delta(_)),
                 "case {case}: chunk {i} is not a delta"
             );
         }
@@ -190,14 +190,14 @@ fn random_histories_round_trip_exactly() {
         let mut edited = back.clone();
         edited.undo();
         edited.paint(random_stroke(&mut rng)).unwrap();
-        let warm = io::v2::encode(&edited);
+        let warm = io::v3::encode(&edited);
         let mut cold = edited.clone();
         cold.forget_encodings();
         assert!(
-            warm == io::v2::encode(&cold),
+            warm == io::v3::encode(&cold),
             "case {case}: a warm save differs"
         );
-        assert_same(&edited, &io::v2::decode(&path, &warm, |_, _| {}).unwrap());
+        assert_same(&edited, &io::v3::decode(&path, &warm, |_, _| {}).unwrap());
     }
     assert!(branched, "seed {seed}: no history branched");
     let leftovers: Vec<_> = std::fs::read_dir(&dir.0)
@@ -217,7 +217,7 @@ fn loaded_snapshots_share_structure_with_their_parents() {
     let h = random_history(&mut rng, 6);
     let back = io::decode(
         Path::new("x.tri"),
-        &io::encode_version(&h, 2).unwrap(),
+        &io::encode_version(&h, io::FORMAT_VERSION).unwrap(),
         |_, _| {},
     )
     .unwrap();
@@ -252,7 +252,7 @@ fn snapshots_that_are_not_paintings_of_their_parent_round_trip() {
     h.undo();
     let back = io::decode(
         Path::new("x.tri"),
-        &io::encode_version(&h, 2).unwrap(),
+        &io::encode_version(&h, io::FORMAT_VERSION).unwrap(),
         |_, _| {},
     )
     .unwrap();
@@ -405,6 +405,17 @@ const GOLDEN_V2_STATS: [(usize, usize, usize); 6] = [
     (106, 112, 202),
 ];
 
+/// The same for the version-3 file (written by a later pipeline, which refines soft falloffs
+/// further and removes what opaque paint covers fully).
+const GOLDEN_V3_STATS: [(usize, usize, usize); 6] = [
+    (8, 8, 6),
+    (23, 23, 36),
+    (319, 319, 628),
+    (330, 330, 650),
+    (540, 341, 1070),
+    (556, 363, 1102),
+];
+
 #[test]
 fn golden_files_of_every_version_load() {
     let strokes: Vec<_> = golden_history()
@@ -427,14 +438,16 @@ fn golden_files_of_every_version_load() {
             .collect();
         assert_eq!(loaded, strokes, "v{version}");
         if version >= 2 {
-            for (id, n) in h.timeline() {
-                let st = n.canvas.stats();
-                assert_eq!(
-                    (st.points, st.boundary_edges, st.triangles),
-                    GOLDEN_V2_STATS[id as usize],
-                    "v{version} snapshot {id}"
-                );
-            }
+            let stats = match version {
+                2 => GOLDEN_V2_STATS,
+                _ => GOLDEN_V3_STATS,
+            };
+            let found: Vec<_> = h
+                .timeline()
+                .map(|(_, n)| n.canvas.stats())
+                .map(|st| (st.points, st.boundary_edges, st.triangles))
+                .collect();
+            assert_eq!(found, stats, "v{version}");
         }
         check_all(&h).unwrap_or_else(|e| panic!("v{version}: {e}"));
         if version >= 2 {
@@ -447,7 +460,7 @@ fn golden_files_of_every_version_load() {
             // writes the snapshot bodies the load kept, behind freshly encoded headers).
             let bytes = std::fs::read(&path).unwrap();
             assert!(
-                io::v2::encode(&h) == bytes,
+                io::v3::encode(&h) == bytes,
                 "v{version} saved again differs"
             );
         }
@@ -487,7 +500,7 @@ fn load_error(bytes: &[u8]) -> String {
 #[test]
 fn damage_is_a_one_line_error_naming_the_problem() {
     let h = golden_history();
-    let bytes = io::encode_version(&h, 2).unwrap();
+    let bytes = io::encode_version(&h, io::FORMAT_VERSION).unwrap();
     let spans = chunk_spans(&bytes);
     let expect = |b: &[u8], want: &str| {
         let e = load_error(b);
@@ -556,8 +569,8 @@ fn damage_is_a_one_line_error_naming_the_problem() {
     assert_same(&h, &back);
 
     // A snapshot whose parent comes after it, and a delta applied to the wrong parent.
-    let snap = |id: u64, parent: Option<u64>, body: io::v2::BodyV2| {
-        let s = io::v2::SnapV2 {
+    let snap = |id: u64, parent: Option<u64>, body: io::v3::BodyV3| {
+        let s = io::v3::SnapV3 {
             id,
             parent,
             redo_child: None,
@@ -570,7 +583,7 @@ fn damage_is_a_one_line_error_naming_the_problem() {
         )
     };
     let mut b = body(&[0, 1, 2]);
-    b.extend(snap(2, Some(5), io::v2::BodyV2::Replay));
+    b.extend(snap(2, Some(5), io::v3::BodyV3::Replay));
     b.extend(chunk(container::END, b""));
     expect(&b, "snapshot 2: parent 5 is missing");
     // A delta that does not fit its parent: the snapshot is rebuilt from its stroke instead.
@@ -579,20 +592,20 @@ fn damage_is_a_one_line_error_naming_the_problem() {
         .unwrap();
     lin.paint(h.node(2).unwrap().stroke.as_deref().unwrap().clone())
         .unwrap();
-    let lb = io::encode_version(&lin, 2).unwrap();
+    let lb = io::encode_version(&lin, io::FORMAT_VERSION).unwrap();
     let ls = chunk_spans(&lb);
-    let wrong = io::v2::DeltaV2::of(
+    let wrong = io::v3::DeltaV3::of(
         &lin.canvas(1)
             .unwrap()
             .delta_from(lin.canvas(0).unwrap())
             .unwrap(),
     );
-    let s2 = io::v2::SnapV2 {
+    let s2 = io::v3::SnapV3 {
         id: 2,
         parent: Some(1),
         redo_child: None,
         stroke: lin.node(2).unwrap().stroke.as_deref().map(Into::into),
-        body: io::v2::BodyV2::Delta(wrong),
+        body: io::v3::BodyV3::Delta(wrong),
     };
     let mut b = lb[..ls[3].0].to_vec();
     b.extend(chunk(
@@ -613,8 +626,8 @@ fn mutated_files_are_errors_or_valid_documents() {
     let seed = env("SEED", 1);
     let variants = env("MUTATIONS", 1200) as usize;
     let mut rng = Rng(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) | 1);
-    let a = io::encode_version(&random_history(&mut rng, 6), 2).unwrap();
-    let b = io::encode_version(&random_history(&mut rng, 6), 2).unwrap();
+    let a = io::encode_version(&random_history(&mut rng, 6), io::FORMAT_VERSION).unwrap();
+    let b = io::encode_version(&random_history(&mut rng, 6), io::FORMAT_VERSION).unwrap();
     let old = [
         io::encode_version(&golden_history(), 0).unwrap(),
         io::encode_version(&golden_history(), 1).unwrap(),
@@ -796,7 +809,8 @@ fn recorded_deltas_are_the_structural_diff() {
         diffed.forget_encodings();
         diffed.forget_recorded_deltas();
         assert!(
-            io::encode_version(&h, 2) == io::encode_version(&diffed, 2),
+            io::encode_version(&h, io::FORMAT_VERSION)
+                == io::encode_version(&diffed, io::FORMAT_VERSION),
             "seed {seed}"
         );
     }
@@ -949,4 +963,59 @@ fn saving_never_loses_the_old_file() {
         .map(|e| e.file_name())
         .collect();
     assert_eq!(names, ["painting.tri"]);
+}
+
+/// A version-2 file migrates: its deltas load as they are, the next save writes version 3, and
+/// that loads to the same history. Written as version 2 again (it removed nothing), the history
+/// gives back the golden file's bytes.
+#[test]
+fn version_2_migrates_to_version_3() {
+    let path = golden_dir().join("v2.tri");
+    let v2 = io::load(&path, |_, _| {}).unwrap();
+    let bytes = io::encode_version(&v2, io::FORMAT_VERSION).unwrap();
+    assert_eq!(&bytes[8..12], &3u32.to_le_bytes());
+    let back = io::decode(Path::new("v3.tri"), &bytes, |_, _| {}).unwrap();
+    assert_same(&v2, &back);
+    check_all(&back).unwrap();
+    assert!(io::encode_version(&v2, 2).unwrap() == std::fs::read(&path).unwrap());
+}
+
+/// A history whose strokes remove points (an opaque stroke over dense dots) saves as version 3
+/// with the removals in its deltas, and loads back identical, each delta applied as stored.
+#[test]
+fn removed_points_round_trip_through_a_file() {
+    let mut h = History::new(blank());
+    for i in 0..6 {
+        for j in 0..6 {
+            let at = (440.0 + 20.0 * i as f64, 440.0 + 20.0 * j as f64);
+            h.paint(hard(6.0, Rgba::new(0.1 * i as f32, 0.2, 0.9, 1.0), &[at]))
+                .unwrap();
+        }
+    }
+    let before = h.current().points().len();
+    h.paint(hard(90.0, RED, &[(495.0, 490.0), (500.0, 505.0)]))
+        .unwrap();
+    let (last, parent) = (h.current(), h.canvas(h.current_id() - 1).unwrap());
+    let d = last.delta_from(parent).unwrap();
+    assert!(
+        d.points_removed.len() > 50,
+        "{} removed",
+        d.points_removed.len()
+    );
+    assert!(
+        last.points().len() < before,
+        "{} of {before}",
+        last.points().len()
+    );
+    let bytes = io::encode_version(&h, io::FORMAT_VERSION).unwrap();
+    // Version 2 cannot say it.
+    assert!(io::encode_version(&h, 2).is_none());
+    let back = io::decode(Path::new("removed.tri"), &bytes, |_, _| {}).unwrap();
+    assert_same(&h, &back);
+    check_all(&back).unwrap();
+    for ((_, x), (_, y)) in h.timeline().zip(back.timeline()) {
+        assert!(x.canvas.identical(&y.canvas));
+    }
+    // Saved again, the same bytes.
+    assert!(io::encode_version(&back, io::FORMAT_VERSION).unwrap() == bytes);
 }

@@ -160,12 +160,13 @@ fn local_retriangulation_renders_like_a_full_one() {
         c = c.paint(&random_stroke(&mut rng)).unwrap();
     }
     c.check().unwrap();
-    let full = Canvas::from_parts(
+    let full = Canvas::from_parts_by_id(
         c.size(),
         c.background(),
-        c.points().values().copied().collect(),
+        c.points().iter().map(|(id, &p)| (id, p)).collect(),
         c.edges().iter().collect(),
-        c.arcs().values().cloned().collect(),
+        c.arcs().iter().map(|(id, a)| (id, a.clone())).collect(),
+        c.next_point(),
     )
     .unwrap();
     assert_eq!(full, c);

@@ -152,8 +152,10 @@ fn random_stroke(rng: &mut Rng, canvas: &Canvas) -> (Stroke, &'static str) {
     let random_point =
         |rng: &mut Rng| DVec2::new(rng.range(-0.1, 1.1) * size.x, rng.range(-0.1, 1.1) * size.y);
     let existing_point = |rng: &mut Rng| {
+        // Ids have gaps where strokes removed points: the `i`-th point in id order.
         let n = canvas.points().len();
-        canvas.points()[&(rng.below(n) as u32)]
+        let i = rng.below(n);
+        *canvas.points().values().nth(i).expect("a point")
     };
     // Where the stroke is: a random spot, mostly; deep strokes often on existing points so they
     // land on earlier geometry.
@@ -279,8 +281,12 @@ fn random_stroke(rng: &mut Rng, canvas: &Canvas) -> (Stroke, &'static str) {
             let n = canvas.points().len();
             let first = rng.below(n);
             let k = 1 + rng.below(5);
-            let pts: Vec<DVec2> = (first..(first + k).min(n))
-                .map(|i| canvas.points()[&(i as u32)])
+            let pts: Vec<DVec2> = canvas
+                .points()
+                .values()
+                .skip(first)
+                .take(k)
+                .copied()
                 .collect();
             center = pts[0];
             let extent = pts

@@ -2,8 +2,9 @@
 //! operation, and `tripaint check` runs it on files.
 //!
 //! Checked, in this order (the first violation is reported):
-//! 1. the model is consistent: one position and one arc list per point, all finite; boundary
-//!    edges join two distinct existing points; the cached triangulation has the same points;
+//! 1. the model is consistent: one position and one arc list per point (ids below the next
+//!    point id, with gaps where points were removed), all finite; boundary edges join two
+//!    distinct existing points; the cached triangulation has the same points;
 //! 2. colour arcs: each point has at most `MAX_ARCS` (256) boundary edges, and exactly one arc
 //!    per incident boundary edge, keyed by it (so arcs are aligned with boundary edges, disjoint
 //!    and cover 2 pi by construction), or a single unkeyed arc when it has none; no two of a
@@ -93,29 +94,37 @@ pub enum CheckError {
 pub(crate) fn check_parts(
     size: DVec2,
     background: Rgba,
-    points: &[DVec2],
+    points: &[Option<DVec2>],
     edges: &[Edge],
-    arcs: &[ColorArcs],
+    arcs: &[Option<ColorArcs>],
 ) -> Result<(), CheckError> {
     if !(size.is_finite() && size.cmpgt(DVec2::ZERO).all() && background.is_valid()) {
         return Err(CheckError::Canvas);
     }
-    if points.len() != arcs.len() {
+    fn count<T>(v: &[Option<T>]) -> usize {
+        v.iter().filter(|x| x.is_some()).count()
+    }
+    if points.len() != arcs.len()
+        || points
+            .iter()
+            .zip(arcs)
+            .any(|(p, a)| p.is_some() != a.is_some())
+    {
         return Err(CheckError::ArcCount {
-            points: points.len(),
-            arcs: arcs.len(),
+            points: count(points),
+            arcs: count(arcs),
         });
     }
     for (i, p) in points.iter().enumerate() {
-        if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
+        if p.is_some_and(|p| !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any()) {
             return Err(CheckError::BadPoint(i as u32));
         }
     }
-    let n = points.len() as u32;
+    let exists = |v: u32| points.get(v as usize).is_some_and(Option::is_some);
     let mut incident: Vec<Vec<u32>> = vec![Vec::new(); points.len()];
     let mut seen = BTreeSet::new();
     for &e in edges {
-        if e.0 >= e.1 || e.1 >= n || !seen.insert(e) {
+        if e.0 >= e.1 || !exists(e.0) || !exists(e.1) || !seen.insert(e) {
             return Err(CheckError::BadEdge(e));
         }
         incident[e.0 as usize].push(e.1);
@@ -123,10 +132,17 @@ pub(crate) fn check_parts(
     }
     let (mut around, mut keys) = (Vec::new(), Vec::new());
     for (i, a) in arcs.iter().enumerate() {
+        let (Some(a), Some(p)) = (a, points[i]) else {
+            continue;
+        };
         incident[i].sort_unstable();
         around.clear();
-        around.extend(incident[i].iter().map(|&b| (b, points[b as usize])));
-        check_point_arcs(i as u32, points[i], &around, a, &mut keys)?;
+        around.extend(
+            incident[i]
+                .iter()
+                .filter_map(|&b| Some((b, points[b as usize]?))),
+        );
+        check_point_arcs(i as u32, p, &around, a, &mut keys)?;
     }
     Ok(())
 }
@@ -180,19 +196,29 @@ pub(crate) fn check_point_arcs(
 
 /// Every invariant of a canvas and its cached triangulation (see the module docs).
 pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
-    // Ids are dense: `0..len` in both maps (checked by comparing keys with positions).
-    if canvas.points.keys().enumerate().any(|(i, k)| k != i as u32)
-        || canvas.arcs.keys().enumerate().any(|(i, k)| k != i as u32)
+    // Ids are below the next one, in both maps; by id, with gaps where points were removed.
+    let n = canvas.next_point as usize;
+    if canvas.points.last_key().is_some_and(|k| k as usize >= n)
+        || canvas.arcs.last_key().is_some_and(|k| k as usize >= n)
     {
         return Err(CheckError::ArcCount {
             points: canvas.points.len(),
             arcs: canvas.arcs.len(),
         });
     }
-    let points: Vec<DVec2> = canvas.points.values().copied().collect();
-    let arcs: Vec<ColorArcs> = canvas.arcs.values().cloned().collect();
+    let mut by_id: Vec<Option<DVec2>> = vec![None; n];
+    for (id, &p) in canvas.points.iter() {
+        by_id[id as usize] = Some(p);
+    }
+    let mut arcs: Vec<Option<ColorArcs>> = vec![None; n];
+    for (id, a) in canvas.arcs.iter() {
+        arcs[id as usize] = Some(a.clone());
+    }
     let edges: Vec<Edge> = canvas.edges.iter().collect();
-    check_parts(canvas.size, canvas.background, &points, &edges, &arcs)?;
+    check_parts(canvas.size, canvas.background, &by_id, &edges, &arcs)?;
+    // Where the model has a point (the checks below only look up points that triangles,
+    // boundary edges or the index name, each checked to exist first).
+    let points: Vec<DVec2> = by_id.iter().map(|p| p.unwrap_or(DVec2::NAN)).collect();
 
     // The cached triangulation: adjacency agrees with the triangles, every point is used.
     let mesh = &canvas.mesh;
@@ -201,7 +227,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     for (id, t) in mesh.tris.iter() {
         for k in 0..3 {
             let v = t.v[k] as usize;
-            if v >= points.len() {
+            if by_id.get(v).is_none_or(Option::is_none) {
                 return Err(CheckError::TriangulationPoints {
                     tri: v + 1,
                     model: points.len(),
@@ -223,7 +249,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
             }
         }
     }
-    if let Some(v) = used.iter().position(|&u| !u) {
+    if let Some(v) = (0..n).find(|&v| by_id[v].is_some() && !used[v]) {
         return Err(CheckError::UnusedPoint(v as u32));
     }
     for (v, t) in mesh.vertex_tri.iter() {
@@ -232,13 +258,19 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
         }
     }
     // The index holds the points whose ids are multiples of the stride, each under its key.
-    let due = points.len().div_ceil(SPATIAL_STRIDE as usize);
+    let due = canvas
+        .points
+        .keys()
+        .filter(|&id| id.is_multiple_of(SPATIAL_STRIDE))
+        .count();
     if mesh.spatial.len() != due
         || mesh.spatial.keys().any(|&(key, id)| {
             !indexed(id)
-                || points
+                || by_id
                     .get(id as usize)
-                    .is_none_or(|&p| morton(p, canvas.size) != key)
+                    .copied()
+                    .flatten()
+                    .is_none_or(|p| morton(p, canvas.size) != key)
         })
     {
         return Err(CheckError::SpatialIndex {
@@ -308,7 +340,10 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
                     .iter()
                     .map(|&b| (b, points[b as usize])),
             );
-            let arc = arcs[v as usize].color(key);
+            let Some(arcs_v) = &arcs[v as usize] else {
+                return Err(CheckError::UnusedPoint(v));
+            };
+            let arc = arcs_v.color(key);
             if arc != cached[k] {
                 return Err(CheckError::CornerColor {
                     tri: ids,

@@ -29,6 +29,9 @@
 //!
 //! * each touched point's arc keys equal its boundary edges after the change (the parent's arc
 //!   keys are its boundary edges, so the child's follow from the edge changes);
+//! * a removed point is the parent's, every boundary edge at it is removed and none added, every
+//!   triangle around it is removed, and no added triangle has it as a corner (its position is
+//!   gone from the child's lookups); new points take the ids from the parent's next one on;
 //! * the added triangles have positive area, no directed edge twice, and the same boundary (as
 //!   directed edges) as the removed ones. Triangles that are all positively oriented and whose
 //!   boundary chain is the removed region's cover every point of that region exactly once
@@ -60,8 +63,12 @@ use crate::color::Rgba;
 /// increasing (as [`Canvas::delta_from`] produces it and [`Canvas::apply_delta`] requires).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SnapshotDelta {
-    /// New points (points are never moved or removed), ids following the parent's.
+    /// New points (points never move), ids from the parent's next point id on, consecutive.
     pub points_added: Vec<(u32, DVec2)>,
+    /// Points removed (an opaque stroke covered them), with their arcs and entry triangles;
+    /// their boundary edges are among `edges_removed` and their triangles among
+    /// `tris_removed`.
+    pub points_removed: Vec<u32>,
     pub edges_removed: Vec<Edge>,
     pub edges_added: Vec<Edge>,
     /// The complete new arc list of every point whose arcs changed, new points included.
@@ -75,12 +82,17 @@ pub struct SnapshotDelta {
     pub vertex_tri: Vec<(u32, u64)>,
     /// The child's next triangle id.
     pub next_tri: u64,
+    /// The child's next point id: the parent's plus the points added for a delta (`None`
+    /// there means just that: format version 2 does not store it), above every point's id for
+    /// a snapshot stored whole (`None`: one above the last point's).
+    pub next_point: Option<u32>,
 }
 
 impl SnapshotDelta {
     /// Number of changed items, a measure of the delta's size.
     pub fn len(&self) -> usize {
         self.points_added.len()
+            + self.points_removed.len()
             + self.edges_removed.len()
             + self.edges_added.len()
             + self.arcs_changed.len()
@@ -102,6 +114,7 @@ impl SnapshotDelta {
 pub(crate) struct DeltaIds {
     /// The new points are `points.0..points.1`.
     points: (u32, u32),
+    points_removed: Vec<u32>,
     edges_removed: Vec<Edge>,
     edges_added: Vec<Edge>,
     arcs_changed: Vec<u32>,
@@ -109,6 +122,7 @@ pub(crate) struct DeltaIds {
     tris_added: Vec<u64>,
     vertex_tri: Vec<u32>,
     next_tri: u64,
+    next_point: Option<u32>,
 }
 
 impl DeltaIds {
@@ -118,6 +132,7 @@ impl DeltaIds {
         let consecutive = d.points_added.iter().zip(n0..).all(|(p, id)| p.0 == id);
         consecutive.then(|| DeltaIds {
             points: (n0, n0 + d.points_added.len() as u32),
+            points_removed: d.points_removed.clone(),
             edges_removed: d.edges_removed.clone(),
             edges_added: d.edges_added.clone(),
             arcs_changed: d.arcs_changed.iter().map(|a| a.0).collect(),
@@ -125,6 +140,7 @@ impl DeltaIds {
             tris_added: d.tris_added.iter().map(|t| t.0).collect(),
             vertex_tri: d.vertex_tri.iter().map(|e| e.0).collect(),
             next_tri: d.next_tri,
+            next_point: d.next_point,
         })
     }
 
@@ -139,6 +155,7 @@ impl DeltaIds {
             points_added: (n0..n)
                 .map(|id| Some((id, *points.get(&id)?)))
                 .collect::<Option<_>>()?,
+            points_removed: self.points_removed.clone(),
             edges_removed: self.edges_removed.clone(),
             edges_added: self.edges_added.clone(),
             arcs_changed: self
@@ -158,6 +175,7 @@ impl DeltaIds {
                 .map(|&v| Some((v, *entries.get(&v)?)))
                 .collect::<Option<_>>()?,
             next_tri: self.next_tri,
+            next_point: self.next_point,
         })
     }
 }
@@ -167,7 +185,7 @@ impl DeltaIds {
 pub enum DeltaError {
     #[error("the canvas size or background differs")]
     Canvas,
-    #[error("point {0} moved or was removed")]
+    #[error("point {0} moved, or was added below the parent's next point id")]
     PointChanged(u32),
     #[error("point {0} lost its entry triangle")]
     EntryRemoved(u32),
@@ -195,23 +213,29 @@ fn strictly_increasing(ids: impl Iterator<Item = u64>, what: &str) -> Result<(),
 impl Canvas {
     /// The changes that turn `parent` into `self`. Costs what changed (shared subtrees of the
     /// persistent maps are skipped). Fails only when the two are not parent and child in the
-    /// sense of painting: a different size or background, a point moved or removed.
+    /// sense of painting: a different size or background, a point moved, or added with an id
+    /// the parent had already handed out.
     pub fn delta_from(&self, parent: &Canvas) -> Result<SnapshotDelta, DeltaError> {
         if self.size != parent.size || self.background != parent.background {
             return Err(DeltaError::Canvas);
         }
         let mut d = SnapshotDelta {
             next_tri: self.mesh.next_tri,
+            next_point: Some(self.next_point),
             ..SnapshotDelta::default()
         };
         for item in parent.points.diff(&self.points) {
             match item {
-                dense::DiffItem::Add(id, &p) => d.points_added.push((id, p)),
-                dense::DiffItem::Update { key: id, .. } | dense::DiffItem::Remove(id, _) => {
+                dense::DiffItem::Add(id, &p) if id >= parent.next_point => {
+                    d.points_added.push((id, p))
+                }
+                dense::DiffItem::Remove(id, _) => d.points_removed.push(id),
+                dense::DiffItem::Add(id, _) | dense::DiffItem::Update { key: id, .. } => {
                     return Err(DeltaError::PointChanged(id));
                 }
             }
         }
+        let removed = |id: u32| d.points_removed.binary_search(&id).is_ok();
         for item in parent.edges.diff(&self.edges) {
             match item {
                 edge_set::DiffItem::Add(e) => d.edges_added.push(e),
@@ -224,8 +248,10 @@ impl Canvas {
                 | dense::DiffItem::Update {
                     key: id, new: a, ..
                 } => d.arcs_changed.push((id, a.clone())),
-                // Arcs are never removed (points are not); an empty list keeps the count right
-                // and is rejected when applied, like any other impossible change.
+                // Arcs go with their point; any other removal is listed as an empty list,
+                // which keeps the count right and is rejected when applied, like any other
+                // impossible change.
+                dense::DiffItem::Remove(id, _) if removed(id) => {}
                 dense::DiffItem::Remove(id, _) => {
                     d.arcs_changed.push((id, ColorArcs::new(Vec::new())))
                 }
@@ -251,6 +277,7 @@ impl Canvas {
                 | dense::DiffItem::Update {
                     key: v, new: &t, ..
                 } => d.vertex_tri.push((v, t)),
+                dense::DiffItem::Remove(v, _) if removed(v) => {}
                 dense::DiffItem::Remove(v, _) => return Err(DeltaError::EntryRemoved(v)),
             }
         }
@@ -273,6 +300,7 @@ impl Canvas {
             points: Dense::new(),
             edges: EdgeSet::new(),
             arcs: Dense::new(),
+            next_point: 0,
             mesh: Mesh::default(),
         }
     }
@@ -294,12 +322,13 @@ impl Canvas {
         self.apply(delta)
     }
 
-    /// True when both the model and the cached triangulation are the same, triangle ids,
-    /// adjacency, entry triangles and the spatial index included: what a saved and reloaded
+    /// True when both the model and the cached triangulation are the same, the next point id,
+    /// triangle ids, adjacency, entry triangles and the spatial index included: what a saved and reloaded
     /// snapshot must be.
     pub fn identical(&self, other: &Canvas) -> bool {
         let (a, b) = (&self.mesh, &other.mesh);
         self == other
+            && self.next_point == other.next_point
             && a.next_tri == b.next_tri
             && a.tris == b.tris
             && a.vertex_tri == b.vertex_tri
@@ -352,6 +381,7 @@ impl Canvas {
             points: self.points.clone(),
             edges: self.edges.clone(),
             arcs: self.arcs.clone(),
+            next_point: self.next_point,
         }
     }
 
@@ -369,6 +399,7 @@ impl Canvas {
                     ..
                 },
             keys,
+            removed_at,
             mut added,
             new_edges,
             ..
@@ -411,6 +442,21 @@ impl Canvas {
             })?;
             removed.insert(id, t);
         }
+        // A removed point was a corner of removed triangles only.
+        let mut star = Vec::new();
+        for &(v, p) in &removed_at {
+            star.clear();
+            self.mesh
+                .star(v, &mut star)
+                .ok_or_else(|| CheckError::UnusedPoint(v))?;
+            if let Some(t) = star.iter().find(|t| !removed.contains_key(t)) {
+                return Err(bad(format!(
+                    "removes point {v}, a corner of triangle {t}, which stays"
+                )));
+            }
+            mesh.remove_point(v, p, size);
+        }
+        let is_removed = |v: u32| d.points_removed.binary_search(&v).is_ok();
         for &(id, _) in &added {
             // Ids from the parent's next one on are fresh; an older one must have been removed.
             if id < self.mesh.next_tri
@@ -514,7 +560,7 @@ impl Canvas {
         // the delta gives no new entry, the parent's must still be live.
         let in_region: FastSet<u32> = removed.values().flat_map(|t| t.v).collect();
         for &v in &in_region {
-            if d.vertex_tri.binary_search_by_key(&v, |e| e.0).is_ok() {
+            if is_removed(v) || d.vertex_tri.binary_search_by_key(&v, |e| e.0).is_ok() {
                 continue;
             }
             let t = *self
@@ -567,6 +613,7 @@ impl Canvas {
             points,
             edges,
             arcs,
+            next_point: n,
             mesh,
         })
     }
@@ -580,6 +627,7 @@ pub(crate) struct Model {
     pub points: Dense<u32, DVec2>,
     pub edges: EdgeSet,
     pub arcs: Dense<u32, ColorArcs>,
+    pub next_point: u32,
 }
 
 /// The first part of applying a delta, which needs only the parent's [`Model`]: the child's
@@ -594,6 +642,8 @@ pub(crate) struct Prepared {
     child: Model,
     /// The new indexed points' spatial keys, sorted.
     keys: Vec<(u128, u32)>,
+    /// The removed points, increasing, with their positions.
+    removed_at: Vec<(u32, DVec2)>,
     /// With positions and corner colours, linked among themselves (not yet across the ring).
     added: Vec<(u64, Tri)>,
     /// Their edges.
@@ -612,10 +662,7 @@ impl Prepared {
         let size = parent.size;
 
         // Points.
-        let n0 = parent.points.len() as u32;
-        if parent.points.last_key().is_some_and(|k| k + 1 != n0) {
-            return Err(bad("the parent's point ids are not dense".into()));
-        }
+        let n0 = parent.next_point;
         if u64::from(n0) + d.points_added.len() as u64 > u64::from(u32::MAX) {
             return Err(bad("too many points".into()));
         }
@@ -639,6 +686,27 @@ impl Prepared {
         points.write_sorted(d.points_added.iter().map(|&(id, p)| (id, Some(p))));
         spatial_keys.sort_unstable();
         let n = n0 + d.points_added.len() as u32;
+        if let Some(next) = d.next_point.filter(|&next| next != n) {
+            return Err(bad(format!(
+                "next point id {next} is not {n}, the parent's {n0} plus the points added"
+            )));
+        }
+        // Removed points: the parent's, with every boundary edge they had (checked below, with
+        // the edges).
+        strictly_increasing(
+            d.points_removed.iter().map(|&v| u64::from(v)),
+            "removed points",
+        )?;
+        let is_removed = |v: u32| d.points_removed.binary_search(&v).is_ok();
+        let mut removed_at = Vec::with_capacity(d.points_removed.len());
+        for &v in &d.points_removed {
+            let p = parent
+                .points
+                .get(&v)
+                .ok_or_else(|| bad(format!("removes point {v}, which the parent does not have")))?;
+            removed_at.push((v, *p));
+        }
+        points.write_sorted(d.points_removed.iter().map(|&v| (v, None)));
 
         // Boundary edges, and the boundary neighbours they add or remove at each point.
         let mut edges = parent.edges.clone();
@@ -683,8 +751,24 @@ impl Prepared {
         }
         for &e in &d.edges_added {
             let stays = || parent.edges.contains(&e) && d.edges_removed.binary_search(&e).is_err();
-            if e.0 >= e.1 || e.1 >= n || stays() {
+            if e.0 >= e.1 || e.1 >= n || stays() || is_removed(e.0) || is_removed(e.1) {
                 return Err(CheckError::BadEdge(e));
+            }
+        }
+        for &v in &d.points_removed {
+            let keeps = parent
+                .arcs
+                .get(&v)
+                .into_iter()
+                .flat_map(|a| a.keys().flatten());
+            if let Some(u) = keeps.into_iter().find(|&u| {
+                d.edges_removed
+                    .binary_search(&(v.min(u), v.max(u)))
+                    .is_err()
+            }) {
+                return Err(bad(format!(
+                    "removes point {v} but keeps its boundary edge to {u}"
+                )));
             }
         }
         edges.apply_sorted(&d.edges_removed, &d.edges_added);
@@ -696,7 +780,7 @@ impl Prepared {
         )?;
         let mut arcs = parent.arcs.clone();
         for (id, a) in &d.arcs_changed {
-            if *id >= n {
+            if *id >= n || is_removed(*id) {
                 return Err(bad(format!(
                     "changes the arcs of point {id}, which does not exist"
                 )));
@@ -709,9 +793,12 @@ impl Prepared {
             }
         }
         arcs.write_sorted(d.arcs_changed.iter().map(|(id, a)| (*id, Some(a.clone()))));
-        if arcs.len() != n as usize {
+        arcs.write_sorted(d.points_removed.iter().map(|&v| (v, None)));
+        // The parent has one arc list per point; so has the child unless a list was written for
+        // an id it lacks.
+        if arcs.len() != points.len() {
             return Err(CheckError::ArcCount {
-                points: n as usize,
+                points: points.len(),
                 arcs: arcs.len(),
             });
         }
@@ -735,6 +822,10 @@ impl Prepared {
             let from = at;
             while change.get(at).is_some_and(|c| c.point() == g) {
                 at += 1;
+            }
+            if is_removed(g) {
+                // It keeps no boundary edge and gains none (checked above).
+                continue;
             }
             for c in &change[from..at] {
                 if c.added() {
@@ -808,7 +899,9 @@ impl Prepared {
                 points,
                 edges,
                 arcs,
+                next_point: n,
             },
+            removed_at,
             keys: spatial_keys,
             added,
             new_edges,
@@ -952,7 +1045,15 @@ impl<'a> Lookup<'a> {
                 .get((v - self.n0) as usize)
                 .map(|&(_, p)| p);
         }
+        if self.is_removed(v) {
+            return None;
+        }
         self.points.get(&v).copied()
+    }
+
+    /// Whether the delta removes old point `v` (its list is short, usually empty).
+    fn is_removed(&self, v: u32) -> bool {
+        !self.delta.points_removed.is_empty() && self.delta.points_removed.binary_search(&v).is_ok()
     }
 
     fn arcs(&self, v: u32) -> Option<&'a ColorArcs> {
@@ -965,6 +1066,7 @@ impl<'a> Lookup<'a> {
         }
         match self.arcs_at.get(&v) {
             Some(&i) => Some(&self.delta.arcs_changed[i].1),
+            None if self.is_removed(v) => None,
             None => self.arcs.get(&v),
         }
     }
@@ -1116,6 +1218,7 @@ mod tests {
             points: b.points.iter().map(|(k, &p)| (k, p)).collect(),
             edges: b.edges.iter().collect(),
             arcs: b.arcs.iter().map(|(k, a)| (k, a.clone())).collect(),
+            next_point: b.next_point,
         };
         let copy = Prepared::new(&equal, &d).unwrap();
         assert!(b.apply_prepared(&d, Some(copy)).unwrap().identical(&c));

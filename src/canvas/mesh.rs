@@ -399,6 +399,15 @@ impl Mesh {
         }
     }
 
+    /// Forgets point `id` at `p` (its triangles are gone already): its entry and its place in
+    /// the spatial index.
+    pub(crate) fn remove_point(&mut self, id: u32, p: DVec2, size: DVec2) {
+        self.vertex_tri.remove(&id);
+        if indexed(id) {
+            self.spatial.remove(&(morton(p, size), id));
+        }
+    }
+
     /// The mesh of a complete triangulation: `tris` get ids `0, 1, 2, ...` in order, their
     /// neighbours are linked, and every point's entry is the last triangle listing it. `None` if
     /// a directed edge occurs twice (not a triangulation).

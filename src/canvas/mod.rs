@@ -5,8 +5,10 @@
 //! keyed by id and an [`edge_set`] trie for the boundary edges, and a shared cached
 //! triangulation) and [`Canvas::paint`] returns a new canvas, leaving the old one untouched.
 //!
-//! * **Points** have stable ids `0, 1, 2, ...` in creation order; a point never moves and is
-//!   never removed.
+//! * **Points** have stable ids in creation order (`0, 1, 2, ...`, never reused: the next one
+//!   is [`Canvas::next_point`]); a point never moves. Points strictly inside the area an
+//!   opaque stroke covers fully are removed when it is committed, with their boundary edges and
+//!   arcs (nothing there can be seen), so ids can have gaps.
 //! * **Boundary edges** are unordered pairs of point ids; no triangle crosses one.
 //! * **Colour arcs** per point, see [`arcs`].
 //! * **Triangles** are not part of the model (any valid constrained triangulation will do) but
@@ -90,6 +92,8 @@ pub struct Canvas {
     points: Dense<u32, DVec2>,
     edges: EdgeSet,
     arcs: Dense<u32, ColorArcs>,
+    /// The id the next new point gets: above every id ever used in this canvas's line.
+    next_point: u32,
     mesh: Mesh,
 }
 
@@ -153,7 +157,8 @@ impl Canvas {
             );
         }
         let size = DVec2::new(w, h);
-        let mesh = mesh_from_cdt(&cdt, &arcs, size);
+        let ids: Vec<u32> = (0..n).collect();
+        let mesh = mesh_from_cdt(&cdt, &ids, &arcs, size);
         let points = border
             .into_iter()
             .enumerate()
@@ -165,6 +170,7 @@ impl Canvas {
             points,
             edges,
             arcs,
+            next_point: n,
             mesh,
         })
     }
@@ -185,9 +191,15 @@ impl Canvas {
         self.background
     }
 
-    /// Point positions by point id (ids are `0..len`).
+    /// Point positions by point id (ids below [`Canvas::next_point`], with gaps where points
+    /// were removed).
     pub fn points(&self) -> &Dense<u32, DVec2> {
         &self.points
+    }
+
+    /// The id the next new point will get.
+    pub fn next_point(&self) -> u32 {
+        self.next_point
     }
 
     pub fn edges(&self) -> &EdgeSet {
@@ -221,12 +233,54 @@ impl Canvas {
         edges: Vec<Edge>,
         arcs: Vec<ColorArcs>,
     ) -> Result<Canvas, CheckError> {
-        check::check_parts(size, background, &points, &edges, &arcs)?;
-        let verts: Vec<_> = points.iter().map(|&p| to_point(p)).collect();
-        let cons: Vec<[usize; 2]> = edges
-            .iter()
-            .map(|&(a, b)| [a as usize, b as usize])
-            .collect();
+        let n = u32::try_from(points.len()).map_err(|_| CheckError::BadPoint(u32::MAX))?;
+        let points = (0..).zip(points).collect();
+        Canvas::from_parts_by_id(
+            size,
+            background,
+            points,
+            edges,
+            (0..).zip(arcs).collect(),
+            n,
+        )
+    }
+
+    /// [`Canvas::from_parts`] of a model whose point ids may have gaps (points were removed):
+    /// points and arcs by id, increasing, below `next_point`.
+    pub fn from_parts_by_id(
+        size: DVec2,
+        background: Rgba,
+        points: Vec<(u32, DVec2)>,
+        edges: Vec<Edge>,
+        arcs: Vec<(u32, ColorArcs)>,
+        next_point: u32,
+    ) -> Result<Canvas, CheckError> {
+        if let Some(w) = points.windows(2).find(|w| w[0].0 >= w[1].0) {
+            return Err(CheckError::BadPoint(w[1].0));
+        }
+        if let Some(&(id, _)) = points.last().filter(|p| p.0 >= next_point) {
+            return Err(CheckError::BadPoint(id));
+        }
+        if points.len() != arcs.len() || points.iter().zip(&arcs).any(|(p, a)| p.0 != a.0) {
+            return Err(CheckError::ArcCount {
+                points: points.len(),
+                arcs: arcs.len(),
+            });
+        }
+        // By id, for the checks (a gap is `None`).
+        let n = points.last().map_or(0, |p| p.0 as usize + 1);
+        let mut by_id: Vec<Option<DVec2>> = vec![None; n];
+        let mut arcs_by_id: Vec<Option<ColorArcs>> = vec![None; n];
+        for (&(id, p), (_, a)) in points.iter().zip(&arcs) {
+            by_id[id as usize] = Some(p);
+            arcs_by_id[id as usize] = Some(a.clone());
+        }
+        check::check_parts(size, background, &by_id, &edges, &arcs_by_id)?;
+        // The triangulation's vertices are the points in id order.
+        let ids: Vec<u32> = points.iter().map(|p| p.0).collect();
+        let local = |v: u32| ids.binary_search(&v).unwrap_or(0);
+        let verts: Vec<_> = points.iter().map(|&(_, p)| to_point(p)).collect();
+        let cons: Vec<[usize; 2]> = edges.iter().map(|&(a, b)| [local(a), local(b)]).collect();
         let mut conflicts = 0usize;
         let cdt = Cdt::try_bulk_load_cdt(verts, cons, |_| conflicts += 1)
             .map_err(|e| CheckError::Triangulation(format!("{e:?}")))?;
@@ -238,20 +292,13 @@ impl Canvas {
         if cdt.num_vertices() != points.len() {
             return Err(CheckError::DuplicatePoints);
         }
-        let arcs: Dense<u32, ColorArcs> = arcs
-            .into_iter()
-            .enumerate()
-            .map(|(i, a)| (i as u32, a))
-            .collect();
-        let mesh = mesh_from_cdt(&cdt, &arcs, size);
+        let arcs: Dense<u32, ColorArcs> = arcs.into_iter().collect();
+        let mesh = mesh_from_cdt(&cdt, &ids, &arcs, size);
         let canvas = Canvas {
             size,
             background,
-            points: points
-                .into_iter()
-                .enumerate()
-                .map(|(i, p)| (i as u32, p))
-                .collect(),
+            next_point,
+            points: points.into_iter().collect(),
             edges: edges.into_iter().collect(),
             arcs,
             mesh,
@@ -292,6 +339,7 @@ impl Canvas {
         if contours.contours.is_empty() {
             let unchanged = SnapshotDelta {
                 next_tri: self.mesh.next_tri,
+                next_point: Some(self.next_point),
                 ..SnapshotDelta::default()
             };
             return Ok((self.clone(), unchanged));

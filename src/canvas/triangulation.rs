@@ -77,25 +77,29 @@ impl<'a> Triangulation<'a> {
 
 /// Converts a complete spade triangulation (vertex `i` is point `i`) into a persistent mesh,
 /// resolving each corner's colour topologically from `arcs`.
-pub(crate) fn mesh_from_cdt(cdt: &Cdt, arcs: &Dense<u32, ColorArcs>, size: DVec2) -> Mesh {
+pub(crate) fn mesh_from_cdt(
+    cdt: &Cdt,
+    ids: &[u32],
+    arcs: &Dense<u32, ColorArcs>,
+    size: DVec2,
+) -> Mesh {
     let keys = sector_keys(cdt);
     let mut mesh = Mesh::default();
     for v in cdt.vertices() {
-        mesh.add_point(v.fix().index() as u32, to_dvec(v.position()), size);
+        mesh.add_point(ids[v.fix().index()], to_dvec(v.position()), size);
     }
     let tris = cdt
         .inner_faces()
         .map(|face| {
             let mut c = [Rgba::TRANSPARENT; 3];
-            let mut ids = [0u32; 3];
+            let mut corners = [0u32; 3];
             for (i, e) in face.adjacent_edges().iter().enumerate() {
-                let v = e.from().fix().index() as u32;
-                ids[i] = v;
-                c[i] = arcs
-                    .get(&v)
-                    .map_or(Rgba::TRANSPARENT, |a| a.color(keys[e.fix().index()]));
+                let v = ids[e.from().fix().index()];
+                corners[i] = v;
+                let key = keys[e.fix().index()].map(|l| ids[l as usize]);
+                c[i] = arcs.get(&v).map_or(Rgba::TRANSPARENT, |a| a.color(key));
             }
-            Tri::unlinked(ids, face.positions().map(to_dvec), c)
+            Tri::unlinked(corners, face.positions().map(to_dvec), c)
         })
         .collect();
     mesh.with_triangles(tris)

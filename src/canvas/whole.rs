@@ -25,6 +25,7 @@ use glam::DVec2;
 
 use super::arcs::{MAX_ARCS, arc_key_of_corner};
 use super::check::check_point_arcs;
+use super::hashing::FastMap;
 use super::mesh::{Mesh, TRI_ID_LIMIT, Tri, indexed, link_among, morton};
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge, EdgeSet, MAX_CANVAS_SIZE, SnapshotDelta};
@@ -59,59 +60,93 @@ pub(crate) fn build(
     if !ok(size.x) || !ok(size.y) || !background.is_valid() {
         return Err(CheckError::Canvas);
     }
-    if !d.edges_removed.is_empty() || !d.tris_removed.is_empty() {
+    if !d.edges_removed.is_empty() || !d.tris_removed.is_empty() || !d.points_removed.is_empty() {
         return Err(bad("removes something"));
     }
 
-    // Points: ids 0, 1, 2, ..., finite and on the canvas.
+    // Points: ids increasing below the next point id (0, 1, 2, ... unless points were
+    // removed), finite and on the canvas. Everything below is indexed by a point's place in
+    // this list, which is its id where there are no gaps.
     let n = d.points_added.len();
     if n >= u32::MAX as usize {
         return Err(bad("has too many points"));
     }
+    let next_point = match (d.next_point, d.points_added.last()) {
+        (Some(next), _) => next,
+        (None, Some(&(last, _))) => last.saturating_add(1),
+        (None, None) => 0,
+    };
     let mut pts = Vec::with_capacity(n);
-    for (i, &(id, p)) in d.points_added.iter().enumerate() {
-        if id as usize != i {
-            return Err(bad("has point ids that are not 0, 1, 2, ..."));
+    let mut prev: Option<u32> = None;
+    for &(id, p) in &d.points_added {
+        if prev.is_some_and(|q| q >= id) || id >= next_point {
+            return Err(bad(
+                "has point ids out of order or not below the next point id",
+            ));
         }
+        prev = Some(id);
         if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
             return Err(CheckError::BadPoint(id));
         }
         pts.push(p);
     }
+    let gaps = prev.is_some_and(|last| last as usize + 1 != n);
+    let index: FastMap<u32, usize> = match gaps {
+        true => d
+            .points_added
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (p.0, i))
+            .collect(),
+        false => FastMap::default(),
+    };
+    // A point id's place in the list, if it is a point.
+    let ix = |v: u32| match gaps {
+        false => ((v as usize) < n).then_some(v as usize),
+        true => index.get(&v).copied(),
+    };
+    let id_at = |i: usize| d.points_added[i].0;
 
     // Boundary edges, strictly increasing, and each point's boundary neighbours (sorted: the
     // edges come by lower end, then upper end).
     let mut degree = vec![0u32; n];
     let mut prev: Option<Edge> = None;
     for &e in &d.edges_added {
-        if e.0 >= e.1 || e.1 as usize >= n || prev.is_some_and(|p| p >= e) {
+        let (Some(a), Some(b)) = (ix(e.0), ix(e.1)) else {
+            return Err(CheckError::BadEdge(e));
+        };
+        if e.0 >= e.1 || prev.is_some_and(|p| p >= e) {
             return Err(CheckError::BadEdge(e));
         }
         prev = Some(e);
-        degree[e.0 as usize] += 1;
-        degree[e.1 as usize] += 1;
+        degree[a] += 1;
+        degree[b] += 1;
     }
-    if let Some(v) = degree.iter().position(|&k| k as usize > MAX_ARCS) {
-        return Err(CheckError::TooManyArcs(v as u32));
+    if let Some(i) = degree.iter().position(|&k| k as usize > MAX_ARCS) {
+        return Err(CheckError::TooManyArcs(id_at(i)));
     }
     let around_at = offsets(degree.iter().copied(), n);
     let mut around = vec![0u32; 2 * d.edges_added.len()];
     let mut fill: Vec<u32> = around_at[..n].to_vec();
     for &(a, b) in &d.edges_added {
-        around[fill[a as usize] as usize] = b;
-        fill[a as usize] += 1;
-        around[fill[b as usize] as usize] = a;
-        fill[b as usize] += 1;
+        // Both are points (checked above).
+        let (i, j) = (ix(a).unwrap_or(0), ix(b).unwrap_or(0));
+        around[fill[i] as usize] = b;
+        fill[i] += 1;
+        around[fill[j] as usize] = a;
+        fill[j] += 1;
     }
-    let around_of =
-        |v: u32| &around[around_at[v as usize] as usize..around_at[v as usize + 1] as usize];
+    // The boundary neighbours (ids) of the point at place `i`.
+    let around_of = |i: usize| &around[around_at[i] as usize..around_at[i + 1] as usize];
+    // A neighbour's position (every neighbour is a point, checked above).
+    let pos = |b: u32| pts[ix(b).unwrap_or(0)];
 
     // Colour arcs: one list per point, keyed by its boundary neighbours, no empty arc.
     if d.arcs_changed.len() != n
         || d.arcs_changed
             .iter()
             .enumerate()
-            .any(|(i, a)| a.0 as usize != i)
+            .any(|(i, a)| a.0 != id_at(i))
     {
         return Err(CheckError::ArcCount {
             points: n,
@@ -119,10 +154,10 @@ pub(crate) fn build(
         });
     }
     let (mut around_pos, mut keys) = (Vec::new(), Vec::new());
-    for (v, arcs) in &d.arcs_changed {
+    for (i, (v, arcs)) in d.arcs_changed.iter().enumerate() {
         around_pos.clear();
-        around_pos.extend(around_of(*v).iter().map(|&b| (b, pts[b as usize])));
-        check_point_arcs(*v, pts[*v as usize], &around_pos, arcs, &mut keys)?;
+        around_pos.extend(around_of(i).iter().map(|&b| (b, pos(b))));
+        check_point_arcs(*v, pts[i], &around_pos, arcs, &mut keys)?;
     }
 
     // Triangles: ids strictly increasing below `next_tri`, corners existing points, positive.
@@ -141,13 +176,13 @@ pub(crate) fn build(
             ));
         }
         prev = Some(id);
-        if let Some(&x) = v.iter().find(|&&x| x as usize >= n) {
+        if let Some(&x) = v.iter().find(|&&x| ix(x).is_none()) {
             return Err(CheckError::TriangulationPoints {
                 tri: x as usize + 1,
                 model: n,
             });
         }
-        let p = v.map(|x| pts[x as usize]);
+        let p = v.map(pos);
         if orientation(p) <= 0.0 {
             return Err(CheckError::DegenerateTriangle(v));
         }
@@ -179,7 +214,7 @@ pub(crate) fn build(
                 continue; // Counted from the other side.
             }
             let (lo, hi) = (a.min(b), a.max(b));
-            constrained += usize::from(around_of(lo).binary_search(&hi).is_ok());
+            constrained += usize::from(around_of(ix(lo).unwrap_or(0)).binary_search(&hi).is_ok());
         }
     }
     let expected = w * h;
@@ -206,13 +241,14 @@ pub(crate) fn build(
     // The persistent maps, each written in key order; the triangles with their corner colours
     // by the paper's geometric rule on each point's boundary neighbours.
     let color = |a: u32, pa: DVec2, pb: DVec2| {
-        let arcs = &d.arcs_changed[a as usize].1;
+        let i = ix(a).unwrap_or(0);
+        let arcs = &d.arcs_changed[i].1;
         // One arc (no boundary edges), or arcs of one colour: no choice to make.
         arcs.uniform().unwrap_or_else(|| {
             arcs.color(arc_key_of_corner(
                 pa,
                 pb,
-                around_of(a).iter().map(|&b| (b, pts[b as usize])),
+                around_of(i).iter().map(|&b| (b, pos(b))),
             ))
         })
     };
@@ -224,20 +260,22 @@ pub(crate) fn build(
     // Entry triangles: one per point, in order, a triangle it is a corner of.
     if d.vertex_tri.len() != n {
         return Err(CheckError::UnusedPoint(
-            (0..n as u32)
-                .find(|&v| d.vertex_tri.get(v as usize).is_none_or(|e| e.0 != v))
-                .unwrap_or(0),
+            (0..n)
+                .find(|&i| d.vertex_tri.get(i).is_none_or(|e| e.0 != id_at(i)))
+                .map_or(0, id_at),
         ));
     }
     let mut entries = tri_map.cursor();
     for (i, &(v, t)) in d.vertex_tri.iter().enumerate() {
-        if v as usize != i || !entries.get(&t).is_some_and(|x| x.v.contains(&v)) {
-            return Err(CheckError::UnusedPoint(v.min(i as u32)));
+        if v != id_at(i) || !entries.get(&t).is_some_and(|x| x.v.contains(&v)) {
+            return Err(CheckError::UnusedPoint(v.min(id_at(i))));
         }
     }
-    let mut spatial_keys: Vec<(u128, u32)> = (0..n as u32)
-        .filter(|&v| indexed(v))
-        .map(|v| (morton(pts[v as usize], size), v))
+    let mut spatial_keys: Vec<(u128, u32)> = d
+        .points_added
+        .iter()
+        .filter(|p| indexed(p.0))
+        .map(|&(v, p)| (morton(p, size), v))
         .collect();
     spatial_keys.sort_unstable();
     let mesh = Mesh::new(
@@ -250,13 +288,10 @@ pub(crate) fn build(
     Ok(Canvas {
         size,
         background,
-        points: pts
-            .into_iter()
-            .enumerate()
-            .map(|(i, p)| (i as u32, p))
-            .collect(),
+        points: d.points_added.iter().copied().collect(),
         edges: EdgeSet::from_sorted(&d.edges_added),
         arcs,
+        next_point,
         mesh,
     })
 }

@@ -16,8 +16,8 @@
 //! * **Colours** are straight-alpha (not premultiplied) sRGB values in `[0, 1]`, as the model
 //!   stores them: 32-bit floats, written as the shortest decimal that reads back as the same f32
 //!   (read them as f32 to get the model's value exactly).
-//! * **Points** are listed by id (`0, 1, 2, ...`, creation order); every other field refers to
-//!   points by id.
+//! * **Points** are listed by id, increasing (creation order: `0, 1, 2, ...`, with gaps where an
+//!   opaque stroke removed the points it covered); every other field refers to points by id.
 //! * **Boundary edges** are the constraints no triangle crosses, smaller id first, sorted.
 //! * **Arcs** (paper 3.3): for each point, its colour arcs. Around a point, its boundary edges cut
 //!   the full turn into sectors; the arc with `"from": n` is the sector that starts at the

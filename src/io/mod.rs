@@ -2,16 +2,17 @@
 //!
 //! Every file starts with the magic bytes `TRIPAINT` and a little-endian `u32` format version;
 //! `schema/FORMAT.md` documents the byte layout of each version, the version table and the
-//! chunk tags. The current version, 2 ([`v2`]), is a sequence of length-prefixed, tagged,
-//! CRC-32-checked chunks ([`container`]): a header, then one chunk per snapshot holding the
-//! stroke that made it and its delta against its parent (points, boundary edges, colour arcs
-//! and triangles added, removed or changed), so a file grows with what the strokes changed, not
+//! chunk tags. The current version, 3 ([`v3`], read and written by [`v2`]), is a sequence of
+//! length-prefixed, tagged, CRC-32-checked chunks ([`container`]): a header, then one chunk per
+//! snapshot holding the stroke that made it and its delta against its parent (points,
+//! boundary edges, colour arcs and triangles added, removed or changed), so a file grows with what the strokes changed, not
 //! with the number of snapshots times the canvas size. Loading applies each delta to a clone of
 //! its parent, so the snapshots share their structure as they did when painted.
 //!
 //! Older versions keep loading through the migration chain in [`load`]: versions 0 and 1 (one
 //! payload of strokes, without and with a checksum) are replayed stroke by stroke into a
-//! [`History`], which the next save writes as version 2.
+//! [`History`]; version 2, whose deltas never remove a point, is read delta by delta as version
+//! 3 without removals. The next save writes version 3.
 //!
 //! Saving never loses work: the file is written to a temporary file in the same folder, synced
 //! and renamed over the old one. A truncated, corrupted or foreign file is a one-line error
@@ -22,6 +23,7 @@ pub mod container;
 pub mod v0;
 pub mod v1;
 pub mod v2;
+pub mod v3;
 mod wire;
 
 use std::path::{Path, PathBuf};
@@ -34,9 +36,9 @@ use crate::stroke::Stroke;
 
 pub const MAGIC: &[u8; 8] = b"TRIPAINT";
 /// The version [`save`] writes.
-pub const FORMAT_VERSION: u32 = v2::VERSION;
+pub const FORMAT_VERSION: u32 = v3::VERSION;
 /// Every version [`load`] reads.
-pub const READABLE_VERSIONS: [u32; 3] = [0, 1, 2];
+pub const READABLE_VERSIONS: [u32; 4] = [0, 1, 2, 3];
 /// Largest file accepted, so a corrupted length can never ask for absurd memory.
 const MAX_FILE_BYTES: u64 = 4 << 30;
 
@@ -92,7 +94,8 @@ pub fn encode_version(history: &History, version: u32) -> Option<Vec<u8>> {
             bytes.extend_from_slice(&payload);
             bytes.extend_from_slice(&v1::fnv1a(&payload).to_le_bytes());
         }
-        2 => return Some(v2::encode(history)),
+        2 => return v2::encode_v2(history),
+        3 => return Some(v2::encode(history)),
         _ => return None,
     }
     Some(bytes)
@@ -158,7 +161,9 @@ fn decode_file(
             v0_file(v1::payload(body).map_err(corrupt)?).map_err(corrupt)?,
             on_snapshot,
         ),
-        v2::VERSION => v2::decode_shared(path, &file, on_snapshot),
+        // Version 2 is version 3 without removals: its deltas are read as they are.
+        v2::VERSION => v2::decode_shared(path, &file, v2::Layout::V2, on_snapshot),
+        v3::VERSION => v2::decode_shared(path, &file, v2::Layout::V3, on_snapshot),
         found => Err(FileError::Version {
             path: path.into(),
             found,

@@ -1,5 +1,8 @@
-//! Format version 2 (current): the chunked container (`container.rs`) holding the whole history
-//! tree, each snapshot as its delta against its parent. See `schema/FORMAT.md`.
+//! Format versions 2 and 3 (3 is current): the chunked container (`container.rs`) holding the
+//! whole history tree, each snapshot as its delta against its parent. See `schema/FORMAT.md`.
+//! Version 3 ([`super::v3`]) adds the removed points and the next point id at the end of every
+//! delta; this module reads both (a [`Layout`] says which) and writes version 3, or version 2
+//! for a history that removed nothing ([`encode_v2`]).
 //!
 //! Chunks, in this order: `HEAD` ([`HeadV2`]), one `SNAP` ([`SnapV2`]) per snapshot in id
 //! order, `END `. Each payload is one bincode-2 value (standard configuration: little-endian
@@ -18,6 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use super::container::{self, Chunk, Reader, Writer};
 use super::v0::StrokeV0;
+use super::v3::{self, BodyV3, DeltaV3, SnapV3};
 use super::wire::Wire;
 use super::{FileError, MAGIC};
 use crate::canvas::delta::{Model, Prepared, SnapshotDelta};
@@ -101,17 +105,24 @@ pub struct DeltaV2 {
     pub next_tri: u64,
 }
 
+/// Which version's payloads a file holds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Layout {
+    V2,
+    V3,
+}
+
 /// Gap encoding of strictly increasing ids (lossless for any sequence).
-struct Gaps(Option<u64>);
+pub(super) struct Gaps(pub(super) Option<u64>);
 
 impl Gaps {
-    fn put(&mut self, id: u64) -> u64 {
+    pub(super) fn put(&mut self, id: u64) -> u64 {
         let g = self.0.map_or(id, |p| id.wrapping_sub(p).wrapping_sub(1));
         self.0 = Some(id);
         g
     }
 
-    fn take(&mut self, g: u64) -> u64 {
+    pub(super) fn take(&mut self, g: u64) -> u64 {
         let id = self.0.map_or(g, |p| p.wrapping_add(1).wrapping_add(g));
         self.0 = Some(id);
         id
@@ -266,6 +277,7 @@ impl DeltaV2 {
             tris_added,
             vertex_tri,
             next_tri: self.next_tri,
+            ..SnapshotDelta::default()
         })
     }
 }
@@ -280,7 +292,7 @@ fn room<T>(n: usize) -> Vec<T> {
 /// Reads a [`DeltaV2`] straight into the [`SnapshotDelta`] it encodes: what serde and then
 /// [`DeltaV2::to_delta`] give (`Some(Err)`: a palette index out of range, with that message),
 /// without the stored lists in between. `None` where serde would fail to decode it.
-fn read_delta(w: &mut Wire) -> Option<Result<SnapshotDelta, String>> {
+fn read_delta(w: &mut Wire, layout: Layout) -> Option<Result<SnapshotDelta, String>> {
     // The least bytes each element takes: one per integer, four or eight per float.
     let mut g = Gaps(None);
     let n = w.len(17)?;
@@ -355,6 +367,19 @@ fn read_delta(w: &mut Wire) -> Option<Result<SnapshotDelta, String>> {
     for e in &mut vertex_tri {
         e.1 = (next_tri as i64).wrapping_sub(e.1 as i64) as u64;
     }
+    let (mut points_removed, mut next_point) = (Vec::new(), None);
+    if layout == Layout::V3 {
+        let mut g = Gaps(None);
+        let n = w.len(1)?;
+        points_removed = room(n);
+        for _ in 0..n {
+            points_removed.push(g.take(w.u32()?.into()) as u32);
+        }
+        next_point = match w.some()? {
+            true => Some(w.u32()?),
+            false => None,
+        };
+    }
     if let Some((i, id)) = outside {
         return Some(Err(format!(
             "colour {i} of point {id} is outside its palette of {}",
@@ -363,6 +388,7 @@ fn read_delta(w: &mut Wire) -> Option<Result<SnapshotDelta, String>> {
     }
     Some(Ok(SnapshotDelta {
         points_added,
+        points_removed,
         edges_removed,
         edges_added,
         arcs_changed,
@@ -370,22 +396,23 @@ fn read_delta(w: &mut Wire) -> Option<Result<SnapshotDelta, String>> {
         tris_added,
         vertex_tri,
         next_tri,
+        next_point,
     }))
 }
 
 /// A `SNAP` body ([`BodyV2`]) read by [`read_delta`]: `None` where serde would fail to decode
 /// it.
-fn read_body(bytes: &[u8]) -> Option<Body> {
+fn read_body(bytes: &[u8], layout: Layout) -> Option<Body> {
     let mut w = Wire::new(bytes);
     let body = match w.u32()? {
-        0 => Body::Delta(read_delta(&mut w)?),
+        0 => Body::Delta(read_delta(&mut w, layout)?),
         1 => {
             let size = DVec2::new(w.f64()?, w.f64()?);
             let background = Rgba([w.f32()?, w.f32()?, w.f32()?, w.f32()?]);
             Body::Full {
                 size,
                 background,
-                delta: read_delta(&mut w)?,
+                delta: read_delta(&mut w, layout)?,
             }
         }
         2 => Body::Replay,
@@ -403,22 +430,63 @@ fn encode_value(value: &impl Serialize) -> Vec<u8> {
 /// parent (another size, a moved point) or is the root. Not verified here, to keep saving fast:
 /// a delta that does not apply when loading falls back to replaying the stroke, which the
 /// pipeline does deterministically.
-fn body(history: &History, node: &Node) -> BodyV2 {
+fn body(history: &History, node: &Node) -> BodyV3 {
+    match delta_of(history, node) {
+        Stored::Delta(delta) => BodyV3::Delta(DeltaV3::of(&delta)),
+        Stored::Whole(whole) => {
+            let c = &node.canvas;
+            BodyV3::Full {
+                width: c.width(),
+                height: c.height(),
+                background: c.background().0,
+                delta: DeltaV3::of(&whole),
+            }
+        }
+    }
+}
+
+/// How a snapshot is stored: as a delta against its parent, or whole (a delta from nothing).
+enum Stored {
+    Delta(SnapshotDelta),
+    Whole(SnapshotDelta),
+}
+
+/// `node`'s delta against its parent, or its whole canvas where it is not a painting of it.
+fn delta_of(history: &History, node: &Node) -> Stored {
     if let Some(delta) = node.recorded.take(&node.canvas) {
         // Recorded by compositing when the snapshot was painted on its parent: no diff needed.
-        return BodyV2::Delta(DeltaV2::of(&delta));
+        return Stored::Delta(delta);
     }
     let parent = node.parent.and_then(|p| history.canvas(p).ok());
-    if let Some(delta) = parent.and_then(|p| node.canvas.delta_from(p).ok()) {
-        return BodyV2::Delta(DeltaV2::of(&delta));
+    match parent.and_then(|p| node.canvas.delta_from(p).ok()) {
+        Some(delta) => Stored::Delta(delta),
+        None => Stored::Whole(node.canvas.snapshot_alone()),
     }
-    let c = &node.canvas;
-    BodyV2::Full {
-        width: c.width(),
-        height: c.height(),
-        background: c.background().0,
-        delta: DeltaV2::of(&c.snapshot_alone()),
-    }
+}
+
+/// `node`'s body in version 2, which has no removals: `None` where it has some.
+fn body_v2(history: &History, node: &Node) -> Option<BodyV2> {
+    let dense = |d: &SnapshotDelta| {
+        d.points_removed.is_empty()
+            && d.next_point
+                .is_none_or(|next| next as usize == d.points_added.len())
+    };
+    Some(match delta_of(history, node) {
+        Stored::Delta(delta) if delta.points_removed.is_empty() => {
+            BodyV2::Delta(DeltaV2::of(&delta))
+        }
+        Stored::Delta(_) => return None,
+        Stored::Whole(whole) if dense(&whole) => {
+            let c = &node.canvas;
+            BodyV2::Full {
+                width: c.width(),
+                height: c.height(),
+                background: c.background().0,
+                delta: DeltaV2::of(&whole),
+            }
+        }
+        Stored::Whole(_) => return None,
+    })
 }
 
 /// The fields of a [`SnapV2`] before its body. bincode encodes a struct as its fields in order,
@@ -440,31 +508,52 @@ fn cached_body<'a>(history: &History, node: &'a Node) -> &'a [u8] {
         .get_or_init(|| SharedBytes::whole(encode_value(&body(history, node))))
 }
 
-/// The whole history in format version 2. The snapshots are independent of one another here,
-/// so they are encoded on several threads; a snapshot already saved or loaded once costs only
-/// a copy of its cached body.
-pub fn encode(history: &History) -> Vec<u8> {
+/// The whole history in format version 2, for tests and golden files: `None` if a snapshot
+/// removed points, which version 2 cannot say. Nothing is cached.
+pub fn encode_v2(history: &History) -> Option<Vec<u8>> {
     let root = history.canvas(0).expect("the root always exists");
     let mut w = Writer::new(MAGIC, VERSION);
-    let head = HeadV2 {
+    w.chunk(container::HEAD, &encode_value(&head_of(history, root)));
+    for (id, node) in history.timeline() {
+        let prefix = encode_value(&prefix_of(id, node));
+        let body = encode_value(&body_v2(history, node)?);
+        w.encoded_chunks(&container::encode_chunk(container::SNAP, &[&prefix, &body]));
+    }
+    Some(w.finish())
+}
+
+fn head_of(history: &History, root: &Canvas) -> HeadV2 {
+    HeadV2 {
         width: root.width(),
         height: root.height(),
         background: root.background().0,
         snapshots: history.len() as u64,
         current: history.current_id(),
-    };
-    w.chunk(container::HEAD, &encode_value(&head));
+    }
+}
+
+fn prefix_of(id: SnapshotId, node: &Node) -> SnapPrefixV2 {
+    SnapPrefixV2 {
+        id,
+        parent: node.parent,
+        redo_child: node.redo_child,
+        stroke: node.stroke.as_deref().map(StrokeV0::from),
+    }
+}
+
+/// The whole history in format version 3 (the current one). The snapshots are independent of
+/// one another here, so they are encoded on several threads; a snapshot already saved or
+/// loaded once costs only a copy of its cached body.
+pub fn encode(history: &History) -> Vec<u8> {
+    let root = history.canvas(0).expect("the root always exists");
+    let mut w = Writer::new(MAGIC, v3::VERSION);
+    w.chunk(container::HEAD, &encode_value(&head_of(history, root)));
     let nodes: Vec<(SnapshotId, &Node)> = history.timeline().collect();
     // The chunks of a run of snapshots, back to back.
     let encode_run = |run: &[(SnapshotId, &Node)]| {
         let mut out = Vec::new();
         for &(id, node) in run {
-            let prefix = encode_value(&SnapPrefixV2 {
-                id,
-                parent: node.parent,
-                redo_child: node.redo_child,
-                stroke: node.stroke.as_deref().map(StrokeV0::from),
-            });
+            let prefix = encode_value(&prefix_of(id, node));
             let body = cached_body(history, node);
             out.extend(container::encode_chunk(container::SNAP, &[&prefix, body]));
         }
@@ -543,7 +632,11 @@ enum Body {
 /// Checks the framing and CRC of every chunk first (a damaged file is reported before any
 /// work is spent on it), then decodes them in file order; stops at the first error or when the
 /// receiver hangs up.
-fn read_chunks(file: &Arc<Vec<u8>>, out: std::sync::mpsc::SyncSender<Result<Item, String>>) {
+fn read_chunks(
+    file: &Arc<Vec<u8>>,
+    layout: Layout,
+    out: std::sync::mpsc::SyncSender<Result<Item, String>>,
+) {
     let mut reader = Reader::new(file);
     let mut chunks = Vec::new();
     loop {
@@ -563,7 +656,7 @@ fn read_chunks(file: &Arc<Vec<u8>>, out: std::sync::mpsc::SyncSender<Result<Item
                 name: chunk.name(),
                 head,
             }),
-            container::SNAP => decode_snap(&chunk, Some(file)).map(|mut snap| {
+            container::SNAP => decode_snap(&chunk, Some(file), layout).map(|mut snap| {
                 prepare_ahead(&mut models, &mut snap);
                 Item::Snap {
                     name: chunk.name(),
@@ -626,15 +719,24 @@ fn body_bytes(payload: &[u8]) -> Option<SharedBytes> {
 /// A `SNAP` chunk decoded: the prefix by serde and the body (the bulk of the file) by
 /// [`read_body`]; where that gives up, the whole chunk by serde, for its error (the two agree
 /// on every payload, a unit test holds).
-fn decode_snap(chunk: &Chunk<'_>, file: Option<&Arc<Vec<u8>>>) -> Result<Decoded, String> {
-    match read_snap(chunk.payload, file) {
+fn decode_snap(
+    chunk: &Chunk<'_>,
+    file: Option<&Arc<Vec<u8>>>,
+    layout: Layout,
+) -> Result<Decoded, String> {
+    match read_snap(chunk.payload, file, layout) {
         Some(snap) => Ok(snap),
-        None => decode_value::<SnapV2>(chunk).map(|s| decoded(s, body_bytes(chunk.payload))),
+        None => match layout {
+            Layout::V2 => decode_value::<SnapV2>(chunk).map(|s| decoded(s, None)),
+            Layout::V3 => {
+                decode_value::<SnapV3>(chunk).map(|s| decoded_v3(s, body_bytes(chunk.payload)))
+            }
+        },
     }
 }
 
 /// [`decode_snap`]'s fast path: `None` where serde would fail.
-fn read_snap(payload: &[u8], file: Option<&Arc<Vec<u8>>>) -> Option<Decoded> {
+fn read_snap(payload: &[u8], file: Option<&Arc<Vec<u8>>>, layout: Layout) -> Option<Decoded> {
     // Serde counts at most eight bytes per byte read against the limit, so a payload this
     // small cannot reach it.
     if payload.len() > DECODE_LIMIT / 8 {
@@ -643,8 +745,9 @@ fn read_snap(payload: &[u8], file: Option<&Arc<Vec<u8>>>) -> Option<Decoded> {
     let (p, used) = prefix(payload)?;
     let bytes = &payload[used..];
     Some(Decoded {
-        body: read_body(bytes)?,
-        body_bytes: Some(shared(file, bytes)),
+        body: read_body(bytes, layout)?,
+        // A version-2 body is not the encoding the next save writes.
+        body_bytes: (layout == Layout::V3).then(|| shared(file, bytes)),
         id: p.id,
         parent: p.parent,
         redo_child: p.redo_child,
@@ -692,25 +795,53 @@ fn decoded(s: SnapV2, body_bytes: Option<SharedBytes>) -> Decoded {
     }
 }
 
-/// Reads a version-2 file (`bytes` is the whole file, header included). One thread checks and
+fn decoded_v3(s: SnapV3, body_bytes: Option<SharedBytes>) -> Decoded {
+    Decoded {
+        body_bytes,
+        id: s.id,
+        parent: s.parent,
+        redo_child: s.redo_child,
+        stroke: s.stroke,
+        prepared: None,
+        whole: None,
+        body: match s.body {
+            BodyV3::Delta(d) => Body::Delta(d.to_delta()),
+            BodyV3::Full {
+                width,
+                height,
+                background,
+                delta,
+            } => Body::Full {
+                size: DVec2::new(width, height),
+                background: Rgba(background),
+                delta: delta.to_delta(),
+            },
+            BodyV3::Replay => Body::Replay,
+        },
+    }
+}
+
+/// Reads a version-3 file (`bytes` is the whole file, header included). One thread checks and
 /// decodes the chunks while this one rebuilds the snapshots.
 pub fn decode(
     path: &Path,
     bytes: &[u8],
     on_snapshot: impl FnMut(usize, usize),
 ) -> Result<History, FileError> {
-    decode_shared(path, &Arc::new(bytes.to_vec()), on_snapshot)
+    decode_shared(path, &Arc::new(bytes.to_vec()), Layout::V3, on_snapshot)
 }
 
-/// [`decode`] of bytes it keeps: each snapshot's body stays in place in them for the next save.
+/// [`decode`] of a file of either layout, whose bytes it keeps: each snapshot's version-3 body
+/// stays in place in them for the next save.
 pub(crate) fn decode_shared(
     path: &Path,
     file: &Arc<Vec<u8>>,
+    layout: Layout,
     on_snapshot: impl FnMut(usize, usize),
 ) -> Result<History, FileError> {
     std::thread::scope(|s| {
         let (tx, rx) = std::sync::mpsc::sync_channel(64);
-        s.spawn(move || read_chunks(file, tx));
+        s.spawn(move || read_chunks(file, layout, tx));
         build(path, rx, on_snapshot)
     })
 }
@@ -892,11 +1023,21 @@ mod tests {
     use super::*;
     use crate::stroke::{Brush, BrushKind, Sample, View};
 
-    /// What the serde path makes of a `SNAP` payload (`None`: an error).
-    fn by_serde(payload: &[u8]) -> Option<Decoded> {
+    /// What the serde path makes of a `SNAP` payload of `layout` (`None`: an error).
+    fn by_serde(payload: &[u8], layout: Layout) -> Option<Decoded> {
         let config = bincode::config::standard().with_limit::<DECODE_LIMIT>();
-        let (s, used) = bincode::serde::decode_from_slice::<SnapV2, _>(payload, config).ok()?;
-        (used == payload.len()).then(|| decoded(s, body_bytes(payload)))
+        match layout {
+            Layout::V2 => {
+                let (s, used) =
+                    bincode::serde::decode_from_slice::<SnapV2, _>(payload, config).ok()?;
+                (used == payload.len()).then(|| decoded(s, None))
+            }
+            Layout::V3 => {
+                let (s, used) =
+                    bincode::serde::decode_from_slice::<SnapV3, _>(payload, config).ok()?;
+                (used == payload.len()).then(|| decoded_v3(s, body_bytes(payload)))
+            }
+        }
     }
 
     /// Equal decodings; compared as printed, so that a NaN a damaged payload decodes to (both
@@ -942,6 +1083,11 @@ mod tests {
     /// `None` exactly where serde fails.
     #[test]
     fn snap_chunks_read_as_serde_reads_them() {
+        snap_chunks_of_layout_read_as_serde_reads_them(Layout::V2);
+        snap_chunks_of_layout_read_as_serde_reads_them(Layout::V3);
+    }
+
+    fn snap_chunks_of_layout_read_as_serde_reads_them(layout: Layout) {
         let mut history = History::new(Canvas::blank(100.0, 100.0, Rgba::WHITE).unwrap());
         for (i, c) in [Rgba::new(0.9, 0.1, 0.1, 1.0), Rgba::new(0.1, 0.3, 0.9, 0.6)]
             .into_iter()
@@ -951,7 +1097,10 @@ mod tests {
                 .paint(soft(20.0 + 10.0 * i as f64, 30.0, 9.0, c))
                 .unwrap();
         }
-        let bytes = encode(&history);
+        let bytes = match layout {
+            Layout::V2 => encode_v2(&history).unwrap(),
+            Layout::V3 => encode(&history),
+        };
         let mut reader = Reader::new(&bytes);
         let mut payloads = Vec::new();
         while let Some(chunk) = reader.next_chunk().unwrap() {
@@ -970,7 +1119,14 @@ mod tests {
             redo_child: None,
             stroke: None,
         });
-        p.extend(encode_value(&BodyV2::Delta(outside)));
+        p.extend(match layout {
+            Layout::V2 => encode_value(&BodyV2::Delta(outside)),
+            Layout::V3 => encode_value(&BodyV3::Delta(DeltaV3 {
+                delta: outside,
+                points_removed: vec![0, 2],
+                next_point: Some(70),
+            })),
+        });
         payloads.push(p);
 
         let mut state = 0x9e37_79b9_7f4a_7c15u64;
@@ -982,9 +1138,9 @@ mod tests {
         };
         let (mut accepted, mut refused) = (0, 0);
         for payload in &payloads {
-            let fast = read_snap(payload, None);
+            let fast = read_snap(payload, None, layout);
             assert!(fast.is_some(), "an intact payload takes the fast path");
-            assert!(same(&fast, &by_serde(payload)));
+            assert!(same(&fast, &by_serde(payload, layout)));
             for _ in 0..1500 {
                 let mut v = payload.clone();
                 let at = next(v.len());
@@ -996,8 +1152,12 @@ mod tests {
                         v.remove(at);
                     }
                 }
-                let fast = read_snap(&v, None);
-                assert!(same(&fast, &by_serde(&v)), "variant of {} bytes", v.len());
+                let fast = read_snap(&v, None, layout);
+                assert!(
+                    same(&fast, &by_serde(&v, layout)),
+                    "variant of {} bytes",
+                    v.len()
+                );
                 match fast {
                     Some(_) => accepted += 1,
                     None => refused += 1,
@@ -1005,7 +1165,7 @@ mod tests {
             }
         }
         assert!(matches!(
-            read_snap(&payloads[3], None).unwrap().body,
+            read_snap(&payloads[3], None, layout).unwrap().body,
             Body::Delta(Err(ref e)) if e.contains("outside its palette")
         ));
         // Both outcomes are exercised.
@@ -1024,7 +1184,7 @@ mod tests {
             .paint(soft(40.0, 60.0, 7.0, Rgba::new(0.1, 0.3, 0.9, 0.6)))
             .unwrap();
         let file = Arc::new(encode(&history));
-        let loaded = decode_shared(Path::new("t.tri"), &file, |_, _| {}).unwrap();
+        let loaded = decode_shared(Path::new("t.tri"), &file, Layout::V3, |_, _| {}).unwrap();
         assert_eq!(loaded.len(), 3);
         for (id, node) in loaded.timeline() {
             let body = node.encoded.0.get().expect("a loaded body is kept");
@@ -1061,7 +1221,7 @@ mod tests {
         history.undo();
         let node = history.node(1).unwrap();
         let body = body(&history, node);
-        assert!(matches!(body, BodyV2::Delta(_)));
+        assert!(matches!(body, BodyV3::Delta(_)));
         for (id, parent, redo_child, stroke) in [
             (1, Some(0), None, Some(StrokeV0::from(&stroke))),
             (0, None, Some(1), None),
@@ -1072,7 +1232,7 @@ mod tests {
                 Some(StrokeV0::from(&stroke)),
             ),
         ] {
-            let whole = encode_value(&SnapV2 {
+            let whole = encode_value(&SnapV3 {
                 id,
                 parent,
                 redo_child,

@@ -106,6 +106,12 @@ pub(super) fn changed_points(
     for &l in &in_place {
         is_dirty[l] = false;
     }
+    // The kept boundary neighbours of removed points lose those boundary edges.
+    for u in &region.removed_neighbours {
+        if let Some(&l) = region.local_of.get(u) {
+            is_dirty[l] = true;
+        }
+    }
     let dirty: Vec<usize> = (0..is_dirty.len()).filter(|&l| is_dirty[l]).collect();
     if dirty
         .iter()
@@ -149,6 +155,18 @@ pub(super) fn recolour(
     let mut edges_changed: Vec<(u32, u32)> = Vec::new();
     let mut arcs = canvas.arcs.clone();
     let mut edges = canvas.edges.clone();
+    // The removed points, their arcs, and their boundary edges (the kept neighbour of one
+    // drops its arc there below, as any point whose boundary edges change).
+    for &g in &region.removed {
+        let p = points.remove(&g).ok_or_else(|| missing(g))?;
+        let old = arcs.remove(&g).ok_or_else(|| missing(g))?;
+        mesh.remove_point(g, p, canvas.size);
+        for u in old.keys().flatten() {
+            edges.remove(&(g.min(u), g.max(u)));
+            edges_changed.push((g.min(u), g.max(u)));
+        }
+        delta.points_removed.push(g);
+    }
     for &v in &changed.dirty {
         let g = region.gid(v);
         // Only old points have old arcs and an entry into the old mesh.
@@ -193,6 +211,10 @@ pub(super) fn recolour(
         mesh,
         delta,
     })
+}
+
+fn missing(g: u32) -> CanvasError {
+    CanvasError::Triangulation(format!("point {g} has no position or colour arcs"))
 }
 
 /// The interior's points: every arc takes the stroke's colour over its own, as a covered old

@@ -8,6 +8,9 @@
 //! 1. [`retriangulate`]: the stroke's contour points and segments join that triangulation
 //!    (5.1), splitting the old boundaries they cross (5.3); [`refine`] then refines a soft
 //!    stroke's falloff until the triangles carry its gradient.
+//!    With an opaque brush, the old points strictly inside the area it covers fully are left
+//!    out of that triangulation: they are removed, and the stroke's outline is all that remains
+//!    there (paper 6.4).
 //! 2. [`colours`]: which points change (those on a new constraint, the ends of split
 //!    boundaries, the old points inside the stroke), and their new colour arcs (5.2, 5.3):
 //!    `stroke over old`, the old colour read by a side-aware walk in the old mesh.
@@ -241,6 +244,18 @@ fn composite_in(
     contours: &Contours,
     whole: bool,
 ) -> Result<Outcome, CanvasError> {
+    composite_with(canvas, stroke, contours, whole, true)
+}
+
+/// [`composite_in`], removing what an opaque stroke covers only with `remove_covered` (the
+/// tests compare the two).
+fn composite_with(
+    canvas: &Canvas,
+    stroke: &Stroke,
+    contours: &Contours,
+    whole: bool,
+    remove_covered: bool,
+) -> Result<Outcome, CanvasError> {
     let segments = SegmentGrid::new(stroke);
     let densified;
     let contours = if let Shape::Soft { inner_fraction } = contours.shape {
@@ -250,7 +265,8 @@ fn composite_in(
         contours
     };
     let field = StrokeField::with_grid(segments, contours);
-    let region = Region::find(canvas, contours, &field, whole)?;
+    let opaque = remove_covered && stroke.brush.color.alpha() >= 1.0;
+    let region = Region::find(canvas, contours, &field, whole, opaque)?;
     let view = region.view(&canvas.mesh, canvas.size);
     let mut cdt = region.triangulate(canvas)?;
     let on_contour = add_contours(&mut cdt, &region, contours)?;

@@ -58,7 +58,12 @@ pub(super) struct Region<'a> {
     /// The region's points' entries into the old mesh by local index, looked up once: walk
     /// hints when colouring, and whether an entry is still valid when writing back.
     pub old_entry: Vec<Option<u64>>,
-    /// The old canvas's number of points: the first id of a new point.
+    /// The old points that the stroke covers fully and that nothing outside that area
+    /// touches, sorted: removed with their boundary edges and arcs (see [`Region::find`]).
+    pub removed: Vec<u32>,
+    /// The kept boundary neighbours of removed points (with repeats).
+    pub removed_neighbours: Vec<u32>,
+    /// The old canvas's next point id: the first id of a new point.
     pub base: usize,
 }
 
@@ -66,20 +71,48 @@ impl<'a> Region<'a> {
     /// Every triangle near the stroke, and the full star of each of their points, so that every
     /// point whose arcs can change keeps its whole neighbourhood inside the region (or, with
     /// `whole`, every triangle of the canvas).
+    ///
+    /// With `opaque` (the brush's alpha is 1), nothing under the stroke's full cover can be seen
+    /// any more: the interior is not recoloured but retriangulated with the rest, and those of
+    /// its points that are corners of interior triangles only (their whole star lies where the
+    /// stroke covers fully and no contour comes near) are left out of the local triangulation,
+    /// with their boundary edges: they are removed from the canvas. Deciding that reads each
+    /// interior triangle once and walks nowhere, so the more old geometry an opaque stroke
+    /// covers, the more it removes and the less the canvas keeps.
     pub fn find(
         canvas: &'a Canvas,
         contours: &Contours,
         field: &StrokeField,
         whole: bool,
+        opaque: bool,
     ) -> Result<Region<'a>, CanvasError> {
         let old_mesh = &canvas.mesh;
-        let (tris, interior) = if whole {
+        let (mut tris, mut interior) = if whole {
             let all = old_mesh.iter().map(|(id, t)| (id, *t)).collect();
             (all, Interior::default())
         } else {
             affected_region(canvas, contours, Some(field))?
         };
-        let mut local_ids: Vec<u32> = tris.values().flat_map(|t| t.v).collect();
+        let mut removed = Vec::new();
+        if opaque && !interior.tris.is_empty() {
+            let touched: FastSet<u32> = tris.values().flat_map(|t| t.v).collect();
+            let interior = std::mem::take(&mut interior);
+            removed = interior.points;
+            removed.retain(|v| !touched.contains(v));
+            tris.extend(interior.tris);
+        }
+        let gone: FastSet<u32> = removed.iter().copied().collect();
+        let removed_neighbours: Vec<u32> = removed
+            .iter()
+            .filter_map(|g| canvas.arcs.get(g))
+            .flat_map(|a| a.keys().flatten())
+            .filter(|u| !gone.contains(u))
+            .collect();
+        let mut local_ids: Vec<u32> = tris
+            .values()
+            .flat_map(|t| t.v)
+            .filter(|v| !gone.contains(v))
+            .collect();
         local_ids.sort_unstable();
         local_ids.dedup();
         let local_of: FastMap<u32, usize> =
@@ -103,6 +136,10 @@ impl<'a> Region<'a> {
             for k in 0..3 {
                 let (a, b) = t.edge(k);
                 let key = (a.min(b), a.max(b));
+                if gone.contains(&a) || gone.contains(&b) {
+                    // Inside the removed area (a removed point's whole star is in the region).
+                    continue;
+                }
                 if !directed.contains(&(b, a)) {
                     ring.insert(key);
                     constraints.insert(key);
@@ -132,7 +169,9 @@ impl<'a> Region<'a> {
             boundaries_inside,
             old_arcs_of,
             old_entry,
-            base: canvas.points.len(),
+            removed,
+            removed_neighbours,
+            base: canvas.next_point as usize,
         })
     }
 

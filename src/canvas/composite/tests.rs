@@ -3,7 +3,7 @@
 use glam::DVec2;
 
 use super::region::{Interior, StrokeCells, affected_region};
-use super::{Outcome, composite_in};
+use super::{Outcome, composite_in, composite_with};
 use crate::canvas::hashing::FastMap;
 use crate::canvas::mesh::{TRI_ID_LIMIT, Tri, morton};
 use crate::canvas::stroke_mesh::StrokeField;
@@ -265,4 +265,168 @@ fn stroke_cells_tell_inside_from_near_the_contour() {
     // Outside the stroke altogether.
     assert!(!cells.meets(tri(140.0, 10.0, 5.0)));
     assert!(!cells.holds(tri(140.0, 10.0, 5.0)));
+}
+
+/// splitmix64: the property tests' seeded strokes.
+struct Mix(u64);
+
+impl Mix {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next()
+    }
+}
+
+/// A random stroke over the middle of a 1000 x 1000 canvas: hard or soft, opaque half the
+/// time, radius 5-70 px, two to five samples.
+fn random_stroke(rng: &mut Mix) -> Stroke {
+    let n = 2 + (rng.next() * 4.0) as usize;
+    let at: Vec<(f64, f64)> = (0..n)
+        .map(|_| (rng.range(250.0, 750.0), rng.range(250.0, 750.0)))
+        .collect();
+    let alpha = if rng.next() < 0.5 { 1.0 } else { 0.6 };
+    let color = Rgba::new(
+        rng.next() as f32,
+        rng.next() as f32,
+        rng.next() as f32,
+        alpha,
+    );
+    let mut stroke = hard(rng.range(5.0, 70.0), color, &at);
+    if rng.next() < 0.5 {
+        stroke.brush.kind = BrushKind::Soft {
+            hardness: rng.range(0.2, 0.9),
+        };
+    }
+    stroke
+}
+
+/// Seeded (`SEED`, `STROKES`): after each random stroke the canvas passes its check, its delta
+/// (removals included) rebuilds it exactly, and so does storing it whole; it looks as the same
+/// stroke composited without removing anything does, everywhere (within 2/255, the two
+/// triangulate the region differently) and it has the brush's colour exactly where an opaque
+/// stroke covers fully. Opaque strokes over painted places remove points.
+#[test]
+fn opaque_strokes_remove_what_they_cover_and_nothing_visible_changes() {
+    let env = |k: &str, d: u64| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
+    let (seed, strokes) = (env("SEED", 1), env("STROKES", 30));
+    let mut rng = Mix(seed);
+    let mut canvas = Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
+    let mut removed = 0;
+    for i in 0..strokes {
+        let stroke = random_stroke(&mut rng);
+        let (painted, delta) = canvas.paint_with_delta(&stroke).unwrap();
+        let what = format!("seed {seed} stroke {i}");
+        painted.check().unwrap_or_else(|e| panic!("{what}: {e}"));
+        assert!(
+            canvas.apply_delta(&delta).unwrap().identical(&painted),
+            "{what}: the delta"
+        );
+        let whole = painted.snapshot_alone();
+        let rebuilt = Canvas::from_snapshot(painted.size, painted.background, &whole);
+        assert!(rebuilt.unwrap().identical(&painted), "{what}: stored whole");
+        assert_eq!(delta, painted.delta_from(&canvas).unwrap(), "{what}");
+        removed += delta.points_removed.len();
+        let opaque = stroke.brush.color.alpha() >= 1.0;
+        assert!(opaque || delta.points_removed.is_empty(), "{what}");
+        let contours = vectorize(&stroke, canvas.size).unwrap();
+        let field = StrokeField::new(&stroke, &contours);
+        let reference = match composite_with(&canvas, &stroke, &contours, false, false) {
+            Ok(Outcome::Done(done)) => Some(done.0),
+            _ => None, // This stroke needed a retry: compared on the next.
+        };
+        for y in (3..1000).step_by(11) {
+            for x in (3..1000).step_by(11) {
+                let p = DVec2::new(x as f64, y as f64);
+                let now = painted.color_at(p).unwrap();
+                if let Some(r) = &reference {
+                    let then = r.color_at(p).unwrap();
+                    assert!(
+                        now.max_diff_255(then) <= 2.0,
+                        "{what} at {p}: {now:?}, without removal {then:?}"
+                    );
+                }
+                // Inside a hard stroke, a few pixels from its outline (which follows the model to
+                // within its pruning), the brush exactly. (A soft stroke's core is a little off
+                // the brush near its contour, with or without removal, as compared above.)
+                let covered = |q: DVec2| field.model_coverage(q) >= 1.0 && field.in_outer(q);
+                let around = [(0.0, 0.0), (3.0, 0.0), (-3.0, 0.0), (0.0, 3.0), (0.0, -3.0)];
+                let hard = stroke.brush.kind == BrushKind::Hard;
+                if opaque
+                    && hard
+                    && around
+                        .iter()
+                        .all(|&(dx, dy)| covered(p + DVec2::new(dx, dy)))
+                {
+                    assert!(
+                        now.max_diff_255(stroke.brush.color) < 1e-3,
+                        "{what} at {p}: {now:?} under the opaque brush {:?} ({:?}), without removal {:?}",
+                        stroke.brush.color,
+                        stroke.brush.kind,
+                        reference.as_ref().and_then(|r| r.color_at(p))
+                    );
+                }
+            }
+        }
+        canvas = painted;
+    }
+    assert!(removed > 0, "seed {seed}: no stroke removed a point");
+}
+
+/// An opaque stroke over dense old geometry removes it, leaving fewer points than the same
+/// stroke translucent (which recolours them), and its delta lists them with their boundary
+/// edges.
+#[test]
+fn an_opaque_stroke_over_dense_geometry_removes_it() {
+    let base = dotted(8, 430.0, |i, j| match (i + j) % 2 {
+        0 => Rgba::new(1.0, 0.0, 0.0, 1.0),
+        _ => Rgba::new(0.0, 0.0, 1.0, 0.7),
+    });
+    let opaque = hard(
+        90.0,
+        Rgba::new(0.1, 0.8, 0.2, 1.0),
+        &[(500.0, 490.0), (505.0, 510.0)],
+    );
+    let mut translucent = opaque.clone();
+    translucent.brush.color = Rgba::new(0.1, 0.8, 0.2, 0.5);
+    let (covered, d) = base.paint_with_delta(&opaque).unwrap();
+    let kept = base.paint(&translucent).unwrap();
+    covered.check().unwrap();
+    assert!(
+        d.points_removed.len() > 100,
+        "{} removed",
+        d.points_removed.len()
+    );
+    assert!(
+        covered.points.len() < kept.points.len(),
+        "{} points, translucent {}",
+        covered.points.len(),
+        kept.points.len()
+    );
+    for v in &d.points_removed {
+        assert!(covered.points.get(v).is_none() && covered.arcs.get(v).is_none());
+        assert!(
+            base.edges
+                .iter()
+                .filter(|e| e.0 == *v || e.1 == *v)
+                .all(|e| d.edges_removed.contains(&e))
+        );
+    }
+    assert_eq!(
+        covered.next_point as usize,
+        base.next_point as usize + d.points_added.len()
+    );
+    let inside = covered.color_at(DVec2::new(500.0, 500.0)).unwrap();
+    assert!(inside.max_diff_255(opaque.brush.color) < 1e-3, "{inside:?}");
 }

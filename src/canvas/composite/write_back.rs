@@ -101,6 +101,8 @@ pub(super) fn write_back(
         }
     }
     delta.next_tri = mesh.next_tri;
+    let next_point = (region.base + cdt.num_vertices() - region.old_count()) as u32;
+    delta.next_point = Some(next_point);
     Ok(Outcome::Done(Box::new((
         Canvas {
             size: canvas.size,
@@ -108,6 +110,7 @@ pub(super) fn write_back(
             points,
             edges,
             arcs,
+            next_point,
             mesh,
         },
         delta,
