@@ -1,7 +1,7 @@
 //! Format versions 2 and 3 (3 is current): the chunked container (`container.rs`) holding the
 //! whole history tree, each snapshot as its delta against its parent. See `schema/FORMAT.md`.
 //! Version 3 ([`super::v3`]) adds the removed points and the next point id at the end of every
-//! delta; this module reads both (a [`Layout`] says which) and writes version 3, or version 2
+//! delta; this module reads both (a `Layout` says which) and writes version 3, or version 2
 //! for a history that removed nothing ([`encode_v2`]).
 //!
 //! Chunks, in this order: `HEAD` ([`HeadV2`]), one `SNAP` ([`SnapV2`]) per snapshot in id
