@@ -161,7 +161,7 @@ impl std::error::Error for Violation {}
 pub fn main() -> ExitCode {
     // Panics the library catches and handles stay silent; any other is one line, like every error.
     tripaint::canvas::install_quiet_hook("tripaint");
-    let cli = match Cli::try_parse() {
+    let cli = match Cli::try_parse().and_then(not_a_mistyped_subcommand) {
         Ok(cli) => cli,
         // Help and version go to stdout as usual; a usage error is one line, like every error.
         Err(e) if !e.use_stderr() => {
@@ -224,6 +224,26 @@ fn one_line(text: &str) -> String {
         last.push_str(&items.join(", "));
     }
     parts.join("; ")
+}
+
+/// A bare argument opens that painting in the editor, but a word that is neither an existing
+/// file nor a `.tri` name (`tripaint rendr`) is a mistyped subcommand: it gets clap's own
+/// error, with its "a similar subcommand exists" tip, from the subcommands alone.
+fn not_a_mistyped_subcommand(cli: Cli) -> Result<Cli, clap::Error> {
+    use clap::CommandFactory;
+    let Some(file) = cli.file.as_ref().filter(|_| cli.command.is_none()) else {
+        return Ok(cli);
+    };
+    if file.exists() || file.extension().is_some_and(|e| e == "tri") {
+        return Ok(cli);
+    }
+    let subcommands = clap::Command::new("tripaint")
+        .subcommands(Cli::command().get_subcommands().cloned())
+        .subcommand_required(true);
+    match subcommands.try_get_matches_from([std::ffi::OsStr::new("tripaint"), file.as_os_str()]) {
+        Err(e) => Err(e),
+        Ok(_) => Ok(cli),
+    }
 }
 
 fn run(command: Command) -> Result<()> {
