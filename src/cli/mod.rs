@@ -173,8 +173,11 @@ pub fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    interrupt::install();
     let command = cli.command.unwrap_or(Command::Edit { file: cli.file });
+    // The editor keeps its own recovery file; the handler is for the commands that write one.
+    if !matches!(command, Command::Edit { .. }) {
+        interrupt::install();
+    }
     match run(command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
