@@ -398,79 +398,6 @@ fn zoom_stops_at_the_engine_limit_with_a_message() {
     assert!(h.state().editor.view().zoom < 1.0);
 }
 
-/// The bench's zooming-stroke generator (bench/src/main.rs), so the measurement scrubs the same
-/// kind of history as the other figures.
-mod zooming {
-    use glam::DVec2;
-    use tripaint::color::Rgba;
-    use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
-
-    pub struct Rng(pub u64);
-
-    impl Rng {
-        fn next(&mut self) -> f64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-        }
-
-        fn range(&mut self, lo: f64, hi: f64) -> f64 {
-            lo + (hi - lo) * self.next()
-        }
-    }
-
-    pub fn stroke(rng: &mut Rng) -> Stroke {
-        let zoom = 10f64.powf(rng.range(0.0, 4.0));
-        let center = DVec2::new(rng.range(0.0, 1000.0), rng.range(0.0, 1000.0));
-        let view = View {
-            center,
-            zoom,
-            width: 1000,
-            height: 800,
-        };
-        let n = rng.range(15.0, 61.0) as usize;
-        let mut p = DVec2::new(rng.range(-300.0, 300.0), rng.range(-250.0, 250.0));
-        let mut heading = rng.range(0.0, std::f64::consts::TAU);
-        let step = rng.range(2.0, 8.0);
-        let samples = (0..n)
-            .map(|_| {
-                heading += rng.range(-0.4, 0.4);
-                p += DVec2::new(heading.cos(), heading.sin()) * step;
-                let q = center + p / zoom;
-                Sample::with_pressure(q.x, q.y, rng.range(0.5, 1.0))
-            })
-            .collect();
-        let kind = if rng.next() < 0.5 {
-            BrushKind::Hard
-        } else {
-            BrushKind::Soft {
-                hardness: rng.range(0.0, 0.9),
-            }
-        };
-        let alpha = if rng.next() < 0.5 {
-            1.0
-        } else {
-            rng.range(0.2, 0.9) as f32
-        };
-        let color = Rgba::new(
-            rng.next() as f32,
-            rng.next() as f32,
-            rng.next() as f32,
-            alpha,
-        );
-        Stroke {
-            brush: Brush {
-                kind,
-                radius: rng.range(4.0, 40.0),
-                color,
-            },
-            view,
-            samples,
-        }
-    }
-}
-
 /// Frame times while scrubbing a 1000-zooming-stroke history end to end and back, the
 /// timeline's path (`Editor::scrub_to` per frame). Not a check: it prints figures.
 /// `cargo test --release --test editor scrub_frame_times -- --ignored --nocapture`
@@ -487,12 +414,12 @@ fn scrub_frame_times() {
         // A history painted beforehand (docs/notes/zooming-script.py and a release build).
         Some(f) => PathBuf::from(f),
         None => {
-            let mut rng = zooming::Rng(0x9E37_79B9_7F4A_7C15);
+            let mut rng = tripaint::testing::StrokeGen::new(0x9E37_79B9_7F4A_7C15, 1000.0);
             let blank = tripaint::canvas::Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
             let mut history = History::new(blank);
             for _ in 0..strokes {
                 history
-                    .paint(zooming::stroke(&mut rng))
+                    .paint(rng.short(tripaint::testing::Zooms::UpTo1e4))
                     .expect("stroke paints");
             }
             let file = dir.join("zooming.tri");
