@@ -7,7 +7,7 @@
 //! cargo run --release -p tripaint-bench --bin overpaint -- trace flat|zooming N OUT.csv   # per stroke: triangles, commit ms, cumulative s (Figure 10)
 //! ```
 //!
-//! A stroke: full pressure, radius 4-40 px, 150-2400 px long (on screen, at its zoom), a gentle
+//! A stroke (`testing::StrokeGen::long`): full pressure, radius 4-40 px, 150-2400 px long (on screen, at its zoom), a gentle
 //! curve through the canvas centre (flat) or through a random point (zooming); half of them
 //! opaque, half hard and half soft, on a 1000 x 1000 canvas. The run stops early (and says so)
 //! when the process's resident memory passes `MAX_RSS_GB` (default 8), so that the case the
@@ -17,91 +17,13 @@
 
 use std::time::Instant;
 
-use glam::DVec2;
 use serde_json::{Value, json};
 use tripaint::canvas::Canvas;
 use tripaint::color::Rgba;
 use tripaint::history::History;
-use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
-
-/// xorshift64*: deterministic strokes without a dependency.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
-    }
-}
+use tripaint::testing::{StrokeGen, Zooms};
 
 const SIZE: f64 = 1000.0;
-
-/// A long stroke through `centre` (flat: the canvas centre, at zoom 1; zooming: a random point
-/// at a log-uniform zoom in 1..10^4), samples 4 px apart on screen along a gentle arc.
-fn long_stroke(rng: &mut Rng, zooming: bool) -> Stroke {
-    let zoom = if zooming {
-        10f64.powf(rng.range(0.0, 4.0))
-    } else {
-        1.0
-    };
-    let centre = if zooming {
-        DVec2::new(rng.range(0.0, SIZE), rng.range(0.0, SIZE))
-    } else {
-        DVec2::splat(SIZE / 2.0)
-    };
-    let view = View {
-        center: centre,
-        zoom,
-        width: 1000,
-        height: 1000,
-    };
-    let length = rng.range(150.0, 2400.0);
-    let heading = rng.range(0.0, std::f64::consts::TAU);
-    let bend = rng.range(-1.0, 1.0) / length;
-    let n = (length / 4.0).ceil() as usize + 1;
-    // From -length/2 to +length/2 along the arc, so that the middle sample is the centre.
-    let samples = (0..n)
-        .map(|i| {
-            let s = (i as f64 / (n - 1) as f64 - 0.5) * length;
-            let a = heading + bend * s;
-            let q = centre + DVec2::new(a.cos(), a.sin()) * s / zoom;
-            Sample::with_pressure(q.x, q.y, 1.0)
-        })
-        .collect();
-    let kind = if rng.next() < 0.5 {
-        BrushKind::Hard
-    } else {
-        BrushKind::Soft {
-            hardness: rng.range(0.0, 0.9),
-        }
-    };
-    let alpha = if rng.next() < 0.5 {
-        1.0
-    } else {
-        rng.range(0.2, 0.9) as f32
-    };
-    let color = Rgba::new(
-        rng.next() as f32,
-        rng.next() as f32,
-        rng.next() as f32,
-        alpha,
-    );
-    Stroke {
-        brush: Brush {
-            kind,
-            radius: rng.range(4.0, 40.0),
-            color,
-        },
-        view,
-        samples,
-    }
-}
 
 fn status_kb(field: &str) -> u64 {
     let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
@@ -142,12 +64,12 @@ struct Row {
 
 /// Paints `strokes` long strokes into a history, stopping early past `max_rss_kb`.
 fn paint(strokes: usize, zooming: bool, max_rss_kb: u64) -> (History, Vec<Row>, bool) {
-    let mut rng = Rng(0x2545_F491_4F6C_DD1D);
+    let mut rng = StrokeGen::new(0x2545_F491_4F6C_DD1D, SIZE);
     let blank = Canvas::blank(SIZE, SIZE, Rgba::WHITE).expect("a valid canvas");
     let mut history = History::new(blank);
     let mut rows = Vec::with_capacity(strokes);
     for _ in 0..strokes {
-        let s = long_stroke(&mut rng, zooming);
+        let s = rng.long(if zooming { Zooms::UpTo1e4 } else { Zooms::One });
         let (t, cpu) = (Instant::now(), thread_cpu_ms());
         history.paint(s).expect("stroke paints");
         let (ms, cpu_ms) = (t.elapsed().as_secs_f64() * 1e3, thread_cpu_ms() - cpu);
