@@ -6,6 +6,7 @@
 //! Positions that reach the GPU are always small: chunk vertices are f32 offsets from their
 //! chunk's origin, and everything else is in pixels from the target's centre.
 
+use crate::render::cpu::clip_segment;
 use bytemuck::{Pod, Zeroable};
 use glam::DVec2;
 
@@ -360,35 +361,6 @@ pub(crate) fn overlay_instances(canvas: &Canvas, target: &Target, out: &mut Vec<
             });
         }
     }
-}
-
-/// Liang-Barsky clip of the segment `a -> b` to the rectangle `[lo, hi]`.
-fn clip_segment(a: DVec2, b: DVec2, lo: DVec2, hi: DVec2) -> Option<(DVec2, DVec2)> {
-    if !(a.is_finite() && b.is_finite()) {
-        return None;
-    }
-    let d = b - a;
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    for (p, q) in [
-        (-d.x, a.x - lo.x),
-        (d.x, hi.x - a.x),
-        (-d.y, a.y - lo.y),
-        (d.y, hi.y - a.y),
-    ] {
-        if p == 0.0 {
-            if q < 0.0 {
-                return None;
-            }
-        } else {
-            let r = q / p;
-            if p < 0.0 {
-                t0 = t0.max(r);
-            } else {
-                t1 = t1.min(r);
-            }
-        }
-    }
-    (t0 <= t1).then(|| (a + d * t0, a + d * t1))
 }
 
 #[cfg(test)]

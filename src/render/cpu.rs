@@ -479,8 +479,9 @@ impl WireGeometry {
     }
 }
 
-/// Liang-Barsky clip of the segment `a -> b` to the rectangle `[lo, hi]`.
-fn clip_segment(a: DVec2, b: DVec2, lo: DVec2, hi: DVec2) -> Option<(DVec2, DVec2)> {
+/// Liang-Barsky clip of the segment `a -> b` to the rectangle `[lo, hi]` (the GPU overlay
+/// clips its lines the same way).
+pub(crate) fn clip_segment(a: DVec2, b: DVec2, lo: DVec2, hi: DVec2) -> Option<(DVec2, DVec2)> {
     if !(a.is_finite() && b.is_finite()) {
         return None;
     }
