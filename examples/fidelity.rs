@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! cargo run --release --example fidelity [-- --strokes N --seed S --size W --out DIR]
-//! cargo run --release --example fidelity -- --test-painting   # the 40 strokes of tests/fidelity.rs
+//! cargo run --release --example fidelity -- --test-painting   # the 40 strokes of tests/it/fidelity.rs
 //! ```
 //!
 //! Paints `N` (default 300) random hard and soft, opaque and translucent strokes on a W x W
@@ -10,7 +10,7 @@
 //! points, so they land on each other and on coarser paint), then renders every distinct view a
 //! stroke was painted through (at that stroke's own zoom) with the CPU mesh renderer and with the
 //! reference raster of the brush model, and compares them away from hard edges (1.5 px), as in
-//! tests/fidelity.rs. Prints one JSON object: per view and pooled over all views, the share of
+//! tests/it/fidelity.rs. Prints one JSON object: per view and pooled over all views, the share of
 //! far pixels within 3/255, the 99th percentile and the maximum error, and for the pixels off by
 //! more than 3/255 how many soft-brush falloffs ("ramps") cover them: 0 (flat paint), 1 (one
 //! falloff over flat paint) or 2+ (a falloff over another falloff, where the exact colour is
@@ -38,7 +38,7 @@ use tripaint::render::image::Image;
 use tripaint::render::reference::reference_image;
 use tripaint::stroke::{Stroke, View};
 
-#[path = "../tests/support/fidelity_common.rs"]
+#[path = "../tests/it/fidelity_common.rs"]
 mod fidelity_common;
 use fidelity_common::*;
 
@@ -76,8 +76,8 @@ fn args() -> Args {
 /// The painting and the distinct views its strokes were painted through.
 fn painting(a: &Args) -> (f64, Vec<Stroke>, Vec<View>) {
     if a.test_painting {
-        // tests/fidelity.rs, forty_overlapping_strokes_match_the_brush_model.
-        let mut rng = Rng(0xF1DE_1175);
+        // tests/it/fidelity.rs, forty_overlapping_strokes_match_the_brush_model.
+        let mut rng = Rng::new(0xF1DE_1175);
         let view = View {
             center: DVec2::splat(250.0),
             zoom: 1.0,
@@ -90,7 +90,7 @@ fn painting(a: &Args) -> (f64, Vec<Stroke>, Vec<View>) {
         return (500.0, strokes, vec![view]);
     }
     let size = a.size;
-    let mut rng = Rng(a.seed);
+    let mut rng = Rng::new(a.seed);
     let anchors = [
         DVec2::new(0.5 * size, 0.5 * size),
         DVec2::new(0.25 * size, 0.73 * size),
@@ -327,7 +327,7 @@ fn main() {
 
     let stats = canvas.stats();
     let out = json!({
-        "painting": if a.test_painting { "tests/fidelity.rs (40 strokes)" } else { "random" },
+        "painting": if a.test_painting { "tests/it/fidelity.rs (40 strokes)" } else { "random" },
         "seed": a.seed,
         "strokes": strokes.len(),
         "strokes_rejected": rejected,

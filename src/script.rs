@@ -682,8 +682,8 @@ mod tests {
     use super::*;
 
     /// The format's example (the README's, ending with a jump to snapshot 3), shared with
-    /// `tests/script_examples.rs`.
-    const PROMPT_EXAMPLE: &str = include_str!("../tests/support/script-example.json");
+    /// `tests/it/script_examples.rs`.
+    const PROMPT_EXAMPLE: &str = include_str!("../tests/it/script-example.json");
 
     fn view() -> View {
         View {

@@ -1,7 +1,8 @@
-//! Seeded random strokes for tests, benchmarks and the soak (feature `testing`).
+//! Seeded randomness for tests, benchmarks and the soak (feature `testing`).
 //!
-//! One generator, [`StrokeGen`] on `rand`'s `SmallRng`, so that every workload that paints
-//! "random strokes" draws them from the same documented distributions:
+//! [`Rng`] is the one seeded generator (`rand`'s `SmallRng`, the same stream on every machine)
+//! that every test, benchmark and the soak draw from. [`StrokeGen`] paints "random strokes" on it
+//! from the same documented distributions:
 //!
 //! * [`StrokeGen::short`]: the history benchmark's stroke, 15-60 samples 2-8 px apart on a smooth
 //!   random walk (30-480 px on screen), pressure 0.5-1, somewhere on the canvas;
@@ -15,7 +16,7 @@
 
 use glam::DVec2;
 use rand::rngs::SmallRng;
-use rand::{RngExt, SeedableRng};
+use rand::{Rng as _, RngExt, SeedableRng};
 
 use crate::color::Rgba;
 use crate::stroke::{BrushKind, Sample, Stroke, StrokeBuilder, View};
@@ -29,32 +30,74 @@ pub enum Zooms {
     UpTo1e4,
 }
 
+/// A seeded random number generator: the same numbers for the same seed on every machine.
+pub struct Rng(SmallRng);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(SmallRng::seed_from_u64(seed))
+    }
+
+    /// 64 uniform bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0.next_u64()
+    }
+
+    /// Uniform in `[lo, hi)`; `lo` when the range is empty.
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        if hi > lo {
+            self.0.random_range(lo..hi)
+        } else {
+            lo
+        }
+    }
+
+    /// Uniform in `0..n`; 0 when `n` is 0.
+    pub fn below(&mut self, n: usize) -> usize {
+        if n == 0 { 0 } else { self.0.random_range(0..n) }
+    }
+
+    /// True with probability `p`.
+    pub fn chance(&mut self, p: f64) -> bool {
+        self.0.random_bool(p.clamp(0.0, 1.0))
+    }
+
+    /// An index into `weights`, drawn in proportion to them (0 when they are all 0).
+    pub fn weighted(&mut self, weights: &[u32]) -> usize {
+        let total: u64 = weights.iter().map(|&w| u64::from(w)).sum();
+        let mut x = self.below(total as usize) as u64;
+        for (i, &w) in weights.iter().enumerate() {
+            if x < u64::from(w) {
+                return i;
+            }
+            x -= u64::from(w);
+        }
+        0
+    }
+}
+
 /// A seeded generator of random strokes on a `size` x `size` canvas.
 pub struct StrokeGen {
-    rng: SmallRng,
+    rng: Rng,
     size: f64,
 }
 
 impl StrokeGen {
     pub fn new(seed: u64, size: f64) -> StrokeGen {
         StrokeGen {
-            rng: SmallRng::seed_from_u64(seed),
+            rng: Rng::new(seed),
             size,
         }
     }
 
     /// Uniform in `[lo, hi)`.
     pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        if hi > lo {
-            self.rng.random_range(lo..hi)
-        } else {
-            lo
-        }
+        self.rng.range(lo, hi)
     }
 
     /// True with probability `p`.
     pub fn chance(&mut self, p: f64) -> bool {
-        self.rng.random_bool(p.clamp(0.0, 1.0))
+        self.rng.chance(p)
     }
 
     /// A short stroke on a random walk somewhere on the canvas (see the module doc).
@@ -170,5 +213,23 @@ mod tests {
             StrokeGen::new(8, 1000.0).short(Zooms::One),
             StrokeGen::new(7, 1000.0).short(Zooms::One)
         );
+    }
+
+    #[test]
+    fn the_generator_stays_in_its_ranges_and_follows_its_weights() {
+        let mut rng = Rng::new(3);
+        let mut counts = [0usize; 3];
+        for _ in 0..3000 {
+            let x = rng.range(-2.0, 5.0);
+            assert!((-2.0..5.0).contains(&x));
+            assert!(rng.below(7) < 7);
+            counts[rng.weighted(&[1, 0, 2])] += 1;
+        }
+        assert_eq!(counts[1], 0);
+        // 1:2 odds: about 1000 and 2000 of 3000.
+        assert!((850..1150).contains(&counts[0]), "{counts:?}");
+        assert_eq!(rng.below(0), 0);
+        assert_eq!(rng.range(4.0, 4.0), 4.0);
+        assert_eq!(Rng::new(9).next_u64(), Rng::new(9).next_u64());
     }
 }

@@ -8,9 +8,10 @@ use std::time::Instant;
 use glam::DVec2;
 use serde_json::{Value, json};
 use tripaint::canvas::{CHUNK_LEVEL, Canvas};
-use tripaint::gpu::{DrawOptions, FrameStats, Gpu, MeshRenderer, TRIANGLE_BYTES, compare};
+use tripaint::gpu::{DrawOptions, FrameStats, Gpu, MeshRenderer, TRIANGLE_BYTES};
 use tripaint::history::History;
 use tripaint::render::cpu::{RenderOptions, render};
+use tripaint::render::fidelity::away_from_edges;
 use tripaint::stroke::View;
 
 fn whole_view(size: u32) -> View {
@@ -146,7 +147,7 @@ fn difference(gpu: &Gpu, c: &Canvas) -> Value {
             .render(&mut r, c, &v, &DrawOptions::default())
             .expect("renders");
         let reference = render(c.triangulation().triangles(), &v, &RenderOptions::default());
-        let d = compare::away_from_edges(&image, &reference);
+        let d = away_from_edges(&image, &reference);
         out.push(json!({"center": center, "zoom": zoom, "mean_255": d.mean_255, "max_255": d.max_255, "compared": d.compared}));
     }
     Value::Array(out)

@@ -8,7 +8,7 @@
 //! collide: 80,000 such edges took 0.45 s to insert and each doubling four times as long (a
 //! 20 MB file would have kept a load busy for minutes), where foldhash takes 2 ms. No painting
 //! and no loaded document depends on the maps' iteration order, so the random seed changes none:
-//! the same script paints byte-identical files in every process (`tests/determinism.rs` runs it
+//! the same script paints byte-identical files in every process (`tests/it/determinism.rs` runs it
 //! in two). Only which fault a broken file is reported for, when it has several, may differ
 //! between runs (some checks walk a map).
 

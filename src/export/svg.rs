@@ -43,7 +43,7 @@
 //! its neighbours by half a pixel. The *cover* (`<g class="cover">`) fills the opaque polygons
 //! again, unstroked: inside each polygon the colour is its own exact one again, and at its
 //! edges its partial coverage blends with the seam-free underlay instead of with the background.
-//! Checked with resvg against `tripaint render` (`tests/export.rs`). Translucent polygons (only
+//! Checked with resvg against `tripaint render` (`tests/it/export.rs`). Translucent polygons (only
 //! on a translucent background) are drawn once, unstroked, since overlap would show as darker
 //! lines there; their seams remain.
 

@@ -34,7 +34,6 @@
 //! data), [`MeshRenderer::paint`] inside it. Offscreen: [`render_offscreen`] or [`Gpu`].
 
 mod cache;
-pub mod compare;
 pub(crate) mod geometry;
 mod offscreen;
 

@@ -303,7 +303,7 @@ fn every_flipped_byte_is_reported() {
     assert_eq!(original.len(), 5);
     let path = dir.path("flipped.tri");
     // Every byte of the header and first chunk, then a spread sample of the rest: this checks the
-    // command line's message path; tests/file_format.rs mutates files in memory by the thousand.
+    // command line's message path; tests/it/file_format.rs mutates files in memory by the thousand.
     let offsets = (0..bytes.len().min(256)).chain((256..bytes.len()).step_by(41));
     for at in offsets {
         for bit in [0x01, 0x80] {

@@ -2,9 +2,7 @@
 //! random operation sequences in the style of zed's sum_tree tests: `SEED` and `OPERATIONS`
 //! environment variables choose the run.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use glam::DVec2;
 use tripaint::canvas::Canvas;
 use tripaint::color::Rgba;
@@ -13,24 +11,24 @@ use tripaint::render::cpu::{RenderOptions, render};
 use tripaint::stroke::{BrushKind, Stroke, View};
 
 fn random_stroke(rng: &mut Rng) -> Stroke {
-    let c = (rng.f(50.0, 950.0), rng.f(50.0, 950.0));
-    let pts: Vec<(f64, f64)> = (0..1 + rng.next() % 6)
-        .map(|_| (c.0 + rng.f(-60.0, 60.0), c.1 + rng.f(-60.0, 60.0)))
+    let c = (rng.range(50.0, 950.0), rng.range(50.0, 950.0));
+    let pts: Vec<(f64, f64)> = (0..1 + rng.next_u64() % 6)
+        .map(|_| (c.0 + rng.range(-60.0, 60.0), c.1 + rng.range(-60.0, 60.0)))
         .collect();
     let color = Rgba::new(
-        rng.f(0.0, 1.0) as f32,
-        rng.f(0.0, 1.0) as f32,
-        rng.f(0.0, 1.0) as f32,
-        rng.f(0.3, 1.0) as f32,
+        rng.range(0.0, 1.0) as f32,
+        rng.range(0.0, 1.0) as f32,
+        rng.range(0.0, 1.0) as f32,
+        rng.range(0.3, 1.0) as f32,
     );
-    let kind = if rng.next().is_multiple_of(2) {
+    let kind = if rng.next_u64().is_multiple_of(2) {
         BrushKind::Hard
     } else {
         BrushKind::Soft {
-            hardness: rng.f(0.0, 0.9),
+            hardness: rng.range(0.0, 0.9),
         }
     };
-    stroke(kind, rng.f(3.0, 25.0), color, &pts)
+    stroke(kind, rng.range(3.0, 25.0), color, &pts)
 }
 
 /// The reference: every snapshot is the replay of its stroke path from the blank canvas.
@@ -60,7 +58,7 @@ impl Model {
 fn random_histories_match_a_replayed_reference() {
     let seed = env("SEED", 0x7A1B);
     let ops = env("OPERATIONS", 160);
-    let mut rng = Rng(seed | 1);
+    let mut rng = Rng::new(seed | 1);
     let mut h = History::new(blank());
     let mut m = Model {
         parent: vec![None],
@@ -69,7 +67,7 @@ fn random_histories_match_a_replayed_reference() {
         current: 0,
     };
     for op in 0..ops {
-        match rng.next() % 6 {
+        match rng.next_u64() % 6 {
             0 | 1 => {
                 let s = random_stroke(&mut rng);
                 let id = h.paint(s.clone()).unwrap();
@@ -95,7 +93,7 @@ fn random_histories_match_a_replayed_reference() {
                 }
             }
             _ => {
-                let id = rng.next() % m.parent.len() as u64;
+                let id = rng.next_u64() % m.parent.len() as u64;
                 h.jump(id).unwrap();
                 if let Some(p) = m.parent[id as usize] {
                     m.redo[p] = Some(id as usize);
@@ -154,7 +152,7 @@ fn undo_restores_the_earlier_snapshot_point_for_point() {
 
 #[test]
 fn local_retriangulation_renders_like_a_full_one() {
-    let mut rng = Rng(99);
+    let mut rng = Rng::new(99);
     let mut c = blank();
     for _ in 0..40 {
         c = c.paint(&random_stroke(&mut rng)).unwrap();

@@ -1,8 +1,6 @@
 //! Strokes painted onto the canvas: shapes, colours and compositing (paper 4-5).
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use glam::DVec2;
 use std::f64::consts::PI;
 use tripaint::color::Rgba;

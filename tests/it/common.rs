@@ -64,27 +64,7 @@ pub fn assert_close(a: Rgba, b: Rgba, tol_255: f32) {
     );
 }
 
-/// xorshift64: deterministic test input without a dependency (seed it non-zero).
-pub struct Rng(pub u64);
-
-impl Rng {
-    pub fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-
-    /// Uniform in `0..n` (0 when `n` is 0).
-    pub fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-
-    /// Uniform in `lo..hi` on a grid of 10^-6 of the range.
-    pub fn f(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next() % 1_000_000) as f64 / 1e6
-    }
-}
+pub use tripaint::testing::Rng;
 
 /// An environment variable as a number, or `default`.
 pub fn env(name: &str, default: u64) -> u64 {

@@ -400,7 +400,7 @@ fn zoom_stops_at_the_engine_limit_with_a_message() {
 
 /// Frame times while scrubbing a 1000-zooming-stroke history end to end and back, the
 /// timeline's path (`Editor::scrub_to` per frame). Not a check: it prints figures.
-/// `cargo test --release --test editor scrub_frame_times -- --ignored --nocapture`
+/// `cargo test --release --test it editor::scrub_frame_times -- --ignored --nocapture`
 /// (TRIPAINT_SCRUB_STROKES sets the number of strokes).
 #[test]
 #[ignore]

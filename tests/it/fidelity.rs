@@ -25,9 +25,7 @@ use tripaint::render::reference::reference_image;
 use tripaint::stroke::{Stroke, View};
 
 const SIZE: f64 = 500.0;
-#[path = "support/fidelity_common.rs"]
-mod fidelity_common;
-use fidelity_common::*;
+use crate::fidelity_common::*;
 
 fn view_at(center: DVec2, zoom: f64) -> View {
     View {
@@ -115,7 +113,7 @@ fn assert_targets(name: &str, r: &FidelityReport) {
 
 /// The 40-stroke painting: half hard, half soft; half opaque, half translucent.
 fn forty_strokes(soft_share: f64) -> (View, Vec<Stroke>) {
-    let mut rng = Rng(0xF1DE_1175);
+    let mut rng = Rng::new(0xF1DE_1175);
     let view = view_at(DVec2::splat(SIZE / 2.0), 1.0);
     let strokes: Vec<Stroke> = (0..40)
         .map(|_| random_stroke(&mut rng, view, 120.0, soft_share))
@@ -145,26 +143,65 @@ fn forty_overlapping_hard_strokes_match_the_brush_model() {
 
 /// A few strokes at zoom 1 under everything (one big one through the centre, so the deep views
 /// look at paint), then 12 strokes at each of zoom 10^9 and 10^12 around (250, 250).
+///
+/// The strokes of each view but the deepest keep their outlines 2 of their pixels away from the
+/// centre: an outline is exact only to a pixel of the view it was painted in, so one through a
+/// deeper view would mark every pixel there as near a hard edge and leave nothing to compare.
 fn deep_painting(soft_share: f64) -> Vec<Stroke> {
-    let mut rng = Rng(0xDEE9_2008);
+    let mut rng = Rng::new(0xDEE9_2008);
     let center = DVec2::new(250.0, 250.0);
     let base = view_at(center, 1.0);
-    let mut strokes: Vec<Stroke> = (0..6)
-        .map(|_| random_stroke(&mut rng, base, 120.0, soft_share))
-        .collect();
+    let mut strokes: Vec<Stroke> = Vec::new();
+    add_clear_of(&mut strokes, 6, center, || {
+        random_stroke(&mut rng, base, 120.0, soft_share)
+    });
     strokes.push(
         Stroke::hard(60.0, Rgba::new(0.2, 0.5, 0.8, 1.0))
             .view(base)
             .through([(200.0, 250.0), (300.0, 250.0)]),
     );
-    for zoom in DEEP {
+    for (i, zoom) in DEEP.into_iter().enumerate() {
         let view = view_at(center, zoom);
-        strokes.extend((0..12).map(|_| random_stroke(&mut rng, view, 120.0, soft_share)));
+        let deeper = i + 1 < DEEP.len();
+        if deeper {
+            add_clear_of(&mut strokes, 12, center, || {
+                random_stroke(&mut rng, view, 120.0, soft_share)
+            });
+        } else {
+            strokes.extend((0..12).map(|_| random_stroke(&mut rng, view, 120.0, soft_share)));
+        }
     }
     strokes
 }
 
+/// Adds `n` strokes from `make` whose outlines stay 2 pixels of their own view away from `p`
+/// (the centre of the deeper views), dropping the others.
+fn add_clear_of(strokes: &mut Vec<Stroke>, n: usize, p: DVec2, mut make: impl FnMut() -> Stroke) {
+    let goal = strokes.len() + n;
+    while strokes.len() < goal {
+        let s = make();
+        if distance_to_polyline(p, &s) * s.view.zoom > s.brush.radius + 2.0 {
+            strokes.push(s);
+        }
+    }
+}
+
 const DEEP: [f64; 2] = [1e9, 1e12];
+
+/// The distance from `p` to a stroke's sample polyline.
+fn distance_to_polyline(p: DVec2, s: &Stroke) -> f64 {
+    let pts: Vec<DVec2> = s.samples.iter().map(|q| q.pos).collect();
+    if pts.len() == 1 {
+        return p.distance(pts[0]);
+    }
+    pts.windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let t = ((p - a).dot(b - a) / (b - a).length_squared().max(1e-300)).clamp(0.0, 1.0);
+            p.distance(a + (b - a) * t)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
 
 fn deep_zoom_targets(soft_share: f64, name: &str) {
     let strokes = deep_painting(soft_share);

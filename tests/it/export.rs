@@ -24,9 +24,7 @@ use tripaint::render::image::Image;
 use tripaint::render::reference::near_hard_edge_mask;
 use tripaint::stroke::{Stroke, View};
 
-#[path = "support/json_schema.rs"]
-mod json_schema;
-use json_schema::{Required, check_schema, validate};
+use crate::json_schema::{Required, check_schema, validate};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -246,7 +244,7 @@ fn json_export_is_the_mesh_exactly() {
     let history = load(hello());
     check_mesh_json(&doc, history.current(), &stats);
     let schema = schema();
-    if let Err(e) = validate(&schema, &schema, &doc, "") {
+    if let Err(e) = validate(&schema, &doc) {
         panic!("the export does not match schema/mesh.schema.json: {e}");
     }
     // Only the output file was left in the folder.
@@ -265,7 +263,7 @@ fn json_export_of_an_earlier_snapshot() {
     let doc = read_json(&out);
     check_mesh_json(&doc, history.canvas(1).unwrap(), &stats);
     let schema = schema();
-    validate(&schema, &schema, &doc, "").unwrap();
+    validate(&schema, &doc).unwrap();
     // The current snapshot is a different mesh.
     assert_ne!(
         doc["triangles"].as_array().unwrap().len(),
@@ -347,7 +345,7 @@ fn schema_is_well_formed() {
                       "points": [{"id": 0, "x": 0, "y": 0}], "boundary_edges": [[0, 1]],
                       "arcs": [{"point": 0, "arcs": [{"from": null, "color": [0, 0, 0, 0]}]}],
                       "triangles": [{"points": [0, 1, 2], "colors": [[0, 0, 0, 1], [0, 0, 0, 1], [0, 0, 0, 1]]}]});
-    validate(&schema, &schema, &base, "").unwrap();
+    validate(&schema, &base).unwrap();
     let edits: [(&str, Value); 9] = [
         ("/version", json!(2)),
         ("/points/0/id", json!(-1)),
@@ -369,10 +367,7 @@ fn schema_is_well_formed() {
             Value::Array(a) => a[key.parse::<usize>().unwrap()] = v,
             _ => unreachable!(),
         }
-        assert!(
-            validate(&schema, &schema, &doc, "").is_err(),
-            "accepts {at}"
-        );
+        assert!(validate(&schema, &doc).is_err(), "accepts {at}");
     }
 }
 

@@ -1,42 +1,18 @@
 //! What the fidelity test and the fidelity example share: the targets, the deterministic
 //! random strokes, and the hard-edge mask measured in each stroke's own view. Included by
-//! `tests/fidelity.rs` and `examples/fidelity.rs` with `#[path]`.
+//! `tests/it/fidelity.rs` and `examples/fidelity.rs` with `#[path]`.
 #![allow(dead_code)]
 
 use glam::DVec2;
 use tripaint::color::Rgba;
 use tripaint::render::reference::near_hard_edge_mask;
-use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
+use tripaint::stroke::{BrushKind, Sample, Stroke, StrokeBuilder, View};
 
 pub const EDGE_PX: f64 = 1.5;
 pub const WITHIN_3_TARGET: f64 = 0.995;
 pub const P99_TARGET: f64 = 8.0;
 
-/// SplitMix64: a tiny deterministic generator, so the painting is the same on every machine.
-pub struct Rng(pub u64);
-
-impl Rng {
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[lo, hi)`.
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    pub fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
-
-    pub fn chance(&mut self, p: f64) -> bool {
-        self.range(0.0, 1.0) < p
-    }
-}
+pub use tripaint::testing::Rng;
 
 /// A random stroke seen through `view`: a short polyline (offsets of up to +-`spread` screen
 /// pixels around a random point of the window), hard or soft, opaque or translucent.
@@ -45,7 +21,7 @@ pub fn random_stroke(rng: &mut Rng, view: View, spread: f64, soft_share: f64) ->
     let h = view.height as f64;
     let anchor = DVec2::new(rng.range(0.1 * w, 0.9 * w), rng.range(0.1 * h, 0.9 * h));
     let n = 1 + rng.below(6);
-    let samples = (0..n)
+    let samples: Vec<Sample> = (0..n)
         .map(|_| {
             let s = anchor + DVec2::new(rng.range(-spread, spread), rng.range(-spread, spread));
             let p = view.to_canvas(s);
@@ -75,15 +51,9 @@ pub fn random_stroke(rng: &mut Rng, view: View, spread: f64, soft_share: f64) ->
         rng.range(0.0, 1.0) as f32,
         alpha,
     );
-    Stroke {
-        brush: Brush {
-            kind,
-            radius: rng.range(4.0, 40.0),
-            color,
-        },
-        view,
-        samples,
-    }
+    StrokeBuilder::new(kind, rng.range(4.0, 40.0), color)
+        .view(view)
+        .samples(samples)
 }
 
 /// Pixels within [`EDGE_PX`] of a hard edge, where that distance is measured in the pixels of

@@ -2,8 +2,8 @@
 //! load, with degenerate input on purpose, checking every invariant after every step.
 //!
 //! ```text
-//! cargo test --test soak                                   # the default: 400 strokes, seed 1 (about 30 s)
-//! SEED=7 STROKES=100000 cargo test --release --test soak -- --nocapture
+//! cargo test --test it soak::soak                          # the default: 400 strokes, seed 1 (about 30 s)
+//! SEED=7 STROKES=100000 cargo test --release --test it soak::soak -- --nocapture
 //! ```
 //!
 //! Environment:
@@ -49,47 +49,7 @@ use tripaint::history::History;
 use tripaint::script::{CanvasSpec, Event, Script};
 use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
 
-/// SplitMix64.
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n.max(1) as u64) as usize
-    }
-
-    fn chance(&mut self, p: f64) -> bool {
-        self.unit() < p
-    }
-
-    /// An index into `weights`, drawn in proportion to them.
-    fn weighted(&mut self, weights: &[u32]) -> usize {
-        let total: u32 = weights.iter().sum();
-        let mut x = self.below(total as usize) as u32;
-        for (i, &w) in weights.iter().enumerate() {
-            if x < w {
-                return i;
-            }
-            x -= w;
-        }
-        weights.len() - 1
-    }
-}
+use tripaint::testing::Rng;
 
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
     match std::env::var(name) {
@@ -129,7 +89,7 @@ const KINDS: [(&str, u32); 14] = [
 
 /// A random point exactly on the canvas border, and the outward normal of its side.
 fn border_point(rng: &mut Rng, size: DVec2) -> (DVec2, DVec2) {
-    let t = rng.unit();
+    let t = rng.range(0.0, 1.0);
     match rng.below(4) {
         0 => (DVec2::new(0.0, t * size.y), DVec2::NEG_X),
         1 => (DVec2::new(size.x, t * size.y), DVec2::X),
@@ -200,7 +160,7 @@ fn random_stroke(rng: &mut Rng, canvas: &Canvas) -> (Stroke, &'static str) {
             let n = 1000 + rng.below(4000);
             (0..n)
                 .map(|_| {
-                    let d = DVec2::new(rng.unit(), rng.unit()) / zoom;
+                    let d = DVec2::new(rng.range(0.0, 1.0), rng.range(0.0, 1.0)) / zoom;
                     Sample::with_pressure(center.x + d.x, center.y + d.y, pressure(rng))
                 })
                 .collect()
@@ -364,9 +324,9 @@ fn random_stroke(rng: &mut Rng, canvas: &Canvas) -> (Stroke, &'static str) {
         _ => rng.range(0.05, 1.0) as f32,
     };
     let color = Rgba::new(
-        rng.unit() as f32,
-        rng.unit() as f32,
-        rng.unit() as f32,
+        rng.range(0.0, 1.0) as f32,
+        rng.range(0.0, 1.0) as f32,
+        rng.range(0.0, 1.0) as f32,
         alpha,
     );
     let view = View {
@@ -586,7 +546,7 @@ impl Soak {
         };
         let history = History::new(Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap());
         Soak {
-            rng: Rng(seed ^ 0x50A4_0000),
+            rng: Rng::new(seed ^ 0x50A4_0000),
             seed,
             spec,
             history,
@@ -617,10 +577,10 @@ impl Soak {
             Rgba::WHITE
         } else {
             Rgba::new(
-                self.rng.unit() as f32,
-                self.rng.unit() as f32,
-                self.rng.unit() as f32,
-                self.rng.unit() as f32,
+                self.rng.range(0.0, 1.0) as f32,
+                self.rng.range(0.0, 1.0) as f32,
+                self.rng.range(0.0, 1.0) as f32,
+                self.rng.range(0.0, 1.0) as f32,
             )
         };
         self.spec = CanvasSpec {
@@ -1007,7 +967,7 @@ fn soak() {
     );
 }
 
-/// `SOAK_SHRINK_FILE=script.json cargo test --release --test soak shrink_file -- --nocapture`:
+/// `SOAK_SHRINK_FILE=script.json cargo test --release --test it soak::shrink_file -- --nocapture`:
 /// shrinks a stroke script that fails (a stroke rejected, a check failing or a panic) and writes
 /// `script-shrunk.json` beside it. Does nothing without the variable.
 #[test]
@@ -1201,7 +1161,7 @@ fn two_soft_strokes_at_zoom_1e11() {
 /// whole canvas.
 #[test]
 fn a_boundary_routed_through_the_region_ring() {
-    replay_script(include_str!("regressions/soak-seed4-step1820.json"));
+    replay_script(include_str!("../regressions/soak-seed4-step1820.json"));
 }
 
 /// Soak SEED=5, step 1204, shrunk to two strokes at zoom 10^4 and 10^5: spade's splitting call
@@ -1263,12 +1223,12 @@ fn a_crossing_on_a_straight_run_folds_a_sliver() {
 #[test]
 fn more_slivers_and_split_assertions() {
     for script in [
-        include_str!("regressions/soak-seed12-step26109.json"),
-        include_str!("regressions/soak-seed7-step47.json"),
-        include_str!("regressions/soak-seed5-step14475.json"),
-        include_str!("regressions/soak-seed5-step19198.json"),
-        include_str!("regressions/soak-seed5-step26209.json"),
-        include_str!("regressions/soak-seed5-step27492.json"),
+        include_str!("../regressions/soak-seed12-step26109.json"),
+        include_str!("../regressions/soak-seed7-step47.json"),
+        include_str!("../regressions/soak-seed5-step14475.json"),
+        include_str!("../regressions/soak-seed5-step19198.json"),
+        include_str!("../regressions/soak-seed5-step26209.json"),
+        include_str!("../regressions/soak-seed5-step27492.json"),
     ] {
         replay_script(script);
     }
@@ -1279,7 +1239,7 @@ fn more_slivers_and_split_assertions() {
 /// ulp there; the nudges now move points by at least 1, 2, 4 ulps.
 #[test]
 fn a_fold_at_zoom_1e12_needs_nudges_of_whole_ulps() {
-    replay_script(include_str!("regressions/soak-seed13-step31270.json"));
+    replay_script(include_str!("../regressions/soak-seed13-step31270.json"));
 }
 
 /// Soak SEED=67, step 2876, shrunk to four strokes: a 0.5 px hard line at zoom 1 across a
@@ -1289,7 +1249,7 @@ fn a_fold_at_zoom_1e12_needs_nudges_of_whole_ulps() {
 /// compared with the region's, as loading compares it, and a mismatch redoes the stroke.
 #[test]
 fn a_thin_line_whose_replacement_left_a_fan_uncovered() {
-    replay_script(include_str!("regressions/soak-seed67-step2876.json"));
+    replay_script(include_str!("../regressions/soak-seed67-step2876.json"));
 }
 
 /// Soak SEED=16, step 2108, shrunk to five strokes: a zoom-10^8 dot over strokes painted at
@@ -1297,7 +1257,7 @@ fn a_thin_line_whose_replacement_left_a_fan_uncovered() {
 /// contour segments were cut into 8 pieces.
 #[test]
 fn a_dot_over_much_deeper_strokes_needs_shorter_segments() {
-    replay_script(include_str!("regressions/soak-seed16-step2108.json"));
+    replay_script(include_str!("../regressions/soak-seed16-step2108.json"));
 }
 
 /// Soak SEED=21, step 30168: a soft stroke over a hard one at zoom 1, where spade's point
@@ -1305,7 +1265,7 @@ fn a_dot_over_much_deeper_strokes_needs_shorter_segments() {
 /// gave up with a panic (the stroke was refused).
 #[test]
 fn spades_point_location_giving_up_during_refinement() {
-    replay_script(include_str!("regressions/soak-seed21-step30168.json"));
+    replay_script(include_str!("../regressions/soak-seed21-step30168.json"));
 }
 
 /// Soak SEED=38, step 25157, shrunk to two strokes: a soft stroke at zoom 4.4 * 10^10 over one
@@ -1319,7 +1279,7 @@ fn spades_point_location_giving_up_during_refinement() {
 fn a_try_that_never_finishes_is_given_up_and_redone() {
     let (done, finished) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
-        replay_script(include_str!("regressions/soak-seed38-step25157.json"));
+        replay_script(include_str!("../regressions/soak-seed38-step25157.json"));
         let _ = done.send(());
     });
     match finished.recv_timeout(std::time::Duration::from_secs(180)) {

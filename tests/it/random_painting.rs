@@ -3,8 +3,6 @@
 //!
 //! Seeded so failures reproduce. `PROPTEST_CASES=N` runs more paintings.
 
-mod common;
-
 use glam::DVec2;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};

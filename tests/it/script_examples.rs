@@ -7,9 +7,7 @@ use std::path::{Path, PathBuf};
 use serde_json::{Value, json};
 use tripaint::script::{Event, Script};
 
-#[path = "support/json_schema.rs"]
-mod json_schema;
-use json_schema::{Required, check_schema, validate};
+use crate::json_schema::{Required, check_schema, validate};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -59,7 +57,7 @@ fn every_example_parses_round_trips_and_matches_the_schema() {
             path.display()
         );
         let doc: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-        if let Err(e) = validate(&schema, &schema, &doc, "") {
+        if let Err(e) = validate(&schema, &doc) {
             panic!("{}: not valid under the schema: {e}", path.display());
         }
         let size = std::fs::metadata(path).unwrap().len();
@@ -142,7 +140,7 @@ fn schema_is_well_formed() {
 }
 
 /// The format's example, shared with the unit tests in `src/script.rs`.
-const BASE: &str = include_str!("support/script-example.json");
+const BASE: &str = include_str!("script-example.json");
 
 /// `BASE` with the value at JSON pointer `at` replaced (`None` removes it).
 fn edit(at: &str, value: Option<Value>) -> Value {
@@ -219,20 +217,14 @@ fn schema_and_parser_agree() {
     ];
     for doc in &valid {
         let text = doc.to_string();
-        assert!(
-            validate(&schema, &schema, doc, "").is_ok(),
-            "schema rejects {text}"
-        );
+        assert!(validate(&schema, doc).is_ok(), "schema rejects {text}");
         if let Err(e) = Script::from_json(&text) {
             panic!("parser rejects {text}: {e}");
         }
     }
     for doc in &invalid {
         let text = doc.to_string();
-        assert!(
-            validate(&schema, &schema, doc, "").is_err(),
-            "schema accepts {text}"
-        );
+        assert!(validate(&schema, doc).is_err(), "schema accepts {text}");
         assert!(Script::from_json(&text).is_err(), "parser accepts {text}");
     }
 }

@@ -1,12 +1,10 @@
 //! Determinism (issue 6, item 4): the same script painted twice gives byte-identical `.tri`
 //! files, in process and through two runs of the binary, and the same snapshots.
 
-mod common;
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::Scratch;
+use crate::common::Scratch;
 use glam::DVec2;
 use tripaint::canvas::Canvas;
 use tripaint::color::Rgba;

@@ -1,9 +1,7 @@
 //! Structural diffs between snapshots: agree with a naive full comparison, apply exactly, and
 //! name the strokes in between (seeded random histories with branches).
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
 use std::collections::BTreeSet;

@@ -3,19 +3,18 @@
 //! These need a GPU adapter (Mesa's lavapipe will do). Under CI (`CI=true`) a missing adapter
 //! fails them; elsewhere they say so and pass without checking anything.
 
-mod common;
-
 use std::collections::HashSet;
 use std::path::PathBuf;
 
-use common::*;
+use crate::common::*;
 use glam::DVec2;
 use tripaint::canvas::{CHUNK_LEVEL, Canvas, ChunkId};
 use tripaint::color::Rgba;
-use tripaint::gpu::{DrawOptions, FrameStats, Gpu, compare};
+use tripaint::gpu::{DrawOptions, FrameStats, Gpu};
 use tripaint::history::History;
 use tripaint::render::Image;
 use tripaint::render::cpu::{RenderOptions, Wireframe, render};
+use tripaint::render::fidelity::away_from_edges;
 use tripaint::script::{Event, Script};
 use tripaint::stroke::View;
 
@@ -107,7 +106,7 @@ fn assert_matches_within(
     };
     let (image, stats) = g.render(&mut r, canvas, v, &opts).expect("renders");
     let reference = cpu(canvas, v, wireframe);
-    let d = compare::away_from_edges(&image, &reference);
+    let d = away_from_edges(&image, &reference);
     let (mean, max, share) = (d.mean_255, d.max_255, d.compared);
     if std::env::var_os("TRIPAINT_GPU_TEST_OUT").is_some() {
         let dir = PathBuf::from(std::env::var_os("TRIPAINT_GPU_TEST_OUT").unwrap());
@@ -359,9 +358,9 @@ fn a_view_at_zoom_1e12_of_strokes_painted_there_matches_the_cpu_renderer() {
 fn painting_a_stroke_uploads_only_the_chunks_it_changed() {
     let Some(g) = gpu() else { return };
     let mut c = blank();
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     for _ in 0..30 {
-        let mut p = || rng.next() as f64 / u64::MAX as f64 * 1000.0;
+        let mut p = || rng.next_u64() as f64 / u64::MAX as f64 * 1000.0;
         let pts = [(p(), p()), (p(), p()), (p(), p())];
         c = paint(&c, &soft(30.0, 0.5, Rgba::new(0.3, 0.5, 0.7, 0.8), &pts));
     }
@@ -581,7 +580,7 @@ fn render_gpu_writes_the_png_the_cpu_path_writes_and_fails_in_one_line_without_a
         Image::read_png(&gpu_png).unwrap(),
         Image::read_png(&cpu_png).unwrap(),
     );
-    let d = compare::away_from_edges(&a, &b);
+    let d = away_from_edges(&a, &b);
     assert!(d.mean_255 < 1.0 && d.compared > 0.5, "{d:?}");
     // --wireframe reaches the GPU path too.
     let wire_png = dir.join("wire.png");

@@ -9,9 +9,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
 
-#[path = "support/json_schema.rs"]
-mod json_schema;
-use json_schema::{Required, check_schema, validate};
+use crate::json_schema::{Required, check_schema, validate_def};
 
 /// A scratch folder under the system temp dir, removed on drop.
 struct Scratch(PathBuf);
@@ -318,8 +316,7 @@ fn schema() -> Value {
 
 fn check_against(def: &str, doc: &Value) {
     let root = schema();
-    let s = json!({ "$ref": format!("#/$defs/{def}") });
-    if let Err(e) = validate(&root, &s, doc, "") {
+    if let Err(e) = validate_def(&root, def, doc) {
         panic!("{def}: {e}\n{doc:#}");
     }
 }

@@ -5,29 +5,27 @@
 //! `SEED` chooses the random histories and mutations; `MUTATIONS` sets how many byte-level
 //! variants the mutation test tries (default 1200, plus the chunk-level ones).
 
-mod common;
-
 use std::path::{Path, PathBuf};
 
-use common::*;
+use crate::common::*;
 use glam::DVec2;
 use tripaint::canvas::delta::SnapshotDelta;
 use tripaint::canvas::{Canvas, ColorArcs};
 use tripaint::color::Rgba;
 use tripaint::history::History;
 use tripaint::io::{self, container};
-use tripaint::stroke::{Brush, BrushKind, Sample, Stroke, View};
+use tripaint::stroke::{BrushKind, Sample, Stroke, StrokeBuilder, View};
 
 /// Hard or soft, opaque or translucent, at zoom 1, 10^3 or 10^9 (exactness at deep zoom).
 fn random_stroke(rng: &mut Rng) -> Stroke {
     let zoom = [1.0, 1.0, 1.0, 1e3, 1e9][rng.below(5)];
-    let center = DVec2::new(rng.f(100.0, 900.0), rng.f(100.0, 900.0));
-    let samples = (0..1 + rng.below(6))
+    let center = DVec2::new(rng.range(100.0, 900.0), rng.range(100.0, 900.0));
+    let samples: Vec<Sample> = (0..1 + rng.below(6))
         .map(|_| {
             Sample::with_pressure(
-                center.x + rng.f(-80.0, 80.0) / zoom,
-                center.y + rng.f(-80.0, 80.0) / zoom,
-                rng.f(0.3, 1.0),
+                center.x + rng.range(-80.0, 80.0) / zoom,
+                center.y + rng.range(-80.0, 80.0) / zoom,
+                rng.range(0.3, 1.0),
             )
         })
         .collect();
@@ -35,34 +33,23 @@ fn random_stroke(rng: &mut Rng) -> Stroke {
         BrushKind::Hard
     } else {
         BrushKind::Soft {
-            hardness: rng.f(0.0, 0.9),
+            hardness: rng.range(0.0, 0.9),
         }
     };
     let alpha = if rng.below(2) == 0 {
         1.0
     } else {
-        rng.f(0.2, 0.9) as f32
+        rng.range(0.2, 0.9) as f32
     };
     let color = Rgba::new(
-        rng.f(0.0, 1.0) as f32,
-        rng.f(0.0, 1.0) as f32,
-        rng.f(0.0, 1.0) as f32,
+        rng.range(0.0, 1.0) as f32,
+        rng.range(0.0, 1.0) as f32,
+        rng.range(0.0, 1.0) as f32,
         alpha,
     );
-    Stroke {
-        brush: Brush {
-            kind,
-            radius: rng.f(3.0, 30.0),
-            color,
-        },
-        view: View {
-            center,
-            zoom,
-            width: 1000,
-            height: 1000,
-        },
-        samples,
-    }
+    StrokeBuilder::new(kind, rng.range(3.0, 30.0), color)
+        .at(center, zoom)
+        .samples(samples)
 }
 
 /// A history of `strokes` strokes with undos, redos and jumps in between, so it branches.
@@ -129,7 +116,7 @@ fn random_histories_round_trip_exactly() {
     let dir = Scratch::new("file-format-round-trip");
     let mut branched = false;
     for case in 0..3 {
-        let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (case + 1));
+        let mut rng = Rng::new(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (case + 1));
         let h = random_history(&mut rng, 14);
         branched |= h.branches().len() > 1;
         let path = dir.path(&format!("case{case}.tri"));
@@ -213,7 +200,7 @@ fn random_histories_round_trip_exactly() {
 
 #[test]
 fn loaded_snapshots_share_structure_with_their_parents() {
-    let mut rng = Rng(99);
+    let mut rng = Rng::new(99);
     let h = random_history(&mut rng, 6);
     let back = io::decode(
         Path::new("x.tri"),
@@ -238,7 +225,7 @@ fn loaded_snapshots_share_structure_with_their_parents() {
 #[test]
 fn snapshots_that_are_not_paintings_of_their_parent_round_trip() {
     // A root that is not blank, and a child of another size pushed by hand.
-    let mut rng = Rng(5);
+    let mut rng = Rng::new(5);
     let mut painted = blank();
     for _ in 0..3 {
         painted = painted.paint(&random_stroke(&mut rng)).unwrap();
@@ -262,7 +249,7 @@ fn snapshots_that_are_not_paintings_of_their_parent_round_trip() {
 
 #[test]
 fn versions_0_and_1_migrate_by_replaying() {
-    let mut rng = Rng(11);
+    let mut rng = Rng::new(11);
     let h = random_history(&mut rng, 8);
     for version in [0, 1] {
         let bytes = io::encode_version(&h, version).unwrap();
@@ -295,7 +282,7 @@ fn versions_0_and_1_migrate_by_replaying() {
 fn frozen_v0_stroke_encoding_matches_the_live_one() {
     // Version-0 files were written with the live `Stroke` serde layout; the frozen copy must read
     // them byte for byte.
-    let mut rng = Rng(3);
+    let mut rng = Rng::new(3);
     for _ in 0..20 {
         let s = random_stroke(&mut rng);
         let cfg = bincode::config::standard();
@@ -316,19 +303,16 @@ fn golden_dir() -> PathBuf {
 /// stroke, an undo and a branch, ending one step back from a tip (so redo matters).
 fn golden_history() -> History {
     let mut h = History::new(Canvas::blank(400.0, 300.0, Rgba::new(0.95, 0.94, 0.9, 1.0)).unwrap());
-    let s = |kind, radius, color, zoom: f64, pts: &[(f64, f64)]| Stroke {
-        brush: Brush {
-            kind,
-            radius,
-            color,
-        },
-        view: View {
-            center: DVec2::new(200.0, 150.0),
-            zoom,
-            width: 800,
-            height: 600,
-        },
-        samples: pts.iter().map(|&(x, y)| Sample::new(x, y)).collect(),
+    let window = View {
+        width: 800,
+        height: 600,
+        ..View::DEFAULT
+    };
+    let s = |kind, radius, color, zoom: f64, pts: &[(f64, f64)]| {
+        StrokeBuilder::new(kind, radius, color)
+            .view(window)
+            .at(DVec2::new(200.0, 150.0), zoom)
+            .through(pts.iter().copied())
     };
     h.paint(s(
         BrushKind::Hard,
@@ -377,7 +361,7 @@ fn golden_history() -> History {
 }
 
 /// Run once per new format version (then commit the file):
-/// `cargo test --test file_format -- --ignored write_golden_files`. Existing files are never
+/// `cargo test --test it file_format::write_golden_files -- --ignored`. Existing files are never
 /// overwritten: a released version's golden file must load forever.
 #[test]
 #[ignore]
@@ -625,7 +609,7 @@ fn damage_is_a_one_line_error_naming_the_problem() {
 fn mutated_files_are_errors_or_valid_documents() {
     let seed = env("SEED", 1);
     let variants = env("MUTATIONS", 1200) as usize;
-    let mut rng = Rng(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) | 1);
+    let mut rng = Rng::new(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) | 1);
     let a = io::encode_version(&random_history(&mut rng, 6), io::FORMAT_VERSION).unwrap();
     let b = io::encode_version(&random_history(&mut rng, 6), io::FORMAT_VERSION).unwrap();
     let old = [
@@ -735,7 +719,7 @@ fn mutated_files_are_errors_or_valid_documents() {
 /// Deltas with one thing wrong, applied directly: an error or a valid canvas, never a panic.
 #[test]
 fn damaged_deltas_are_rejected_or_valid() {
-    let mut rng = Rng(env("SEED", 21));
+    let mut rng = Rng::new(env("SEED", 21));
     let h = random_history(&mut rng, 8);
     let mut outcomes = [0usize; 2];
     for (id, node) in h.timeline().skip(1) {
@@ -791,7 +775,7 @@ fn damaged_deltas_are_rejected_or_valid() {
 #[test]
 fn recorded_deltas_are_the_structural_diff() {
     for seed in [env("SEED", 31), 32, 33] {
-        let mut rng = Rng(seed);
+        let mut rng = Rng::new(seed);
         let h = random_history(&mut rng, 25);
         for (id, node) in h.timeline().skip(1) {
             let parent = h.canvas(node.parent.unwrap()).unwrap();
@@ -821,7 +805,7 @@ fn recorded_deltas_are_the_structural_diff() {
 /// so this is the tiling check's to catch, not a map of directed edges.
 #[test]
 fn a_delta_adding_a_triangle_over_a_kept_one_is_rejected() {
-    let mut rng = Rng(env("SEED", 5));
+    let mut rng = Rng::new(env("SEED", 5));
     let h = random_history(&mut rng, 4);
     let mut tried = 0;
     for (_, node) in h.timeline().skip(1) {
@@ -907,7 +891,7 @@ fn mutate_delta(d: &mut SnapshotDelta, rng: &mut Rng, other: &Canvas) {
         11 => {
             if !d.points_added.is_empty() {
                 let i = rng.below(d.points_added.len());
-                d.points_added[i].1 += DVec2::new(rng.f(-1.0, 1.0), rng.f(-1.0, 1.0));
+                d.points_added[i].1 += DVec2::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
             }
         }
         12 => {
