@@ -18,20 +18,20 @@ use crate::canvas::edge_set::DiffItem as SetItem;
 use glam::DVec2;
 use serde::Serialize;
 
-use crate::canvas::{Canvas, CheckError, ColorArcs, Edge};
+use crate::canvas::{Canvas, CheckError, ColorArcs, Edge, PointId};
 use crate::history::{History, SnapshotId};
 
 /// Everything that differs between two snapshots, with the values of `b`.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct CanvasDiff {
-    pub points_added: Vec<(u32, DVec2)>,
-    pub points_removed: Vec<u32>,
+    pub points_added: Vec<(PointId, DVec2)>,
+    pub points_removed: Vec<PointId>,
     pub edges_added: Vec<Edge>,
     pub edges_removed: Vec<Edge>,
-    pub arcs_added: Vec<(u32, ColorArcs)>,
-    pub arcs_removed: Vec<u32>,
+    pub arcs_added: Vec<(PointId, ColorArcs)>,
+    pub arcs_removed: Vec<PointId>,
     /// Arcs of a point both snapshots have, with other colours.
-    pub arcs_changed: Vec<(u32, ColorArcs)>,
+    pub arcs_changed: Vec<(PointId, ColorArcs)>,
 }
 
 /// Counts of a diff, as `tripaint diff --json` prints them.
@@ -117,8 +117,9 @@ pub fn naive_diff(a: &Canvas, b: &Canvas) -> CanvasDiff {
 /// Then every list is sorted. [`CanvasDiff::apply`] removes before it adds, so the result still
 /// turns `a` into `b`.
 fn split_reused_ids(d: &mut CanvasDiff, a: &Canvas, b: &Canvas) {
-    let added: std::collections::HashSet<u32> = d.points_added.iter().map(|&(k, _)| k).collect();
-    let reused: std::collections::HashSet<u32> = d
+    let added: std::collections::HashSet<PointId> =
+        d.points_added.iter().map(|&(k, _)| k).collect();
+    let reused: std::collections::HashSet<PointId> = d
         .points_removed
         .iter()
         .copied()
@@ -132,7 +133,7 @@ fn split_reused_ids(d: &mut CanvasDiff, a: &Canvas, b: &Canvas) {
                 d.edges_added.push(e);
             }
         }
-        let changed: Vec<(u32, ColorArcs)> = std::mem::take(&mut d.arcs_changed);
+        let changed: Vec<(PointId, ColorArcs)> = std::mem::take(&mut d.arcs_changed);
         for (k, v) in changed {
             if reused.contains(&k) {
                 d.arcs_removed.push(k);
@@ -201,7 +202,7 @@ impl CanvasDiff {
         // Ids are never reused: the next one is past both canvases' points.
         let next_point = points
             .last_key()
-            .map_or(0, |k| k.saturating_add(1))
+            .map_or(PointId(0), |k| PointId(k.0.saturating_add(1)))
             .max(a.next_point());
         Canvas::from_parts_by_id(
             a.size(),
@@ -218,7 +219,7 @@ impl CanvasDiff {
     /// and merged while any two overlap.
     pub fn regions(&self, a: &Canvas, b: &Canvas, margin: f64) -> Vec<[f64; 4]> {
         let mut pts: Vec<DVec2> = Vec::new();
-        let at = |c: &Canvas, k: u32| c.points().get(&k).copied();
+        let at = |c: &Canvas, k: PointId| c.points().get(&k).copied();
         pts.extend(self.points_added.iter().map(|&(_, p)| p));
         pts.extend(self.points_removed.iter().filter_map(|&k| at(a, k)));
         for &(x, y) in self.edges_added.iter() {

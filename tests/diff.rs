@@ -10,6 +10,7 @@ use std::collections::BTreeSet;
 use tripaint::diff::{common_snapshot, diff, merge_boxes, naive_diff, stroke_path};
 
 use glam::DVec2;
+use tripaint::canvas::PointId;
 use tripaint::history::History;
 use tripaint::stroke::{BrushKind, Stroke};
 
@@ -150,6 +151,6 @@ fn sibling_branches_match_points_by_position() {
     assert_eq!(added, pb.difference(&pa).copied().collect());
     assert_eq!(d.counts().points_removed, d.points_removed.len());
     // Ids really were reused, or this test would not test anything.
-    let ids_a: BTreeSet<u32> = d.points_removed.iter().copied().collect();
+    let ids_a: BTreeSet<PointId> = d.points_removed.iter().copied().collect();
     assert!(d.points_added.iter().any(|(k, _)| ids_a.contains(k)));
 }

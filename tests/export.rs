@@ -14,7 +14,7 @@ use std::sync::OnceLock;
 
 use glam::DVec2;
 use serde_json::{Value, json};
-use tripaint::canvas::Canvas;
+use tripaint::canvas::{Canvas, Edge, PointId};
 use tripaint::color::Rgba;
 use tripaint::export::pdf;
 use tripaint::history::History;
@@ -136,8 +136,8 @@ fn color(v: &Value) -> [f32; 4] {
     std::array::from_fn(|i| a[i].as_f64().unwrap() as f32)
 }
 
-fn id(v: &Value) -> u32 {
-    u32::try_from(v.as_u64().unwrap()).unwrap()
+fn id(v: &Value) -> PointId {
+    PointId(u32::try_from(v.as_u64().unwrap()).unwrap())
 }
 
 /// Checks the mesh JSON against the canvas it was exported from, field by field and exactly.
@@ -162,7 +162,7 @@ fn check_mesh_json(doc: &Value, canvas: &Canvas, stats: &Value) {
 
     // Points: the canvas's ids in order (with gaps where points were removed), coordinates
     // bit for bit.
-    let ids: Vec<u32> = canvas.points().keys().collect();
+    let ids: Vec<PointId> = canvas.points().keys().collect();
     for (i, p) in points.iter().enumerate() {
         assert_eq!(id(&p["id"]), ids[i]);
         let q = canvas.points()[&ids[i]];
@@ -178,7 +178,7 @@ fn check_mesh_json(doc: &Value, canvas: &Canvas, stats: &Value) {
     let n = canvas.next_point();
 
     // Boundary edges: the canvas's, sorted, smaller id first.
-    let got: Vec<(u32, u32)> = edges
+    let got: Vec<Edge> = edges
         .iter()
         .map(|e| {
             let e = e.as_array().unwrap();
@@ -186,9 +186,9 @@ fn check_mesh_json(doc: &Value, canvas: &Canvas, stats: &Value) {
             (id(&e[0]), id(&e[1]))
         })
         .collect();
-    let want: Vec<(u32, u32)> = canvas.edges().iter().collect();
+    let want: Vec<Edge> = canvas.edges().iter().collect();
     assert_eq!(got, want);
-    let mut neighbours: BTreeMap<u32, BTreeSet<u32>> = BTreeMap::new();
+    let mut neighbours: BTreeMap<PointId, BTreeSet<PointId>> = BTreeMap::new();
     for &(a, b) in &got {
         assert!(a < b && b < n, "edge ({a}, {b})");
         neighbours.entry(a).or_default().insert(b);
@@ -205,7 +205,7 @@ fn check_mesh_json(doc: &Value, canvas: &Canvas, stats: &Value) {
         assert_eq!(list.len(), model.len());
         let mut keys = BTreeSet::new();
         for (a, &(key, c)) in list.iter().zip(model.0.iter()) {
-            let from = a["from"].as_u64().map(|k| k as u32);
+            let from = a["from"].as_u64().map(|k| PointId(k as u32));
             assert_eq!(from, key, "point {point}");
             assert_eq!(color(&a["color"]), c.0, "point {point} arc {key:?}");
             keys.insert(from);
@@ -217,10 +217,11 @@ fn check_mesh_json(doc: &Value, canvas: &Canvas, stats: &Value) {
     }
 
     // Triangles: exactly `indexed_triangles`, ids valid, counter-clockwise in (x, y).
-    let indexed: Vec<([u32; 3], [Rgba; 3])> = canvas.triangulation().indexed_triangles().collect();
+    let indexed: Vec<([PointId; 3], [Rgba; 3])> =
+        canvas.triangulation().indexed_triangles().collect();
     assert_eq!(indexed.len(), tris.len());
     for (k, (t, (ids, colors))) in tris.iter().zip(&indexed).enumerate() {
-        let pts: Vec<u32> = t["points"].as_array().unwrap().iter().map(id).collect();
+        let pts: Vec<PointId> = t["points"].as_array().unwrap().iter().map(id).collect();
         assert_eq!(pts, ids, "triangle {k}");
         let cs: Vec<[f32; 4]> = t["colors"].as_array().unwrap().iter().map(color).collect();
         assert_eq!(cs, colors.map(|c| c.0), "triangle {k}");

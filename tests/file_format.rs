@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use common::*;
 use glam::DVec2;
 use tripaint::canvas::delta::SnapshotDelta;
-use tripaint::canvas::{Canvas, ColorArcs};
+use tripaint::canvas::{Canvas, ColorArcs, PointId, TriId};
 use tripaint::color::Rgba;
 use tripaint::history::History;
 use tripaint::io::{self, container};
@@ -827,12 +827,12 @@ fn a_delta_adding_a_triangle_over_a_kept_one_is_rejected() {
     for (_, node) in h.timeline().skip(1) {
         let parent = h.canvas(node.parent.unwrap()).unwrap();
         let delta = node.canvas.delta_from(parent).unwrap();
-        let before: Vec<[u32; 3]> = parent
+        let before: Vec<[PointId; 3]> = parent
             .triangulation()
             .indexed_triangles()
             .map(|(v, _)| v)
             .collect();
-        let after: std::collections::HashSet<[u32; 3]> = node
+        let after: std::collections::HashSet<[PointId; 3]> = node
             .canvas
             .triangulation()
             .indexed_triangles()
@@ -842,7 +842,7 @@ fn a_delta_adding_a_triangle_over_a_kept_one_is_rejected() {
         for v in before.into_iter().filter(|v| after.contains(v)).take(3) {
             let mut d = delta.clone();
             d.tris_added.push((d.next_tri, v));
-            d.next_tri += 1;
+            d.next_tri = d.next_tri.plus(1);
             let r = parent.apply_delta(&d);
             assert!(r.is_err(), "a copy of triangle {v:?} was accepted");
             tried += 1;
@@ -865,10 +865,12 @@ fn mutate_delta(d: &mut SnapshotDelta, rng: &mut Rng, other: &Canvas) {
             v.insert(i, v[i].clone());
         }
     }
-    let bump = |x: u32, rng: &mut Rng| match rng.below(3) {
-        0 => x.wrapping_add(1),
-        1 => x.wrapping_sub(1),
-        _ => rng.below(other.points().len() + 2) as u32,
+    let bump = |x: PointId, rng: &mut Rng| {
+        PointId(match rng.below(3) {
+            0 => x.0.wrapping_add(1),
+            1 => x.0.wrapping_sub(1),
+            _ => rng.below(other.points().len() + 2) as u32,
+        })
     };
     match rng.below(16) {
         0 => drop_one(&mut d.points_added, rng),
@@ -919,10 +921,10 @@ fn mutate_delta(d: &mut SnapshotDelta, rng: &mut Rng, other: &Canvas) {
         13 => {
             if !d.vertex_tri.is_empty() {
                 let i = rng.below(d.vertex_tri.len());
-                d.vertex_tri[i].1 = d.vertex_tri[i].1.wrapping_add(1);
+                d.vertex_tri[i].1 = TriId(d.vertex_tri[i].1.0.wrapping_add(1));
             }
         }
-        14 => d.next_tri = d.next_tri.wrapping_sub(1 + rng.below(3) as u64),
+        14 => d.next_tri = TriId(d.next_tri.0.wrapping_sub(1 + rng.below(3) as u64)),
         _ => d.tris_removed.reverse(),
     }
 }

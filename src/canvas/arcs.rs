@@ -25,6 +25,7 @@ use std::sync::Arc;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
+use super::ids::PointId;
 use crate::color::Rgba;
 
 /// Most boundary edges (so colour arcs) one point may have. Paintings come nowhere near it (the
@@ -37,10 +38,10 @@ pub const MAX_ARCS: usize = 256;
 /// copied, when cloned: a snapshot's map, the delta recorded for it and a loaded file's delta
 /// hold the same list.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ColorArcs(pub Arc<[(Option<u32>, Rgba)]>);
+pub struct ColorArcs(pub Arc<[(Option<PointId>, Rgba)]>);
 
 impl ColorArcs {
-    pub fn new(arcs: Vec<(Option<u32>, Rgba)>) -> ColorArcs {
+    pub fn new(arcs: Vec<(Option<PointId>, Rgba)>) -> ColorArcs {
         ColorArcs(arcs.into())
     }
 
@@ -51,7 +52,7 @@ impl ColorArcs {
 
     /// The colour of the sector keyed `key`. A missing key cannot happen in a checked canvas;
     /// it resolves to transparent rather than panicking.
-    pub fn color(&self, key: Option<u32>) -> Rgba {
+    pub fn color(&self, key: Option<PointId>) -> Rgba {
         self.0
             .iter()
             .find(|(k, _)| *k == key)
@@ -72,7 +73,7 @@ impl ColorArcs {
     }
 
     /// The keys, i.e. the neighbours across this point's boundary edges.
-    pub fn keys(&self) -> impl Iterator<Item = Option<u32>> + '_ {
+    pub fn keys(&self) -> impl Iterator<Item = Option<PointId>> + '_ {
         self.0.iter().map(|(k, _)| *k)
     }
 
@@ -97,8 +98,8 @@ impl ColorArcs {
 pub(crate) fn arc_key_of_corner(
     p: DVec2,
     next: DVec2,
-    boundaries: impl Iterator<Item = (u32, DVec2)>,
-) -> Option<u32> {
+    boundaries: impl Iterator<Item = (PointId, DVec2)>,
+) -> Option<PointId> {
     let orient = |a: DVec2, b: DVec2, c: DVec2| {
         let k = |q: DVec2| robust::Coord { x: q.x, y: q.y };
         robust::orient2d(k(a), k(b), k(c))
@@ -117,7 +118,7 @@ pub(crate) fn arc_key_of_corner(
             2
         }
     };
-    let mut best: Option<(u8, DVec2, u32)> = None;
+    let mut best: Option<(u8, DVec2, PointId)> = None;
     for (b, q) in boundaries {
         let c = class(q);
         let better = match best {
@@ -148,7 +149,7 @@ pub(crate) fn arc_key_of_corner(
 /// coordinate comparisons. A handful are compared pairwise; more (a point that a crafted file
 /// gives thousands of boundary edges) are sorted by angle first, so that the test costs
 /// O(n log n) and not O(n^2).
-pub(crate) fn same_direction(p: DVec2, around: &[(u32, DVec2)]) -> Option<(u32, u32)> {
+pub(crate) fn same_direction(p: DVec2, around: &[(PointId, DVec2)]) -> Option<(PointId, PointId)> {
     let orient = |a: DVec2, b: DVec2| super::triangulation::orientation([p, a, b]);
     let same = |a: DVec2, b: DVec2| orient(a, b) == 0.0 && (a - p).dot(b - p) > 0.0;
     if around.len() <= 8 {
@@ -193,8 +194,17 @@ mod tests {
         arc_key_of_corner(
             DVec2::new(p.0, p.1),
             DVec2::new(next.0, next.1),
-            around.iter().map(|&(b, q)| (b, DVec2::new(q.0, q.1))),
+            around
+                .iter()
+                .map(|&(b, q)| (PointId(b), DVec2::new(q.0, q.1))),
         )
+        .map(|k| k.0)
+    }
+
+    /// `same_direction` on neighbours given by bare ids.
+    fn same(p: DVec2, around: &[(u32, DVec2)]) -> Option<(u32, u32)> {
+        let around: Vec<_> = around.iter().map(|&(b, q)| (PointId(b), q)).collect();
+        same_direction(p, &around).map(|(a, b)| (a.0, b.0))
     }
 
     #[test]
@@ -220,7 +230,7 @@ mod tests {
             ColorArcs::new(
                 cs.iter()
                     .enumerate()
-                    .map(|(i, &c)| (Some(i as u32), c))
+                    .map(|(i, &c)| (Some(PointId(i as u32)), c))
                     .collect(),
             )
         };
@@ -263,12 +273,12 @@ mod tests {
         // Axis directions exactly, where the half-turns meet.
         around.extend([(100, p + DVec2::X * 7.0), (101, p - DVec2::X * 0.5)]);
         around.retain(|&(i, _)| i != 0 && i != 32);
-        assert_eq!(same_direction(p, &around), None);
+        assert_eq!(same(p, &around), None);
         for (extra, twin) in [(200, 100), (201, 101), (202, 5)] {
             let q = around.iter().find(|a| a.0 == twin).unwrap().1;
             let mut with = around.clone();
             with.push((extra, p + (q - p) * 2.0));
-            let found = same_direction(p, &with).map(|(a, b)| (a.min(b), a.max(b)));
+            let found = same(p, &with).map(|(a, b)| (a.min(b), a.max(b)));
             if twin == 5 {
                 // Not exactly on the ray in floating point: whatever is found must be exact.
                 if let Some((a, b)) = found {
@@ -293,6 +303,6 @@ mod tests {
         // A neighbour at the point itself is no direction, and sorts consistently.
         let mut with = around.clone();
         with.extend([(300, p), (301, p)]);
-        assert_eq!(same_direction(p, &with), None);
+        assert_eq!(same(p, &with), None);
     }
 }

@@ -26,6 +26,7 @@ use std::collections::{BTreeSet, HashMap};
 use glam::DVec2;
 
 use super::arcs::{MAX_ARCS, arc_key_of_corner, same_direction};
+use super::ids::{PointId, TriId};
 use super::mesh::{SPATIAL_STRIDE, indexed, morton};
 use super::triangulation::orientation;
 use super::{Canvas, ColorArcs, Edge};
@@ -36,7 +37,7 @@ pub enum CheckError {
     #[error("{points} points but {arcs} colour arc lists")]
     ArcCount { points: usize, arcs: usize },
     #[error("point {0} has a non-finite or out-of-canvas position")]
-    BadPoint(u32),
+    BadPoint(PointId),
     #[error("boundary edge {0:?} is not a pair of distinct existing points")]
     BadEdge(Edge),
     #[error("the triangulation has {tri} points, the model {model}")]
@@ -51,24 +52,28 @@ pub enum CheckError {
         "point {point}: colour arcs keyed {keys:?} do not match its boundary edges to {boundaries:?}"
     )]
     ArcKeys {
-        point: u32,
-        keys: Vec<Option<u32>>,
-        boundaries: Vec<u32>,
+        point: PointId,
+        keys: Vec<Option<PointId>>,
+        boundaries: Vec<PointId>,
     },
     #[error("point {point}: boundary edges to {a} and {b} leave in the same direction (empty arc)")]
-    EmptyArc { point: u32, a: u32, b: u32 },
+    EmptyArc {
+        point: PointId,
+        a: PointId,
+        b: PointId,
+    },
     #[error("point {0} has an invalid colour")]
-    BadColor(u32),
+    BadColor(PointId),
     #[error("point {0} has more boundary edges than a point may have ({MAX_ARCS})")]
-    TooManyArcs(u32),
+    TooManyArcs(PointId),
     #[error("boundary edge {0:?} is not an edge of the triangulation")]
     EdgeNotConstrained(Edge),
     #[error("triangle {0}'s adjacency entries are inconsistent")]
-    Adjacency(u64),
+    Adjacency(TriId),
     #[error("point {0} is not a corner of any triangle")]
-    UnusedPoint(u32),
+    UnusedPoint(PointId),
     #[error("triangle {0:?} has zero or negative area")]
-    DegenerateTriangle([u32; 3]),
+    DegenerateTriangle([PointId; 3]),
     #[error("edge {0:?} is used by more than two triangles or twice in one direction (overlap)")]
     Overlap(Edge),
     #[error("edge {0:?} has a triangle on one side only but is not on the canvas border (gap)")]
@@ -77,8 +82,8 @@ pub enum CheckError {
     Area { sum: f64, expected: f64 },
     #[error("triangle {tri:?}: corner {point} is cached as {cached:?} but its arc has {arc:?}")]
     CornerColor {
-        tri: [u32; 3],
-        point: u32,
+        tri: [PointId; 3],
+        point: PointId,
         cached: Rgba,
         arc: Rgba,
     },
@@ -117,18 +122,18 @@ pub(crate) fn check_parts(
     }
     for (i, p) in points.iter().enumerate() {
         if p.is_some_and(|p| !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any()) {
-            return Err(CheckError::BadPoint(i as u32));
+            return Err(CheckError::BadPoint(PointId(i as u32)));
         }
     }
-    let exists = |v: u32| points.get(v as usize).is_some_and(Option::is_some);
-    let mut incident: Vec<Vec<u32>> = vec![Vec::new(); points.len()];
+    let exists = |v: PointId| points.get(v.0 as usize).is_some_and(Option::is_some);
+    let mut incident: Vec<Vec<PointId>> = vec![Vec::new(); points.len()];
     let mut seen = BTreeSet::new();
     for &e in edges {
         if e.0 >= e.1 || !exists(e.0) || !exists(e.1) || !seen.insert(e) {
             return Err(CheckError::BadEdge(e));
         }
-        incident[e.0 as usize].push(e.1);
-        incident[e.1 as usize].push(e.0);
+        incident[e.0.0 as usize].push(e.1);
+        incident[e.1.0 as usize].push(e.0);
     }
     let (mut around, mut keys) = (Vec::new(), Vec::new());
     for (i, a) in arcs.iter().enumerate() {
@@ -140,9 +145,9 @@ pub(crate) fn check_parts(
         around.extend(
             incident[i]
                 .iter()
-                .filter_map(|&b| Some((b, points[b as usize]?))),
+                .filter_map(|&b| Some((b, points[b.0 as usize]?))),
         );
-        check_point_arcs(i as u32, p, &around, a, &mut keys)?;
+        check_point_arcs(PointId(i as u32), p, &around, a, &mut keys)?;
     }
     Ok(())
 }
@@ -151,8 +156,8 @@ pub(crate) fn check_parts(
 /// unkeyed arc when there are none. `keys` is scratch space.
 pub(crate) fn keyed_by(
     arcs: &ColorArcs,
-    boundaries: impl ExactSizeIterator<Item = u32>,
-    keys: &mut Vec<Option<u32>>,
+    boundaries: impl ExactSizeIterator<Item = PointId>,
+    keys: &mut Vec<Option<PointId>>,
 ) -> bool {
     keys.clear();
     keys.extend(arcs.keys());
@@ -168,11 +173,11 @@ pub(crate) fn keyed_by(
 /// unkeyed arc when there are none), every colour valid, no two neighbours in one direction.
 /// `keys` is scratch space, so that a caller checking every point allocates nothing per point.
 pub(crate) fn check_point_arcs(
-    point: u32,
+    point: PointId,
     at: DVec2,
-    around: &[(u32, DVec2)],
+    around: &[(PointId, DVec2)],
     arcs: &ColorArcs,
-    keys: &mut Vec<Option<u32>>,
+    keys: &mut Vec<Option<PointId>>,
 ) -> Result<(), CheckError> {
     if around.len() > MAX_ARCS || arcs.len() > MAX_ARCS {
         return Err(CheckError::TooManyArcs(point));
@@ -197,9 +202,9 @@ pub(crate) fn check_point_arcs(
 /// Every invariant of a canvas and its cached triangulation (see the module docs).
 pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     // Ids are below the next one, in both maps; by id, with gaps where points were removed.
-    let n = canvas.next_point as usize;
-    if canvas.points.last_key().is_some_and(|k| k as usize >= n)
-        || canvas.arcs.last_key().is_some_and(|k| k as usize >= n)
+    let n = canvas.next_point.0 as usize;
+    if canvas.points.last_key().is_some_and(|k| k.0 as usize >= n)
+        || canvas.arcs.last_key().is_some_and(|k| k.0 as usize >= n)
     {
         return Err(CheckError::ArcCount {
             points: canvas.points.len(),
@@ -208,11 +213,11 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     }
     let mut by_id: Vec<Option<DVec2>> = vec![None; n];
     for (id, &p) in canvas.points.iter() {
-        by_id[id as usize] = Some(p);
+        by_id[id.0 as usize] = Some(p);
     }
     let mut arcs: Vec<Option<ColorArcs>> = vec![None; n];
     for (id, a) in canvas.arcs.iter() {
-        arcs[id as usize] = Some(a.clone());
+        arcs[id.0 as usize] = Some(a.clone());
     }
     let edges: Vec<Edge> = canvas.edges.iter().collect();
     check_parts(canvas.size, canvas.background, &by_id, &edges, &arcs)?;
@@ -223,10 +228,10 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     // The cached triangulation: adjacency agrees with the triangles, every point is used.
     let mesh = &canvas.mesh;
     let mut used = vec![false; points.len()];
-    let mut left_of: HashMap<(u32, u32), u64> = HashMap::with_capacity(3 * mesh.tris.len());
+    let mut left_of: HashMap<Edge, TriId> = HashMap::with_capacity(3 * mesh.tris.len());
     for (id, t) in mesh.tris.iter() {
         for k in 0..3 {
-            let v = t.v[k] as usize;
+            let v = t.corners[k].0 as usize;
             if by_id.get(v).is_none_or(Option::is_none) {
                 return Err(CheckError::TriangulationPoints {
                     tri: v + 1,
@@ -250,10 +255,10 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
         }
     }
     if let Some(v) = (0..n).find(|&v| by_id[v].is_some() && !used[v]) {
-        return Err(CheckError::UnusedPoint(v as u32));
+        return Err(CheckError::UnusedPoint(PointId(v as u32)));
     }
     for (v, t) in mesh.vertex_tri.iter() {
-        if !mesh.tris.get(t).is_some_and(|t| t.v.contains(&v)) {
+        if !mesh.tris.get(t).is_some_and(|t| t.corners.contains(&v)) {
             return Err(CheckError::UnusedPoint(v));
         }
     }
@@ -261,13 +266,13 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     let due = canvas
         .points
         .keys()
-        .filter(|&id| id.is_multiple_of(SPATIAL_STRIDE))
+        .filter(|&id| id.0.is_multiple_of(SPATIAL_STRIDE))
         .count();
     if mesh.spatial.len() != due
         || mesh.spatial.keys().any(|&(key, id)| {
             !indexed(id)
                 || by_id
-                    .get(id as usize)
+                    .get(id.0 as usize)
                     .copied()
                     .flatten()
                     .is_none_or(|p| morton(p, canvas.size) != key)
@@ -284,7 +289,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     let mut uses: HashMap<Edge, (u8, u8)> = HashMap::new();
     let mut area = 0.0;
     for (ids, _) in tri.indexed_triangles() {
-        let p = ids.map(|i| points[i as usize]);
+        let p = ids.map(|i| points[i.0 as usize]);
         let a2 = (p[1] - p[0]).perp_dot(p[2] - p[0]);
         if a2.is_nan() || orientation(p) <= 0.0 {
             return Err(CheckError::DegenerateTriangle(ids));
@@ -302,7 +307,7 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
             return Err(CheckError::Overlap(e));
         }
         if fwd + back == 1 {
-            let (a, b) = (points[e.0 as usize], points[e.1 as usize]);
+            let (a, b) = (points[e.0.0 as usize], points[e.1.0 as usize]);
             let on_border = (a.x == 0.0 && b.x == 0.0)
                 || (a.x == w && b.x == w)
                 || (a.y == 0.0 && b.y == 0.0)
@@ -324,23 +329,23 @@ pub fn check(canvas: &Canvas) -> Result<(), CheckError> {
     }
 
     // 5. Corners resolve to exactly one arc, and the cache agrees.
-    let mut incident: Vec<Vec<u32>> = vec![Vec::new(); points.len()];
+    let mut incident: Vec<Vec<PointId>> = vec![Vec::new(); points.len()];
     for (a, b) in canvas.edges.iter() {
-        incident[a as usize].push(b);
-        incident[b as usize].push(a);
+        incident[a.0 as usize].push(b);
+        incident[b.0 as usize].push(a);
     }
     for (ids, cached) in tri.indexed_triangles() {
-        let p = ids.map(|i| points[i as usize]);
+        let p = ids.map(|i| points[i.0 as usize]);
         for k in 0..3 {
             let v = ids[k];
             let key = arc_key_of_corner(
                 p[k],
                 p[(k + 1) % 3],
-                incident[v as usize]
+                incident[v.0 as usize]
                     .iter()
-                    .map(|&b| (b, points[b as usize])),
+                    .map(|&b| (b, points[b.0 as usize])),
             );
-            let Some(arcs_v) = &arcs[v as usize] else {
+            let Some(arcs_v) = &arcs[v.0 as usize] else {
                 return Err(CheckError::UnusedPoint(v));
             };
             let arc = arcs_v.color(key);

@@ -52,6 +52,7 @@ use super::check::keyed_by;
 use super::dense;
 use super::edge_set::{self, EdgeSet};
 use super::hashing::{FastMap, FastSet};
+use super::ids::{PointId, TriId};
 use super::mesh::{
     EdgesOf, Mesh, Rings, TRI_ID_LIMIT, Tri, indexed, link_among, link_replacement, morton,
 };
@@ -64,28 +65,28 @@ use crate::color::Rgba;
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SnapshotDelta {
     /// New points (points never move), ids from the parent's next point id on, consecutive.
-    pub points_added: Vec<(u32, DVec2)>,
+    pub points_added: Vec<(PointId, DVec2)>,
     /// Points removed (an opaque stroke covered them), with their arcs and entry triangles;
     /// their boundary edges are among `edges_removed` and their triangles among
     /// `tris_removed`.
-    pub points_removed: Vec<u32>,
+    pub points_removed: Vec<PointId>,
     pub edges_removed: Vec<Edge>,
     pub edges_added: Vec<Edge>,
     /// The complete new arc list of every point whose arcs changed, new points included.
-    pub arcs_changed: Vec<(u32, ColorArcs)>,
-    pub tris_removed: Vec<u64>,
+    pub arcs_changed: Vec<(PointId, ColorArcs)>,
+    pub tris_removed: Vec<TriId>,
     /// Added triangles: id and corner point ids, counter-clockwise. Positions and corner colours
     /// follow from the points and arcs.
-    pub tris_added: Vec<(u64, [u32; 3])>,
+    pub tris_added: Vec<(TriId, [PointId; 3])>,
     /// New entry triangles (point id -> one triangle incident to it), for the points whose
     /// entry changed, so that the rebuilt mesh is the painted one exactly.
-    pub vertex_tri: Vec<(u32, u64)>,
+    pub vertex_tri: Vec<(PointId, TriId)>,
     /// The child's next triangle id.
-    pub next_tri: u64,
+    pub next_tri: TriId,
     /// The child's next point id: the parent's plus the points added for a delta (`None`
     /// there means just that: format version 2 does not store it), above every point's id for
     /// a snapshot stored whole (`None`: one above the last point's).
-    pub next_point: Option<u32>,
+    pub next_point: Option<PointId>,
 }
 
 impl SnapshotDelta {
@@ -113,25 +114,29 @@ impl SnapshotDelta {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub(crate) struct DeltaIds {
     /// The new points are `points.0..points.1`.
-    points: (u32, u32),
-    points_removed: Vec<u32>,
+    points: (PointId, PointId),
+    points_removed: Vec<PointId>,
     edges_removed: Vec<Edge>,
     edges_added: Vec<Edge>,
-    arcs_changed: Vec<u32>,
-    tris_removed: Vec<u64>,
-    tris_added: Vec<u64>,
-    vertex_tri: Vec<u32>,
-    next_tri: u64,
-    next_point: Option<u32>,
+    arcs_changed: Vec<PointId>,
+    tris_removed: Vec<TriId>,
+    tris_added: Vec<TriId>,
+    vertex_tri: Vec<PointId>,
+    next_tri: TriId,
+    next_point: Option<PointId>,
 }
 
 impl DeltaIds {
     /// `None` if `d` lists new points out of order (not a delta compositing records).
     pub(crate) fn of(d: &SnapshotDelta) -> Option<DeltaIds> {
-        let n0 = d.points_added.first().map_or(0, |p| p.0);
-        let consecutive = d.points_added.iter().zip(n0..).all(|(p, id)| p.0 == id);
+        let n0 = d.points_added.first().map_or(PointId(0), |p| p.0);
+        let consecutive = d
+            .points_added
+            .iter()
+            .zip(n0.0..)
+            .all(|(p, id)| p.0 == PointId(id));
         consecutive.then(|| DeltaIds {
-            points: (n0, n0 + d.points_added.len() as u32),
+            points: (n0, PointId(n0.0 + d.points_added.len() as u32)),
             points_removed: d.points_removed.clone(),
             edges_removed: d.edges_removed.clone(),
             edges_added: d.edges_added.clone(),
@@ -152,7 +157,7 @@ impl DeltaIds {
         let (mut points, mut arcs) = (child.points.cursor(), child.arcs.cursor());
         let (mut tris, mut entries) = (child.mesh.tris.cursor(), child.mesh.vertex_tri.cursor());
         Some(SnapshotDelta {
-            points_added: (n0..n)
+            points_added: PointId::range(n0, n)
                 .map(|id| Some((id, *points.get(&id)?)))
                 .collect::<Option<_>>()?,
             points_removed: self.points_removed.clone(),
@@ -167,7 +172,7 @@ impl DeltaIds {
             tris_added: self
                 .tris_added
                 .iter()
-                .map(|&id| Some((id, tris.get(&id)?.v)))
+                .map(|&id| Some((id, tris.get(&id)?.corners)))
                 .collect::<Option<_>>()?,
             vertex_tri: self
                 .vertex_tri
@@ -186,9 +191,9 @@ pub enum DeltaError {
     #[error("the canvas size or background differs")]
     Canvas,
     #[error("point {0} moved, or was added below the parent's next point id")]
-    PointChanged(u32),
+    PointChanged(PointId),
     #[error("point {0} lost its entry triangle")]
-    EntryRemoved(u32),
+    EntryRemoved(PointId),
 }
 
 /// Shorthand for a delta that does not fit its parent.
@@ -235,7 +240,7 @@ impl Canvas {
                 }
             }
         }
-        let removed = |id: u32| d.points_removed.binary_search(&id).is_ok();
+        let removed = |id: PointId| d.points_removed.binary_search(&id).is_ok();
         for item in parent.edges.diff(&self.edges) {
             match item {
                 edge_set::DiffItem::Add(e) => d.edges_added.push(e),
@@ -261,13 +266,14 @@ impl Canvas {
             .mesh
             .tris
             .diff_each(&self.mesh.tris, |item| match item {
-                dense::DiffItem::Add(id, t) => d.tris_added.push((id, t.v)),
+                dense::DiffItem::Add(id, t) => d.tris_added.push((id, t.corners)),
                 // Only its neighbours changed (one across the region's ring was replaced): they
                 // follow from the other triangles.
-                dense::DiffItem::Update { old, new, .. } if old.v == new.v && old.c == new.c => {}
+                dense::DiffItem::Update { old, new, .. }
+                    if old.corners == new.corners && old.colours == new.colours => {}
                 dense::DiffItem::Update { key, new, .. } => {
                     d.tris_removed.push(key);
-                    d.tris_added.push((key, new.v));
+                    d.tris_added.push((key, new.corners));
                 }
                 dense::DiffItem::Remove(id, _) => d.tris_removed.push(id),
             });
@@ -300,7 +306,7 @@ impl Canvas {
             points: Dense::new(),
             edges: EdgeSet::new(),
             arcs: Dense::new(),
-            next_point: 0,
+            next_point: PointId(0),
             mesh: Mesh::default(),
         }
     }
@@ -422,7 +428,7 @@ impl Canvas {
         // by at most their number. Held here, a file's triangle ids span no more than the
         // triangles it adds: a crafted delta cannot spread a few triangles over the whole id
         // range, each in a trie leaf of its own (kilobytes of memory per triangle of the file).
-        if d.next_tri - self.mesh.next_tri > d.tris_added.len() as u64 {
+        if d.next_tri.0 - self.mesh.next_tri.0 > d.tris_added.len() as u64 {
             return Err(bad(format!(
                 "next triangle id {} is more than the {} added triangles beyond the parent's {}",
                 d.next_tri,
@@ -431,7 +437,7 @@ impl Canvas {
             )));
         }
         // The removed triangles as the parent has them (with their neighbours).
-        let mut removed: FastMap<u64, Tri> = FastMap::default();
+        let mut removed: FastMap<TriId, Tri> = FastMap::default();
         removed.reserve(d.tris_removed.len());
         let mut parent_tris = self.mesh.tris.cursor();
         for &id in &d.tris_removed {
@@ -456,7 +462,7 @@ impl Canvas {
             }
             mesh.remove_point(v, p, size);
         }
-        let is_removed = |v: u32| d.points_removed.binary_search(&v).is_ok();
+        let is_removed = |v: PointId| d.points_removed.binary_search(&v).is_ok();
         for &(id, _) in &added {
             // Ids from the parent's next one on are fresh; an older one must have been removed.
             if id < self.mesh.next_tri
@@ -479,10 +485,10 @@ impl Canvas {
         let fresh_from = d
             .tris_added
             .partition_point(|&(i, _)| i < self.mesh.next_tri);
-        let added_at = |id: u64| {
-            let at = id
-                .checked_sub(self.mesh.next_tri)
-                .and_then(|off| fresh_from.checked_add(usize::try_from(off).ok()?));
+        let added_at = |id: TriId| {
+            let at =
+                id.0.checked_sub(self.mesh.next_tri.0)
+                    .and_then(|off| fresh_from.checked_add(usize::try_from(off).ok()?));
             match at {
                 Some(at) if d.tris_added.get(at).is_some_and(|e| e.0 == id) => Some(at),
                 _ => d.tris_added.binary_search_by_key(&id, |&(i, _)| i).ok(),
@@ -496,12 +502,12 @@ impl Canvas {
         );
         mesh.tris
             .write_sorted(added.into_iter().map(|(id, t)| (id, Some(t))));
-        let mut outer: Vec<(u64, Tri)> = outer.into_iter().collect();
+        let mut outer: Vec<(TriId, Tri)> = outer.into_iter().collect();
         outer.sort_unstable_by_key(|w| w.0);
         mesh.tris
             .write_sorted(outer.into_iter().map(|(id, t)| (id, Some(t))));
         mesh.next_tri = d.next_tri;
-        let added_corners = |id: u64| added_at(id).map(|i| d.tris_added[i].1);
+        let added_corners = |id: TriId| added_at(id).map(|i| d.tris_added[i].1);
 
         // The added triangles tile exactly the region of the removed ones: same boundary.
         if !rings.match_up(&mut |v| look.pos(v), size) {
@@ -513,7 +519,7 @@ impl Canvas {
 
         // Boundary edges whose triangles changed, or that are new, are still triangle edges.
         let is_boundary =
-            |a: u32, b: u32| look.arcs(a).is_some_and(|x| x.keys().any(|k| k == Some(b)));
+            |a: PointId, b: PointId| look.arcs(a).is_some_and(|x| x.keys().any(|k| k == Some(b)));
         // A removed triangle's edge: the parent's triangle across it is the only other one that
         // had it, kept unless it is removed too. (Here and below the cheapest tests come first:
         // the arcs lookup is the dear one.)
@@ -535,15 +541,15 @@ impl Canvas {
 
         // Entry triangles: every point whose entry may have gone (or is new) has a live one.
         strictly_increasing(
-            d.vertex_tri.iter().map(|&(v, _)| u64::from(v)),
+            d.vertex_tri.iter().map(|&(v, _)| u64::from(v.0)),
             "entry triangles",
         )?;
         // Is `t` a live triangle of the child with corner `v`? `new`: a delta's entry, which
         // (unlike the parent's) may name an untouched triangle that lacks the point.
-        let live = |v: u32, t: u64, new: bool| match added_corners(t) {
+        let live = |v: PointId, t: TriId, new: bool| match added_corners(t) {
             Some(corners) => corners.contains(&v),
             None if removed.contains_key(&t) => false,
-            None => !new || mesh.tris.get(&t).is_some_and(|x| x.v.contains(&v)),
+            None => !new || mesh.tris.get(&t).is_some_and(|x| x.corners.contains(&v)),
         };
         for &(v, t) in &d.vertex_tri {
             if v >= n || !live(v, t, true) {
@@ -552,13 +558,14 @@ impl Canvas {
         }
         // Every new point has an entry (the list is sorted, so they are its last ones).
         let new_entries = d.vertex_tri.len() - d.vertex_tri.partition_point(|e| e.0 < n0);
-        if new_entries != (n - n0) as usize {
-            let missing = (n0..n).find(|v| d.vertex_tri.binary_search_by_key(v, |e| e.0).is_err());
+        if Some(new_entries) != n.since(n0) {
+            let missing = PointId::range(n0, n)
+                .find(|v| d.vertex_tri.binary_search_by_key(v, |e| e.0).is_err());
             return Err(CheckError::UnusedPoint(missing.unwrap_or(n0)));
         }
         // The corners of the removed triangles (also for the recolouring check below): where
         // the delta gives no new entry, the parent's must still be live.
-        let in_region: FastSet<u32> = removed.values().flat_map(|t| t.v).collect();
+        let in_region: FastSet<PointId> = removed.values().flat_map(|t| t.corners).collect();
         for &v in &in_region {
             if is_removed(v) || d.vertex_tri.binary_search_by_key(&v, |e| e.0).is_ok() {
                 continue;
@@ -579,7 +586,7 @@ impl Canvas {
         // Recoloured old points: the corners of their untouched triangles must follow. A point
         // that is a corner of a removed triangle but on no edge of the removed region's boundary
         // had all its triangles replaced, so only the others need a walk.
-        let ring: FastSet<u32> = before.iter().flat_map(|&(a, b)| [a, b]).collect();
+        let ring: FastSet<PointId> = before.iter().flat_map(|&(a, b)| [a, b]).collect();
         let mut star = Vec::new();
         for (g, _) in d.arcs_changed.iter().filter(|(g, _)| *g < n0) {
             if in_region.contains(g) && !ring.contains(g) {
@@ -587,20 +594,20 @@ impl Canvas {
             }
             star.clear();
             mesh.star(*g, &mut star)
-                .ok_or_else(|| CheckError::Adjacency(u64::MAX))?;
+                .ok_or_else(|| CheckError::Adjacency(TriId(u64::MAX)))?;
             for t in star.iter().filter(|&&t| added_at(t).is_none()) {
                 let tri = mesh.tris.get(t).ok_or_else(|| CheckError::Adjacency(*t))?;
                 let k = tri
-                    .v
+                    .corners
                     .iter()
                     .position(|x| x == g)
                     .ok_or_else(|| CheckError::Adjacency(*t))?;
-                let arc = look.corner(&tri.v, &tri.p, k)?;
-                if arc != tri.c[k] {
+                let arc = look.corner(&tri.corners, &tri.positions, k)?;
+                if arc != tri.colours[k] {
                     return Err(CheckError::CornerColor {
-                        tri: tri.v,
+                        tri: tri.corners,
                         point: *g,
-                        cached: tri.c[k],
+                        cached: tri.colours[k],
                         arc,
                     });
                 }
@@ -624,10 +631,10 @@ impl Canvas {
 #[derive(Clone)]
 pub(crate) struct Model {
     pub size: DVec2,
-    pub points: Dense<u32, DVec2>,
+    pub points: Dense<PointId, DVec2>,
     pub edges: EdgeSet,
-    pub arcs: Dense<u32, ColorArcs>,
-    pub next_point: u32,
+    pub arcs: Dense<PointId, ColorArcs>,
+    pub next_point: PointId,
 }
 
 /// The first part of applying a delta, which needs only the parent's [`Model`]: the child's
@@ -636,16 +643,16 @@ pub(crate) struct Model {
 /// file, ahead of the thread that builds the snapshots.
 pub(crate) struct Prepared {
     parent: Model,
-    n0: u32,
-    n: u32,
+    n0: PointId,
+    n: PointId,
     /// The child's points, boundary edges and arcs.
     child: Model,
     /// The new indexed points' spatial keys, sorted.
-    keys: Vec<(u128, u32)>,
+    keys: Vec<(u128, PointId)>,
     /// The removed points, increasing, with their positions.
-    removed_at: Vec<(u32, DVec2)>,
+    removed_at: Vec<(PointId, DVec2)>,
     /// With positions and corner colours, linked among themselves (not yet across the ring).
-    added: Vec<(u64, Tri)>,
+    added: Vec<(TriId, Tri)>,
     /// Their edges.
     new_edges: EdgesOf,
 }
@@ -663,16 +670,16 @@ impl Prepared {
 
         // Points.
         let n0 = parent.next_point;
-        if u64::from(n0) + d.points_added.len() as u64 > u64::from(u32::MAX) {
+        if u64::from(n0.0) + d.points_added.len() as u64 > u64::from(u32::MAX) {
             return Err(bad("too many points".into()));
         }
         let mut points = parent.points.clone();
         let mut spatial_keys = Vec::with_capacity(d.points_added.len());
         for (i, &(id, p)) in d.points_added.iter().enumerate() {
-            if id != n0 + i as u32 {
+            if id.0 != n0.0 + i as u32 {
                 return Err(bad(format!(
                     "added point {id} should have id {}",
-                    n0 + i as u32
+                    n0.0 + i as u32
                 )));
             }
             if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
@@ -685,7 +692,7 @@ impl Prepared {
         // Each list in one pass (ids increasing, checked here and below).
         points.write_sorted(d.points_added.iter().map(|&(id, p)| (id, Some(p))));
         spatial_keys.sort_unstable();
-        let n = n0 + d.points_added.len() as u32;
+        let n = PointId(n0.0 + d.points_added.len() as u32);
         if let Some(next) = d.next_point.filter(|&next| next != n) {
             return Err(bad(format!(
                 "next point id {next} is not {n}, the parent's {n0} plus the points added"
@@ -694,10 +701,10 @@ impl Prepared {
         // Removed points: the parent's, with every boundary edge they had (checked below, with
         // the edges).
         strictly_increasing(
-            d.points_removed.iter().map(|&v| u64::from(v)),
+            d.points_removed.iter().map(|&v| u64::from(v.0)),
             "removed points",
         )?;
-        let is_removed = |v: u32| d.points_removed.binary_search(&v).is_ok();
+        let is_removed = |v: PointId| d.points_removed.binary_search(&v).is_ok();
         let mut removed_at = Vec::with_capacity(d.points_removed.len());
         for &v in &d.points_removed {
             let p = parent
@@ -716,13 +723,13 @@ impl Prepared {
         strictly_increasing(
             d.edges_removed
                 .iter()
-                .map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)),
+                .map(|&(a, b)| (u64::from(a.0) << 32) | u64::from(b.0)),
             "removed edges",
         )?;
         strictly_increasing(
             d.edges_added
                 .iter()
-                .map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)),
+                .map(|&(a, b)| (u64::from(a.0) << 32) | u64::from(b.0)),
             "added edges",
         )?;
         for (list, added) in [(&d.edges_removed, false), (&d.edges_added, true)] {
@@ -775,7 +782,7 @@ impl Prepared {
 
         // Colour arcs.
         strictly_increasing(
-            d.arcs_changed.iter().map(|(id, _)| u64::from(*id)),
+            d.arcs_changed.iter().map(|(id, _)| u64::from(id.0)),
             "changed arcs",
         )?;
         let mut arcs = parent.arcs.clone();
@@ -811,7 +818,8 @@ impl Prepared {
         );
         // Reused for every point: most have one or two keys, and a fresh set each cost more
         // than the comparison.
-        let (mut expected, mut keys): (Vec<u32>, Vec<Option<u32>>) = (Vec::new(), Vec::new());
+        let (mut expected, mut keys): (Vec<PointId>, Vec<Option<PointId>>) =
+            (Vec::new(), Vec::new());
         // Both sorted by point: `at` walks `change` alongside.
         let mut at = 0;
         for &g in &changed {
@@ -860,9 +868,9 @@ impl Prepared {
                 d.next_tri
             )));
         }
-        strictly_increasing(d.tris_removed.iter().copied(), "removed triangles")?;
-        strictly_increasing(d.tris_added.iter().map(|&(id, _)| id), "added triangles")?;
-        let mut added: Vec<(u64, Tri)> = Vec::with_capacity(d.tris_added.len());
+        strictly_increasing(d.tris_removed.iter().map(|id| id.0), "removed triangles")?;
+        strictly_increasing(d.tris_added.iter().map(|&(id, _)| id.0), "added triangles")?;
+        let mut added: Vec<(TriId, Tri)> = Vec::with_capacity(d.tris_added.len());
         for &(id, v) in &d.tris_added {
             if id >= d.next_tri {
                 return Err(bad(format!(
@@ -875,8 +883,8 @@ impl Prepared {
                 p[k] = look
                     .pos(v[k])
                     .ok_or_else(|| CheckError::TriangulationPoints {
-                        tri: v[k] as usize + 1,
-                        model: n as usize,
+                        tri: v[k].index() + 1,
+                        model: n.index(),
                     })?;
             }
             if p.iter().any(|q| !q.is_finite()) || orientation(p) <= 0.0 {
@@ -917,16 +925,16 @@ impl Prepared {
 struct EndChange(u128);
 
 impl EndChange {
-    fn new(point: u32, neighbour: u32, added: bool) -> EndChange {
-        EndChange((u128::from(point) << 64) | (u128::from(neighbour) << 1) | u128::from(added))
+    fn new(point: PointId, neighbour: PointId, added: bool) -> EndChange {
+        EndChange((u128::from(point.0) << 64) | (u128::from(neighbour.0) << 1) | u128::from(added))
     }
 
-    fn point(self) -> u32 {
-        (self.0 >> 64) as u32
+    fn point(self) -> PointId {
+        PointId((self.0 >> 64) as u32)
     }
 
-    fn neighbour(self) -> u32 {
-        (self.0 >> 1) as u32
+    fn neighbour(self) -> PointId {
+        PointId((self.0 >> 1) as u32)
     }
 
     fn added(self) -> bool {
@@ -935,9 +943,9 @@ impl EndChange {
 }
 
 /// The ids of two non-decreasing lists, in order, each once.
-fn merged(a: impl Iterator<Item = u32>, b: impl Iterator<Item = u32>) -> Vec<u32> {
+fn merged(a: impl Iterator<Item = PointId>, b: impl Iterator<Item = PointId>) -> Vec<PointId> {
     let (mut a, mut b) = (a.peekable(), b.peekable());
-    let mut out: Vec<u32> = Vec::with_capacity(a.size_hint().0 + b.size_hint().0);
+    let mut out: Vec<PointId> = Vec::with_capacity(a.size_hint().0 + b.size_hint().0);
     loop {
         let next = match (a.peek(), b.peek()) {
             (Some(&x), Some(&y)) if x <= y => a.next(),
@@ -957,7 +965,7 @@ fn merged(a: impl Iterator<Item = u32>, b: impl Iterator<Item = u32>) -> Vec<u32
 impl Canvas {
     /// Whether a triangle of this (parent) canvas that a delta keeps (is not in `removed`) has
     /// the directed edge `e`: found by turning around its first point.
-    fn keeps_edge(&self, removed: &FastMap<u64, Tri>, (a, b): (u32, u32)) -> bool {
+    fn keeps_edge(&self, removed: &FastMap<TriId, Tri>, (a, b): (PointId, PointId)) -> bool {
         let mut star = Vec::new();
         self.mesh.star(a, &mut star).is_some()
             && star.iter().any(|t| {
@@ -986,37 +994,42 @@ struct Vertex<'a> {
 /// of a delta's triangles) are found by their index in the delta's lists, the old points whose
 /// arcs changed in a small hash map.
 struct Lookup<'a> {
-    points: &'a Dense<u32, DVec2>,
-    arcs: &'a Dense<u32, ColorArcs>,
+    points: &'a Dense<PointId, DVec2>,
+    arcs: &'a Dense<PointId, ColorArcs>,
     delta: &'a SnapshotDelta,
-    n0: u32,
+    n0: PointId,
     /// Where the new points' arcs start in `delta.arcs_changed` (they are its last entries).
     new_arcs: usize,
     /// Old points whose arcs changed -> their index in `delta.arcs_changed`.
-    arcs_at: FastMap<u32, usize>,
+    arcs_at: FastMap<PointId, usize>,
     /// Old points' corner data, looked up once each.
-    vertices: FastMap<u32, Vertex<'a>>,
+    vertices: FastMap<PointId, Vertex<'a>>,
     /// New points' corner data, by `id - n0`.
     new_vertices: Vec<Option<Vertex<'a>>>,
     /// New points' one colour ([`ColorArcs::uniform`]) by `id - n0`, once asked (`None`: not
     /// yet): most corners are at new points, each the corner of about six triangles.
     new_uniform: Vec<Option<Option<Rgba>>>,
-    around_list: Vec<(u32, DVec2)>,
+    around_list: Vec<(PointId, DVec2)>,
 }
 
 impl<'a> Lookup<'a> {
     /// `Err` unless the delta's changed arcs end with those of every new point, in order (what
     /// sorted, distinct ids below `n` and a child with `n` arc lists imply).
     fn new(
-        points: &'a Dense<u32, DVec2>,
-        arcs: &'a Dense<u32, ColorArcs>,
+        points: &'a Dense<PointId, DVec2>,
+        arcs: &'a Dense<PointId, ColorArcs>,
         delta: &'a SnapshotDelta,
-        n0: u32,
-        n: u32,
+        n0: PointId,
+        n: PointId,
     ) -> Result<Lookup<'a>, CheckError> {
         let new_arcs = delta.arcs_changed.partition_point(|(id, _)| *id < n0);
         let tail = &delta.arcs_changed[new_arcs..];
-        if tail.len() != (n - n0) as usize || tail.iter().zip(n0..).any(|((id, _), v)| *id != v) {
+        if Some(tail.len()) != n.since(n0)
+            || tail
+                .iter()
+                .zip(PointId::range(n0, n))
+                .any(|((id, _), v)| *id != v)
+        {
             return Err(bad("the new points' arcs are not all listed".into()));
         }
         Ok(Lookup {
@@ -1037,13 +1050,9 @@ impl<'a> Lookup<'a> {
         })
     }
 
-    fn pos(&self, v: u32) -> Option<DVec2> {
-        if v >= self.n0 {
-            return self
-                .delta
-                .points_added
-                .get((v - self.n0) as usize)
-                .map(|&(_, p)| p);
+    fn pos(&self, v: PointId) -> Option<DVec2> {
+        if let Some(i) = v.since(self.n0) {
+            return self.delta.points_added.get(i).map(|&(_, p)| p);
         }
         if self.is_removed(v) {
             return None;
@@ -1052,16 +1061,16 @@ impl<'a> Lookup<'a> {
     }
 
     /// Whether the delta removes old point `v` (its list is short, usually empty).
-    fn is_removed(&self, v: u32) -> bool {
+    fn is_removed(&self, v: PointId) -> bool {
         !self.delta.points_removed.is_empty() && self.delta.points_removed.binary_search(&v).is_ok()
     }
 
-    fn arcs(&self, v: u32) -> Option<&'a ColorArcs> {
-        if v >= self.n0 {
+    fn arcs(&self, v: PointId) -> Option<&'a ColorArcs> {
+        if let Some(i) = v.since(self.n0) {
             return self
                 .delta
                 .arcs_changed
-                .get(self.new_arcs + (v - self.n0) as usize)
+                .get(self.new_arcs + i)
                 .map(|(_, a)| a);
         }
         match self.arcs_at.get(&v) {
@@ -1071,9 +1080,9 @@ impl<'a> Lookup<'a> {
         }
     }
 
-    fn vertex(&mut self, v: u32) -> Result<Vertex<'a>, CheckError> {
-        let cached = match v.checked_sub(self.n0) {
-            Some(i) => self.new_vertices.get(i as usize).copied().flatten(),
+    fn vertex(&mut self, v: PointId) -> Result<Vertex<'a>, CheckError> {
+        let cached = match v.since(self.n0) {
+            Some(i) => self.new_vertices.get(i).copied().flatten(),
             None => self.vertices.get(&v).copied(),
         };
         if let Some(x) = cached {
@@ -1092,8 +1101,8 @@ impl<'a> Lookup<'a> {
             from,
             to: self.around_list.len(),
         };
-        match v.checked_sub(self.n0) {
-            Some(i) => self.new_vertices[i as usize] = Some(x),
+        match v.since(self.n0) {
+            Some(i) => self.new_vertices[i] = Some(x),
             None => {
                 self.vertices.insert(v, x);
             }
@@ -1101,7 +1110,7 @@ impl<'a> Lookup<'a> {
         Ok(x)
     }
 
-    fn around(&self, v: &Vertex<'a>) -> &[(u32, DVec2)] {
+    fn around(&self, v: &Vertex<'a>) -> &[(PointId, DVec2)] {
         &self.around_list[v.from..v.to]
     }
 
@@ -1112,16 +1121,16 @@ impl<'a> Lookup<'a> {
     /// through a `Result`, the calls for a load's 2.5 million corners had cost 42 M
     /// instructions.
     #[inline(always)]
-    fn corner(&mut self, v: &[u32; 3], p: &[DVec2; 3], k: usize) -> Result<Rgba, CheckError> {
+    fn corner(&mut self, v: &[PointId; 3], p: &[DVec2; 3], k: usize) -> Result<Rgba, CheckError> {
         // The arc's choice only matters where the arcs differ in colour.
-        let uniform = match v[k]
-            .checked_sub(self.n0)
-            .and_then(|i| self.new_uniform.get(i as usize))
-        {
+        let new = v[k].since(self.n0);
+        let uniform = match new.and_then(|i| self.new_uniform.get(i)) {
             Some(&Some(known)) => known,
             Some(None) => {
                 let known = self.arcs(v[k]).and_then(ColorArcs::uniform);
-                self.new_uniform[(v[k] - self.n0) as usize] = Some(known);
+                if let Some(i) = new {
+                    self.new_uniform[i] = Some(known);
+                }
                 known
             }
             None => self.arcs(v[k]).and_then(ColorArcs::uniform),
@@ -1224,7 +1233,7 @@ mod tests {
         assert!(b.apply_prepared(&d, Some(copy)).unwrap().identical(&c));
         // On a model that differs (an old corner of an added triangle recoloured): made again
         // against the real parent, not finished with the wrong corner colours.
-        let n0 = b.points.len() as u32;
+        let n0 = PointId(b.points.len() as u32);
         let old = d
             .tris_added
             .iter()
@@ -1243,7 +1252,7 @@ mod tests {
             wrong
                 .added
                 .iter()
-                .any(|(_, t)| t.c.contains(&Rgba([0.0, 1.0, 0.0, 1.0])))
+                .any(|(_, t)| t.colours.contains(&Rgba([0.0, 1.0, 0.0, 1.0])))
         );
         assert!(b.apply_prepared(&d, Some(wrong)).unwrap().identical(&c));
         // The child built on the fast path holds the very trees of the model its children are
@@ -1260,16 +1269,17 @@ mod tests {
     #[test]
     fn end_changes_sort_by_point_then_neighbour_removal_first() {
         let mut c = [
-            EndChange::new(7, 2, true),
-            EndChange::new(u32::MAX, u32::MAX, true),
-            EndChange::new(7, 2, false),
-            EndChange::new(3, 9, true),
-            EndChange::new(7, 1, true),
-        ];
+            (7, 2, true),
+            (u32::MAX, u32::MAX, true),
+            (7, 2, false),
+            (3, 9, true),
+            (7, 1, true),
+        ]
+        .map(|(a, b, added)| EndChange::new(PointId(a), PointId(b), added));
         c.sort_unstable();
         let fields: Vec<_> = c
             .iter()
-            .map(|c| (c.point(), c.neighbour(), c.added()))
+            .map(|c| (c.point().0, c.neighbour().0, c.added()))
             .collect();
         assert_eq!(
             fields,
@@ -1281,11 +1291,15 @@ mod tests {
                 (u32::MAX, u32::MAX, true)
             ]
         );
+        let ids = |l: &[u32]| l.iter().copied().map(PointId).collect::<Vec<_>>();
         assert_eq!(
-            merged([1, 3, 3, 5].into_iter(), [0, 3, 6, 6].into_iter()),
-            [0, 1, 3, 5, 6]
+            merged(
+                ids(&[1, 3, 3, 5]).into_iter(),
+                ids(&[0, 3, 6, 6]).into_iter()
+            ),
+            ids(&[0, 1, 3, 5, 6])
         );
-        assert_eq!(merged([].into_iter(), [4].into_iter()), [4]);
+        assert_eq!(merged([].into_iter(), ids(&[4]).into_iter()), ids(&[4]));
     }
 
     /// A delta's next triangle id moves on by at most the number of triangles it adds (fresh
@@ -1301,12 +1315,12 @@ mod tests {
         );
         let (b, mut d) = a.paint_with_delta(&hard).unwrap();
         let (from, added) = (a.mesh.next_tri, d.tris_added.len() as u64);
-        assert!(d.next_tri > from && d.next_tri - from <= added, "{d:?}");
+        assert!(d.next_tri > from && d.next_tri.0 - from.0 <= added, "{d:?}");
         assert!(a.apply_delta(&d).unwrap().identical(&b));
         // As far as the added triangles go, a larger next id is a valid (other) canvas.
-        d.next_tri = from + added;
-        assert_eq!(a.apply_delta(&d).unwrap().mesh.next_tri, from + added);
-        d.next_tri = from + added + 1;
+        d.next_tri = from.plus(added);
+        assert_eq!(a.apply_delta(&d).unwrap().mesh.next_tri, from.plus(added));
+        d.next_tri = from.plus(added + 1);
         let e = a.apply_delta(&d).unwrap_err().to_string();
         assert!(e.contains("beyond the parent's"), "{e}");
         // A delta that adds nothing keeps the next id.
@@ -1315,7 +1329,7 @@ mod tests {
             ..SnapshotDelta::default()
         };
         assert!(a.apply_delta(&keep).unwrap().identical(&a));
-        keep.next_tri = from + 1;
+        keep.next_tri = from.plus(1);
         let e = a.apply_delta(&keep).unwrap_err().to_string();
         assert!(e.contains("beyond the parent's"), "{e}");
     }
@@ -1339,15 +1353,19 @@ mod tests {
             next_tri: parent.mesh.next_tri,
             ..SnapshotDelta::default()
         };
-        let existing: Vec<Edge> = parent.edges().iter().filter(|e| e.0 == 0).collect();
+        let existing: Vec<Edge> = parent
+            .edges()
+            .iter()
+            .filter(|e| e.0 == PointId(0))
+            .collect();
         d.edges_added = (1..n)
-            .map(|b| (0, b))
+            .map(|b| (PointId(0), PointId(b)))
             .filter(|e| !existing.contains(e))
             .take(MAX_ARCS + 1)
             .collect();
         assert_eq!(
             parent.apply_delta(&d).err(),
-            Some(CheckError::TooManyArcs(0))
+            Some(CheckError::TooManyArcs(PointId(0)))
         );
         d.edges_added.truncate(3);
         assert!(!matches!(

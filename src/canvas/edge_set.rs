@@ -11,21 +11,22 @@ use std::sync::Arc;
 
 use super::Edge;
 use super::dense::{self, Dense};
+use super::ids::PointId;
 
 /// Upper ends a list holds without an allocation.
 const INLINE: usize = 3;
 /// An unused inline slot (no point has this id: a canvas has fewer than `u32::MAX` points).
-const NONE: u32 = u32::MAX;
+const NONE: PointId = PointId(u32::MAX);
 
 /// The upper ends of the edges at one lower end, sorted, never empty in a set.
 #[derive(Clone, PartialEq)]
 enum Uppers {
-    Inline([u32; INLINE]),
-    Heap(Arc<[u32]>),
+    Inline([PointId; INLINE]),
+    Heap(Arc<[PointId]>),
 }
 
 impl Uppers {
-    fn of(ids: &[u32]) -> Uppers {
+    fn of(ids: &[PointId]) -> Uppers {
         if ids.len() <= INLINE {
             let mut a = [NONE; INLINE];
             a[..ids.len()].copy_from_slice(ids);
@@ -35,7 +36,7 @@ impl Uppers {
         }
     }
 
-    fn as_slice(&self) -> &[u32] {
+    fn as_slice(&self) -> &[PointId] {
         match self {
             Uppers::Inline(a) => {
                 let n = a.iter().position(|&b| b == NONE).unwrap_or(INLINE);
@@ -49,7 +50,7 @@ impl Uppers {
 /// A set of boundary edges (see the module docs).
 #[derive(Clone, Default)]
 pub struct EdgeSet {
-    by_low: Dense<u32, Uppers>,
+    by_low: Dense<PointId, Uppers>,
     len: usize,
 }
 
@@ -66,7 +67,7 @@ impl EdgeSet {
         let by_low = edges
             .chunk_by(|a, b| a.0 == b.0)
             .map(|run| {
-                let uppers: Vec<u32> = run.iter().map(|e| e.1).collect();
+                let uppers: Vec<PointId> = run.iter().map(|e| e.1).collect();
                 (run[0].0, Uppers::of(&uppers))
             })
             .collect();
@@ -142,9 +143,9 @@ impl EdgeSet {
     /// delta first). Each changed point's list is rewritten once, and the trie written in one
     /// pass: a delta's 184 edges one by one had cost about 490 instructions each.
     pub(crate) fn apply_sorted(&mut self, removed: &[Edge], added: &[Edge]) {
-        let mut writes: Vec<(u32, Option<Uppers>)> = Vec::new();
+        let mut writes: Vec<(PointId, Option<Uppers>)> = Vec::new();
         let (mut r, mut a) = (removed, added);
-        let mut list: Vec<u32> = Vec::new();
+        let mut list: Vec<PointId> = Vec::new();
         loop {
             let low = match (r.first(), a.first()) {
                 (Some(x), Some(y)) => x.0.min(y.0),
@@ -275,7 +276,9 @@ mod tests {
         let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[11; 32]);
         let mut runner = TestRunner::new_with_rng(config, rng);
         // Few lower ends, so that lists grow past the inline size and shrink back.
-        let edge = (0u32..40, 0u32..40).prop_filter("a < b", |(a, b)| a < b);
+        let edge = (0u32..40, 0u32..40)
+            .prop_filter("a < b", |(a, b)| a < b)
+            .prop_map(|(a, b)| (PointId(a), PointId(b)));
         let op = (any::<bool>(), any::<bool>(), edge);
         runner
             .run(&proptest::collection::vec(op, 1..400), |ops| {
@@ -302,7 +305,7 @@ mod tests {
                 let mut batch = s.clone();
                 let removed: Vec<Edge> = m.iter().copied().step_by(3).collect();
                 let added: Vec<Edge> = (0..40u32)
-                    .flat_map(|a| (a + 1..40).map(move |b| (a, b)))
+                    .flat_map(|a| (a + 1..40).map(move |b| (PointId(a), PointId(b))))
                     .filter(|e| !m.contains(e) || removed.contains(e))
                     .step_by(5)
                     .collect();

@@ -41,6 +41,7 @@ use super::Edge;
 use super::dense::Dense;
 use super::edge_set::EdgeSet;
 use super::hashing::{FastMap, FastSet};
+use super::ids::{PointId, TriId};
 use super::triangulation::{RenderTri, barycentric, segments_cross};
 use crate::color::Rgba;
 
@@ -51,61 +52,75 @@ const MAX_WALK: usize = 1 << 16;
 pub(crate) const SPATIAL_STRIDE: u32 = 8;
 
 /// Whether point `id` is in the spatial index.
-pub(crate) fn indexed(id: u32) -> bool {
-    id.is_multiple_of(SPATIAL_STRIDE)
+pub(crate) fn indexed(id: PointId) -> bool {
+    id.0.is_multiple_of(SPATIAL_STRIDE)
 }
-
-/// The id that stands for no triangle across a hull edge, where triangle ids are `u64`.
-pub const NO_TRI: u64 = u64::MAX;
 
 /// Triangle ids stay below this (the next id may reach it), so that a neighbour fits a `u32`
 /// with `u32::MAX` for none: a triangle is 120 bytes instead of 136 (its three neighbours and
 /// the padding they forced), in every snapshot and every tree leaf the history keeps. Four
 /// billion triangles would take half a terabyte.
-pub const TRI_ID_LIMIT: u64 = u32::MAX as u64;
+pub const TRI_ID_LIMIT: TriId = TriId(u32::MAX as u64);
+
+/// A neighbour as a triangle stores it: the id, or `u32::MAX` for none (no id reaches it, see
+/// [`TRI_ID_LIMIT`]). Only [`Tri::neighbour`] and [`Tri::set_neighbour`] read and write it.
+const NO_NEIGHBOUR: u32 = u32::MAX;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Tri {
-    pub v: [u32; 3],
+    /// The corners' point ids, counter-clockwise in (x, y).
+    pub corners: [PointId; 3],
     /// The corners' positions (points never move, so this copy is never stale); walks read
     /// them without a lookup per corner.
-    pub p: [DVec2; 3],
-    pub c: [Rgba; 3],
-    /// `n[k]`: the triangle on the other side of the edge `v[k] -> v[k + 1]`, or `u32::MAX`
+    pub positions: [DVec2; 3],
+    /// The corners' resolved colours.
+    pub colours: [Rgba; 3],
+    /// `neighbours[k]`: the triangle on the other side of the edge `corners[k] -> corners[k + 1]`
     /// (read it with [`Tri::neighbour`]). Derived from the corners of all triangles; kept
     /// current by every edit of the mesh.
-    pub(crate) n: [u32; 3],
+    neighbours: [u32; 3],
 }
 
 impl Tri {
     /// A triangle whose neighbours are yet to be linked.
-    pub(crate) fn unlinked(v: [u32; 3], p: [DVec2; 3], c: [Rgba; 3]) -> Tri {
+    pub(crate) fn unlinked(
+        corners: [PointId; 3],
+        positions: [DVec2; 3],
+        colours: [Rgba; 3],
+    ) -> Tri {
         Tri {
-            v,
-            p,
-            c,
-            n: [u32::MAX; 3],
+            corners,
+            positions,
+            colours,
+            neighbours: [NO_NEIGHBOUR; 3],
         }
     }
 
-    /// The neighbour across edge `k` (`v[k] -> v[k + 1]`), if any.
-    pub fn neighbour(&self, k: usize) -> Option<u64> {
-        (self.n[k] != u32::MAX).then_some(u64::from(self.n[k]))
+    /// The neighbour across edge `k` (`corners[k] -> corners[k + 1]`), if any.
+    pub fn neighbour(&self, k: usize) -> Option<TriId> {
+        let n = self.neighbours[k];
+        (n != NO_NEIGHBOUR).then_some(TriId(u64::from(n)))
     }
 
-    /// Sets the neighbour across edge `k`: an id below [`TRI_ID_LIMIT`], or [`NO_TRI`].
-    pub(crate) fn set_neighbour(&mut self, k: usize, id: u64) {
-        debug_assert!(id < TRI_ID_LIMIT || id == NO_TRI, "triangle id {id}");
-        self.n[k] = u32::try_from(id).unwrap_or(u32::MAX);
+    /// Sets the neighbour across edge `k`: an id below [`TRI_ID_LIMIT`], or none.
+    pub(crate) fn set_neighbour(&mut self, k: usize, id: Option<TriId>) {
+        debug_assert!(id.is_none_or(|t| t < TRI_ID_LIMIT), "triangle id {id:?}");
+        self.neighbours[k] =
+            id.map_or(NO_NEIGHBOUR, |t| u32::try_from(t.0).unwrap_or(NO_NEIGHBOUR));
+    }
+
+    /// Forgets every neighbour.
+    pub(crate) fn unlink(&mut self) {
+        self.neighbours = [NO_NEIGHBOUR; 3];
     }
 
     /// The directed edge `k`.
-    pub fn edge(&self, k: usize) -> (u32, u32) {
-        (self.v[k], self.v[(k + 1) % 3])
+    pub fn edge(&self, k: usize) -> (PointId, PointId) {
+        (self.corners[k], self.corners[(k + 1) % 3])
     }
 
     /// Which edge of this triangle is the directed edge `a -> b`.
-    pub(crate) fn edge_index(&self, a: u32, b: u32) -> Option<usize> {
+    pub(crate) fn edge_index(&self, a: PointId, b: PointId) -> Option<usize> {
         (0..3).find(|&k| self.edge(k) == (a, b))
     }
 }
@@ -123,18 +138,18 @@ pub(crate) enum Unreplaced {
 /// What [`Mesh::replace`] did.
 pub(crate) struct Replaced {
     /// The new triangles' ids, in the order they were given.
-    pub ids: Vec<u64>,
+    pub ids: Vec<TriId>,
     /// Triangles gone or changed (corners or colours), by id, sorted.
-    pub removed: Vec<u64>,
+    pub removed: Vec<TriId>,
     /// Triangles new or changed, with their corners, sorted by id.
-    pub added: Vec<(u64, [u32; 3])>,
+    pub added: Vec<(TriId, [PointId; 3])>,
 }
 
 /// The boundaries of a replaced region and of its replacement (see [`link_replacement`]).
 #[derive(Default)]
 pub(crate) struct Rings {
-    pub removed: Vec<(u32, u32)>,
-    pub added: Vec<(u32, u32)>,
+    pub removed: Vec<(PointId, PointId)>,
+    pub added: Vec<(PointId, PointId)>,
 }
 
 impl Rings {
@@ -144,7 +159,7 @@ impl Rings {
     /// positively oriented and have the region's boundary cover it exactly once. Sorts both.
     pub(crate) fn match_up(
         &mut self,
-        pos: &mut impl FnMut(u32) -> Option<DVec2>,
+        pos: &mut impl FnMut(PointId) -> Option<DVec2>,
         size: DVec2,
     ) -> bool {
         self.removed.sort_unstable();
@@ -152,12 +167,13 @@ impl Rings {
         if self.removed == self.added {
             return true;
         }
-        let only = |x: &[(u32, u32)], y: &[(u32, u32)]| -> Vec<(u32, u32)> {
-            x.iter()
-                .filter(|e| y.binary_search(e).is_err())
-                .copied()
-                .collect()
-        };
+        let only =
+            |x: &[(PointId, PointId)], y: &[(PointId, PointId)]| -> Vec<(PointId, PointId)> {
+                x.iter()
+                    .filter(|e| y.binary_search(e).is_err())
+                    .copied()
+                    .collect()
+            };
         let gone = border_chain(&only(&self.removed, &self.added), pos, size);
         let new = border_chain(&only(&self.added, &self.removed), pos, size);
         gone.is_some() && gone == new
@@ -168,8 +184,8 @@ impl Rings {
 /// y = 0, x = width, y = height, x = 0; positions along the side), so that two chains that cut
 /// the same stretches at different points compare equal. `None` if an edge is not on the border.
 fn border_chain(
-    edges: &[(u32, u32)],
-    pos: &mut impl FnMut(u32) -> Option<DVec2>,
+    edges: &[(PointId, PointId)],
+    pos: &mut impl FnMut(PointId) -> Option<DVec2>,
     size: DVec2,
 ) -> Option<Vec<(u8, f64, f64)>> {
     let mut pieces = Vec::with_capacity(edges.len());
@@ -207,11 +223,11 @@ fn border_chain(
 }
 
 /// The edges of a set of triangles, undirected: what [`link_among`] paired them by.
-pub(crate) struct EdgesOf(FastMap<(u32, u32), u64>);
+pub(crate) struct EdgesOf(FastMap<(PointId, PointId), u64>);
 
 impl EdgesOf {
     /// Whether one of the triangles has the edge `a -> b` or `b -> a`.
-    pub(crate) fn has(&self, a: u32, b: u32) -> bool {
+    pub(crate) fn has(&self, a: PointId, b: PointId) -> bool {
         self.0.contains_key(&(a.min(b), a.max(b)))
     }
 }
@@ -225,13 +241,13 @@ impl EdgesOf {
 /// One map entry per undirected edge, looked up once from each side: the first triangle to
 /// reach an edge leaves its place (index, edge, direction), the second links the two. Before,
 /// a map of directed edges was filled and then read back from each side, twice the work.
-pub(crate) fn link_among(added: &mut [(u64, Tri)]) -> Result<EdgesOf, (u32, u32)> {
+pub(crate) fn link_among(added: &mut [(TriId, Tri)]) -> Result<EdgesOf, (PointId, PointId)> {
     // (index << 4) | (edge << 2) | (a < b) << 1 | paired
-    let mut seen: FastMap<(u32, u32), u64> = FastMap::default();
+    let mut seen: FastMap<(PointId, PointId), u64> = FastMap::default();
     seen.reserve(2 * added.len());
     for i in 0..added.len() {
         // Before any later triangle links to it.
-        added[i].1.n = [u32::MAX; 3];
+        added[i].1.unlink();
         for k in 0..3 {
             let (a, b) = added[i].1.edge(k);
             let forward = u64::from(a < b);
@@ -248,8 +264,8 @@ pub(crate) fn link_among(added: &mut [(u64, Tri)]) -> Result<EdgesOf, (u32, u32)
                     e.insert(x | 1);
                     let (j, kj) = ((x >> 4) as usize, ((x >> 2) & 3) as usize);
                     let (id_i, id_j) = (added[i].0, added[j].0);
-                    added[i].1.set_neighbour(k, id_j);
-                    added[j].1.set_neighbour(kj, id_i);
+                    added[i].1.set_neighbour(k, Some(id_j));
+                    added[j].1.set_neighbour(kj, Some(id_i));
                 }
             }
         }
@@ -269,13 +285,13 @@ pub(crate) fn link_among(added: &mut [(u64, Tri)]) -> Result<EdgesOf, (u32, u32)
 /// removed triangles' edges with no removed triangle across, and the added ones' with no added
 /// triangle across (what loading compares to check the tiling).
 pub(crate) fn link_replacement(
-    tris: &Dense<u64, Tri>,
-    removed: &FastMap<u64, Tri>,
-    added: &mut [(u64, Tri)],
+    tris: &Dense<TriId, Tri>,
+    removed: &FastMap<TriId, Tri>,
+    added: &mut [(TriId, Tri)],
     mut rings: Option<&mut Rings>,
-) -> Result<FastMap<u64, Tri>, u64> {
+) -> Result<FastMap<TriId, Tri>, TriId> {
     // Ring edge (as the removed region sees it) -> (removed triangle, triangle outside).
-    let mut across_ring: FastMap<(u32, u32), (u64, u64)> = FastMap::default();
+    let mut across_ring: FastMap<(PointId, PointId), (TriId, TriId)> = FastMap::default();
     for (&id, t) in removed {
         for k in 0..3 {
             match t.neighbour(k) {
@@ -290,7 +306,7 @@ pub(crate) fn link_replacement(
             }
         }
     }
-    let mut outer: FastMap<u64, Tri> = FastMap::default();
+    let mut outer: FastMap<TriId, Tri> = FastMap::default();
     for (id, t) in added.iter_mut() {
         for k in 0..3 {
             if t.neighbour(k).is_some() {
@@ -308,11 +324,11 @@ pub(crate) fn link_replacement(
                         Entry::Vacant(e) => e.insert(*tris.get(&o).ok_or(o)?),
                     };
                     let j = tri.edge_index(b, a).ok_or(o)?;
-                    tri.set_neighbour(j, *id);
+                    tri.set_neighbour(j, Some(*id));
                 }
-                o
+                Some(o)
             } else {
-                NO_TRI
+                None
             };
             t.set_neighbour(k, across);
         }
@@ -322,12 +338,12 @@ pub(crate) fn link_replacement(
 
 #[derive(Clone, Debug, Default)]
 pub struct Mesh {
-    pub(crate) tris: Dense<u64, Tri>,
-    pub(crate) vertex_tri: Dense<u32, u64>,
+    pub(crate) tris: Dense<TriId, Tri>,
+    pub(crate) vertex_tri: Dense<PointId, TriId>,
     /// (Z-order key, point id): the id keeps two points whose quantised keys coincide (a deep
     /// zoom's sub-ulp neighbours) apart.
-    pub(crate) spatial: OrdMap<(u128, u32), ()>,
-    pub(crate) next_tri: u64,
+    pub(crate) spatial: OrdMap<(u128, PointId), ()>,
+    pub(crate) next_tri: TriId,
     /// Flat triangle list for renderers, built once per snapshot on first use.
     render: Arc<OnceLock<Vec<RenderTri>>>,
 }
@@ -360,21 +376,24 @@ impl Mesh {
         self.render.get_or_init(|| {
             self.tris
                 .values()
-                .map(|t| RenderTri { p: t.p, c: t.c })
+                .map(|t| RenderTri {
+                    p: t.positions,
+                    c: t.colours,
+                })
                 .collect()
         })
     }
 
-    pub fn iter(&self) -> impl Iterator<Item = (u64, &Tri)> + '_ {
+    pub fn iter(&self) -> impl Iterator<Item = (TriId, &Tri)> + '_ {
         self.tris.iter()
     }
 
     /// A mesh of these parts, its render list not yet built.
     pub(crate) fn new(
-        tris: Dense<u64, Tri>,
-        vertex_tri: Dense<u32, u64>,
-        spatial: OrdMap<(u128, u32), ()>,
-        next_tri: u64,
+        tris: Dense<TriId, Tri>,
+        vertex_tri: Dense<PointId, TriId>,
+        spatial: OrdMap<(u128, PointId), ()>,
+        next_tri: TriId,
     ) -> Mesh {
         Mesh {
             tris,
@@ -393,7 +412,7 @@ impl Mesh {
         }
     }
 
-    pub(crate) fn add_point(&mut self, id: u32, p: DVec2, size: DVec2) {
+    pub(crate) fn add_point(&mut self, id: PointId, p: DVec2, size: DVec2) {
         if indexed(id) {
             self.spatial.insert((morton(p, size), id), ());
         }
@@ -401,7 +420,7 @@ impl Mesh {
 
     /// Forgets point `id` at `p` (its triangles are gone already): its entry and its place in
     /// the spatial index.
-    pub(crate) fn remove_point(&mut self, id: u32, p: DVec2, size: DVec2) {
+    pub(crate) fn remove_point(&mut self, id: PointId, p: DVec2, size: DVec2) {
         self.vertex_tri.remove(&id);
         if indexed(id) {
             self.spatial.remove(&(morton(p, size), id));
@@ -412,19 +431,19 @@ impl Mesh {
     /// neighbours are linked, and every point's entry is the last triangle listing it. `None` if
     /// a directed edge occurs twice (not a triangulation).
     pub(crate) fn with_triangles(mut self, tris: Vec<Tri>) -> Option<Mesh> {
-        if self.next_tri + tris.len() as u64 > TRI_ID_LIMIT {
+        if self.next_tri.plus(tris.len() as u64) > TRI_ID_LIMIT {
             return None;
         }
-        let mut tris: Vec<(u64, Tri)> = tris
+        let mut tris: Vec<(TriId, Tri)> = tris
             .into_iter()
             .enumerate()
-            .map(|(i, t)| (self.next_tri + i as u64, t))
+            .map(|(i, t)| (self.next_tri.plus(i as u64), t))
             .collect();
         link_among(&mut tris).ok()?;
         link_replacement(&self.tris, &FastMap::default(), &mut tris, None).ok()?;
-        self.next_tri += tris.len() as u64;
+        self.next_tri = self.next_tri.plus(tris.len() as u64);
         for (id, t) in tris {
-            for v in t.v {
+            for v in t.corners {
                 self.set_vertex_tri(v, id);
             }
             self.tris.insert(id, t);
@@ -432,7 +451,7 @@ impl Mesh {
         Some(self)
     }
 
-    pub(crate) fn set_vertex_tri(&mut self, v: u32, t: u64) {
+    pub(crate) fn set_vertex_tri(&mut self, v: PointId, t: TriId) {
         if self.vertex_tri.get(&v) != Some(&t) {
             self.vertex_tri.insert(v, t);
         }
@@ -457,26 +476,28 @@ impl Mesh {
     /// are rewritten only where their neighbour across the region's ring got another id.
     pub(crate) fn replace(
         &mut self,
-        old: &FastMap<u64, Tri>,
+        old: &FastMap<TriId, Tri>,
         new: Vec<Tri>,
         size: DVec2,
     ) -> Result<Replaced, Unreplaced> {
         // Corners rotated so the smallest id comes first (orientation kept).
-        let canonical = |v: [u32; 3]| {
+        let canonical = |v: [PointId; 3]| {
             let k = (0..3).min_by_key(|&k| v[k]).expect("three corners");
             [v[k], v[(k + 1) % 3], v[(k + 2) % 3]]
         };
-        let mut by_corners: FastMap<[u32; 3], u64> =
-            old.iter().map(|(&id, t)| (canonical(t.v), id)).collect();
-        let mut kept: Vec<Option<u64>> = new
+        let mut by_corners: FastMap<[PointId; 3], TriId> = old
             .iter()
-            .map(|t| by_corners.remove(&canonical(t.v)))
+            .map(|(&id, t)| (canonical(t.corners), id))
+            .collect();
+        let mut kept: Vec<Option<TriId>> = new
+            .iter()
+            .map(|t| by_corners.remove(&canonical(t.corners)))
             .collect();
         // A new triangle on the region's ring takes the id of the old one that had the same
         // ring edge, where that one is spare: the triangle outside then still names its
         // neighbour right and is not written (each write copies a tree leaf that the history
         // keeps). The rest take the spare ids in order, then fresh ones.
-        let mut ring_owner: FastMap<(u32, u32), u64> = FastMap::default();
+        let mut ring_owner: FastMap<(PointId, PointId), TriId> = FastMap::default();
         for &id in by_corners.values() {
             let t = &old[&id];
             for k in 0..3 {
@@ -485,7 +506,7 @@ impl Mesh {
                 }
             }
         }
-        let mut free: FastSet<u64> = by_corners.values().copied().collect();
+        let mut free: FastSet<TriId> = by_corners.values().copied().collect();
         for (slot, t) in kept.iter_mut().zip(&new) {
             if slot.is_none() {
                 *slot = (0..3)
@@ -494,16 +515,16 @@ impl Mesh {
                     .find(|id| free.remove(id));
             }
         }
-        let mut spare: Vec<u64> = free.into_iter().collect();
+        let mut spare: Vec<TriId> = free.into_iter().collect();
         spare.sort_unstable();
         let mut spare = spare.into_iter();
         let mut next_tri = self.next_tri;
-        let ids: Vec<u64> = kept
+        let ids: Vec<TriId> = kept
             .into_iter()
             .map(|id| {
                 id.or_else(|| spare.next()).unwrap_or_else(|| {
-                    next_tri += 1;
-                    next_tri - 1
+                    next_tri = next_tri.plus(1);
+                    TriId(next_tri.0 - 1)
                 })
             })
             .collect();
@@ -511,7 +532,7 @@ impl Mesh {
             return Err(Unreplaced::OutOfIds);
         }
 
-        let mut new: Vec<(u64, Tri)> = ids.iter().copied().zip(new).collect();
+        let mut new: Vec<(TriId, Tri)> = ids.iter().copied().zip(new).collect();
         link_among(&mut new).map_err(|_| Unreplaced::Untiled)?;
         let mut rings = Rings::default();
         let outer = link_replacement(&self.tris, old, &mut new, Some(&mut rings))
@@ -519,13 +540,13 @@ impl Mesh {
         // New triangles that leave part of the region uncovered (soak SEED=67: a thin stroke
         // whose local triangulation dropped a point's whole fan) would leave the triangles
         // outside naming neighbours that are gone: the stroke is redone instead.
-        let mut corners: Option<FastMap<u32, DVec2>> = None;
-        let mut pos = |v: u32| {
+        let mut corners: Option<FastMap<PointId, DVec2>> = None;
+        let mut pos = |v: PointId| {
             corners
                 .get_or_insert_with(|| {
                     old.values()
                         .chain(new.iter().map(|(_, t)| t))
-                        .flat_map(|t| t.v.into_iter().zip(t.p))
+                        .flat_map(|t| t.corners.into_iter().zip(t.positions))
                         .collect()
                 })
                 .get(&v)
@@ -544,11 +565,11 @@ impl Mesh {
             Changed,
             New,
         }
-        let mut writes: Vec<(u64, Tri, Kind)> = Vec::with_capacity(new.len() + outer.len());
+        let mut writes: Vec<(TriId, Tri, Kind)> = Vec::with_capacity(new.len() + outer.len());
         for (id, t) in new {
             let kind = match old.get(&id) {
                 Some(was) if *was == t => continue,
-                Some(was) if was.v == t.v && was.c == t.c => Kind::Relinked,
+                Some(was) if was.corners == t.corners && was.colours == t.colours => Kind::Relinked,
                 Some(_) => Kind::Changed,
                 None => Kind::New,
             };
@@ -559,23 +580,23 @@ impl Mesh {
         // on their paths is copied once and visited once. Sorted by key alone (moving the
         // triangles themselves around costs more than the sort), and the delta's lists come
         // out of the same pass already sorted.
-        let mut order: Vec<(u64, u32)> =
+        let mut order: Vec<(TriId, u32)> =
             (0..writes.len()).map(|i| (writes[i].0, i as u32)).collect();
         order.sort_unstable();
-        let mut changed: Vec<u64> = Vec::new();
-        let mut added: Vec<(u64, [u32; 3])> = Vec::new();
+        let mut changed: Vec<TriId> = Vec::new();
+        let mut added: Vec<(TriId, [PointId; 3])> = Vec::new();
         self.tris.write_sorted(order.into_iter().map(|(id, i)| {
             let (_, t, kind) = writes[i as usize];
             if kind == Kind::Changed {
                 changed.push(id);
             }
             if kind != Kind::Relinked {
-                added.push((id, t.v));
+                added.push((id, t.corners));
             }
             (id, Some(t))
         }));
         // Gone: the spare ids left over and the changed ones.
-        let mut removed: Vec<u64> = spare.clone().chain(changed).collect();
+        let mut removed: Vec<TriId> = spare.clone().chain(changed).collect();
         removed.sort_unstable();
         self.tris.write_sorted(spare.map(|id| (id, None)));
         self.next_tri = next_tri;
@@ -591,15 +612,15 @@ impl Mesh {
     /// whose colours changed (as sorted), or `None` if an id is missing.
     pub(crate) fn recolour(
         &mut self,
-        ids: &[u64],
+        ids: &[TriId],
         paint: impl Fn(Rgba) -> Rgba,
-    ) -> Option<Vec<u64>> {
+    ) -> Option<Vec<TriId>> {
         let mut changed = Vec::new();
         for &id in ids {
             let t = self.tris.get_mut(&id)?;
-            let c = t.c.map(&paint);
-            if c != t.c {
-                t.c = c;
+            let c = t.colours.map(&paint);
+            if c != t.colours {
+                t.colours = c;
                 changed.push(id);
             }
         }
@@ -608,8 +629,8 @@ impl Mesh {
 
     /// A triangle near `p`, to start a walk from: one incident to the point nearest to `p`
     /// along the Z-order curve.
-    pub(crate) fn hint(&self, p: DVec2, size: DVec2) -> Option<u64> {
-        let key = (morton(p, size), u32::MAX);
+    pub(crate) fn hint(&self, p: DVec2, size: DVec2) -> Option<TriId> {
+        let key = (morton(p, size), PointId(u32::MAX));
         let near = self
             .spatial
             .get_prev(&key)
@@ -619,19 +640,19 @@ impl Mesh {
 
     /// The triangle containing `p` (on its boundary counts), by a visibility walk from `hint`;
     /// `None` outside the mesh.
-    pub(crate) fn locate(&self, p: DVec2, hint: Option<u64>) -> Option<u64> {
+    pub(crate) fn locate(&self, p: DVec2, hint: Option<TriId>) -> Option<TriId> {
         locate(self, p, hint)
     }
 
     /// Triangle `t`'s linear colour at `x` (see [`eval`]).
-    pub(crate) fn eval(&self, t: u64, x: DVec2) -> Rgba {
+    pub(crate) fn eval(&self, t: TriId, x: DVec2) -> Rgba {
         eval(self, t, x)
     }
 
     /// The triangle containing `p`, by looking at every one: a walk's last resort.
-    fn scan(&self, p: DVec2) -> Option<u64> {
+    fn scan(&self, p: DVec2) -> Option<TriId> {
         self.tris.iter().find_map(|(id, t)| {
-            let q = t.p.map(|c| c - p);
+            let q = t.positions.map(|c| c - p);
             (0..3)
                 .all(|k| q[k].perp_dot(q[(k + 1) % 3]) >= 0.0)
                 .then_some(id)
@@ -641,12 +662,12 @@ impl Mesh {
     /// Every triangle incident to point `v`, found by turning around it from its entry
     /// triangle; `None` if the adjacency does not close up as it must in a valid mesh (never
     /// loops, never panics).
-    pub(crate) fn star(&self, v: u32, out: &mut Vec<u64>) -> Option<()> {
+    pub(crate) fn star(&self, v: PointId, out: &mut Vec<TriId>) -> Option<()> {
         let start = *self.vertex_tri.get(&v)?;
         let limit = out.len() + self.tris.len() + 1;
-        let corner = |t: u64| {
+        let corner = |t: TriId| {
             let tri = self.tris.get(&t)?;
-            Some((tri, tri.v.iter().position(|&i| i == v)?))
+            Some((tri, tri.corners.iter().position(|&i| i == v)?))
         };
         // Counter-clockwise: across the edge (previous corner -> v).
         let mut t = start;
@@ -687,10 +708,10 @@ impl Mesh {
 pub(crate) trait Walk {
     fn mesh(&self) -> &Mesh;
     /// Where a walk to `p` without a hint starts.
-    fn start(&self, _p: DVec2) -> Option<u64> {
+    fn start(&self, _p: DVec2) -> Option<TriId> {
         self.mesh().tris.keys().next()
     }
-    fn tri(&self, t: u64) -> Option<&Tri> {
+    fn tri(&self, t: TriId) -> Option<&Tri> {
         self.mesh().tris.get(&t)
     }
     /// Whether the edge `e` (smaller id first) is a boundary edge of `edges`.
@@ -707,13 +728,13 @@ impl Walk for Mesh {
 
 /// The triangle containing `p` (on its boundary counts), by a visibility walk from `hint`;
 /// `None` outside the mesh.
-pub(crate) fn locate<W: Walk + ?Sized>(w: &W, p: DVec2, hint: Option<u64>) -> Option<u64> {
+pub(crate) fn locate<W: Walk + ?Sized>(w: &W, p: DVec2, hint: Option<TriId>) -> Option<TriId> {
     let mut t = hint
         .filter(|&h| w.tri(h).is_some())
         .or_else(|| w.start(p))?;
     for step in 0..MAX_WALK {
         let tri = w.tri(t)?;
-        let q = tri.p.map(|c| c - p);
+        let q = tri.positions.map(|c| c - p);
         // Edges whose line has p strictly on the outer side.
         let mut outside = [false; 3];
         for k in 0..3 {
@@ -742,14 +763,14 @@ pub(crate) fn limit<W: Walk + ?Sized>(
     edges: &EdgeSet,
     x: DVec2,
     probe: DVec2,
-    hint: Option<u64>,
-) -> (Rgba, Option<u64>) {
+    hint: Option<TriId>,
+) -> (Rgba, Option<TriId>) {
     let Some(mut t) = locate(w, probe, hint) else {
         return (Rgba::TRANSPARENT, hint);
     };
     for _ in 0..MAX_WALK {
         let Some(tri) = w.tri(t) else { break };
-        let pts = tri.p;
+        let pts = tri.positions;
         let bary = barycentric(pts, x);
         if bary.iter().all(|&b| b >= -1e-12) {
             break;
@@ -782,13 +803,13 @@ pub(crate) fn limit<W: Walk + ?Sized>(
 /// Triangle `t`'s linear colour at `x`, clamped into the triangle; exactly a corner's colour at
 /// that corner, so colours that do not change never drift. Transparent for a triangle that is
 /// not there (a walk never asks for one).
-pub(crate) fn eval<W: Walk + ?Sized>(w: &W, t: u64, x: DVec2) -> Rgba {
+pub(crate) fn eval<W: Walk + ?Sized>(w: &W, t: TriId, x: DVec2) -> Rgba {
     let Some(tri) = w.tri(t) else {
         return Rgba::TRANSPARENT;
     };
-    let pts = tri.p;
+    let pts = tri.positions;
     if let Some(i) = pts.iter().position(|&p| p == x) {
-        return tri.c[i];
+        return tri.colours[i];
     }
     let mut weights = barycentric(pts, x).map(|b| b.max(0.0));
     let sum: f64 = weights.iter().sum();
@@ -797,7 +818,7 @@ pub(crate) fn eval<W: Walk + ?Sized>(w: &W, t: u64, x: DVec2) -> Rgba {
     } else {
         [1.0 / 3.0; 3]
     };
-    Rgba::mix(&tri.c, &weights)
+    Rgba::mix(&tri.colours, &weights)
 }
 
 #[cfg(test)]
@@ -809,21 +830,29 @@ mod tests {
     /// twice, or a third triangle on one edge, is an overlap named by its edge.
     #[test]
     fn link_among_pairs_shared_edges_and_finds_overlaps() {
-        let tri = |v: [u32; 3]| Tri::unlinked(v, [DVec2::ZERO; 3], [Rgba::TRANSPARENT; 3]);
-        let mut two = vec![(10, tri([0, 1, 2])), (20, tri([2, 1, 3]))];
+        let tri = |id: u64, v: [u32; 3]| {
+            let corners = v.map(PointId);
+            (
+                TriId(id),
+                Tri::unlinked(corners, [DVec2::ZERO; 3], [Rgba::TRANSPARENT; 3]),
+            )
+        };
+        let p = PointId;
+        let mut two = vec![tri(10, [0, 1, 2]), tri(20, [2, 1, 3])];
         let edges = link_among(&mut two).unwrap();
-        let n = |t: &Tri| [0, 1, 2].map(|k| t.neighbour(k));
+        let n = |t: &Tri| [0, 1, 2].map(|k| t.neighbour(k).map(|id| id.0));
         assert_eq!(n(&two[0].1), [None, Some(20), None]);
         assert_eq!(n(&two[1].1), [Some(10), None, None]);
-        assert!(edges.has(1, 2) && edges.has(2, 1) && edges.has(3, 2) && !edges.has(0, 3));
-        let mut same_way = vec![(0, tri([0, 1, 2])), (1, tri([0, 1, 3]))];
-        assert_eq!(link_among(&mut same_way).err(), Some((0, 1)));
-        let mut third = vec![
-            (0, tri([0, 1, 2])),
-            (1, tri([1, 0, 3])),
-            (2, tri([1, 0, 4])),
-        ];
-        assert_eq!(link_among(&mut third).err(), Some((1, 0)));
+        assert!(
+            edges.has(p(1), p(2))
+                && edges.has(p(2), p(1))
+                && edges.has(p(3), p(2))
+                && !edges.has(p(0), p(3))
+        );
+        let mut same_way = vec![tri(0, [0, 1, 2]), tri(1, [0, 1, 3])];
+        assert_eq!(link_among(&mut same_way).err(), Some((p(0), p(1))));
+        let mut third = vec![tri(0, [0, 1, 2]), tri(1, [1, 0, 3]), tri(2, [1, 0, 4])];
+        assert_eq!(link_among(&mut third).err(), Some((p(1), p(0))));
     }
 
     #[test]
@@ -853,11 +882,11 @@ mod tests {
         let canvas = Canvas::blank(120.0, 80.0, Rgba::WHITE).unwrap();
         let size = canvas.size();
         let mesh = &canvas.mesh;
-        let region: FastMap<u64, Tri> = mesh.tris.iter().map(|(id, t)| (id, *t)).collect();
+        let region: FastMap<TriId, Tri> = mesh.tris.iter().map(|(id, t)| (id, *t)).collect();
         let again = || -> Vec<Tri> {
             mesh.tris
                 .values()
-                .map(|t| Tri::unlinked(t.v, t.p, t.c))
+                .map(|t| Tri::unlinked(t.corners, t.positions, t.colours))
                 .collect()
         };
         let mut m = mesh.clone();
@@ -869,14 +898,16 @@ mod tests {
         // A triangle with no edge on the border.
         let inner = again().iter().position(|t| {
             (0..3).all(|k| {
-                let (a, b) = (t.p[k], t.p[(k + 1) % 3]);
+                let (a, b) = (t.positions[k], t.positions[(k + 1) % 3]);
                 !((a.x == b.x && (a.x == 0.0 || a.x == size.x))
                     || (a.y == b.y && (a.y == 0.0 || a.y == size.y)))
             })
         });
         let on_border = again()
             .iter()
-            .position(|t| (0..3).any(|k| t.p[k].y == 0.0 && t.p[(k + 1) % 3].y == 0.0))
+            .position(|t| {
+                (0..3).any(|k| t.positions[k].y == 0.0 && t.positions[(k + 1) % 3].y == 0.0)
+            })
             .unwrap();
         for gone in [on_border, inner.expect("a triangle inside")] {
             let mut m = mesh.clone();
@@ -911,26 +942,30 @@ mod tests {
             .next()
             .map(|(i, t)| (i, *t))
             .unwrap();
-        let region: FastMap<u64, Tri> = [(id, t)].into_iter().collect();
+        let region: FastMap<TriId, Tri> = [(id, t)].into_iter().collect();
         // The triangle split at its centroid (a new point): three triangles, two fresh ids.
-        let m_id = 1000;
-        let m_pos = (t.p[0] + t.p[1] + t.p[2]) / 3.0;
+        let m_id = PointId(1000);
+        let m_pos = (t.positions[0] + t.positions[1] + t.positions[2]) / 3.0;
         let split = || -> Vec<Tri> {
             (0..3)
                 .map(|k| {
                     let j = (k + 1) % 3;
-                    Tri::unlinked([t.v[k], t.v[j], m_id], [t.p[k], t.p[j], m_pos], [t.c[0]; 3])
+                    Tri::unlinked(
+                        [t.corners[k], t.corners[j], m_id],
+                        [t.positions[k], t.positions[j], m_pos],
+                        [t.colours[0]; 3],
+                    )
                 })
                 .collect()
         };
         let mut m = canvas.mesh.clone();
-        m.next_tri = TRI_ID_LIMIT - 1;
+        m.next_tri = TriId(TRI_ID_LIMIT.0 - 1);
         assert_eq!(
             m.replace(&region, split(), size).err(),
             Some(Unreplaced::OutOfIds)
         );
         assert!(m.tris.ptr_eq(&canvas.mesh.tris));
-        m.next_tri = TRI_ID_LIMIT - 2;
+        m.next_tri = TriId(TRI_ID_LIMIT.0 - 2);
         let done = m.replace(&region, split(), size).expect("two ids are left");
         assert_eq!(done.ids.len(), 3);
         assert_eq!(m.next_tri, TRI_ID_LIMIT);

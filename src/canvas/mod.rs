@@ -28,6 +28,7 @@ pub(crate) mod dense;
 pub(crate) mod edge_set;
 pub(crate) mod guard;
 pub(crate) mod hashing;
+mod ids;
 pub(crate) mod mesh;
 pub mod stroke_mesh;
 pub mod triangulation;
@@ -46,13 +47,14 @@ pub use delta::SnapshotDelta;
 pub(crate) use dense::Dense;
 pub(crate) use edge_set::EdgeSet;
 pub use guard::install_quiet_hook;
+pub use ids::{PointId, TriId};
 use mesh::Mesh;
 pub use stroke_mesh::StrokeMesh;
 pub use triangulation::{Bounds, CHUNK_LEVEL, Chunk, ChunkId, ChunkRef, RenderTri, Triangulation};
 use triangulation::{Cdt, mesh_from_cdt, to_point};
 
 /// A boundary edge: two point ids, smaller first.
-pub type Edge = (u32, u32);
+pub type Edge = (PointId, PointId);
 
 /// Largest canvas side, in canvas units.
 pub const MAX_CANVAS_SIZE: f64 = 1e9;
@@ -70,9 +72,9 @@ pub enum CanvasError {
     #[error("the canvas would exceed {0} points")]
     TooManyPoints(usize),
     #[error("the canvas has used up its {0} triangle ids")]
-    TooManyTriangles(u64),
+    TooManyTriangles(TriId),
     #[error("point {0} would have more than {max} boundary edges", max = arcs::MAX_ARCS)]
-    TooManyArcs(u32),
+    TooManyArcs(PointId),
     #[error("the triangulator rejected a point: {0}")]
     Triangulation(String),
 }
@@ -90,11 +92,11 @@ pub struct Stats {
 pub struct Canvas {
     size: DVec2,
     background: Rgba,
-    points: Dense<u32, DVec2>,
+    points: Dense<PointId, DVec2>,
     edges: EdgeSet,
-    arcs: Dense<u32, ColorArcs>,
+    arcs: Dense<PointId, ColorArcs>,
     /// The id the next new point gets: above every id ever used in this canvas's line.
-    next_point: u32,
+    next_point: PointId,
     mesh: Mesh,
 }
 
@@ -146,6 +148,7 @@ impl Canvas {
                 spade::handles::FixedVertexHandle::from_index(i as usize),
                 spade::handles::FixedVertexHandle::from_index(next as usize),
             );
+            let (i, prev, next) = (PointId(i), PointId(prev), PointId(next));
             edges.insert((i.min(next), i.max(next)));
             // The sector from `next` turning counter-clockwise reaches `prev` through the
             // canvas interior (the border runs counter-clockwise); from `prev` it goes outside.
@@ -158,12 +161,12 @@ impl Canvas {
             );
         }
         let size = DVec2::new(w, h);
-        let ids: Vec<u32> = (0..n).collect();
+        let ids: Vec<PointId> = (0..n).map(PointId).collect();
         let mesh = mesh_from_cdt(&cdt, &ids, &arcs, size);
         let points = border
             .into_iter()
             .enumerate()
-            .map(|(i, p)| (i as u32, p))
+            .map(|(i, p)| (PointId(i as u32), p))
             .collect();
         Ok(Canvas {
             size,
@@ -171,7 +174,7 @@ impl Canvas {
             points,
             edges,
             arcs,
-            next_point: n,
+            next_point: PointId(n),
             mesh,
         })
     }
@@ -194,12 +197,12 @@ impl Canvas {
 
     /// Point positions by point id (ids below [`Canvas::next_point`], with gaps where points
     /// were removed).
-    pub fn points(&self) -> &Dense<u32, DVec2> {
+    pub fn points(&self) -> &Dense<PointId, DVec2> {
         &self.points
     }
 
     /// The id the next new point will get.
-    pub fn next_point(&self) -> u32 {
+    pub fn next_point(&self) -> PointId {
         self.next_point
     }
 
@@ -208,7 +211,7 @@ impl Canvas {
     }
 
     /// Colour arcs by point id.
-    pub fn arcs(&self) -> &Dense<u32, ColorArcs> {
+    pub fn arcs(&self) -> &Dense<PointId, ColorArcs> {
         &self.arcs
     }
 
@@ -234,15 +237,15 @@ impl Canvas {
         edges: Vec<Edge>,
         arcs: Vec<ColorArcs>,
     ) -> Result<Canvas, CheckError> {
-        let n = u32::try_from(points.len()).map_err(|_| CheckError::BadPoint(u32::MAX))?;
-        let points = (0..).zip(points).collect();
+        let n = u32::try_from(points.len()).map_err(|_| CheckError::BadPoint(PointId(u32::MAX)))?;
+        let points = (0..).map(PointId).zip(points).collect();
         Canvas::from_parts_by_id(
             size,
             background,
             points,
             edges,
-            (0..).zip(arcs).collect(),
-            n,
+            (0..).map(PointId).zip(arcs).collect(),
+            PointId(n),
         )
     }
 
@@ -251,10 +254,10 @@ impl Canvas {
     pub fn from_parts_by_id(
         size: DVec2,
         background: Rgba,
-        points: Vec<(u32, DVec2)>,
+        points: Vec<(PointId, DVec2)>,
         edges: Vec<Edge>,
-        arcs: Vec<(u32, ColorArcs)>,
-        next_point: u32,
+        arcs: Vec<(PointId, ColorArcs)>,
+        next_point: PointId,
     ) -> Result<Canvas, CheckError> {
         if let Some(w) = points.windows(2).find(|w| w[0].0 >= w[1].0) {
             return Err(CheckError::BadPoint(w[1].0));
@@ -269,17 +272,17 @@ impl Canvas {
             });
         }
         // By id, for the checks (a gap is `None`).
-        let n = points.last().map_or(0, |p| p.0 as usize + 1);
+        let n = points.last().map_or(0, |p| p.0.0 as usize + 1);
         let mut by_id: Vec<Option<DVec2>> = vec![None; n];
         let mut arcs_by_id: Vec<Option<ColorArcs>> = vec![None; n];
         for (&(id, p), (_, a)) in points.iter().zip(&arcs) {
-            by_id[id as usize] = Some(p);
-            arcs_by_id[id as usize] = Some(a.clone());
+            by_id[id.0 as usize] = Some(p);
+            arcs_by_id[id.0 as usize] = Some(a.clone());
         }
         check::check_parts(size, background, &by_id, &edges, &arcs_by_id)?;
         // The triangulation's vertices are the points in id order.
-        let ids: Vec<u32> = points.iter().map(|p| p.0).collect();
-        let local = |v: u32| ids.binary_search(&v).unwrap_or(0);
+        let ids: Vec<PointId> = points.iter().map(|p| p.0).collect();
+        let local = |v: PointId| ids.binary_search(&v).unwrap_or(0);
         let verts: Vec<_> = points.iter().map(|&(_, p)| to_point(p)).collect();
         let cons: Vec<[usize; 2]> = edges.iter().map(|&(a, b)| [local(a), local(b)]).collect();
         let mut conflicts = 0usize;
@@ -293,7 +296,7 @@ impl Canvas {
         if cdt.num_vertices() != points.len() {
             return Err(CheckError::DuplicatePoints);
         }
-        let arcs: Dense<u32, ColorArcs> = arcs.into_iter().collect();
+        let arcs: Dense<PointId, ColorArcs> = arcs.into_iter().collect();
         let mesh = mesh_from_cdt(&cdt, &ids, &arcs, size);
         let canvas = Canvas {
             size,

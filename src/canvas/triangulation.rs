@@ -23,6 +23,7 @@ use spade::handles::FixedDirectedEdgeHandle;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation as _};
 
 use super::arcs::ColorArcs;
+use super::ids::PointId;
 use super::mesh::{Mesh, Tri};
 use crate::color::Rgba;
 
@@ -77,8 +78,8 @@ impl<'a> Triangulation<'a> {
     }
 
     /// Point-id triples of every triangle, counter-clockwise in (x, y), with their colours.
-    pub fn indexed_triangles(&self) -> impl Iterator<Item = ([u32; 3], [Rgba; 3])> + 'a {
-        self.mesh.tris.values().map(|t| (t.v, t.c))
+    pub fn indexed_triangles(&self) -> impl Iterator<Item = ([PointId; 3], [Rgba; 3])> + 'a {
+        self.mesh.tris.values().map(|t| (t.corners, t.colours))
     }
 
     /// The painted colour at canvas point `p` (interpolated inside its triangle), or `None`
@@ -142,19 +143,32 @@ impl<'a> ChunkRef<'a> {
 
     /// The chunk's triangles, in id order.
     pub fn triangles(&self) -> impl Iterator<Item = RenderTri> + use<'a> {
-        self.tree.values().map(|t| RenderTri { p: t.p, c: t.c })
+        self.tree.values().map(|t| RenderTri {
+            p: t.positions,
+            c: t.colours,
+        })
     }
 
     /// The triangle at `slot` (see [`ChunkRef::for_each_triangle`]), if any.
     pub fn triangle(&self, slot: usize) -> Option<RenderTri> {
-        self.tree.get(slot).map(|t| RenderTri { p: t.p, c: t.c })
+        self.tree.get(slot).map(|t| RenderTri {
+            p: t.positions,
+            c: t.colours,
+        })
     }
 
     /// Calls `f` with each triangle and its slot in the chunk (its id less the chunk's first),
     /// in id order.
     pub fn for_each_triangle(&self, mut f: impl FnMut(usize, RenderTri)) {
-        self.tree
-            .for_each_entry(|s, t| f(s, RenderTri { p: t.p, c: t.c }));
+        self.tree.for_each_entry(|s, t| {
+            f(
+                s,
+                RenderTri {
+                    p: t.positions,
+                    c: t.colours,
+                },
+            )
+        });
     }
 
     /// A handle that keeps the chunk's node alive.
@@ -167,7 +181,7 @@ impl<'a> ChunkRef<'a> {
     /// The bounds of its triangles' corners (`None` for a chunk without triangles, which the
     /// trie never keeps).
     pub fn bounds(&self) -> Option<Bounds> {
-        bounds_of(self.tree.values().flat_map(|t| t.p))
+        bounds_of(self.tree.values().flat_map(|t| t.positions))
     }
 }
 
@@ -201,8 +215,8 @@ fn bounds_of(points: impl Iterator<Item = DVec2>) -> Option<Bounds> {
 /// resolving each corner's colour topologically from `arcs`.
 pub(crate) fn mesh_from_cdt(
     cdt: &Cdt,
-    ids: &[u32],
-    arcs: &Dense<u32, ColorArcs>,
+    ids: &[PointId],
+    arcs: &Dense<PointId, ColorArcs>,
     size: DVec2,
 ) -> Mesh {
     let keys = sector_keys(cdt);
@@ -214,7 +228,7 @@ pub(crate) fn mesh_from_cdt(
         .inner_faces()
         .map(|face| {
             let mut c = [Rgba::TRANSPARENT; 3];
-            let mut corners = [0u32; 3];
+            let mut corners = [PointId(0); 3];
             for (i, e) in face.adjacent_edges().iter().enumerate() {
                 let v = ids[e.from().fix().index()];
                 corners[i] = v;

@@ -26,6 +26,7 @@ use glam::DVec2;
 use super::arcs::{MAX_ARCS, arc_key_of_corner};
 use super::check::check_point_arcs;
 use super::hashing::FastMap;
+use super::ids::{PointId, TriId};
 use super::mesh::{Mesh, TRI_ID_LIMIT, Tri, indexed, link_among, morton};
 use super::triangulation::orientation;
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge, EdgeSet, MAX_CANVAS_SIZE, SnapshotDelta};
@@ -73,11 +74,11 @@ pub(crate) fn build(
     }
     let next_point = match (d.next_point, d.points_added.last()) {
         (Some(next), _) => next,
-        (None, Some(&(last, _))) => last.saturating_add(1),
-        (None, None) => 0,
+        (None, Some(&(last, _))) => PointId(last.0.saturating_add(1)),
+        (None, None) => PointId(0),
     };
     let mut pts = Vec::with_capacity(n);
-    let mut prev: Option<u32> = None;
+    let mut prev: Option<PointId> = None;
     for &(id, p) in &d.points_added {
         if prev.is_some_and(|q| q >= id) || id >= next_point {
             return Err(bad(
@@ -90,8 +91,8 @@ pub(crate) fn build(
         }
         pts.push(p);
     }
-    let gaps = prev.is_some_and(|last| last as usize + 1 != n);
-    let index: FastMap<u32, usize> = match gaps {
+    let gaps = prev.is_some_and(|last| last.index() + 1 != n);
+    let index: FastMap<PointId, usize> = match gaps {
         true => d
             .points_added
             .iter()
@@ -101,8 +102,8 @@ pub(crate) fn build(
         false => FastMap::default(),
     };
     // A point id's place in the list, if it is a point.
-    let ix = |v: u32| match gaps {
-        false => ((v as usize) < n).then_some(v as usize),
+    let ix = |v: PointId| match gaps {
+        false => (v.index() < n).then_some(v.index()),
         true => index.get(&v).copied(),
     };
     let id_at = |i: usize| d.points_added[i].0;
@@ -126,7 +127,7 @@ pub(crate) fn build(
         return Err(CheckError::TooManyArcs(id_at(i)));
     }
     let around_at = offsets(degree.iter().copied(), n);
-    let mut around = vec![0u32; 2 * d.edges_added.len()];
+    let mut around = vec![PointId(0); 2 * d.edges_added.len()];
     let mut fill: Vec<u32> = around_at[..n].to_vec();
     for &(a, b) in &d.edges_added {
         // Both are points (checked above).
@@ -139,7 +140,7 @@ pub(crate) fn build(
     // The boundary neighbours (ids) of the point at place `i`.
     let around_of = |i: usize| &around[around_at[i] as usize..around_at[i + 1] as usize];
     // A neighbour's position (every neighbour is a point, checked above).
-    let pos = |b: u32| pts[ix(b).unwrap_or(0)];
+    let pos = |b: PointId| pts[ix(b).unwrap_or(0)];
 
     // Colour arcs: one list per point, keyed by its boundary neighbours, no empty arc.
     if d.arcs_changed.len() != n
@@ -166,9 +167,9 @@ pub(crate) fn build(
         return Err(bad("has more triangle ids than a canvas may"));
     }
     // Unlinked, their colours found below once the tiling is proved.
-    let mut list: Vec<(u64, Tri)> = Vec::with_capacity(tris.len());
+    let mut list: Vec<(TriId, Tri)> = Vec::with_capacity(tris.len());
     let mut area = 0.0;
-    let mut prev: Option<u64> = None;
+    let mut prev: Option<TriId> = None;
     for &(id, v) in tris {
         if id >= d.next_tri || prev.is_some_and(|p| p >= id) {
             return Err(bad(
@@ -178,7 +179,7 @@ pub(crate) fn build(
         prev = Some(id);
         if let Some(&x) = v.iter().find(|&&x| ix(x).is_none()) {
             return Err(CheckError::TriangulationPoints {
-                tri: x as usize + 1,
+                tri: x.index() + 1,
                 model: n,
             });
         }
@@ -205,7 +206,7 @@ pub(crate) fn build(
         for k in 0..3 {
             let (a, b) = t.edge(k);
             if t.neighbour(k).is_none() {
-                let (pa, pb) = (t.p[k], t.p[(k + 1) % 3]);
+                let (pa, pb) = (t.positions[k], t.positions[(k + 1) % 3]);
                 if !on_border(pa, pb) {
                     return Err(CheckError::Gap((a.min(b), a.max(b))));
                 }
@@ -235,12 +236,14 @@ pub(crate) fn build(
             .edges_added
             .iter()
             .find(|e| edges.binary_search(e).is_err());
-        return Err(CheckError::EdgeNotConstrained(*missing.unwrap_or(&(0, 0))));
+        return Err(CheckError::EdgeNotConstrained(
+            *missing.unwrap_or(&(PointId(0), PointId(0))),
+        ));
     }
 
     // The persistent maps, each written in key order; the triangles with their corner colours
     // by the paper's geometric rule on each point's boundary neighbours.
-    let color = |a: u32, pa: DVec2, pb: DVec2| {
+    let color = |a: PointId, pa: DVec2, pb: DVec2| {
         let i = ix(a).unwrap_or(0);
         let arcs = &d.arcs_changed[i].1;
         // One arc (no boundary edges), or arcs of one colour: no choice to make.
@@ -254,7 +257,8 @@ pub(crate) fn build(
     };
     let mut tri_map = Dense::new();
     tri_map.write_sorted(list.into_iter().map(|(id, mut t)| {
-        t.c = [0, 1, 2].map(|k| color(t.v[k], t.p[k], t.p[(k + 1) % 3]));
+        t.colours =
+            [0, 1, 2].map(|k| color(t.corners[k], t.positions[k], t.positions[(k + 1) % 3]));
         (id, Some(t))
     }));
     // Entry triangles: one per point, in order, a triangle it is a corner of.
@@ -262,16 +266,16 @@ pub(crate) fn build(
         return Err(CheckError::UnusedPoint(
             (0..n)
                 .find(|&i| d.vertex_tri.get(i).is_none_or(|e| e.0 != id_at(i)))
-                .map_or(0, id_at),
+                .map_or(PointId(0), id_at),
         ));
     }
     let mut entries = tri_map.cursor();
     for (i, &(v, t)) in d.vertex_tri.iter().enumerate() {
-        if v != id_at(i) || !entries.get(&t).is_some_and(|x| x.v.contains(&v)) {
+        if v != id_at(i) || !entries.get(&t).is_some_and(|x| x.corners.contains(&v)) {
             return Err(CheckError::UnusedPoint(v.min(id_at(i))));
         }
     }
-    let mut spatial_keys: Vec<(u128, u32)> = d
+    let mut spatial_keys: Vec<(u128, PointId)> = d
         .points_added
         .iter()
         .filter(|p| indexed(p.0))
@@ -284,7 +288,7 @@ pub(crate) fn build(
         spatial_keys.into_iter().map(|k| (k, ())).collect(),
         d.next_tri,
     );
-    let arcs: Dense<u32, ColorArcs> = d.arcs_changed.iter().cloned().collect();
+    let arcs: Dense<PointId, ColorArcs> = d.arcs_changed.iter().cloned().collect();
     Ok(Canvas {
         size,
         background,
@@ -373,7 +377,7 @@ mod tests {
         assert!(with(&|d| d.points_added[9].1 = p1).is_some());
         assert_eq!(
             with(&|d| d.points_added[3].1.x = f64::NAN),
-            Some(CheckError::BadPoint(3))
+            Some(CheckError::BadPoint(PointId(3)))
         );
         // A triangle turned over.
         let t = d.tris_added[5].1;
@@ -385,7 +389,7 @@ mod tests {
         let inner = d
             .tris_added
             .iter()
-            .position(|&(_, v)| v.iter().all(|&x| x > 8))
+            .position(|&(_, v)| v.iter().all(|&x| x > PointId(8)))
             .unwrap();
         assert!(matches!(
             with(&|d| {
@@ -398,7 +402,7 @@ mod tests {
             with(&|d| {
                 let (id, v) = d.tris_added[inner];
                 d.tris_added.push((d.next_tri, v));
-                d.next_tri += 1;
+                d.next_tri = d.next_tri.plus(1);
                 let _ = id;
             }),
             Some(CheckError::Overlap(_))
@@ -407,7 +411,7 @@ mod tests {
         let far = d.tris_added.last().unwrap().0;
         assert_eq!(
             with(&|d| d.vertex_tri[0].1 = far),
-            Some(CheckError::UnusedPoint(0))
+            Some(CheckError::UnusedPoint(PointId(0)))
         );
         // Arcs that do not match the boundary edges.
         let bordered = d
@@ -420,38 +424,39 @@ mod tests {
             Some(CheckError::ArcKeys { .. })
         ));
         // A boundary edge that no triangle has: the arcs of both ends keyed to match.
-        let (a, b) = (0u32, 4u32); // Opposite corners of the blank canvas's border.
+        // Opposite corners of the blank canvas's border.
+        let (a, b) = (PointId(0), PointId(4));
         assert_eq!(
             with(&|d| {
                 d.edges_added.push((a, b));
                 d.edges_added.sort_unstable();
-                for v in [a, b] {
-                    let mut arcs = d.arcs_changed[v as usize].1.0.to_vec();
-                    arcs.push((Some(a + b - v), Rgba::WHITE));
-                    d.arcs_changed[v as usize].1 = ColorArcs::new(arcs);
+                for (v, other) in [(a, b), (b, a)] {
+                    let mut arcs = d.arcs_changed[v.index()].1.0.to_vec();
+                    arcs.push((Some(other), Rgba::WHITE));
+                    d.arcs_changed[v.index()].1 = ColorArcs::new(arcs);
                 }
             }),
             Some(CheckError::EdgeNotConstrained((a, b)))
         );
         assert_eq!(
-            with(&|d| d.tris_removed.push(0)),
+            with(&|d| d.tris_removed.push(TriId(0))),
             Some(bad("removes something"))
         );
         // More boundary edges at one point than a point may have.
         assert_eq!(
             with(&|d| {
                 d.edges_added
-                    .extend((1..=MAX_ARCS as u32 + 1).map(|b| (0, b)));
+                    .extend((1..=MAX_ARCS as u32 + 1).map(|b| (PointId(0), PointId(b))));
                 d.edges_added.sort_unstable();
                 d.edges_added.dedup();
             }),
-            Some(CheckError::TooManyArcs(0))
+            Some(CheckError::TooManyArcs(PointId(0)))
         );
     }
 
     fn mutated(d: &SnapshotDelta, what: u8, at: usize, by: i64) -> SnapshotDelta {
         let mut d = d.clone();
-        let nudge = |x: u32| (x as i64 + by).clamp(0, u32::MAX as i64) as u32;
+        let nudge = |x: PointId| PointId((x.0 as i64 + by).clamp(0, u32::MAX as i64) as u32);
         match what {
             0 => {
                 let i = at % d.points_added.len();
@@ -479,17 +484,17 @@ mod tests {
             }
             5 => {
                 let i = at % d.vertex_tri.len();
-                d.vertex_tri[i].1 = (d.vertex_tri[i].1 as i64 + by).max(0) as u64;
+                d.vertex_tri[i].1 = TriId((d.vertex_tri[i].1.0 as i64 + by).max(0) as u64);
             }
             6 => {
                 let i = at % d.tris_added.len();
-                d.tris_added[i].0 = (d.tris_added[i].0 as i64 + by).max(0) as u64;
+                d.tris_added[i].0 = TriId((d.tris_added[i].0.0 as i64 + by).max(0) as u64);
             }
             _ => {
                 let i = at % d.tris_added.len();
                 let t = d.tris_added[i];
                 d.tris_added[i].1 = [t.1[1], t.1[2], t.1[0]];
-                d.vertex_tri.retain(|e| e.0 as i64 != by);
+                d.vertex_tri.retain(|e| e.0.0 as i64 != by);
             }
         }
         d

@@ -34,7 +34,7 @@ use std::io::{self, Write};
 
 use serde::Serialize;
 
-use crate::canvas::Canvas;
+use crate::canvas::{Canvas, PointId};
 
 /// The `version` field written.
 pub const MESH_VERSION: u32 = 1;
@@ -48,26 +48,26 @@ struct CanvasJson {
 
 #[derive(Serialize)]
 struct PointJson {
-    id: u32,
+    id: PointId,
     x: f64,
     y: f64,
 }
 
 #[derive(Serialize)]
 struct ArcJson {
-    from: Option<u32>,
+    from: Option<PointId>,
     color: [f32; 4],
 }
 
 #[derive(Serialize)]
 struct PointArcsJson {
-    point: u32,
+    point: PointId,
     arcs: Vec<ArcJson>,
 }
 
 #[derive(Serialize)]
 struct TriangleJson {
-    points: [u32; 3],
+    points: [PointId; 3],
     colors: [[f32; 4]; 3],
 }
 

@@ -25,7 +25,7 @@ use super::v3::{self, BodyV3, DeltaV3, SnapV3};
 use super::wire::Wire;
 use super::{FileError, MAGIC};
 use crate::canvas::delta::{Model, Prepared, SnapshotDelta};
-use crate::canvas::{Canvas, ColorArcs};
+use crate::canvas::{Canvas, ColorArcs, Edge, PointId, TriId};
 use crate::color::Rgba;
 use crate::history::{History, Node, SharedBytes, SnapshotId};
 use crate::stroke::Stroke;
@@ -129,12 +129,12 @@ impl Gaps {
     }
 }
 
-fn rel(id: u32, base: u32) -> i64 {
-    i64::from(id) - i64::from(base)
+fn rel(id: PointId, base: PointId) -> i64 {
+    i64::from(id.0) - i64::from(base.0)
 }
 
-fn unrel(r: i64, base: u32) -> u32 {
-    r.wrapping_add(i64::from(base)) as u32
+fn unrel(r: i64, base: PointId) -> PointId {
+    PointId(r.wrapping_add(i64::from(base.0)) as u32)
 }
 
 impl DeltaV2 {
@@ -143,13 +143,13 @@ impl DeltaV2 {
         let points = d
             .points_added
             .iter()
-            .map(|&(id, p)| (g.put(id.into()) as u32, p.to_array()))
+            .map(|&(id, p)| (g.put(id.0.into()) as u32, p.to_array()))
             .collect();
-        let edges = |list: &[(u32, u32)]| {
-            let mut prev = 0u32;
+        let edges = |list: &[Edge]| {
+            let mut prev = PointId(0);
             list.iter()
                 .map(|&(a, b)| {
-                    let gap = a.wrapping_sub(prev);
+                    let gap = a.0.wrapping_sub(prev.0);
                     prev = a;
                     (gap, rel(b, a))
                 })
@@ -172,19 +172,19 @@ impl DeltaV2 {
                             (key.map(|k| rel(k, *id)), i)
                         })
                         .collect();
-                (g.put((*id).into()) as u32, list)
+                (g.put(id.0.into()) as u32, list)
             })
             .collect();
         let mut g = Gaps(None);
-        let tris_removed = d.tris_removed.iter().map(|&id| g.put(id)).collect();
-        let (mut g, mut first) = (Gaps(None), 0u32);
+        let tris_removed = d.tris_removed.iter().map(|&id| g.put(id.0)).collect();
+        let (mut g, mut first) = (Gaps(None), PointId(0));
         let tris_added = d
             .tris_added
             .iter()
             .map(|&(id, v)| {
                 let c = [rel(v[0], first), rel(v[1], v[0]), rel(v[2], v[0])];
                 first = v[0];
-                (g.put(id), c)
+                (g.put(id.0), c)
             })
             .collect();
         let mut g = Gaps(None);
@@ -193,8 +193,8 @@ impl DeltaV2 {
             .iter()
             .map(|&(v, t)| {
                 (
-                    g.put(v.into()) as u32,
-                    (d.next_tri as i64).wrapping_sub(t as i64),
+                    g.put(v.0.into()) as u32,
+                    (d.next_tri.0 as i64).wrapping_sub(t.0 as i64),
                 )
             })
             .collect();
@@ -207,7 +207,7 @@ impl DeltaV2 {
             tris_removed,
             tris_added,
             vertex_tri,
-            next_tri: d.next_tri,
+            next_tri: d.next_tri.0,
         }
     }
 
@@ -217,13 +217,13 @@ impl DeltaV2 {
         let points_added = self
             .points
             .iter()
-            .map(|&(gap, p)| (g.take(gap.into()) as u32, DVec2::from(p)))
+            .map(|&(gap, p)| (PointId(g.take(gap.into()) as u32), DVec2::from(p)))
             .collect();
         let edges = |list: &[(u32, i64)]| {
-            let mut prev = 0u32;
+            let mut prev = PointId(0);
             list.iter()
                 .map(|&(gap, r)| {
-                    prev = prev.wrapping_add(gap);
+                    prev = PointId(prev.0.wrapping_add(gap));
                     (prev, unrel(r, prev))
                 })
                 .collect()
@@ -231,7 +231,7 @@ impl DeltaV2 {
         let mut g = Gaps(None);
         let mut arcs_changed = Vec::with_capacity(self.arcs.len());
         for (gap, list) in &self.arcs {
-            let id = g.take((*gap).into()) as u32;
+            let id = PointId(g.take((*gap).into()) as u32);
             if let Some(&(_, i)) = list.iter().find(|a| a.1 as usize >= self.palette.len()) {
                 return Err(format!(
                     "colour {i} of point {id} is outside its palette of {}",
@@ -246,15 +246,19 @@ impl DeltaV2 {
             arcs_changed.push((id, ColorArcs(arcs)));
         }
         let mut g = Gaps(None);
-        let tris_removed = self.tris_removed.iter().map(|&gap| g.take(gap)).collect();
-        let (mut g, mut first) = (Gaps(None), 0u32);
+        let tris_removed = self
+            .tris_removed
+            .iter()
+            .map(|&gap| TriId(g.take(gap)))
+            .collect();
+        let (mut g, mut first) = (Gaps(None), PointId(0));
         let tris_added = self
             .tris_added
             .iter()
             .map(|&(gap, c)| {
                 let v0 = unrel(c[0], first);
                 first = v0;
-                (g.take(gap), [v0, unrel(c[1], v0), unrel(c[2], v0)])
+                (TriId(g.take(gap)), [v0, unrel(c[1], v0), unrel(c[2], v0)])
             })
             .collect();
         let mut g = Gaps(None);
@@ -263,8 +267,8 @@ impl DeltaV2 {
             .iter()
             .map(|&(gap, r)| {
                 (
-                    g.take(gap.into()) as u32,
-                    (self.next_tri as i64).wrapping_sub(r) as u64,
+                    PointId(g.take(gap.into()) as u32),
+                    TriId((self.next_tri as i64).wrapping_sub(r) as u64),
                 )
             })
             .collect();
@@ -276,7 +280,7 @@ impl DeltaV2 {
             tris_removed,
             tris_added,
             vertex_tri,
-            next_tri: self.next_tri,
+            next_tri: TriId(self.next_tri),
             ..SnapshotDelta::default()
         })
     }
@@ -300,13 +304,13 @@ fn read_delta(w: &mut Wire, layout: Layout) -> Option<Result<SnapshotDelta, Stri
     for _ in 0..n {
         let gap = w.u32()?;
         let p = DVec2::new(w.f64()?, w.f64()?);
-        points_added.push((g.take(gap.into()) as u32, p));
+        points_added.push((PointId(g.take(gap.into()) as u32), p));
     }
     let edges = |w: &mut Wire| {
         let n = w.len(2)?;
-        let (mut list, mut prev) = (room(n), 0u32);
+        let (mut list, mut prev) = (room(n), PointId(0));
         for _ in 0..n {
-            prev = prev.wrapping_add(w.u32()?);
+            prev = PointId(prev.0.wrapping_add(w.u32()?));
             list.push((prev, unrel(w.i64()?, prev)));
         }
         Some(list)
@@ -325,7 +329,7 @@ fn read_delta(w: &mut Wire, layout: Layout) -> Option<Result<SnapshotDelta, Stri
     let mut outside = None;
     let mut list = Vec::new();
     for _ in 0..n {
-        let id = g.take(w.u32()?.into()) as u32;
+        let id = PointId(g.take(w.u32()?.into()) as u32);
         list.clear();
         for _ in 0..w.len(2)? {
             let key = match w.some()? {
@@ -345,13 +349,13 @@ fn read_delta(w: &mut Wire, layout: Layout) -> Option<Result<SnapshotDelta, Stri
     let n = w.len(1)?;
     let mut tris_removed = room(n);
     for _ in 0..n {
-        tris_removed.push(g.take(w.u64()?));
+        tris_removed.push(TriId(g.take(w.u64()?)));
     }
-    let (mut g, mut first) = (Gaps(None), 0u32);
+    let (mut g, mut first) = (Gaps(None), PointId(0));
     let n = w.len(4)?;
     let mut tris_added = room(n);
     for _ in 0..n {
-        let id = g.take(w.u64()?);
+        let id = TriId(g.take(w.u64()?));
         let v0 = unrel(w.i64()?, first);
         first = v0;
         tris_added.push((id, [v0, unrel(w.i64()?, v0), unrel(w.i64()?, v0)]));
@@ -361,11 +365,14 @@ fn read_delta(w: &mut Wire, layout: Layout) -> Option<Result<SnapshotDelta, Stri
     // Entries are stored against `next_tri`, which comes after them.
     let mut vertex_tri = room(n);
     for _ in 0..n {
-        vertex_tri.push((g.take(w.u32()?.into()) as u32, w.i64()? as u64));
+        vertex_tri.push((
+            PointId(g.take(w.u32()?.into()) as u32),
+            TriId(w.i64()? as u64),
+        ));
     }
-    let next_tri = w.u64()?;
+    let next_tri = TriId(w.u64()?);
     for e in &mut vertex_tri {
-        e.1 = (next_tri as i64).wrapping_sub(e.1 as i64) as u64;
+        e.1 = TriId((next_tri.0 as i64).wrapping_sub(e.1.0 as i64) as u64);
     }
     let (mut points_removed, mut next_point) = (Vec::new(), None);
     if layout == Layout::V3 {
@@ -373,10 +380,10 @@ fn read_delta(w: &mut Wire, layout: Layout) -> Option<Result<SnapshotDelta, Stri
         let n = w.len(1)?;
         points_removed = room(n);
         for _ in 0..n {
-            points_removed.push(g.take(w.u32()?.into()) as u32);
+            points_removed.push(PointId(g.take(w.u32()?.into()) as u32));
         }
         next_point = match w.some()? {
-            true => Some(w.u32()?),
+            true => Some(PointId(w.u32()?)),
             false => None,
         };
     }
@@ -469,7 +476,7 @@ fn body_v2(history: &History, node: &Node) -> Option<BodyV2> {
     let dense = |d: &SnapshotDelta| {
         d.points_removed.is_empty()
             && d.next_point
-                .is_none_or(|next| next as usize == d.points_added.len())
+                .is_none_or(|next| next.index() == d.points_added.len())
     };
     Some(match delta_of(history, node) {
         Stored::Delta(delta) if delta.points_removed.is_empty() => {

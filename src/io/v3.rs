@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::v0::StrokeV0;
 use super::v2::{DeltaV2, Gaps};
+use crate::canvas::PointId;
 use crate::canvas::delta::SnapshotDelta;
 
 pub const VERSION: u32 = 3;
@@ -58,9 +59,9 @@ impl DeltaV3 {
             points_removed: d
                 .points_removed
                 .iter()
-                .map(|&v| g.put(v.into()) as u32)
+                .map(|&v| g.put(v.0.into()) as u32)
                 .collect(),
-            next_point: d.next_point,
+            next_point: d.next_point.map(|p| p.0),
         }
     }
 
@@ -71,9 +72,9 @@ impl DeltaV3 {
         d.points_removed = self
             .points_removed
             .iter()
-            .map(|&gap| g.take(gap.into()) as u32)
+            .map(|&gap| PointId(g.take(gap.into()) as u32))
             .collect();
-        d.next_point = self.next_point;
+        d.next_point = self.next_point.map(PointId);
         Ok(d)
     }
 }

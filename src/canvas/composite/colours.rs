@@ -38,6 +38,7 @@ use super::super::triangulation::{Cdt, to_dvec};
 use super::super::{Canvas, CanvasError, ColorArcs};
 use super::region::{Region, RegionView};
 use super::{centroid, over_with_coverage};
+use crate::canvas::{PointId, TriId};
 use crate::color::Rgba;
 use crate::stroke::Stroke;
 use glam::DVec2;
@@ -125,9 +126,9 @@ pub(super) fn changed_points(
 /// The new canvas's model, and the mesh with the new points added (its triangles are written
 /// back next), with the delta recorded so far.
 pub(super) struct Painted {
-    pub points: Dense<u32, DVec2>,
+    pub points: Dense<PointId, DVec2>,
     pub edges: EdgeSet,
-    pub arcs: Dense<u32, ColorArcs>,
+    pub arcs: Dense<PointId, ColorArcs>,
     pub mesh: Mesh,
     /// The delta against the old canvas, recorded as it is made (what `Canvas::delta_from`
     /// would find, without the structural diff a save would otherwise run).
@@ -152,7 +153,7 @@ pub(super) fn recolour(
         mesh.add_point(g, p, canvas.size);
         delta.points_added.push((g, p));
     }
-    let mut edges_changed: Vec<(u32, u32)> = Vec::new();
+    let mut edges_changed: Vec<(PointId, PointId)> = Vec::new();
     let mut arcs = canvas.arcs.clone();
     let mut edges = canvas.edges.clone();
     // The removed points, their arcs, and their boundary edges (the kept neighbour of one
@@ -177,8 +178,8 @@ pub(super) fn recolour(
         let new_arcs = colours.arcs_of(cdt, region, v, refined)?;
         let old_arcs = if is_old { region.old_arcs_of[v] } else { None };
         // The boundary neighbours before and after (a handful: linear scans beat sets).
-        let was: Vec<u32> = old_arcs.map_or_else(Vec::new, |a| a.keys().flatten().collect());
-        let now: Vec<u32> = new_arcs.keys().flatten().collect();
+        let was: Vec<PointId> = old_arcs.map_or_else(Vec::new, |a| a.keys().flatten().collect());
+        let now: Vec<PointId> = new_arcs.keys().flatten().collect();
         for &u in was.iter().filter(|u| !now.contains(u)) {
             edges.remove(&(g.min(u), g.max(u)));
             edges_changed.push((g.min(u), g.max(u)));
@@ -213,7 +214,7 @@ pub(super) fn recolour(
     })
 }
 
-fn missing(g: u32) -> CanvasError {
+fn missing(g: PointId) -> CanvasError {
     CanvasError::Triangulation(format!("point {g} has no position or colour arcs"))
 }
 
@@ -223,7 +224,7 @@ fn recolour_interior(
     canvas: &Canvas,
     region: &Region<'_>,
     brush: Rgba,
-    arcs: &mut Dense<u32, ColorArcs>,
+    arcs: &mut Dense<PointId, ColorArcs>,
     delta: &mut SnapshotDelta,
 ) -> Result<(), CanvasError> {
     let interior = &region.interior;
@@ -258,7 +259,7 @@ pub(super) struct PointColours<'a> {
     old_edges: &'a EdgeSet,
     field: &'a StrokeField,
     brush: Rgba,
-    hint: Option<u64>,
+    hint: Option<TriId>,
 }
 
 impl<'a> PointColours<'a> {

@@ -12,6 +12,7 @@ use super::super::stroke_mesh::StrokeField;
 use super::super::triangulation::{Cdt, barycentric, to_dvec, to_point};
 use super::region::RegionView;
 use super::{centroid, over_with_coverage};
+use crate::canvas::TriId;
 use crate::color::Rgba;
 use crate::stroke::Stroke;
 
@@ -61,7 +62,7 @@ pub(super) struct Falloff<'a> {
     /// read from the side of the face being tested, so every side's is well defined.
     corner_cache: FastMap<(usize, Option<usize>), Option<Rgba>>,
     /// Where the last walk in the old mesh ended: the next one starts there.
-    hint: Option<u64>,
+    hint: Option<TriId>,
     /// The painted colour of every point inserted, by local index: it is the colour the
     /// compositor gives such a point (one arc, no boundary), computed here already.
     refined: FastMap<usize, Rgba>,

@@ -26,6 +26,7 @@ use super::super::mesh::{Mesh, Tri, Walk};
 use super::super::stroke_mesh::StrokeField;
 use super::super::triangulation::{Cdt, to_point};
 use super::super::{Canvas, CanvasError, ColorArcs};
+use crate::canvas::{PointId, TriId};
 use crate::vectorize::{Contours, Level, Shape};
 
 /// The old triangles a stroke replaces and what the later phases need to know of them: the
@@ -34,35 +35,35 @@ use crate::vectorize::{Contours, Level, Shape};
 /// inside it.
 pub(super) struct Region<'a> {
     /// The triangles to retriangulate, by id.
-    pub tris: FastMap<u64, Tri>,
+    pub tris: FastMap<TriId, Tri>,
     /// The triangles deep inside the stroke, recoloured where they are (not in `tris`).
     pub interior: Interior,
     /// The region's old points, sorted: local index -> point id.
-    pub local_ids: Vec<u32>,
+    pub local_ids: Vec<PointId>,
     /// Point id -> local index.
-    pub local_of: FastMap<u32, usize>,
+    pub local_of: FastMap<PointId, usize>,
     /// The region's outer edges (unordered).
-    pub ring: FastSet<(u32, u32)>,
+    pub ring: FastSet<(PointId, PointId)>,
     /// Points on the ring inside the canvas: only part of their neighbourhood is in the region.
-    pub partial: FastSet<u32>,
+    pub partial: FastSet<PointId>,
     /// The ring and the old boundaries inside it: the local triangulation's constraints.
-    pub constraints: BTreeSet<(u32, u32)>,
+    pub constraints: BTreeSet<(PointId, PointId)>,
     /// The directed edges of the region's triangles. An edge is inside the region when the
     /// region also holds its reverse; only the ring's edges need a triangle's neighbour to tell
     /// the canvas border from the mesh outside.
-    pub directed: FastSet<(u32, u32)>,
+    pub directed: FastSet<(PointId, PointId)>,
     /// The old boundary edges with the region on both sides.
-    pub boundaries_inside: FastSet<(u32, u32)>,
+    pub boundaries_inside: FastSet<(PointId, PointId)>,
     /// The region's points' old arcs by local index, looked up once.
     pub old_arcs_of: Vec<Option<&'a ColorArcs>>,
     /// The region's points' entries into the old mesh by local index, looked up once: walk
     /// hints when colouring, and whether an entry is still valid when writing back.
-    pub old_entry: Vec<Option<u64>>,
+    pub old_entry: Vec<Option<TriId>>,
     /// The old points that the stroke covers fully and that nothing outside that area
     /// touches, sorted: removed with their boundary edges and arcs (see [`Region::find`]).
-    pub removed: Vec<u32>,
+    pub removed: Vec<PointId>,
     /// The kept boundary neighbours of removed points (with repeats).
-    pub removed_neighbours: Vec<u32>,
+    pub removed_neighbours: Vec<PointId>,
     /// The old canvas's next point id: the first id of a new point.
     pub base: usize,
 }
@@ -95,41 +96,41 @@ impl<'a> Region<'a> {
         };
         let mut removed = Vec::new();
         if opaque && !interior.tris.is_empty() {
-            let touched: FastSet<u32> = tris.values().flat_map(|t| t.v).collect();
+            let touched: FastSet<PointId> = tris.values().flat_map(|t| t.corners).collect();
             let interior = std::mem::take(&mut interior);
             removed = interior.points;
             removed.retain(|v| !touched.contains(v));
             tris.extend(interior.tris);
         }
-        let gone: FastSet<u32> = removed.iter().copied().collect();
-        let removed_neighbours: Vec<u32> = removed
+        let gone: FastSet<PointId> = removed.iter().copied().collect();
+        let removed_neighbours: Vec<PointId> = removed
             .iter()
             .filter_map(|g| canvas.arcs.get(g))
             .flat_map(|a| a.keys().flatten())
             .filter(|u| !gone.contains(u))
             .collect();
-        let mut local_ids: Vec<u32> = tris
+        let mut local_ids: Vec<PointId> = tris
             .values()
-            .flat_map(|t| t.v)
+            .flat_map(|t| t.corners)
             .filter(|v| !gone.contains(v))
             .collect();
         local_ids.sort_unstable();
         local_ids.dedup();
-        let local_of: FastMap<u32, usize> =
+        let local_of: FastMap<PointId, usize> =
             local_ids.iter().enumerate().map(|(i, &g)| (g, i)).collect();
-        let mut ring: FastSet<(u32, u32)> = FastSet::default();
-        let mut partial: FastSet<u32> = FastSet::default();
-        let mut constraints: BTreeSet<(u32, u32)> = BTreeSet::new();
-        let directed: FastSet<(u32, u32)> = tris
+        let mut ring: FastSet<(PointId, PointId)> = FastSet::default();
+        let mut partial: FastSet<PointId> = FastSet::default();
+        let mut constraints: BTreeSet<(PointId, PointId)> = BTreeSet::new();
+        let directed: FastSet<(PointId, PointId)> = tris
             .values()
             .flat_map(|t| (0..3).map(move |k| t.edge(k)))
             .collect();
-        let mut boundaries_inside: FastSet<(u32, u32)> = FastSet::default();
+        let mut boundaries_inside: FastSet<(PointId, PointId)> = FastSet::default();
         // The arcs' keys are the points' boundary neighbours, which tells the old boundaries
         // inside the region without a lookup per edge.
         let old_arcs_of: Vec<Option<&ColorArcs>> =
             local_ids.iter().map(|g| canvas.arcs.get(g)).collect();
-        let is_boundary = |a: u32, b: u32| {
+        let is_boundary = |a: PointId, b: PointId| {
             old_arcs_of[local_of[&a]].is_some_and(|arcs| arcs.keys().flatten().any(|u| u == b))
         };
         for t in tris.values() {
@@ -171,7 +172,7 @@ impl<'a> Region<'a> {
             old_entry,
             removed,
             removed_neighbours,
-            base: canvas.next_point as usize,
+            base: canvas.next_point.index(),
         })
     }
 
@@ -181,12 +182,12 @@ impl<'a> Region<'a> {
     }
 
     /// The point id of local index `l`: an old point's, or the next free id for a new one.
-    pub fn gid(&self, l: usize) -> u32 {
+    pub fn gid(&self, l: usize) -> PointId {
         let old_count = self.local_ids.len();
         if l < old_count {
             self.local_ids[l]
         } else {
-            (self.base + l - old_count) as u32
+            PointId((self.base + l - old_count) as u32)
         }
     }
 
@@ -232,26 +233,26 @@ impl<'a> Region<'a> {
 pub(super) struct RegionView<'a> {
     mesh: &'a Mesh,
     size: DVec2,
-    tris: &'a FastMap<u64, Tri>,
+    tris: &'a FastMap<TriId, Tri>,
     /// The directed edges of the region's triangles.
-    directed: &'a FastSet<(u32, u32)>,
+    directed: &'a FastSet<(PointId, PointId)>,
     /// The old boundary edges with the region on both sides.
-    boundaries_inside: &'a FastSet<(u32, u32)>,
+    boundaries_inside: &'a FastSet<(PointId, PointId)>,
 }
 
 impl Walk for RegionView<'_> {
     fn mesh(&self) -> &Mesh {
         self.mesh
     }
-    fn tri(&self, t: u64) -> Option<&Tri> {
+    fn tri(&self, t: TriId) -> Option<&Tri> {
         self.tris.get(&t).or_else(|| self.mesh.tris.get(&t))
     }
     /// Beside the point nearest to `p` on the spatial index (the first triangle of the mesh,
     /// which the default takes, can be a canvas away).
-    fn start(&self, p: DVec2) -> Option<u64> {
+    fn start(&self, p: DVec2) -> Option<TriId> {
         self.mesh.hint(p, self.size)
     }
-    fn is_boundary(&self, edges: &EdgeSet, e: (u32, u32)) -> bool {
+    fn is_boundary(&self, edges: &EdgeSet, e: (PointId, PointId)) -> bool {
         if self.directed.contains(&e) && self.directed.contains(&(e.1, e.0)) {
             self.boundaries_inside.contains(&e)
         } else {
@@ -268,10 +269,10 @@ pub(super) fn affected_region(
     canvas: &Canvas,
     contours: &Contours,
     interior: Option<&StrokeField>,
-) -> Result<(FastMap<u64, Tri>, Interior), CanvasError> {
+) -> Result<(FastMap<TriId, Tri>, Interior), CanvasError> {
     let mesh = &canvas.mesh;
     let cells = StrokeCells::new(contours);
-    let mut near: FastMap<u64, Tri> = FastMap::default();
+    let mut near: FastMap<TriId, Tri> = FastMap::default();
     let mut queue = Vec::new();
     for c in contours.contours.iter().filter(|c| c.level == Level::Outer) {
         let first = c.points[0];
@@ -282,11 +283,11 @@ pub(super) fn affected_region(
             queue.push(*e.insert(mesh.tris[&seed]));
         }
     }
-    let mut rejected: FastSet<u64> = FastSet::default();
+    let mut rejected: FastSet<TriId> = FastSet::default();
     // Corners on an edge between a triangle that meets the stroke and one that does not: the
     // only corners whose star is not already wholly in `near` (around any other corner, every
     // triangle is in `near`, or a neighbouring pair of them would straddle such an edge).
-    let mut ring: Vec<u32> = Vec::new();
+    let mut ring: Vec<PointId> = Vec::new();
     while let Some(tri) = queue.pop() {
         for k in 0..3 {
             let Some(n) = tri.neighbour(k) else {
@@ -301,7 +302,7 @@ pub(super) fn affected_region(
                 continue;
             }
             let next = mesh.tris[&n];
-            if cells.meets(next.p) {
+            if cells.meets(next.positions) {
                 near.insert(n, next);
                 queue.push(next);
             } else {
@@ -348,25 +349,25 @@ pub(super) fn affected_region(
 /// them there like any other point's outside the stroke.
 #[derive(Default)]
 pub(super) struct Interior {
-    pub tris: FastMap<u64, Tri>,
+    pub tris: FastMap<TriId, Tri>,
     /// The corners of `tris`, sorted.
-    pub points: Vec<u32>,
+    pub points: Vec<PointId>,
 }
 
 impl Interior {
     fn split_off(
-        region: &mut FastMap<u64, Tri>,
+        region: &mut FastMap<TriId, Tri>,
         cells: &StrokeCells,
         field: &StrokeField,
     ) -> Interior {
         // A point is not held when it is a corner of a triangle that is not.
-        let mut held: Vec<u64> = Vec::new();
-        let mut not_held: FastSet<u32> = FastSet::default();
+        let mut held: Vec<TriId> = Vec::new();
+        let mut not_held: FastSet<PointId> = FastSet::default();
         for (&id, t) in region.iter() {
-            if (0..3).all(|k| t.neighbour(k).is_some()) && cells.holds(t.p) {
+            if (0..3).all(|k| t.neighbour(k).is_some()) && cells.holds(t.positions) {
                 held.push(id);
             } else {
-                not_held.extend(t.v);
+                not_held.extend(t.corners);
             }
         }
         if held.is_empty() {
@@ -374,8 +375,8 @@ impl Interior {
         }
         // A soft stroke's core contour follows the model's to within its pruning: each point
         // must have the model's full cover, as the full path would compute it.
-        let mut verdict: FastMap<u32, bool> = FastMap::default();
-        let mut is_held = |v: u32, p: DVec2| {
+        let mut verdict: FastMap<PointId, bool> = FastMap::default();
+        let mut is_held = |v: PointId, p: DVec2| {
             *verdict.entry(v).or_insert_with(|| {
                 !not_held.contains(&v) && (field.is_hard() || field.model_coverage(p) >= 1.0)
             })
@@ -383,11 +384,11 @@ impl Interior {
         let mut tris = FastMap::default();
         for id in held {
             let t = &region[&id];
-            if (0..3).all(|k| is_held(t.v[k], t.p[k])) {
+            if (0..3).all(|k| is_held(t.corners[k], t.positions[k])) {
                 tris.insert(id, region.remove(&id).expect("a region triangle"));
             }
         }
-        let mut points: Vec<u32> = tris.values().flat_map(|t| t.v).collect();
+        let mut points: Vec<PointId> = tris.values().flat_map(|t| t.corners).collect();
         points.sort_unstable();
         points.dedup();
         Interior { tris, points }

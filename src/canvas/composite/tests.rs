@@ -8,6 +8,7 @@ use crate::canvas::hashing::FastMap;
 use crate::canvas::mesh::{TRI_ID_LIMIT, Tri, morton};
 use crate::canvas::stroke_mesh::StrokeField;
 use crate::canvas::{Canvas, CanvasError};
+use crate::canvas::{PointId, TriId};
 use crate::color::Rgba;
 use crate::stroke::Stroke;
 use crate::stroke::{Brush, BrushKind, Sample, View};
@@ -36,7 +37,7 @@ fn hard(radius: f64, color: Rgba, at: &[(f64, f64)]) -> Stroke {
 #[test]
 fn a_stroke_past_the_last_triangle_id_is_one_clear_error() {
     let mut canvas = Canvas::blank(400.0, 400.0, Rgba::WHITE).unwrap();
-    canvas.mesh.next_tri = TRI_ID_LIMIT - 1;
+    canvas.mesh.next_tri = TriId(TRI_ID_LIMIT.0 - 1);
     let stroke = hard(
         20.0,
         Rgba([0.9, 0.1, 0.1, 1.0]),
@@ -51,9 +52,9 @@ fn a_stroke_past_the_last_triangle_id_is_one_clear_error() {
         e.to_string(),
         "the canvas has used up its 4294967295 triangle ids"
     );
-    assert_eq!(canvas.mesh.next_tri, TRI_ID_LIMIT - 1);
+    assert_eq!(canvas.mesh.next_tri, TriId(TRI_ID_LIMIT.0 - 1));
     // Below the limit the same stroke paints.
-    canvas.mesh.next_tri = 1_000;
+    canvas.mesh.next_tri = TriId(1_000);
     assert!(canvas.paint(&stroke).is_ok());
 }
 
@@ -66,11 +67,11 @@ fn done(outcome: Result<Outcome, CanvasError>) -> Canvas {
     }
 }
 
-type Arcs = Vec<(Option<u32>, [u32; 4])>;
+type Arcs = Vec<(Option<PointId>, [u32; 4])>;
 
 /// Each point's arcs as a sorted list (the two paths may list a point's arcs in another
 /// order).
-fn sorted_arcs(c: &Canvas) -> Vec<(u32, Arcs)> {
+fn sorted_arcs(c: &Canvas) -> Vec<(PointId, Arcs)> {
     c.arcs
         .iter()
         .map(|(id, a)| {
@@ -99,7 +100,7 @@ fn dotted(n: usize, origin: f64, color: impl Fn(usize, usize) -> Rgba) -> Canvas
 
 /// The region and interior `stroke` splits off `base`, and the canvas after it by the
 /// local path and by the whole-canvas path.
-fn both_paths(base: &Canvas, stroke: &Stroke) -> (FastMap<u64, Tri>, Interior, Canvas, Canvas) {
+fn both_paths(base: &Canvas, stroke: &Stroke) -> (FastMap<TriId, Tri>, Interior, Canvas, Canvas) {
     let contours = vectorize(stroke, base.size).unwrap();
     let field = StrokeField::new(stroke, &contours);
     let (region, interior) = affected_region(base, &contours, Some(&field)).unwrap();
@@ -147,8 +148,11 @@ fn a_hard_stroke_recolours_its_interior_in_place_as_the_full_path_colours_it() {
     // The interior's triangles are the old ones, recoloured.
     for (id, t) in &interior.tris {
         let now = local.mesh.tris[id];
-        assert_eq!(now.v, t.v);
-        assert_eq!(now.c, t.c.map(|c| brush.with_coverage(1.0).over(c)));
+        assert_eq!(now.corners, t.corners);
+        assert_eq!(
+            now.colours,
+            t.colours.map(|c| brush.with_coverage(1.0).over(c))
+        );
     }
     look_alike(&local, &full, 400..=600, 7, 1e-3);
 }
@@ -172,7 +176,10 @@ fn a_soft_stroke_recolours_the_interior_of_its_core_in_place() {
     );
     local.check().unwrap();
     for (id, t) in &interior.tris {
-        assert_eq!(local.mesh.tris[id].c, t.c.map(|c| brush.over(c)));
+        assert_eq!(
+            local.mesh.tris[id].colours,
+            t.colours.map(|c| brush.over(c))
+        );
     }
     // At most 1/255.
     look_alike(&local, &full, 350..=650, 9, 1.0f32.next_up());
@@ -193,11 +200,16 @@ fn the_spatial_index_holds_every_eighth_point_under_its_key() {
     let canvas = blank.paint(&stroke).expect("paints");
     let n = canvas.points.len() as u32;
     assert!(n > 3 * SPATIAL_STRIDE, "{n} points");
-    let want: Vec<(u128, u32)> = (0..n)
+    let want: Vec<(u128, PointId)> = (0..n)
         .step_by(SPATIAL_STRIDE as usize)
-        .map(|id| (morton(canvas.points[&id], canvas.size), id))
+        .map(|id| {
+            (
+                morton(canvas.points[&PointId(id)], canvas.size),
+                PointId(id),
+            )
+        })
         .collect();
-    let mut have: Vec<(u128, u32)> = canvas.mesh.spatial.keys().copied().collect();
+    let mut have: Vec<(u128, PointId)> = canvas.mesh.spatial.keys().copied().collect();
     have.sort_unstable_by_key(|&(_, id)| id);
     assert_eq!(have, want);
     canvas.check().expect("valid");
@@ -205,7 +217,7 @@ fn the_spatial_index_holds_every_eighth_point_under_its_key() {
     for (id, &p) in canvas.points.iter() {
         let t = canvas.mesh.locate(p, canvas.mesh.hint(p, canvas.size));
         let t = t.unwrap_or_else(|| panic!("point {id} not located"));
-        let w = barycentric(canvas.mesh.tris[&t].p, p);
+        let w = barycentric(canvas.mesh.tris[&t].positions, p);
         assert!(w.iter().all(|&w| w >= -1e-9), "point {id}: {w:?}");
     }
     // A missing or misplaced entry is caught.

@@ -15,6 +15,7 @@ use super::Outcome;
 use super::colours::{Changed, Painted};
 use super::over_with_coverage;
 use super::region::Region;
+use crate::canvas::{PointId, TriId};
 use crate::color::Rgba;
 
 /// Writes the local triangulation's triangles inside the ring into `painted`'s mesh and
@@ -47,7 +48,7 @@ pub(super) fn write_back(
     // The interior keeps its triangles (ids, corners, neighbours), recoloured like its points'
     // arcs, before the region's new triangles are linked to them.
     let interior = &region.interior;
-    let mut interior_ids: Vec<u64> = interior.tris.keys().copied().collect();
+    let mut interior_ids: Vec<TriId> = interior.tris.keys().copied().collect();
     interior_ids.sort_unstable();
     let Some(recoloured) =
         mesh.recolour(&interior_ids, |below| over_with_coverage(brush, 1.0, below))
@@ -70,15 +71,15 @@ pub(super) fn write_back(
         delta.tris_removed.sort_unstable();
         delta
             .tris_added
-            .extend(recoloured.iter().map(|id| (*id, interior.tris[id].v)));
+            .extend(recoloured.iter().map(|id| (*id, interior.tris[id].corners)));
         delta.tris_added.sort_unstable_by_key(|(id, _)| *id);
     }
     // Each region point needs one of its new triangles as its entry into the mesh; an old entry
     // that is still one of them (a triangle that kept its id) is left alone. One lookup of the
     // old entry per point.
-    let corners_of: FastMap<u64, [usize; 3]> =
+    let corners_of: FastMap<TriId, [usize; 3]> =
         ids.iter().copied().zip(locals.iter().copied()).collect();
-    let mut first: Vec<Option<u64>> = vec![None; cdt.num_vertices()];
+    let mut first: Vec<Option<TriId>> = vec![None; cdt.num_vertices()];
     for (&t, local) in ids.iter().zip(&locals) {
         for &l in local {
             first[l].get_or_insert(t);
@@ -101,7 +102,7 @@ pub(super) fn write_back(
         }
     }
     delta.next_tri = mesh.next_tri;
-    let next_point = (region.base + cdt.num_vertices() - region.old_count()) as u32;
+    let next_point = PointId((region.base + cdt.num_vertices() - region.old_count()) as u32);
     delta.next_point = Some(next_point);
     Ok(Outcome::Done(Box::new((
         Canvas {
@@ -123,8 +124,8 @@ fn new_triangles(
     cdt: &Cdt,
     region: &Region<'_>,
     changed: &Changed,
-    points: &super::super::Dense<u32, DVec2>,
-    arcs: &super::super::Dense<u32, ColorArcs>,
+    points: &super::super::Dense<PointId, DVec2>,
+    arcs: &super::super::Dense<PointId, ColorArcs>,
     inside: Vec<FixedFaceHandle<InnerTag>>,
 ) -> (Vec<Tri>, Vec<[usize; 3]>) {
     let gid = |l: usize| region.gid(l);
@@ -135,7 +136,7 @@ fn new_triangles(
     // Per local point: its arcs, their colour if they all have one, and (for the other points
     // whose star is not all local) its boundary neighbours' positions, looked up once instead of
     // once per corner.
-    type Around<'m> = (&'m ColorArcs, Option<Rgba>, Vec<(u32, DVec2)>);
+    type Around<'m> = (&'m ColorArcs, Option<Rgba>, Vec<(PointId, DVec2)>);
     let mut around_of: Vec<Option<Around<'_>>> = vec![None; cdt.num_vertices()];
     for f in inside {
         let face = cdt.face(f);
@@ -180,8 +181,8 @@ fn new_triangles(
 /// so every seed starts its own fill.
 fn faces_inside_ring(
     cdt: &Cdt,
-    ring: &FastSet<(u32, u32)>,
-    gid: &impl Fn(usize) -> u32,
+    ring: &FastSet<(PointId, PointId)>,
+    gid: &impl Fn(usize) -> PointId,
     seeds: impl Iterator<Item = usize>,
 ) -> Vec<FixedFaceHandle<InnerTag>> {
     let mut seen = vec![false; cdt.num_all_faces()];
