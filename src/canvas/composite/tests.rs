@@ -234,7 +234,7 @@ fn the_spatial_index_holds_every_eighth_point_under_its_key() {
         Err(CheckError::SpatialIndex { .. })
     ));
     let mut broken = canvas.clone();
-    broken.mesh.spatial.insert((first.0, 1), ());
+    broken.mesh.spatial.insert((first.0, PointId(1)), ());
     assert!(matches!(
         broken.check(),
         Err(CheckError::SpatialIndex { .. })
@@ -436,8 +436,8 @@ fn an_opaque_stroke_over_dense_geometry_removes_it() {
         );
     }
     assert_eq!(
-        covered.next_point as usize,
-        base.next_point as usize + d.points_added.len()
+        covered.next_point.index(),
+        base.next_point.index() + d.points_added.len()
     );
     let inside = covered.color_at(DVec2::new(500.0, 500.0)).unwrap();
     assert!(inside.max_diff_255(opaque.brush.color) < 1e-3, "{inside:?}");
