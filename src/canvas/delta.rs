@@ -47,16 +47,13 @@
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
-use super::arcs::{MAX_ARCS, arc_key_of_corner, same_direction};
-use super::check::keyed_by;
+use super::arcs::{MAX_ARCS, arc_key_of_corner};
+use super::check;
 use super::dense;
 use super::edge_set::{self, EdgeSet};
 use super::hashing::{FastMap, FastSet};
 use super::ids::{PointId, TriId};
-use super::mesh::{
-    EdgesOf, Mesh, Rings, TRI_ID_LIMIT, Tri, indexed, link_among, link_replacement, morton,
-};
-use super::triangulation::orientation;
+use super::mesh::{EdgesOf, Mesh, Rings, Tri, indexed, link_among, link_replacement, morton};
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge};
 use crate::color::Rgba;
 
@@ -201,20 +198,6 @@ fn bad(what: String) -> CheckError {
     CheckError::Delta(what)
 }
 
-/// Every list of a delta is sorted by id without repeats.
-fn strictly_increasing(ids: impl Iterator<Item = u64>, what: &str) -> Result<(), CheckError> {
-    let mut prev = None;
-    for id in ids {
-        if prev.is_some_and(|p| p >= id) {
-            return Err(bad(format!(
-                "{what} are not in strictly increasing order at {id}"
-            )));
-        }
-        prev = Some(id);
-    }
-    Ok(())
-}
-
 impl Canvas {
     /// The changes that turn `parent` into `self`. Costs what changed (shared subtrees of the
     /// persistent maps are skipped). Fails only when the two are not parent and child in the
@@ -290,14 +273,14 @@ impl Canvas {
         Ok(d)
     }
 
-    /// The whole snapshot as a delta from an empty canvas of its size: what saving this snapshot
-    /// alone takes. [`Canvas::from_snapshot`] rebuilds it.
-    pub fn snapshot_alone(&self) -> SnapshotDelta {
+    /// This snapshot stored whole: a delta from an empty canvas of its size, what a file holds
+    /// for a snapshot that has no parent to be a delta of. [`Canvas::from_whole`] rebuilds it.
+    pub fn to_whole(&self) -> SnapshotDelta {
         self.delta_from(&Canvas::empty(self.size, self.background))
             .expect("an empty canvas has nothing to change")
     }
 
-    /// A canvas with no points at all: the parent of a snapshot saved alone. Not valid on its
+    /// A canvas with no points at all: the parent of a snapshot stored whole. Not valid on its
     /// own (nothing tiles it).
     fn empty(size: DVec2, background: Rgba) -> Canvas {
         Canvas {
@@ -311,9 +294,9 @@ impl Canvas {
         }
     }
 
-    /// Rebuilds a snapshot saved alone ([`Canvas::snapshot_alone`]) and checks every invariant
+    /// Rebuilds a snapshot stored whole ([`Canvas::to_whole`]) and checks every invariant
     /// (module `canvas::whole`). O(size of the canvas), unlike [`Canvas::apply_delta`].
-    pub fn from_snapshot(
+    pub fn from_whole(
         size: DVec2,
         background: Rgba,
         delta: &SnapshotDelta,
@@ -418,6 +401,38 @@ impl Canvas {
             }
         }
         let mut look = Lookup::new(&self.points, &self.arcs, d, n0, n)?;
+        self.next_tri_of(d)?;
+        let removed = self.removed_tris(d)?;
+        self.remove_points(&mut mesh, &removed_at, &removed)?;
+        self.fresh_ids(&added, &removed)?;
+        let at = AddedAt::new(d, self.mesh.next_tri);
+        let mut rings = self.write_tris(&mut mesh, d, &at, &removed, &mut added)?;
+        // The added triangles tile exactly the region of the removed ones: same boundary.
+        if !rings.match_up(&mut |v| look.pos(v), size) {
+            return Err(bad(
+                "the added triangles do not cover exactly the removed ones".into(),
+            ));
+        }
+        self.boundaries_kept(d, &look, &removed, &new_edges)?;
+        let in_region = self.entries(d, &mesh, &at, &removed, (n0, n))?;
+        // Sorted (checked in `entries`): one pass.
+        mesh.vertex_tri
+            .write_sorted(d.vertex_tri.iter().map(|&(v, t)| (v, Some(t))));
+        recoloured_corners(d, &mesh, &mut look, &at, &in_region, &rings.removed, n0)?;
+        Ok(Canvas {
+            size,
+            background: self.background,
+            points,
+            edges,
+            arcs,
+            next_point: n,
+            mesh,
+        })
+    }
+
+    /// The delta's next triangle id: at or above the parent's, and beyond it by at most the
+    /// added triangles.
+    fn next_tri_of(&self, d: &SnapshotDelta) -> Result<(), CheckError> {
         if d.next_tri < self.mesh.next_tri {
             return Err(bad(format!(
                 "next triangle id {} is below the parent's {}",
@@ -436,7 +451,11 @@ impl Canvas {
                 self.mesh.next_tri
             )));
         }
-        // The removed triangles as the parent has them (with their neighbours).
+        Ok(())
+    }
+
+    /// The removed triangles as the parent has them (with their neighbours).
+    fn removed_tris(&self, d: &SnapshotDelta) -> Result<FastMap<TriId, Tri>, CheckError> {
         let mut removed: FastMap<TriId, Tri> = FastMap::default();
         removed.reserve(d.tris_removed.len());
         let mut parent_tris = self.mesh.tris.cursor();
@@ -448,9 +467,18 @@ impl Canvas {
             })?;
             removed.insert(id, t);
         }
-        // A removed point was a corner of removed triangles only.
+        Ok(removed)
+    }
+
+    /// Forgets the removed points, each of which was a corner of removed triangles only.
+    fn remove_points(
+        &self,
+        mesh: &mut Mesh,
+        removed_at: &[(PointId, DVec2)],
+        removed: &FastMap<TriId, Tri>,
+    ) -> Result<(), CheckError> {
         let mut star = Vec::new();
-        for &(v, p) in &removed_at {
+        for &(v, p) in removed_at {
             star.clear();
             self.mesh
                 .star(v, &mut star)
@@ -460,11 +488,19 @@ impl Canvas {
                     "removes point {v}, a corner of triangle {t}, which stays"
                 )));
             }
-            mesh.remove_point(v, p, size);
+            mesh.remove_point(v, p, self.size);
         }
-        let is_removed = |v: PointId| d.points_removed.binary_search(&v).is_ok();
-        for &(id, _) in &added {
-            // Ids from the parent's next one on are fresh; an older one must have been removed.
+        Ok(())
+    }
+
+    /// Ids from the parent's next one on are fresh; an older one an added triangle takes must
+    /// have been removed.
+    fn fresh_ids(
+        &self,
+        added: &[(TriId, Tri)],
+        removed: &FastMap<TriId, Tri>,
+    ) -> Result<(), CheckError> {
+        for &(id, _) in added {
             if id < self.mesh.next_tri
                 && !removed.contains_key(&id)
                 && self.mesh.tris.contains_key(&id)
@@ -472,52 +508,51 @@ impl Canvas {
                 return Err(bad(format!("adds triangle {id}, which already exists")));
             }
         }
-        // Neighbours, as compositing links them. Where the two regions' rings differ, the
-        // tiling check below rejects the delta.
+        Ok(())
+    }
+
+    /// Links the added triangles' neighbours as compositing does, and writes the triangles,
+    /// each list in one pass in key order: a tree node on their paths is copied (where the
+    /// parent shares it) and visited once per list, not once per write. Returns the two
+    /// regions' rings; where they differ, the tiling check rejects the delta.
+    fn write_tris(
+        &self,
+        mesh: &mut Mesh,
+        d: &SnapshotDelta,
+        at: &AddedAt,
+        removed: &FastMap<TriId, Tri>,
+        added: &mut Vec<(TriId, Tri)>,
+    ) -> Result<Rings, CheckError> {
         let mut rings = Rings::default();
-        let outer = link_replacement(&self.mesh.tris, &removed, &mut added, Some(&mut rings))
+        let outer = link_replacement(&self.mesh.tris, removed, added, Some(&mut rings))
             .map_err(CheckError::Adjacency)?;
-        // The triangle writes, each list in one pass in key order: a tree node on their paths is
-        // copied (where the parent shares it) and visited once per list, not once per write.
-        // Where triangle `id` is in the delta's list. Fresh ids (the parent's next one on) end
-        // the list, in practice one for each id (compositing hands them out in turn), so most
-        // are found at their offset; any other by a search.
-        let fresh_from = d
-            .tris_added
-            .partition_point(|&(i, _)| i < self.mesh.next_tri);
-        let added_at = |id: TriId| {
-            let at =
-                id.0.checked_sub(self.mesh.next_tri.0)
-                    .and_then(|off| fresh_from.checked_add(usize::try_from(off).ok()?));
-            match at {
-                Some(at) if d.tris_added.get(at).is_some_and(|e| e.0 == id) => Some(at),
-                _ => d.tris_added.binary_search_by_key(&id, |&(i, _)| i).ok(),
-            }
-        };
         mesh.tris.write_sorted(
             d.tris_removed
                 .iter()
-                .filter(|&&id| added_at(id).is_none())
+                .filter(|&&id| at.find(d, id).is_none())
                 .map(|&id| (id, None)),
         );
-        mesh.tris
-            .write_sorted(added.into_iter().map(|(id, t)| (id, Some(t))));
+        mesh.tris.write_sorted(
+            std::mem::take(added)
+                .into_iter()
+                .map(|(id, t)| (id, Some(t))),
+        );
         let mut outer: Vec<(TriId, Tri)> = outer.into_iter().collect();
         outer.sort_unstable_by_key(|w| w.0);
         mesh.tris
             .write_sorted(outer.into_iter().map(|(id, t)| (id, Some(t))));
         mesh.next_tri = d.next_tri;
-        let added_corners = |id: TriId| added_at(id).map(|i| d.tris_added[i].1);
+        Ok(rings)
+    }
 
-        // The added triangles tile exactly the region of the removed ones: same boundary.
-        if !rings.match_up(&mut |v| look.pos(v), size) {
-            return Err(bad(
-                "the added triangles do not cover exactly the removed ones".into(),
-            ));
-        }
-        let before = rings.removed;
-
-        // Boundary edges whose triangles changed, or that are new, are still triangle edges.
+    /// Boundary edges whose triangles changed, or that are new, are still triangle edges.
+    fn boundaries_kept(
+        &self,
+        d: &SnapshotDelta,
+        look: &Lookup<'_>,
+        removed: &FastMap<TriId, Tri>,
+        new_edges: &EdgesOf,
+    ) -> Result<(), CheckError> {
         let is_boundary =
             |a: PointId, b: PointId| look.arcs(a).is_some_and(|x| x.keys().any(|k| k == Some(b)));
         // A removed triangle's edge: the parent's triangle across it is the only other one that
@@ -533,21 +568,32 @@ impl Canvas {
             }
         }
         for &(a, b) in &d.edges_added {
-            let kept = |e| self.keeps_edge(&removed, e);
+            let kept = |e| self.keeps_edge(removed, e);
             if !new_edges.has(a, b) && is_boundary(a, b) && !kept((a, b)) && !kept((b, a)) {
                 return Err(CheckError::EdgeNotConstrained((a.min(b), a.max(b))));
             }
         }
+        Ok(())
+    }
 
-        // Entry triangles: every point whose entry may have gone (or is new) has a live one.
-        strictly_increasing(
+    /// Entry triangles: every point whose entry may have gone (or is new) has a live one.
+    /// Returns the corners of the removed triangles (the recolouring check needs them too).
+    fn entries(
+        &self,
+        d: &SnapshotDelta,
+        mesh: &Mesh,
+        at: &AddedAt,
+        removed: &FastMap<TriId, Tri>,
+        (n0, n): (PointId, PointId),
+    ) -> Result<FastSet<PointId>, CheckError> {
+        check::strictly_increasing(
             d.vertex_tri.iter().map(|&(v, _)| u64::from(v.0)),
             "entry triangles",
         )?;
         // Is `t` a live triangle of the child with corner `v`? `new`: a delta's entry, which
         // (unlike the parent's) may name an untouched triangle that lacks the point.
-        let live = |v: PointId, t: TriId, new: bool| match added_corners(t) {
-            Some(corners) => corners.contains(&v),
+        let live = |v: PointId, t: TriId, new: bool| match at.find(d, t) {
+            Some(i) => d.tris_added[i].1.contains(&v),
             None if removed.contains_key(&t) => false,
             None => !new || mesh.tris.get(&t).is_some_and(|x| x.corners.contains(&v)),
         };
@@ -563,11 +609,12 @@ impl Canvas {
                 .find(|v| d.vertex_tri.binary_search_by_key(v, |e| e.0).is_err());
             return Err(CheckError::UnusedPoint(missing.unwrap_or(n0)));
         }
-        // The corners of the removed triangles (also for the recolouring check below): where
-        // the delta gives no new entry, the parent's must still be live.
+        // The corners of the removed triangles: where the delta gives no new entry, the
+        // parent's must still be live.
         let in_region: FastSet<PointId> = removed.values().flat_map(|t| t.corners).collect();
         for &v in &in_region {
-            if is_removed(v) || d.vertex_tri.binary_search_by_key(&v, |e| e.0).is_ok() {
+            let is_removed = d.points_removed.binary_search(&v).is_ok();
+            if is_removed || d.vertex_tri.binary_search_by_key(&v, |e| e.0).is_ok() {
                 continue;
             }
             let t = *self
@@ -579,51 +626,77 @@ impl Canvas {
                 return Err(CheckError::UnusedPoint(v));
             }
         }
-        // Sorted (checked above): one pass.
-        mesh.vertex_tri
-            .write_sorted(d.vertex_tri.iter().map(|&(v, t)| (v, Some(t))));
+        Ok(in_region)
+    }
+}
 
-        // Recoloured old points: the corners of their untouched triangles must follow. A point
-        // that is a corner of a removed triangle but on no edge of the removed region's boundary
-        // had all its triangles replaced, so only the others need a walk.
-        let ring: FastSet<PointId> = before.iter().flat_map(|&(a, b)| [a, b]).collect();
-        let mut star = Vec::new();
-        for (g, _) in d.arcs_changed.iter().filter(|(g, _)| *g < n0) {
-            if in_region.contains(g) && !ring.contains(g) {
-                continue;
-            }
-            star.clear();
-            mesh.star(*g, &mut star)
-                .ok_or_else(|| CheckError::Adjacency(TriId(u64::MAX)))?;
-            for t in star.iter().filter(|&&t| added_at(t).is_none()) {
-                let tri = mesh.tris.get(t).ok_or_else(|| CheckError::Adjacency(*t))?;
-                let k = tri
-                    .corners
-                    .iter()
-                    .position(|x| x == g)
-                    .ok_or_else(|| CheckError::Adjacency(*t))?;
-                let arc = look.corner(&tri.corners, &tri.positions, k)?;
-                if arc != tri.colours[k] {
-                    return Err(CheckError::CornerColor {
-                        tri: tri.corners,
-                        point: *g,
-                        cached: tri.colours[k],
-                        arc,
-                    });
-                }
+/// Where triangle `id` is in a delta's list of added triangles. Fresh ids (the parent's next
+/// one on) end the list, in practice one for each id (compositing hands them out in turn), so
+/// most are found at their offset; any other by a search.
+struct AddedAt {
+    fresh_from: usize,
+    next_tri: TriId,
+}
+
+impl AddedAt {
+    fn new(d: &SnapshotDelta, next_tri: TriId) -> AddedAt {
+        AddedAt {
+            fresh_from: d.tris_added.partition_point(|&(i, _)| i < next_tri),
+            next_tri,
+        }
+    }
+
+    fn find(&self, d: &SnapshotDelta, id: TriId) -> Option<usize> {
+        let at =
+            id.0.checked_sub(self.next_tri.0)
+                .and_then(|off| self.fresh_from.checked_add(usize::try_from(off).ok()?));
+        match at {
+            Some(at) if d.tris_added.get(at).is_some_and(|e| e.0 == id) => Some(at),
+            _ => d.tris_added.binary_search_by_key(&id, |&(i, _)| i).ok(),
+        }
+    }
+}
+
+/// Recoloured old points: the corners of their untouched triangles must follow. A point that
+/// is a corner of a removed triangle but on no edge of the removed region's boundary (`ring`)
+/// had all its triangles replaced, so only the others need a walk.
+fn recoloured_corners(
+    d: &SnapshotDelta,
+    mesh: &Mesh,
+    look: &mut Lookup<'_>,
+    at: &AddedAt,
+    in_region: &FastSet<PointId>,
+    ring: &[(PointId, PointId)],
+    n0: PointId,
+) -> Result<(), CheckError> {
+    let ring: FastSet<PointId> = ring.iter().flat_map(|&(a, b)| [a, b]).collect();
+    let mut star = Vec::new();
+    for (g, _) in d.arcs_changed.iter().filter(|(g, _)| *g < n0) {
+        if in_region.contains(g) && !ring.contains(g) {
+            continue;
+        }
+        star.clear();
+        mesh.star(*g, &mut star)
+            .ok_or_else(|| CheckError::Star(*g))?;
+        for t in star.iter().filter(|&&t| at.find(d, t).is_none()) {
+            let tri = mesh.tris.get(t).ok_or_else(|| CheckError::Adjacency(*t))?;
+            let k = tri
+                .corners
+                .iter()
+                .position(|x| x == g)
+                .ok_or_else(|| CheckError::Adjacency(*t))?;
+            let arc = look.corner(&tri.corners, &tri.positions, k)?;
+            if arc != tri.colours[k] {
+                return Err(CheckError::CornerColor {
+                    tri: tri.corners,
+                    point: *g,
+                    cached: tri.colours[k],
+                    arc,
+                });
             }
         }
-
-        Ok(Canvas {
-            size,
-            background: self.background,
-            points,
-            edges,
-            arcs,
-            next_point: n,
-            mesh,
-        })
     }
+    Ok(())
 }
 
 /// What applying a delta reads of the parent besides its triangulation: its size, points,
@@ -666,236 +739,14 @@ impl Prepared {
     /// The first part of applying `d` to a canvas whose model is `parent`; its errors are those
     /// of [`Canvas::apply_delta`] for the checks it makes.
     pub(crate) fn new(parent: &Model, d: &SnapshotDelta) -> Result<Prepared, CheckError> {
-        let size = parent.size;
-
-        // Points.
         let n0 = parent.next_point;
-        if u64::from(n0.0) + d.points_added.len() as u64 > u64::from(u32::MAX) {
-            return Err(bad("too many points".into()));
-        }
-        let mut points = parent.points.clone();
-        let mut spatial_keys = Vec::with_capacity(d.points_added.len());
-        for (i, &(id, p)) in d.points_added.iter().enumerate() {
-            if id.0 != n0.0 + i as u32 {
-                return Err(bad(format!(
-                    "added point {id} should have id {}",
-                    n0.0 + i as u32
-                )));
-            }
-            if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
-                return Err(CheckError::BadPoint(id));
-            }
-            if indexed(id) {
-                spatial_keys.push((morton(p, size), id));
-            }
-        }
-        // Each list in one pass (ids increasing, checked here and below).
-        points.write_sorted(d.points_added.iter().map(|&(id, p)| (id, Some(p))));
-        spatial_keys.sort_unstable();
-        let n = PointId(n0.0 + d.points_added.len() as u32);
-        if let Some(next) = d.next_point.filter(|&next| next != n) {
-            return Err(bad(format!(
-                "next point id {next} is not {n}, the parent's {n0} plus the points added"
-            )));
-        }
-        // Removed points: the parent's, with every boundary edge they had (checked below, with
-        // the edges).
-        strictly_increasing(
-            d.points_removed.iter().map(|&v| u64::from(v.0)),
-            "removed points",
-        )?;
-        let is_removed = |v: PointId| d.points_removed.binary_search(&v).is_ok();
-        let mut removed_at = Vec::with_capacity(d.points_removed.len());
-        for &v in &d.points_removed {
-            let p = parent
-                .points
-                .get(&v)
-                .ok_or_else(|| bad(format!("removes point {v}, which the parent does not have")))?;
-            removed_at.push((v, *p));
-        }
-        points.write_sorted(d.points_removed.iter().map(|&v| (v, None)));
-
-        // Boundary edges, and the boundary neighbours they add or remove at each point.
-        let mut edges = parent.edges.clone();
-        // The edges' changes at each end.
-        let mut change: Vec<EndChange> =
-            Vec::with_capacity(2 * (d.edges_removed.len() + d.edges_added.len()));
-        strictly_increasing(
-            d.edges_removed
-                .iter()
-                .map(|&(a, b)| (u64::from(a.0) << 32) | u64::from(b.0)),
-            "removed edges",
-        )?;
-        strictly_increasing(
-            d.edges_added
-                .iter()
-                .map(|&(a, b)| (u64::from(a.0) << 32) | u64::from(b.0)),
-            "added edges",
-        )?;
-        for (list, added) in [(&d.edges_removed, false), (&d.edges_added, true)] {
-            for &(a, b) in list {
-                change.extend([EndChange::new(a, b, added), EndChange::new(b, a, added)]);
-            }
-        }
-        // By point; at one neighbour a removal comes before an addition, as they are applied.
-        change.sort_unstable();
-        // No point gains more boundary edges than a point may have (the parent's have at most
-        // that many), checked before any list is built: this bounds the work on each.
-        if let Some(run) = change
-            .chunk_by(|x, y| x.point() == y.point())
-            .find(|run| run.iter().filter(|c| c.added()).count() > MAX_ARCS)
-        {
-            return Err(CheckError::TooManyArcs(run[0].point()));
-        }
-        // Checked as they would apply one by one (the removals first), then written in one
-        // pass.
-        for e in &d.edges_removed {
-            if !parent.edges.contains(e) {
-                return Err(bad(format!(
-                    "removes boundary edge {e:?}, which the parent does not have"
-                )));
-            }
-        }
-        for &e in &d.edges_added {
-            let stays = || parent.edges.contains(&e) && d.edges_removed.binary_search(&e).is_err();
-            if e.0 >= e.1 || e.1 >= n || stays() || is_removed(e.0) || is_removed(e.1) {
-                return Err(CheckError::BadEdge(e));
-            }
-        }
-        for &v in &d.points_removed {
-            let keeps = parent
-                .arcs
-                .get(&v)
-                .into_iter()
-                .flat_map(|a| a.keys().flatten());
-            if let Some(u) = keeps.into_iter().find(|&u| {
-                d.edges_removed
-                    .binary_search(&(v.min(u), v.max(u)))
-                    .is_err()
-            }) {
-                return Err(bad(format!(
-                    "removes point {v} but keeps its boundary edge to {u}"
-                )));
-            }
-        }
-        edges.apply_sorted(&d.edges_removed, &d.edges_added);
-
-        // Colour arcs.
-        strictly_increasing(
-            d.arcs_changed.iter().map(|(id, _)| u64::from(id.0)),
-            "changed arcs",
-        )?;
-        let mut arcs = parent.arcs.clone();
-        for (id, a) in &d.arcs_changed {
-            if *id >= n || is_removed(*id) {
-                return Err(bad(format!(
-                    "changes the arcs of point {id}, which does not exist"
-                )));
-            }
-            if a.len() > MAX_ARCS {
-                return Err(CheckError::TooManyArcs(*id));
-            }
-            if a.0.iter().any(|(_, c)| !c.is_valid()) {
-                return Err(CheckError::BadColor(*id));
-            }
-        }
-        arcs.write_sorted(d.arcs_changed.iter().map(|(id, a)| (*id, Some(a.clone()))));
-        arcs.write_sorted(d.points_removed.iter().map(|&v| (v, None)));
-        // The parent has one arc list per point; so has the child unless a list was written for
-        // an id it lacks.
-        if arcs.len() != points.len() {
-            return Err(CheckError::ArcCount {
-                points: points.len(),
-                arcs: arcs.len(),
-            });
-        }
+        let (mut points, keys, n) = new_points(parent, d)?;
+        let removed_at = removed_points(parent, d, &mut points)?;
+        let (edges, change) = boundary_edges(parent, d, n)?;
+        let arcs = changed_arcs(parent, d, n, points.len())?;
         let mut look = Lookup::new(&parent.points, &parent.arcs, d, n0, n)?;
-        // Points whose boundary edges changed must have had their arcs rewritten to match:
-        // the two sorted lists of points, merged.
-        let changed = merged(
-            d.arcs_changed.iter().map(|(id, _)| *id),
-            change.iter().map(|c| c.point()),
-        );
-        // Reused for every point: most have one or two keys, and a fresh set each cost more
-        // than the comparison.
-        let (mut expected, mut keys): (Vec<PointId>, Vec<Option<PointId>>) =
-            (Vec::new(), Vec::new());
-        // Both sorted by point: `at` walks `change` alongside.
-        let mut at = 0;
-        for &g in &changed {
-            expected.clear();
-            if let Some(a) = parent.arcs.get(&g) {
-                expected.extend(a.keys().flatten());
-            }
-            let from = at;
-            while change.get(at).is_some_and(|c| c.point() == g) {
-                at += 1;
-            }
-            if is_removed(g) {
-                // It keeps no boundary edge and gains none (checked above).
-                continue;
-            }
-            for c in &change[from..at] {
-                if c.added() {
-                    expected.push(c.neighbour());
-                } else {
-                    expected.retain(|&x| x != c.neighbour());
-                }
-            }
-            expected.sort_unstable();
-            expected.dedup();
-            if expected.len() > MAX_ARCS {
-                return Err(CheckError::TooManyArcs(g));
-            }
-            let a = look.arcs(g).ok_or_else(|| CheckError::BadPoint(g))?;
-            if !keyed_by(a, expected.iter().copied(), &mut keys) {
-                return Err(CheckError::ArcKeys {
-                    point: g,
-                    keys: a.keys().collect(),
-                    boundaries: expected,
-                });
-            }
-            let v = look.vertex(g)?;
-            if let Some((a, b)) = same_direction(v.pos, look.around(&v)) {
-                return Err(CheckError::EmptyArc { point: g, a, b });
-            }
-        }
-
-        // Triangles.
-        if d.next_tri > TRI_ID_LIMIT {
-            return Err(bad(format!(
-                "next triangle id {} is more than a canvas may have",
-                d.next_tri
-            )));
-        }
-        strictly_increasing(d.tris_removed.iter().map(|id| id.0), "removed triangles")?;
-        strictly_increasing(d.tris_added.iter().map(|&(id, _)| id.0), "added triangles")?;
-        let mut added: Vec<(TriId, Tri)> = Vec::with_capacity(d.tris_added.len());
-        for &(id, v) in &d.tris_added {
-            if id >= d.next_tri {
-                return Err(bad(format!(
-                    "adds triangle {id}, not below the next id {}",
-                    d.next_tri
-                )));
-            }
-            let mut p = [DVec2::ZERO; 3];
-            for k in 0..3 {
-                p[k] = look
-                    .pos(v[k])
-                    .ok_or_else(|| CheckError::TriangulationPoints {
-                        tri: v[k].index() + 1,
-                        model: n.index(),
-                    })?;
-            }
-            if p.iter().any(|q| !q.is_finite()) || orientation(p) <= 0.0 {
-                return Err(CheckError::DegenerateTriangle(v));
-            }
-            let mut c = [Rgba::TRANSPARENT; 3];
-            for (k, ck) in c.iter_mut().enumerate() {
-                *ck = look.corner(&v, &p, k)?;
-            }
-            added.push((id, Tri::unlinked(v, p, c)));
-        }
+        arcs_follow_edges(parent, d, &change, &mut look)?;
+        let mut added = added_tris(d, &mut look, n)?;
         let new_edges =
             link_among(&mut added).map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
         Ok(Prepared {
@@ -903,18 +754,266 @@ impl Prepared {
             n0,
             n,
             child: Model {
-                size,
+                size: parent.size,
                 points,
                 edges,
                 arcs,
                 next_point: n,
             },
             removed_at,
-            keys: spatial_keys,
+            keys,
             added,
             new_edges,
         })
     }
+}
+
+/// Whether the delta removes point `v`.
+fn removes(d: &SnapshotDelta, v: PointId) -> bool {
+    d.points_removed.binary_search(&v).is_ok()
+}
+
+/// The new points: ids from the parent's next one on, consecutive, positions on the canvas.
+/// Returns the child's points (before removals), the new indexed points' spatial keys, sorted,
+/// and the child's next point id.
+fn new_points(
+    parent: &Model,
+    d: &SnapshotDelta,
+) -> Result<(Dense<PointId, DVec2>, Vec<(u128, PointId)>, PointId), CheckError> {
+    let (size, n0) = (parent.size, parent.next_point);
+    if u64::from(n0.0) + d.points_added.len() as u64 > u64::from(u32::MAX) {
+        return Err(CheckError::TooManyPoints);
+    }
+    let mut points = parent.points.clone();
+    let mut spatial_keys = Vec::with_capacity(d.points_added.len());
+    for (i, &(id, p)) in d.points_added.iter().enumerate() {
+        if id.0 != n0.0 + i as u32 {
+            return Err(bad(format!(
+                "added point {id} should have id {}",
+                n0.0 + i as u32
+            )));
+        }
+        check::position(id, p, size)?;
+        if indexed(id) {
+            spatial_keys.push((morton(p, size), id));
+        }
+    }
+    // Each list in one pass (ids increasing, checked here and below).
+    points.write_sorted(d.points_added.iter().map(|&(id, p)| (id, Some(p))));
+    spatial_keys.sort_unstable();
+    let n = PointId(n0.0 + d.points_added.len() as u32);
+    if let Some(next) = d.next_point.filter(|&next| next != n) {
+        return Err(bad(format!(
+            "next point id {next} is not {n}, the parent's {n0} plus the points added"
+        )));
+    }
+    Ok((points, spatial_keys, n))
+}
+
+/// Removed points: the parent's (with every boundary edge they had, checked with the edges),
+/// taken out of `points`. Returns them, increasing, with their positions.
+fn removed_points(
+    parent: &Model,
+    d: &SnapshotDelta,
+    points: &mut Dense<PointId, DVec2>,
+) -> Result<Vec<(PointId, DVec2)>, CheckError> {
+    check::strictly_increasing(
+        d.points_removed.iter().map(|&v| u64::from(v.0)),
+        "removed points",
+    )?;
+    let mut removed_at = Vec::with_capacity(d.points_removed.len());
+    for &v in &d.points_removed {
+        let p = parent
+            .points
+            .get(&v)
+            .ok_or_else(|| bad(format!("removes point {v}, which the parent does not have")))?;
+        removed_at.push((v, *p));
+    }
+    points.write_sorted(d.points_removed.iter().map(|&v| (v, None)));
+    Ok(removed_at)
+}
+
+/// The child's boundary edges, and the boundary neighbours they add or remove at each point
+/// (sorted by point; at one neighbour a removal before an addition, as they are applied).
+fn boundary_edges(
+    parent: &Model,
+    d: &SnapshotDelta,
+    n: PointId,
+) -> Result<(EdgeSet, Vec<EndChange>), CheckError> {
+    let pack = |&(a, b): &Edge| (u64::from(a.0) << 32) | u64::from(b.0);
+    check::strictly_increasing(d.edges_removed.iter().map(pack), "removed edges")?;
+    check::strictly_increasing(d.edges_added.iter().map(pack), "added edges")?;
+    let mut change: Vec<EndChange> =
+        Vec::with_capacity(2 * (d.edges_removed.len() + d.edges_added.len()));
+    for (list, added) in [(&d.edges_removed, false), (&d.edges_added, true)] {
+        for &(a, b) in list {
+            change.extend([EndChange::new(a, b, added), EndChange::new(b, a, added)]);
+        }
+    }
+    change.sort_unstable();
+    // No point gains more boundary edges than a point may have (the parent's have at most
+    // that many), checked before any list is built: this bounds the work on each.
+    if let Some(run) = change
+        .chunk_by(|x, y| x.point() == y.point())
+        .find(|run| run.iter().filter(|c| c.added()).count() > MAX_ARCS)
+    {
+        return Err(CheckError::TooManyArcs(run[0].point()));
+    }
+    // Checked as they would apply one by one (the removals first), then written in one pass.
+    for e in &d.edges_removed {
+        if !parent.edges.contains(e) {
+            return Err(bad(format!(
+                "removes boundary edge {e:?}, which the parent does not have"
+            )));
+        }
+    }
+    for &e in &d.edges_added {
+        let stays = || parent.edges.contains(&e) && d.edges_removed.binary_search(&e).is_err();
+        if e.0 >= e.1 || e.1 >= n || stays() || removes(d, e.0) || removes(d, e.1) {
+            return Err(CheckError::BadEdge(e));
+        }
+    }
+    for &v in &d.points_removed {
+        let keeps = parent
+            .arcs
+            .get(&v)
+            .into_iter()
+            .flat_map(|a| a.keys().flatten());
+        if let Some(u) = keeps.into_iter().find(|&u| {
+            d.edges_removed
+                .binary_search(&(v.min(u), v.max(u)))
+                .is_err()
+        }) {
+            return Err(bad(format!(
+                "removes point {v} but keeps its boundary edge to {u}"
+            )));
+        }
+    }
+    let mut edges = parent.edges.clone();
+    edges.apply_sorted(&d.edges_removed, &d.edges_added);
+    Ok((edges, change))
+}
+
+/// The child's colour arcs: each changed list of an existing point, valid, and one list per
+/// point of the child's `points`.
+fn changed_arcs(
+    parent: &Model,
+    d: &SnapshotDelta,
+    n: PointId,
+    points: usize,
+) -> Result<Dense<PointId, ColorArcs>, CheckError> {
+    check::strictly_increasing(
+        d.arcs_changed.iter().map(|(id, _)| u64::from(id.0)),
+        "changed arcs",
+    )?;
+    for (id, a) in &d.arcs_changed {
+        if *id >= n || removes(d, *id) {
+            return Err(bad(format!(
+                "changes the arcs of point {id}, which does not exist"
+            )));
+        }
+        check::arc_list(*id, a)?;
+    }
+    let mut arcs = parent.arcs.clone();
+    arcs.write_sorted(d.arcs_changed.iter().map(|(id, a)| (*id, Some(a.clone()))));
+    arcs.write_sorted(d.points_removed.iter().map(|&v| (v, None)));
+    // The parent has one arc list per point; so has the child unless a list was written for
+    // an id it lacks.
+    if arcs.len() != points {
+        return Err(CheckError::ArcCount {
+            points,
+            arcs: arcs.len(),
+        });
+    }
+    Ok(arcs)
+}
+
+/// Points whose boundary edges changed must have had their arcs rewritten to match: for each
+/// of them (the changed arcs' points and `change`'s, merged), the arcs are keyed by the
+/// boundary neighbours after the change, and no arc is empty.
+fn arcs_follow_edges(
+    parent: &Model,
+    d: &SnapshotDelta,
+    change: &[EndChange],
+    look: &mut Lookup<'_>,
+) -> Result<(), CheckError> {
+    let changed = merged(
+        d.arcs_changed.iter().map(|(id, _)| *id),
+        change.iter().map(|c| c.point()),
+    );
+    // Reused for every point: most have one or two keys, and a fresh set each cost more
+    // than the comparison.
+    let (mut expected, mut keys): (Vec<PointId>, Vec<Option<PointId>>) = (Vec::new(), Vec::new());
+    // Both sorted by point: `at` walks `change` alongside.
+    let mut at = 0;
+    for &g in &changed {
+        expected.clear();
+        if let Some(a) = parent.arcs.get(&g) {
+            expected.extend(a.keys().flatten());
+        }
+        let from = at;
+        while change.get(at).is_some_and(|c| c.point() == g) {
+            at += 1;
+        }
+        if removes(d, g) {
+            // It keeps no boundary edge and gains none (checked with the edges).
+            continue;
+        }
+        for c in &change[from..at] {
+            if c.added() {
+                expected.push(c.neighbour());
+            } else {
+                expected.retain(|&x| x != c.neighbour());
+            }
+        }
+        expected.sort_unstable();
+        expected.dedup();
+        if expected.len() > MAX_ARCS {
+            return Err(CheckError::TooManyArcs(g));
+        }
+        let a = look.arcs(g).ok_or_else(|| CheckError::BadPoint(g))?;
+        check::arc_keys(g, a, &expected, &mut keys)?;
+        let v = look.vertex(g)?;
+        check::no_empty_arc(g, v.pos, look.around(&v))?;
+    }
+    Ok(())
+}
+
+/// The added triangles with their positions and corner colours: ids strictly increasing below
+/// the next id (itself within the limit), corners points of the child, positively oriented.
+fn added_tris(
+    d: &SnapshotDelta,
+    look: &mut Lookup<'_>,
+    n: PointId,
+) -> Result<Vec<(TriId, Tri)>, CheckError> {
+    check::triangle_ids(d.next_tri)?;
+    check::strictly_increasing(d.tris_removed.iter().map(|id| id.0), "removed triangles")?;
+    check::strictly_increasing(d.tris_added.iter().map(|&(id, _)| id.0), "added triangles")?;
+    let mut added: Vec<(TriId, Tri)> = Vec::with_capacity(d.tris_added.len());
+    for &(id, v) in &d.tris_added {
+        if id >= d.next_tri {
+            return Err(CheckError::TriangleId {
+                id,
+                next: d.next_tri,
+            });
+        }
+        let mut p = [DVec2::ZERO; 3];
+        for k in 0..3 {
+            p[k] = look
+                .pos(v[k])
+                .ok_or_else(|| CheckError::TriangulationPoints {
+                    tri: v[k].index() + 1,
+                    model: n.index(),
+                })?;
+        }
+        check::positive(v, p)?;
+        let mut c = [Rgba::TRANSPARENT; 3];
+        for (k, ck) in c.iter_mut().enumerate() {
+            *ck = look.corner(&v, &p, k)?;
+        }
+        added.push((id, Tri::unlinked(v, p, c)));
+    }
+    Ok(added)
 }
 
 /// A boundary edge's change at one of its ends: the point, its neighbour across the edge, and

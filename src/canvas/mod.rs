@@ -237,7 +237,7 @@ impl Canvas {
         edges: Vec<Edge>,
         arcs: Vec<ColorArcs>,
     ) -> Result<Canvas, CheckError> {
-        let n = u32::try_from(points.len()).map_err(|_| CheckError::BadPoint(PointId(u32::MAX)))?;
+        let n = u32::try_from(points.len()).map_err(|_| CheckError::TooManyPoints)?;
         let points = (0..).map(PointId).zip(points).collect();
         Canvas::from_parts_by_id(
             size,

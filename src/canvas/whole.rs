@@ -24,34 +24,15 @@
 use glam::DVec2;
 
 use super::arcs::{MAX_ARCS, arc_key_of_corner};
-use super::check::check_point_arcs;
+use super::check::{self, check_point_arcs, on_border, position, positive};
 use super::hashing::FastMap;
 use super::ids::{PointId, TriId};
-use super::mesh::{Mesh, TRI_ID_LIMIT, Tri, indexed, link_among, morton};
-use super::triangulation::orientation;
+use super::mesh::{Mesh, Tri, indexed, link_among, morton};
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge, EdgeSet, MAX_CANVAS_SIZE, SnapshotDelta};
 use crate::color::Rgba;
 
-/// Shorthand for a stored snapshot that is not a canvas.
-fn bad(what: &str) -> CheckError {
-    CheckError::Delta(format!("a snapshot stored whole {what}"))
-}
-
-/// Offsets into a list grouped by point (`list[at[v]..at[v + 1]]` is point `v`'s), from each
-/// point's count.
-fn offsets(counts: impl Iterator<Item = u32>, n: usize) -> Vec<u32> {
-    let mut at = Vec::with_capacity(n + 1);
-    let mut sum = 0u32;
-    at.push(0);
-    for c in counts {
-        sum += c;
-        at.push(sum);
-    }
-    at
-}
-
-/// The canvas `d` describes as a delta from nothing ([`Canvas::snapshot_alone`]), with every
-/// invariant checked (see the module docs). Never panics.
+/// The canvas `d` describes as a delta from nothing ([`Canvas::to_whole`]), with every invariant
+/// checked (see the module docs). Never panics.
 pub(crate) fn build(
     size: DVec2,
     background: Rgba,
@@ -62,152 +43,242 @@ pub(crate) fn build(
         return Err(CheckError::Canvas);
     }
     if !d.edges_removed.is_empty() || !d.tris_removed.is_empty() || !d.points_removed.is_empty() {
-        return Err(bad("removes something"));
+        return Err(CheckError::WholeRemoves);
     }
+    let points = Points::new(d, size)?;
+    let around = Around::new(&points, &d.edges_added)?;
+    arcs(&points, &around, d)?;
+    let (mut list, area) = triangles(&points, d)?;
+    tiling(&points, &around, &mut list, area, size, d)?;
+    let tris = coloured(&points, &around, list, d);
+    entries(&points, &tris, d)?;
+    let mut spatial_keys: Vec<(u128, PointId)> = d
+        .points_added
+        .iter()
+        .filter(|p| indexed(p.0))
+        .map(|&(v, p)| (morton(p, size), v))
+        .collect();
+    spatial_keys.sort_unstable();
+    let mesh = Mesh::new(
+        tris,
+        d.vertex_tri.iter().copied().collect(),
+        spatial_keys.into_iter().map(|k| (k, ())).collect(),
+        d.next_tri,
+    );
+    let arcs: Dense<PointId, ColorArcs> = d.arcs_changed.iter().cloned().collect();
+    Ok(Canvas {
+        size,
+        background,
+        points: d.points_added.iter().copied().collect(),
+        edges: EdgeSet::from_sorted(&d.edges_added),
+        arcs,
+        next_point: points.next_point,
+        mesh,
+    })
+}
 
-    // Points: ids increasing below the next point id (0, 1, 2, ... unless points were
-    // removed), finite and on the canvas. Everything below is indexed by a point's place in
-    // this list, which is its id where there are no gaps.
-    let n = d.points_added.len();
-    if n >= u32::MAX as usize {
-        return Err(bad("has too many points"));
-    }
-    let next_point = match (d.next_point, d.points_added.last()) {
-        (Some(next), _) => next,
-        (None, Some(&(last, _))) => PointId(last.0.saturating_add(1)),
-        (None, None) => PointId(0),
-    };
-    let mut pts = Vec::with_capacity(n);
-    let mut prev: Option<PointId> = None;
-    for &(id, p) in &d.points_added {
-        if prev.is_some_and(|q| q >= id) || id >= next_point {
-            return Err(bad(
-                "has point ids out of order or not below the next point id",
-            ));
-        }
-        prev = Some(id);
-        if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
-            return Err(CheckError::BadPoint(id));
-        }
-        pts.push(p);
-    }
-    let gaps = prev.is_some_and(|last| last.index() + 1 != n);
-    let index: FastMap<PointId, usize> = match gaps {
-        true => d
-            .points_added
-            .iter()
-            .enumerate()
-            .map(|(i, p)| (p.0, i))
-            .collect(),
-        false => FastMap::default(),
-    };
-    // A point id's place in the list, if it is a point.
-    let ix = |v: PointId| match gaps {
-        false => (v.index() < n).then_some(v.index()),
-        true => index.get(&v).copied(),
-    };
-    let id_at = |i: usize| d.points_added[i].0;
+/// The points: ids increasing below the next point id (0, 1, 2, ... unless points were
+/// removed), finite and on the canvas. Everything else is indexed by a point's place in this
+/// list, which is its id where there are no gaps.
+struct Points<'a> {
+    d: &'a SnapshotDelta,
+    positions: Vec<DVec2>,
+    next_point: PointId,
+    /// Point id -> place, where the ids have gaps (empty otherwise).
+    index: Option<FastMap<PointId, usize>>,
+}
 
-    // Boundary edges, strictly increasing, and each point's boundary neighbours (sorted: the
-    // edges come by lower end, then upper end).
-    let mut degree = vec![0u32; n];
-    let mut prev: Option<Edge> = None;
-    for &e in &d.edges_added {
-        let (Some(a), Some(b)) = (ix(e.0), ix(e.1)) else {
-            return Err(CheckError::BadEdge(e));
+impl<'a> Points<'a> {
+    fn new(d: &'a SnapshotDelta, size: DVec2) -> Result<Points<'a>, CheckError> {
+        let n = d.points_added.len();
+        if n >= u32::MAX as usize {
+            return Err(CheckError::TooManyPoints);
+        }
+        let next_point = match (d.next_point, d.points_added.last()) {
+            (Some(next), _) => next,
+            (None, Some(&(last, _))) => PointId(last.0.saturating_add(1)),
+            (None, None) => PointId(0),
         };
-        if e.0 >= e.1 || prev.is_some_and(|p| p >= e) {
-            return Err(CheckError::BadEdge(e));
+        check::strictly_increasing(d.points_added.iter().map(|p| u64::from(p.0.0)), "points")?;
+        let mut positions = Vec::with_capacity(n);
+        for &(id, p) in &d.points_added {
+            if id >= next_point {
+                return Err(CheckError::PointId {
+                    id,
+                    next: next_point,
+                });
+            }
+            position(id, p, size)?;
+            positions.push(p);
         }
-        prev = Some(e);
-        degree[a] += 1;
-        degree[b] += 1;
+        let gaps = d.points_added.last().is_some_and(|p| p.0.index() + 1 != n);
+        let index = gaps.then(|| {
+            d.points_added
+                .iter()
+                .enumerate()
+                .map(|(i, p)| (p.0, i))
+                .collect()
+        });
+        Ok(Points {
+            d,
+            positions,
+            next_point,
+            index,
+        })
     }
-    if let Some(i) = degree.iter().position(|&k| k as usize > MAX_ARCS) {
-        return Err(CheckError::TooManyArcs(id_at(i)));
-    }
-    let around_at = offsets(degree.iter().copied(), n);
-    let mut around = vec![PointId(0); 2 * d.edges_added.len()];
-    let mut fill: Vec<u32> = around_at[..n].to_vec();
-    for &(a, b) in &d.edges_added {
-        // Both are points (checked above).
-        let (i, j) = (ix(a).unwrap_or(0), ix(b).unwrap_or(0));
-        around[fill[i] as usize] = b;
-        fill[i] += 1;
-        around[fill[j] as usize] = a;
-        fill[j] += 1;
-    }
-    // The boundary neighbours (ids) of the point at place `i`.
-    let around_of = |i: usize| &around[around_at[i] as usize..around_at[i + 1] as usize];
-    // A neighbour's position (every neighbour is a point, checked above).
-    let pos = |b: PointId| pts[ix(b).unwrap_or(0)];
 
-    // Colour arcs: one list per point, keyed by its boundary neighbours, no empty arc.
-    if d.arcs_changed.len() != n
+    fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// A point id's place in the list, if it is a point.
+    fn ix(&self, v: PointId) -> Option<usize> {
+        match &self.index {
+            None => (v.index() < self.len()).then_some(v.index()),
+            Some(index) => index.get(&v).copied(),
+        }
+    }
+
+    /// The id of the point at place `i`.
+    fn id_at(&self, i: usize) -> PointId {
+        self.d.points_added[i].0
+    }
+
+    /// The position of point `v` (every id asked for is a point, checked before).
+    fn pos(&self, v: PointId) -> DVec2 {
+        self.positions[self.ix(v).unwrap_or(0)]
+    }
+}
+
+/// Each point's boundary neighbours, from the boundary edges (strictly increasing, between
+/// points), sorted: the edges come by lower end, then upper end.
+struct Around {
+    /// `list[at[i]..at[i + 1]]` are the neighbours of the point at place `i`.
+    at: Vec<u32>,
+    list: Vec<PointId>,
+}
+
+impl Around {
+    fn new(points: &Points, edges: &[Edge]) -> Result<Around, CheckError> {
+        let n = points.len();
+        let mut degree = vec![0u32; n];
+        let mut prev: Option<Edge> = None;
+        for &e in edges {
+            let (Some(a), Some(b)) = (points.ix(e.0), points.ix(e.1)) else {
+                return Err(CheckError::BadEdge(e));
+            };
+            if e.0 >= e.1 || prev.is_some_and(|p| p >= e) {
+                return Err(CheckError::BadEdge(e));
+            }
+            prev = Some(e);
+            degree[a] += 1;
+            degree[b] += 1;
+        }
+        if let Some(i) = degree.iter().position(|&k| k as usize > MAX_ARCS) {
+            return Err(CheckError::TooManyArcs(points.id_at(i)));
+        }
+        // Offsets into the list grouped by point, from each point's count.
+        let mut at = Vec::with_capacity(n + 1);
+        at.push(0);
+        for &k in &degree {
+            at.push(at[at.len() - 1] + k);
+        }
+        let mut list = vec![PointId(0); 2 * edges.len()];
+        let mut fill: Vec<u32> = at[..n].to_vec();
+        for &(a, b) in edges {
+            // Both are points (checked above).
+            let (i, j) = (points.ix(a).unwrap_or(0), points.ix(b).unwrap_or(0));
+            list[fill[i] as usize] = b;
+            fill[i] += 1;
+            list[fill[j] as usize] = a;
+            fill[j] += 1;
+        }
+        Ok(Around { at, list })
+    }
+
+    /// The boundary neighbours (ids) of the point at place `i`.
+    fn of(&self, i: usize) -> &[PointId] {
+        &self.list[self.at[i] as usize..self.at[i + 1] as usize]
+    }
+}
+
+/// Colour arcs: one list per point, keyed by its boundary neighbours, no empty arc.
+fn arcs(points: &Points, around: &Around, d: &SnapshotDelta) -> Result<(), CheckError> {
+    if d.arcs_changed.len() != points.len()
         || d.arcs_changed
             .iter()
             .enumerate()
-            .any(|(i, a)| a.0 != id_at(i))
+            .any(|(i, a)| a.0 != points.id_at(i))
     {
         return Err(CheckError::ArcCount {
-            points: n,
+            points: points.len(),
             arcs: d.arcs_changed.len(),
         });
     }
     let (mut around_pos, mut keys) = (Vec::new(), Vec::new());
     for (i, (v, arcs)) in d.arcs_changed.iter().enumerate() {
         around_pos.clear();
-        around_pos.extend(around_of(i).iter().map(|&b| (b, pos(b))));
-        check_point_arcs(*v, pts[i], &around_pos, arcs, &mut keys)?;
+        around_pos.extend(around.of(i).iter().map(|&b| (b, points.pos(b))));
+        check_point_arcs(*v, points.positions[i], &around_pos, arcs, &mut keys)?;
     }
+    Ok(())
+}
 
-    // Triangles: ids strictly increasing below `next_tri`, corners existing points, positive.
-    let tris = &d.tris_added;
-    if d.next_tri > TRI_ID_LIMIT {
-        return Err(bad("has more triangle ids than a canvas may"));
-    }
-    // Unlinked, their colours found below once the tiling is proved.
-    let mut list: Vec<(TriId, Tri)> = Vec::with_capacity(tris.len());
+/// The triangles, unlinked and uncoloured, with their area: ids strictly increasing below
+/// `next_tri`, corners existing points, positively oriented.
+fn triangles(points: &Points, d: &SnapshotDelta) -> Result<(Vec<(TriId, Tri)>, f64), CheckError> {
+    check::triangle_ids(d.next_tri)?;
+    let mut list: Vec<(TriId, Tri)> = Vec::with_capacity(d.tris_added.len());
     let mut area = 0.0;
     let mut prev: Option<TriId> = None;
-    for &(id, v) in tris {
-        if id >= d.next_tri || prev.is_some_and(|p| p >= id) {
-            return Err(bad(
-                "has triangle ids out of order or not below the next id",
-            ));
-        }
-        prev = Some(id);
-        if let Some(&x) = v.iter().find(|&&x| ix(x).is_none()) {
-            return Err(CheckError::TriangulationPoints {
-                tri: x.index() + 1,
-                model: n,
+    for &(id, v) in &d.tris_added {
+        if id >= d.next_tri {
+            return Err(CheckError::TriangleId {
+                id,
+                next: d.next_tri,
             });
         }
-        let p = v.map(pos);
-        if orientation(p) <= 0.0 {
-            return Err(CheckError::DegenerateTriangle(v));
+        if prev.is_some_and(|p| p >= id) {
+            return Err(CheckError::Unsorted {
+                list: "triangles",
+                at: id.0,
+            });
         }
+        prev = Some(id);
+        if let Some(&x) = v.iter().find(|&&x| points.ix(x).is_none()) {
+            return Err(CheckError::TriangulationPoints {
+                tri: x.index() + 1,
+                model: points.len(),
+            });
+        }
+        let p = v.map(|x| points.pos(x));
+        positive(v, p)?;
         area += (p[1] - p[0]).perp_dot(p[2] - p[0]) * 0.5;
         list.push((id, Tri::unlinked(v, p, [Rgba::TRANSPARENT; 3])));
     }
-    // Neighbours: across each directed edge, the triangle with it reversed. An edge with none
-    // is on the border; count those leaving the corner (0, 0) along the bottom side, and the
-    // triangle edges (each once) that are boundary edges.
-    link_among(&mut list).map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
-    let (w, h) = (size.x, size.y);
-    let on_border = |a: DVec2, b: DVec2| {
-        (a.x == 0.0 && b.x == 0.0)
-            || (a.x == w && b.x == w)
-            || (a.y == 0.0 && b.y == 0.0)
-            || (a.y == h && b.y == h)
-    };
+    Ok((list, area))
+}
+
+/// The triangles tile the canvas (see the module docs), linking their neighbours: across each
+/// directed edge, the triangle with it reversed. An edge with none is on the border; those
+/// leaving the corner (0, 0) along the bottom side are counted, and so are the triangle edges
+/// (each once) that are boundary edges, which must be all of them.
+fn tiling(
+    points: &Points,
+    around: &Around,
+    list: &mut [(TriId, Tri)],
+    area: f64,
+    size: DVec2,
+    d: &SnapshotDelta,
+) -> Result<(), CheckError> {
+    link_among(list).map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
     let (mut from_corner, mut constrained) = (0usize, 0usize);
-    for (_, t) in &list {
+    for (_, t) in list.iter() {
         for k in 0..3 {
             let (a, b) = t.edge(k);
             if t.neighbour(k).is_none() {
                 let (pa, pb) = (t.positions[k], t.positions[(k + 1) % 3]);
-                if !on_border(pa, pb) {
+                if !on_border(pa, pb, size) {
                     return Err(CheckError::Gap((a.min(b), a.max(b))));
                 }
                 from_corner += usize::from(pa == DVec2::ZERO && pb.y == 0.0);
@@ -215,18 +286,14 @@ pub(crate) fn build(
                 continue; // Counted from the other side.
             }
             let (lo, hi) = (a.min(b), a.max(b));
-            constrained += usize::from(around_of(ix(lo).unwrap_or(0)).binary_search(&hi).is_ok());
+            let low = points.ix(lo).unwrap_or(0);
+            constrained += usize::from(around.of(low).binary_search(&hi).is_ok());
         }
     }
-    let expected = w * h;
-    if from_corner != 1 || (area - expected).abs() > expected * 1e-9 {
-        return Err(CheckError::Area {
-            sum: area,
-            expected,
-        });
-    }
+    check::area(area, size, from_corner == 1)?;
     if constrained != d.edges_added.len() {
-        let mut edges: Vec<Edge> = tris
+        let mut edges: Vec<Edge> = d
+            .tris_added
             .iter()
             .flat_map(|t| (0..3).map(move |k| (t.1[k], t.1[(k + 1) % 3])))
             .map(|(a, b)| (a.min(b), a.max(b)))
@@ -240,64 +307,52 @@ pub(crate) fn build(
             *missing.unwrap_or(&(PointId(0), PointId(0))),
         ));
     }
+    Ok(())
+}
 
-    // The persistent maps, each written in key order; the triangles with their corner colours
-    // by the paper's geometric rule on each point's boundary neighbours.
+/// The triangle map, written in key order, each triangle with its corner colours by the paper's
+/// geometric rule on each point's boundary neighbours.
+fn coloured(
+    points: &Points,
+    around: &Around,
+    list: Vec<(TriId, Tri)>,
+    d: &SnapshotDelta,
+) -> Dense<TriId, Tri> {
     let color = |a: PointId, pa: DVec2, pb: DVec2| {
-        let i = ix(a).unwrap_or(0);
+        let i = points.ix(a).unwrap_or(0);
         let arcs = &d.arcs_changed[i].1;
         // One arc (no boundary edges), or arcs of one colour: no choice to make.
         arcs.uniform().unwrap_or_else(|| {
-            arcs.color(arc_key_of_corner(
-                pa,
-                pb,
-                around_of(i).iter().map(|&b| (b, pos(b))),
-            ))
+            let around = around.of(i).iter().map(|&b| (b, points.pos(b)));
+            arcs.color(arc_key_of_corner(pa, pb, around))
         })
     };
-    let mut tri_map = Dense::new();
-    tri_map.write_sorted(list.into_iter().map(|(id, mut t)| {
-        t.colours =
-            [0, 1, 2].map(|k| color(t.corners[k], t.positions[k], t.positions[(k + 1) % 3]));
+    let mut tris = Dense::new();
+    tris.write_sorted(list.into_iter().map(|(id, mut t)| {
+        let p = t.positions;
+        t.colours = [0, 1, 2].map(|k| color(t.corners[k], p[k], p[(k + 1) % 3]));
         (id, Some(t))
     }));
-    // Entry triangles: one per point, in order, a triangle it is a corner of.
+    tris
+}
+
+/// Entry triangles: one per point, in order, a triangle it is a corner of.
+fn entries(points: &Points, tris: &Dense<TriId, Tri>, d: &SnapshotDelta) -> Result<(), CheckError> {
+    let n = points.len();
     if d.vertex_tri.len() != n {
         return Err(CheckError::UnusedPoint(
             (0..n)
-                .find(|&i| d.vertex_tri.get(i).is_none_or(|e| e.0 != id_at(i)))
-                .map_or(PointId(0), id_at),
+                .find(|&i| d.vertex_tri.get(i).is_none_or(|e| e.0 != points.id_at(i)))
+                .map_or(PointId(0), |i| points.id_at(i)),
         ));
     }
-    let mut entries = tri_map.cursor();
+    let mut entries = tris.cursor();
     for (i, &(v, t)) in d.vertex_tri.iter().enumerate() {
-        if v != id_at(i) || !entries.get(&t).is_some_and(|x| x.corners.contains(&v)) {
-            return Err(CheckError::UnusedPoint(v.min(id_at(i))));
+        if v != points.id_at(i) || !entries.get(&t).is_some_and(|x| x.corners.contains(&v)) {
+            return Err(CheckError::UnusedPoint(v.min(points.id_at(i))));
         }
     }
-    let mut spatial_keys: Vec<(u128, PointId)> = d
-        .points_added
-        .iter()
-        .filter(|p| indexed(p.0))
-        .map(|&(v, p)| (morton(p, size), v))
-        .collect();
-    spatial_keys.sort_unstable();
-    let mesh = Mesh::new(
-        tri_map,
-        d.vertex_tri.iter().copied().collect(),
-        spatial_keys.into_iter().map(|k| (k, ())).collect(),
-        d.next_tri,
-    );
-    let arcs: Dense<PointId, ColorArcs> = d.arcs_changed.iter().cloned().collect();
-    Ok(Canvas {
-        size,
-        background,
-        points: d.points_added.iter().copied().collect(),
-        edges: EdgeSet::from_sorted(&d.edges_added),
-        arcs,
-        next_point,
-        mesh,
-    })
+    Ok(())
 }
 
 #[cfg(test)]
@@ -352,12 +407,12 @@ mod tests {
     fn a_snapshot_stored_whole_rebuilds_identically() {
         let c = painting();
         assert!(c.stats().triangles > 100, "{:?}", c.stats());
-        let rebuilt = rebuild(&c, &c.snapshot_alone()).unwrap();
+        let rebuilt = rebuild(&c, &c.to_whole()).unwrap();
         assert!(rebuilt.identical(&c));
         rebuilt.check().unwrap();
         let blank = Canvas::blank(30.0, 20.0, Rgba::WHITE).unwrap();
         assert!(
-            rebuild(&blank, &blank.snapshot_alone())
+            rebuild(&blank, &blank.to_whole())
                 .unwrap()
                 .identical(&blank)
         );
@@ -366,7 +421,7 @@ mod tests {
     #[test]
     fn each_broken_invariant_is_named() {
         let c = painting();
-        let d = c.snapshot_alone();
+        let d = c.to_whole();
         let with = |f: &dyn Fn(&mut SnapshotDelta)| {
             let mut d = d.clone();
             f(&mut d);
@@ -440,7 +495,7 @@ mod tests {
         );
         assert_eq!(
             with(&|d| d.tris_removed.push(TriId(0))),
-            Some(bad("removes something"))
+            Some(CheckError::WholeRemoves)
         );
         // More boundary edges at one point than a point may have.
         assert_eq!(
@@ -515,7 +570,7 @@ mod tests {
             edits in proptest::collection::vec((0u8..8, 0usize..100_000, -3i64..=3), 1..4)
         ) {
             let c = painting();
-            let mut d = c.snapshot_alone();
+            let mut d = c.to_whole();
             for (what, at, by) in edits {
                 d = mutated(&d, what, at, by);
             }

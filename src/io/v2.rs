@@ -69,7 +69,7 @@ pub enum BodyV2 {
     Delta(DeltaV2),
     /// The whole canvas, as a delta from nothing: the root, or a snapshot that is not a
     /// painting of its parent.
-    Full {
+    Whole {
         width: f64,
         height: f64,
         background: [f32; 4],
@@ -416,7 +416,7 @@ fn read_body(bytes: &[u8], layout: Layout) -> Option<Body> {
         1 => {
             let size = DVec2::new(w.f64()?, w.f64()?);
             let background = Rgba([w.f32()?, w.f32()?, w.f32()?, w.f32()?]);
-            Body::Full {
+            Body::Whole {
                 size,
                 background,
                 delta: read_delta(&mut w, layout)?,
@@ -442,7 +442,7 @@ fn body(history: &History, node: &Node) -> BodyV3 {
         Stored::Delta(delta) => BodyV3::Delta(DeltaV3::of(&delta)),
         Stored::Whole(whole) => {
             let c = &node.canvas;
-            BodyV3::Full {
+            BodyV3::Whole {
                 width: c.width(),
                 height: c.height(),
                 background: c.background().0,
@@ -467,7 +467,7 @@ fn delta_of(history: &History, node: &Node) -> Stored {
     let parent = node.parent.and_then(|p| history.canvas(p).ok());
     match parent.and_then(|p| node.canvas.delta_from(p).ok()) {
         Some(delta) => Stored::Delta(delta),
-        None => Stored::Whole(node.canvas.snapshot_alone()),
+        None => Stored::Whole(node.canvas.to_whole()),
     }
 }
 
@@ -485,7 +485,7 @@ fn body_v2(history: &History, node: &Node) -> Option<BodyV2> {
         Stored::Delta(_) => return None,
         Stored::Whole(whole) if dense(&whole) => {
             let c = &node.canvas;
-            BodyV2::Full {
+            BodyV2::Whole {
                 width: c.width(),
                 height: c.height(),
                 background: c.background().0,
@@ -628,7 +628,7 @@ struct Decoded {
 #[derive(Debug, PartialEq)]
 enum Body {
     Delta(Result<SnapshotDelta, String>),
-    Full {
+    Whole {
         size: DVec2,
         background: Rgba,
         delta: Result<SnapshotDelta, String>,
@@ -694,12 +694,12 @@ fn prepare_ahead(models: &mut Vec<Option<Model>>, snap: &mut Decoded) {
                 .and_then(|m| Prepared::new(m, d).ok());
             snap.prepared.as_ref().map(Prepared::child_model)
         }
-        Body::Full {
+        Body::Whole {
             size,
             background,
             delta: Ok(d),
         } => {
-            snap.whole = Canvas::from_snapshot(*size, *background, d).ok();
+            snap.whole = Canvas::from_whole(*size, *background, d).ok();
             snap.whole.as_ref().map(Canvas::model)
         }
         _ => None,
@@ -787,12 +787,12 @@ fn decoded(s: SnapV2, body_bytes: Option<SharedBytes>) -> Decoded {
         whole: None,
         body: match s.body {
             BodyV2::Delta(d) => Body::Delta(d.to_delta()),
-            BodyV2::Full {
+            BodyV2::Whole {
                 width,
                 height,
                 background,
                 delta,
-            } => Body::Full {
+            } => Body::Whole {
                 size: DVec2::new(width, height),
                 background: Rgba(background),
                 delta: delta.to_delta(),
@@ -813,12 +813,12 @@ fn decoded_v3(s: SnapV3, body_bytes: Option<SharedBytes>) -> Decoded {
         whole: None,
         body: match s.body {
             BodyV3::Delta(d) => Body::Delta(d.to_delta()),
-            BodyV3::Full {
+            BodyV3::Whole {
                 width,
                 height,
                 background,
                 delta,
-            } => Body::Full {
+            } => Body::Whole {
                 size: DVec2::new(width, height),
                 background: Rgba(background),
                 delta: delta.to_delta(),
@@ -944,11 +944,11 @@ fn add_snapshot(
     // Built whole on the reading thread, or here when it failed there (the same build, for the
     // error).
     let mut whole = snap.whole;
-    let mut full = |size: DVec2, background: Rgba, delta: Result<SnapshotDelta, String>| {
+    let mut build_whole = |size: DVec2, background: Rgba, delta: Result<SnapshotDelta, String>| {
         let delta = delta?;
         match whole.take() {
             Some(canvas) => Ok(canvas),
-            None => Canvas::from_snapshot(size, background, &delta),
+            None => Canvas::from_whole(size, background, &delta),
         }
         .map_err(|e| format!("canvas invalid: {e}"))
     };
@@ -956,7 +956,7 @@ fn add_snapshot(
         if snap.parent.is_some() || snap.stroke.is_some() {
             return Err(corrupt("the root has a parent or a stroke".into()));
         }
-        let Body::Full {
+        let Body::Whole {
             size,
             background,
             delta,
@@ -969,7 +969,7 @@ fn add_snapshot(
                 "the root's size or background differs from the header's".into(),
             ));
         }
-        let history = History::new(full(size, background, delta).map_err(corrupt)?);
+        let history = History::new(build_whole(size, background, delta).map_err(corrupt)?);
         if let Some(bytes) = snap.body_bytes {
             history.cache_encoded(0, bytes);
         }
@@ -989,31 +989,32 @@ fn add_snapshot(
         .validate()
         .map_err(|e| corrupt(format!("stroke invalid: {e}")))?;
     let base = history.canvas(parent).map_err(|e| corrupt(e.to_string()))?;
+    // `None`: stored as its stroke alone, to replay.
     let stored = match snap.body {
-        Body::Delta(delta) => delta.and_then(|d| {
+        Body::Delta(delta) => Some(delta.and_then(|d| {
             base.apply_prepared(&d, prepared.take())
                 .map_err(|e| format!("delta invalid: {e}"))
-        }),
-        Body::Full {
+        })),
+        Body::Whole {
             size,
             background,
             delta,
-        } => full(size, background, delta),
-        Body::Replay => Err(String::new()),
+        } => Some(build_whole(size, background, delta)),
+        Body::Replay => None,
     };
     // A stored canvas that does not fit is rebuilt from its stroke, which the pipeline paints
     // deterministically: only when that fails too is the snapshot lost, and then so is the load.
-    let as_stored = stored.is_ok();
+    let as_stored = matches!(stored, Some(Ok(_)));
     let canvas = match stored {
-        Ok(canvas) => canvas,
-        Err(why) => base.paint(&stroke).map_err(|error| match why.is_empty() {
-            true => FileError::Replay {
-                path: path.into(),
-                snapshot: id,
-                error,
-            },
-            false => corrupt(format!("{why}, and its stroke does not replay: {error}")),
+        Some(Ok(canvas)) => canvas,
+        None => base.paint(&stroke).map_err(|error| FileError::Replay {
+            path: path.into(),
+            snapshot: id,
+            error,
         })?,
+        Some(Err(why)) => base
+            .paint(&stroke)
+            .map_err(|error| corrupt(format!("{why}, and its stroke does not replay: {error}")))?,
     };
     history.jump(parent).map_err(|e| corrupt(e.to_string()))?;
     let id = history.push(canvas, Some(Arc::new(stroke)));

@@ -29,7 +29,7 @@ pub struct SnapV3 {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum BodyV3 {
     Delta(DeltaV3),
-    Full {
+    Whole {
         width: f64,
         height: f64,
         background: [f32; 4],

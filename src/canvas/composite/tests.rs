@@ -345,8 +345,8 @@ fn opaque_strokes_remove_what_they_cover_and_nothing_visible_changes() {
             canvas.apply_delta(&delta).unwrap().identical(&painted),
             "{what}: the delta"
         );
-        let whole = painted.snapshot_alone();
-        let rebuilt = Canvas::from_snapshot(painted.size, painted.background, &whole);
+        let whole = painted.to_whole();
+        let rebuilt = Canvas::from_whole(painted.size, painted.background, &whole);
         assert!(rebuilt.unwrap().identical(&painted), "{what}: stored whole");
         assert_eq!(delta, painted.delta_from(&canvas).unwrap(), "{what}");
         removed += delta.points_removed.len();
