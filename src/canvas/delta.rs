@@ -47,15 +47,13 @@
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
-use super::arcs::{MAX_ARCS, arc_key_of_corner, same_direction};
-use super::check::keyed_by;
+use super::arcs::{MAX_ARCS, arc_key_of_corner};
+use super::check;
 use super::dense;
 use super::edge_set::{self, EdgeSet};
 use super::hashing::{FastMap, FastSet};
-use super::mesh::{
-    EdgesOf, Mesh, Rings, TRI_ID_LIMIT, Tri, indexed, link_among, link_replacement, morton,
-};
-use super::triangulation::orientation;
+use super::ids::{PointId, TriId};
+use super::mesh::{EdgesOf, Mesh, Rings, Tri, indexed, link_among, link_replacement, morton};
 use super::{Canvas, CheckError, ColorArcs, Dense, Edge};
 use crate::color::Rgba;
 
@@ -64,28 +62,28 @@ use crate::color::Rgba;
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SnapshotDelta {
     /// New points (points never move), ids from the parent's next point id on, consecutive.
-    pub points_added: Vec<(u32, DVec2)>,
+    pub points_added: Vec<(PointId, DVec2)>,
     /// Points removed (an opaque stroke covered them), with their arcs and entry triangles;
     /// their boundary edges are among `edges_removed` and their triangles among
     /// `tris_removed`.
-    pub points_removed: Vec<u32>,
+    pub points_removed: Vec<PointId>,
     pub edges_removed: Vec<Edge>,
     pub edges_added: Vec<Edge>,
     /// The complete new arc list of every point whose arcs changed, new points included.
-    pub arcs_changed: Vec<(u32, ColorArcs)>,
-    pub tris_removed: Vec<u64>,
+    pub arcs_changed: Vec<(PointId, ColorArcs)>,
+    pub tris_removed: Vec<TriId>,
     /// Added triangles: id and corner point ids, counter-clockwise. Positions and corner colours
     /// follow from the points and arcs.
-    pub tris_added: Vec<(u64, [u32; 3])>,
+    pub tris_added: Vec<(TriId, [PointId; 3])>,
     /// New entry triangles (point id -> one triangle incident to it), for the points whose
     /// entry changed, so that the rebuilt mesh is the painted one exactly.
-    pub vertex_tri: Vec<(u32, u64)>,
+    pub vertex_tri: Vec<(PointId, TriId)>,
     /// The child's next triangle id.
-    pub next_tri: u64,
+    pub next_tri: TriId,
     /// The child's next point id: the parent's plus the points added for a delta (`None`
     /// there means just that: format version 2 does not store it), above every point's id for
     /// a snapshot stored whole (`None`: one above the last point's).
-    pub next_point: Option<u32>,
+    pub next_point: Option<PointId>,
 }
 
 impl SnapshotDelta {
@@ -113,25 +111,29 @@ impl SnapshotDelta {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub(crate) struct DeltaIds {
     /// The new points are `points.0..points.1`.
-    points: (u32, u32),
-    points_removed: Vec<u32>,
+    points: (PointId, PointId),
+    points_removed: Vec<PointId>,
     edges_removed: Vec<Edge>,
     edges_added: Vec<Edge>,
-    arcs_changed: Vec<u32>,
-    tris_removed: Vec<u64>,
-    tris_added: Vec<u64>,
-    vertex_tri: Vec<u32>,
-    next_tri: u64,
-    next_point: Option<u32>,
+    arcs_changed: Vec<PointId>,
+    tris_removed: Vec<TriId>,
+    tris_added: Vec<TriId>,
+    vertex_tri: Vec<PointId>,
+    next_tri: TriId,
+    next_point: Option<PointId>,
 }
 
 impl DeltaIds {
     /// `None` if `d` lists new points out of order (not a delta compositing records).
     pub(crate) fn of(d: &SnapshotDelta) -> Option<DeltaIds> {
-        let n0 = d.points_added.first().map_or(0, |p| p.0);
-        let consecutive = d.points_added.iter().zip(n0..).all(|(p, id)| p.0 == id);
+        let n0 = d.points_added.first().map_or(PointId(0), |p| p.0);
+        let consecutive = d
+            .points_added
+            .iter()
+            .zip(n0.0..)
+            .all(|(p, id)| p.0 == PointId(id));
         consecutive.then(|| DeltaIds {
-            points: (n0, n0 + d.points_added.len() as u32),
+            points: (n0, PointId(n0.0 + d.points_added.len() as u32)),
             points_removed: d.points_removed.clone(),
             edges_removed: d.edges_removed.clone(),
             edges_added: d.edges_added.clone(),
@@ -152,7 +154,7 @@ impl DeltaIds {
         let (mut points, mut arcs) = (child.points.cursor(), child.arcs.cursor());
         let (mut tris, mut entries) = (child.mesh.tris.cursor(), child.mesh.vertex_tri.cursor());
         Some(SnapshotDelta {
-            points_added: (n0..n)
+            points_added: PointId::range(n0, n)
                 .map(|id| Some((id, *points.get(&id)?)))
                 .collect::<Option<_>>()?,
             points_removed: self.points_removed.clone(),
@@ -167,7 +169,7 @@ impl DeltaIds {
             tris_added: self
                 .tris_added
                 .iter()
-                .map(|&id| Some((id, tris.get(&id)?.v)))
+                .map(|&id| Some((id, tris.get(&id)?.corners)))
                 .collect::<Option<_>>()?,
             vertex_tri: self
                 .vertex_tri
@@ -186,28 +188,14 @@ pub enum DeltaError {
     #[error("the canvas size or background differs")]
     Canvas,
     #[error("point {0} moved, or was added below the parent's next point id")]
-    PointChanged(u32),
+    PointChanged(PointId),
     #[error("point {0} lost its entry triangle")]
-    EntryRemoved(u32),
+    EntryRemoved(PointId),
 }
 
 /// Shorthand for a delta that does not fit its parent.
 fn bad(what: String) -> CheckError {
     CheckError::Delta(what)
-}
-
-/// Every list of a delta is sorted by id without repeats.
-fn strictly_increasing(ids: impl Iterator<Item = u64>, what: &str) -> Result<(), CheckError> {
-    let mut prev = None;
-    for id in ids {
-        if prev.is_some_and(|p| p >= id) {
-            return Err(bad(format!(
-                "{what} are not in strictly increasing order at {id}"
-            )));
-        }
-        prev = Some(id);
-    }
-    Ok(())
 }
 
 impl Canvas {
@@ -235,7 +223,7 @@ impl Canvas {
                 }
             }
         }
-        let removed = |id: u32| d.points_removed.binary_search(&id).is_ok();
+        let removed = |id: PointId| d.points_removed.binary_search(&id).is_ok();
         for item in parent.edges.diff(&self.edges) {
             match item {
                 edge_set::DiffItem::Add(e) => d.edges_added.push(e),
@@ -261,13 +249,14 @@ impl Canvas {
             .mesh
             .tris
             .diff_each(&self.mesh.tris, |item| match item {
-                dense::DiffItem::Add(id, t) => d.tris_added.push((id, t.v)),
+                dense::DiffItem::Add(id, t) => d.tris_added.push((id, t.corners)),
                 // Only its neighbours changed (one across the region's ring was replaced): they
                 // follow from the other triangles.
-                dense::DiffItem::Update { old, new, .. } if old.v == new.v && old.c == new.c => {}
+                dense::DiffItem::Update { old, new, .. }
+                    if old.corners == new.corners && old.colours == new.colours => {}
                 dense::DiffItem::Update { key, new, .. } => {
                     d.tris_removed.push(key);
-                    d.tris_added.push((key, new.v));
+                    d.tris_added.push((key, new.corners));
                 }
                 dense::DiffItem::Remove(id, _) => d.tris_removed.push(id),
             });
@@ -284,14 +273,14 @@ impl Canvas {
         Ok(d)
     }
 
-    /// The whole snapshot as a delta from an empty canvas of its size: what saving this snapshot
-    /// alone takes. [`Canvas::from_snapshot`] rebuilds it.
-    pub fn snapshot_alone(&self) -> SnapshotDelta {
+    /// This snapshot stored whole: a delta from an empty canvas of its size, what a file holds
+    /// for a snapshot that has no parent to be a delta of. [`Canvas::from_whole`] rebuilds it.
+    pub fn to_whole(&self) -> SnapshotDelta {
         self.delta_from(&Canvas::empty(self.size, self.background))
             .expect("an empty canvas has nothing to change")
     }
 
-    /// A canvas with no points at all: the parent of a snapshot saved alone. Not valid on its
+    /// A canvas with no points at all: the parent of a snapshot stored whole. Not valid on its
     /// own (nothing tiles it).
     fn empty(size: DVec2, background: Rgba) -> Canvas {
         Canvas {
@@ -300,14 +289,14 @@ impl Canvas {
             points: Dense::new(),
             edges: EdgeSet::new(),
             arcs: Dense::new(),
-            next_point: 0,
+            next_point: PointId(0),
             mesh: Mesh::default(),
         }
     }
 
-    /// Rebuilds a snapshot saved alone ([`Canvas::snapshot_alone`]) and checks every invariant
+    /// Rebuilds a snapshot stored whole ([`Canvas::to_whole`]) and checks every invariant
     /// (module `canvas::whole`). O(size of the canvas), unlike [`Canvas::apply_delta`].
-    pub fn from_snapshot(
+    pub fn from_whole(
         size: DVec2,
         background: Rgba,
         delta: &SnapshotDelta,
@@ -412,6 +401,38 @@ impl Canvas {
             }
         }
         let mut look = Lookup::new(&self.points, &self.arcs, d, n0, n)?;
+        self.next_tri_of(d)?;
+        let removed = self.removed_tris(d)?;
+        self.remove_points(&mut mesh, &removed_at, &removed)?;
+        self.fresh_ids(&added, &removed)?;
+        let at = AddedAt::new(d, self.mesh.next_tri);
+        let mut rings = self.write_tris(&mut mesh, d, &at, &removed, &mut added)?;
+        // The added triangles tile exactly the region of the removed ones: same boundary.
+        if !rings.match_up(&mut |v| look.pos(v), size) {
+            return Err(bad(
+                "the added triangles do not cover exactly the removed ones".into(),
+            ));
+        }
+        self.boundaries_kept(d, &look, &removed, &new_edges)?;
+        let in_region = self.entries(d, &mesh, &at, &removed, (n0, n))?;
+        // Sorted (checked in `entries`): one pass.
+        mesh.vertex_tri
+            .write_sorted(d.vertex_tri.iter().map(|&(v, t)| (v, Some(t))));
+        recoloured_corners(d, &mesh, &mut look, &at, &in_region, &rings.removed, n0)?;
+        Ok(Canvas {
+            size,
+            background: self.background,
+            points,
+            edges,
+            arcs,
+            next_point: n,
+            mesh,
+        })
+    }
+
+    /// The delta's next triangle id: at or above the parent's, and beyond it by at most the
+    /// added triangles.
+    fn next_tri_of(&self, d: &SnapshotDelta) -> Result<(), CheckError> {
         if d.next_tri < self.mesh.next_tri {
             return Err(bad(format!(
                 "next triangle id {} is below the parent's {}",
@@ -422,7 +443,7 @@ impl Canvas {
         // by at most their number. Held here, a file's triangle ids span no more than the
         // triangles it adds: a crafted delta cannot spread a few triangles over the whole id
         // range, each in a trie leaf of its own (kilobytes of memory per triangle of the file).
-        if d.next_tri - self.mesh.next_tri > d.tris_added.len() as u64 {
+        if d.next_tri.0 - self.mesh.next_tri.0 > d.tris_added.len() as u64 {
             return Err(bad(format!(
                 "next triangle id {} is more than the {} added triangles beyond the parent's {}",
                 d.next_tri,
@@ -430,8 +451,12 @@ impl Canvas {
                 self.mesh.next_tri
             )));
         }
-        // The removed triangles as the parent has them (with their neighbours).
-        let mut removed: FastMap<u64, Tri> = FastMap::default();
+        Ok(())
+    }
+
+    /// The removed triangles as the parent has them (with their neighbours).
+    fn removed_tris(&self, d: &SnapshotDelta) -> Result<FastMap<TriId, Tri>, CheckError> {
+        let mut removed: FastMap<TriId, Tri> = FastMap::default();
         removed.reserve(d.tris_removed.len());
         let mut parent_tris = self.mesh.tris.cursor();
         for &id in &d.tris_removed {
@@ -442,9 +467,18 @@ impl Canvas {
             })?;
             removed.insert(id, t);
         }
-        // A removed point was a corner of removed triangles only.
+        Ok(removed)
+    }
+
+    /// Forgets the removed points, each of which was a corner of removed triangles only.
+    fn remove_points(
+        &self,
+        mesh: &mut Mesh,
+        removed_at: &[(PointId, DVec2)],
+        removed: &FastMap<TriId, Tri>,
+    ) -> Result<(), CheckError> {
         let mut star = Vec::new();
-        for &(v, p) in &removed_at {
+        for &(v, p) in removed_at {
             star.clear();
             self.mesh
                 .star(v, &mut star)
@@ -454,11 +488,19 @@ impl Canvas {
                     "removes point {v}, a corner of triangle {t}, which stays"
                 )));
             }
-            mesh.remove_point(v, p, size);
+            mesh.remove_point(v, p, self.size);
         }
-        let is_removed = |v: u32| d.points_removed.binary_search(&v).is_ok();
-        for &(id, _) in &added {
-            // Ids from the parent's next one on are fresh; an older one must have been removed.
+        Ok(())
+    }
+
+    /// Ids from the parent's next one on are fresh; an older one an added triangle takes must
+    /// have been removed.
+    fn fresh_ids(
+        &self,
+        added: &[(TriId, Tri)],
+        removed: &FastMap<TriId, Tri>,
+    ) -> Result<(), CheckError> {
+        for &(id, _) in added {
             if id < self.mesh.next_tri
                 && !removed.contains_key(&id)
                 && self.mesh.tris.contains_key(&id)
@@ -466,54 +508,53 @@ impl Canvas {
                 return Err(bad(format!("adds triangle {id}, which already exists")));
             }
         }
-        // Neighbours, as compositing links them. Where the two regions' rings differ, the
-        // tiling check below rejects the delta.
+        Ok(())
+    }
+
+    /// Links the added triangles' neighbours as compositing does, and writes the triangles,
+    /// each list in one pass in key order: a tree node on their paths is copied (where the
+    /// parent shares it) and visited once per list, not once per write. Returns the two
+    /// regions' rings; where they differ, the tiling check rejects the delta.
+    fn write_tris(
+        &self,
+        mesh: &mut Mesh,
+        d: &SnapshotDelta,
+        at: &AddedAt,
+        removed: &FastMap<TriId, Tri>,
+        added: &mut Vec<(TriId, Tri)>,
+    ) -> Result<Rings, CheckError> {
         let mut rings = Rings::default();
-        let outer = link_replacement(&self.mesh.tris, &removed, &mut added, Some(&mut rings))
+        let outer = link_replacement(&self.mesh.tris, removed, added, Some(&mut rings))
             .map_err(CheckError::Adjacency)?;
-        // The triangle writes, each list in one pass in key order: a tree node on their paths is
-        // copied (where the parent shares it) and visited once per list, not once per write.
-        // Where triangle `id` is in the delta's list. Fresh ids (the parent's next one on) end
-        // the list, in practice one for each id (compositing hands them out in turn), so most
-        // are found at their offset; any other by a search.
-        let fresh_from = d
-            .tris_added
-            .partition_point(|&(i, _)| i < self.mesh.next_tri);
-        let added_at = |id: u64| {
-            let at = id
-                .checked_sub(self.mesh.next_tri)
-                .and_then(|off| fresh_from.checked_add(usize::try_from(off).ok()?));
-            match at {
-                Some(at) if d.tris_added.get(at).is_some_and(|e| e.0 == id) => Some(at),
-                _ => d.tris_added.binary_search_by_key(&id, |&(i, _)| i).ok(),
-            }
-        };
         mesh.tris.write_sorted(
             d.tris_removed
                 .iter()
-                .filter(|&&id| added_at(id).is_none())
+                .filter(|&&id| at.find(d, id).is_none())
                 .map(|&id| (id, None)),
         );
-        mesh.tris
-            .write_sorted(added.into_iter().map(|(id, t)| (id, Some(t))));
-        let mut outer: Vec<(u64, Tri)> = outer.into_iter().collect();
+        mesh.tris.write_sorted(
+            std::mem::take(added)
+                .into_iter()
+                .map(|(id, t)| (id, Some(t))),
+        );
+        let mut outer: Vec<(TriId, Tri)> = outer.into_iter().collect();
         outer.sort_unstable_by_key(|w| w.0);
         mesh.tris
             .write_sorted(outer.into_iter().map(|(id, t)| (id, Some(t))));
         mesh.next_tri = d.next_tri;
-        let added_corners = |id: u64| added_at(id).map(|i| d.tris_added[i].1);
+        Ok(rings)
+    }
 
-        // The added triangles tile exactly the region of the removed ones: same boundary.
-        if !rings.match_up(&mut |v| look.pos(v), size) {
-            return Err(bad(
-                "the added triangles do not cover exactly the removed ones".into(),
-            ));
-        }
-        let before = rings.removed;
-
-        // Boundary edges whose triangles changed, or that are new, are still triangle edges.
+    /// Boundary edges whose triangles changed, or that are new, are still triangle edges.
+    fn boundaries_kept(
+        &self,
+        d: &SnapshotDelta,
+        look: &Lookup<'_>,
+        removed: &FastMap<TriId, Tri>,
+        new_edges: &EdgesOf,
+    ) -> Result<(), CheckError> {
         let is_boundary =
-            |a: u32, b: u32| look.arcs(a).is_some_and(|x| x.keys().any(|k| k == Some(b)));
+            |a: PointId, b: PointId| look.arcs(a).is_some_and(|x| x.keys().any(|k| k == Some(b)));
         // A removed triangle's edge: the parent's triangle across it is the only other one that
         // had it, kept unless it is removed too. (Here and below the cheapest tests come first:
         // the arcs lookup is the dear one.)
@@ -527,23 +568,34 @@ impl Canvas {
             }
         }
         for &(a, b) in &d.edges_added {
-            let kept = |e| self.keeps_edge(&removed, e);
+            let kept = |e| self.keeps_edge(removed, e);
             if !new_edges.has(a, b) && is_boundary(a, b) && !kept((a, b)) && !kept((b, a)) {
                 return Err(CheckError::EdgeNotConstrained((a.min(b), a.max(b))));
             }
         }
+        Ok(())
+    }
 
-        // Entry triangles: every point whose entry may have gone (or is new) has a live one.
-        strictly_increasing(
-            d.vertex_tri.iter().map(|&(v, _)| u64::from(v)),
+    /// Entry triangles: every point whose entry may have gone (or is new) has a live one.
+    /// Returns the corners of the removed triangles (the recolouring check needs them too).
+    fn entries(
+        &self,
+        d: &SnapshotDelta,
+        mesh: &Mesh,
+        at: &AddedAt,
+        removed: &FastMap<TriId, Tri>,
+        (n0, n): (PointId, PointId),
+    ) -> Result<FastSet<PointId>, CheckError> {
+        check::strictly_increasing(
+            d.vertex_tri.iter().map(|&(v, _)| u64::from(v.0)),
             "entry triangles",
         )?;
         // Is `t` a live triangle of the child with corner `v`? `new`: a delta's entry, which
         // (unlike the parent's) may name an untouched triangle that lacks the point.
-        let live = |v: u32, t: u64, new: bool| match added_corners(t) {
-            Some(corners) => corners.contains(&v),
+        let live = |v: PointId, t: TriId, new: bool| match at.find(d, t) {
+            Some(i) => d.tris_added[i].1.contains(&v),
             None if removed.contains_key(&t) => false,
-            None => !new || mesh.tris.get(&t).is_some_and(|x| x.v.contains(&v)),
+            None => !new || mesh.tris.get(&t).is_some_and(|x| x.corners.contains(&v)),
         };
         for &(v, t) in &d.vertex_tri {
             if v >= n || !live(v, t, true) {
@@ -552,15 +604,17 @@ impl Canvas {
         }
         // Every new point has an entry (the list is sorted, so they are its last ones).
         let new_entries = d.vertex_tri.len() - d.vertex_tri.partition_point(|e| e.0 < n0);
-        if new_entries != (n - n0) as usize {
-            let missing = (n0..n).find(|v| d.vertex_tri.binary_search_by_key(v, |e| e.0).is_err());
+        if Some(new_entries) != n.since(n0) {
+            let missing = PointId::range(n0, n)
+                .find(|v| d.vertex_tri.binary_search_by_key(v, |e| e.0).is_err());
             return Err(CheckError::UnusedPoint(missing.unwrap_or(n0)));
         }
-        // The corners of the removed triangles (also for the recolouring check below): where
-        // the delta gives no new entry, the parent's must still be live.
-        let in_region: FastSet<u32> = removed.values().flat_map(|t| t.v).collect();
+        // The corners of the removed triangles: where the delta gives no new entry, the
+        // parent's must still be live.
+        let in_region: FastSet<PointId> = removed.values().flat_map(|t| t.corners).collect();
         for &v in &in_region {
-            if is_removed(v) || d.vertex_tri.binary_search_by_key(&v, |e| e.0).is_ok() {
+            let is_removed = d.points_removed.binary_search(&v).is_ok();
+            if is_removed || d.vertex_tri.binary_search_by_key(&v, |e| e.0).is_ok() {
                 continue;
             }
             let t = *self
@@ -572,51 +626,77 @@ impl Canvas {
                 return Err(CheckError::UnusedPoint(v));
             }
         }
-        // Sorted (checked above): one pass.
-        mesh.vertex_tri
-            .write_sorted(d.vertex_tri.iter().map(|&(v, t)| (v, Some(t))));
+        Ok(in_region)
+    }
+}
 
-        // Recoloured old points: the corners of their untouched triangles must follow. A point
-        // that is a corner of a removed triangle but on no edge of the removed region's boundary
-        // had all its triangles replaced, so only the others need a walk.
-        let ring: FastSet<u32> = before.iter().flat_map(|&(a, b)| [a, b]).collect();
-        let mut star = Vec::new();
-        for (g, _) in d.arcs_changed.iter().filter(|(g, _)| *g < n0) {
-            if in_region.contains(g) && !ring.contains(g) {
-                continue;
-            }
-            star.clear();
-            mesh.star(*g, &mut star)
-                .ok_or_else(|| CheckError::Adjacency(u64::MAX))?;
-            for t in star.iter().filter(|&&t| added_at(t).is_none()) {
-                let tri = mesh.tris.get(t).ok_or_else(|| CheckError::Adjacency(*t))?;
-                let k = tri
-                    .v
-                    .iter()
-                    .position(|x| x == g)
-                    .ok_or_else(|| CheckError::Adjacency(*t))?;
-                let arc = look.corner(&tri.v, &tri.p, k)?;
-                if arc != tri.c[k] {
-                    return Err(CheckError::CornerColor {
-                        tri: tri.v,
-                        point: *g,
-                        cached: tri.c[k],
-                        arc,
-                    });
-                }
+/// Where triangle `id` is in a delta's list of added triangles. Fresh ids (the parent's next
+/// one on) end the list, in practice one for each id (compositing hands them out in turn), so
+/// most are found at their offset; any other by a search.
+struct AddedAt {
+    fresh_from: usize,
+    next_tri: TriId,
+}
+
+impl AddedAt {
+    fn new(d: &SnapshotDelta, next_tri: TriId) -> AddedAt {
+        AddedAt {
+            fresh_from: d.tris_added.partition_point(|&(i, _)| i < next_tri),
+            next_tri,
+        }
+    }
+
+    fn find(&self, d: &SnapshotDelta, id: TriId) -> Option<usize> {
+        let at =
+            id.0.checked_sub(self.next_tri.0)
+                .and_then(|off| self.fresh_from.checked_add(usize::try_from(off).ok()?));
+        match at {
+            Some(at) if d.tris_added.get(at).is_some_and(|e| e.0 == id) => Some(at),
+            _ => d.tris_added.binary_search_by_key(&id, |&(i, _)| i).ok(),
+        }
+    }
+}
+
+/// Recoloured old points: the corners of their untouched triangles must follow. A point that
+/// is a corner of a removed triangle but on no edge of the removed region's boundary (`ring`)
+/// had all its triangles replaced, so only the others need a walk.
+fn recoloured_corners(
+    d: &SnapshotDelta,
+    mesh: &Mesh,
+    look: &mut Lookup<'_>,
+    at: &AddedAt,
+    in_region: &FastSet<PointId>,
+    ring: &[(PointId, PointId)],
+    n0: PointId,
+) -> Result<(), CheckError> {
+    let ring: FastSet<PointId> = ring.iter().flat_map(|&(a, b)| [a, b]).collect();
+    let mut star = Vec::new();
+    for (g, _) in d.arcs_changed.iter().filter(|(g, _)| *g < n0) {
+        if in_region.contains(g) && !ring.contains(g) {
+            continue;
+        }
+        star.clear();
+        mesh.star(*g, &mut star)
+            .ok_or_else(|| CheckError::Star(*g))?;
+        for t in star.iter().filter(|&&t| at.find(d, t).is_none()) {
+            let tri = mesh.tris.get(t).ok_or_else(|| CheckError::Adjacency(*t))?;
+            let k = tri
+                .corners
+                .iter()
+                .position(|x| x == g)
+                .ok_or_else(|| CheckError::Adjacency(*t))?;
+            let arc = look.corner(&tri.corners, &tri.positions, k)?;
+            if arc != tri.colours[k] {
+                return Err(CheckError::CornerColor {
+                    tri: tri.corners,
+                    point: *g,
+                    cached: tri.colours[k],
+                    arc,
+                });
             }
         }
-
-        Ok(Canvas {
-            size,
-            background: self.background,
-            points,
-            edges,
-            arcs,
-            next_point: n,
-            mesh,
-        })
     }
+    Ok(())
 }
 
 /// What applying a delta reads of the parent besides its triangulation: its size, points,
@@ -624,10 +704,10 @@ impl Canvas {
 #[derive(Clone)]
 pub(crate) struct Model {
     pub size: DVec2,
-    pub points: Dense<u32, DVec2>,
+    pub points: Dense<PointId, DVec2>,
     pub edges: EdgeSet,
-    pub arcs: Dense<u32, ColorArcs>,
-    pub next_point: u32,
+    pub arcs: Dense<PointId, ColorArcs>,
+    pub next_point: PointId,
 }
 
 /// The first part of applying a delta, which needs only the parent's [`Model`]: the child's
@@ -636,16 +716,16 @@ pub(crate) struct Model {
 /// file, ahead of the thread that builds the snapshots.
 pub(crate) struct Prepared {
     parent: Model,
-    n0: u32,
-    n: u32,
+    n0: PointId,
+    n: PointId,
     /// The child's points, boundary edges and arcs.
     child: Model,
     /// The new indexed points' spatial keys, sorted.
-    keys: Vec<(u128, u32)>,
+    keys: Vec<(u128, PointId)>,
     /// The removed points, increasing, with their positions.
-    removed_at: Vec<(u32, DVec2)>,
+    removed_at: Vec<(PointId, DVec2)>,
     /// With positions and corner colours, linked among themselves (not yet across the ring).
-    added: Vec<(u64, Tri)>,
+    added: Vec<(TriId, Tri)>,
     /// Their edges.
     new_edges: EdgesOf,
 }
@@ -659,235 +739,14 @@ impl Prepared {
     /// The first part of applying `d` to a canvas whose model is `parent`; its errors are those
     /// of [`Canvas::apply_delta`] for the checks it makes.
     pub(crate) fn new(parent: &Model, d: &SnapshotDelta) -> Result<Prepared, CheckError> {
-        let size = parent.size;
-
-        // Points.
         let n0 = parent.next_point;
-        if u64::from(n0) + d.points_added.len() as u64 > u64::from(u32::MAX) {
-            return Err(bad("too many points".into()));
-        }
-        let mut points = parent.points.clone();
-        let mut spatial_keys = Vec::with_capacity(d.points_added.len());
-        for (i, &(id, p)) in d.points_added.iter().enumerate() {
-            if id != n0 + i as u32 {
-                return Err(bad(format!(
-                    "added point {id} should have id {}",
-                    n0 + i as u32
-                )));
-            }
-            if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
-                return Err(CheckError::BadPoint(id));
-            }
-            if indexed(id) {
-                spatial_keys.push((morton(p, size), id));
-            }
-        }
-        // Each list in one pass (ids increasing, checked here and below).
-        points.write_sorted(d.points_added.iter().map(|&(id, p)| (id, Some(p))));
-        spatial_keys.sort_unstable();
-        let n = n0 + d.points_added.len() as u32;
-        if let Some(next) = d.next_point.filter(|&next| next != n) {
-            return Err(bad(format!(
-                "next point id {next} is not {n}, the parent's {n0} plus the points added"
-            )));
-        }
-        // Removed points: the parent's, with every boundary edge they had (checked below, with
-        // the edges).
-        strictly_increasing(
-            d.points_removed.iter().map(|&v| u64::from(v)),
-            "removed points",
-        )?;
-        let is_removed = |v: u32| d.points_removed.binary_search(&v).is_ok();
-        let mut removed_at = Vec::with_capacity(d.points_removed.len());
-        for &v in &d.points_removed {
-            let p = parent
-                .points
-                .get(&v)
-                .ok_or_else(|| bad(format!("removes point {v}, which the parent does not have")))?;
-            removed_at.push((v, *p));
-        }
-        points.write_sorted(d.points_removed.iter().map(|&v| (v, None)));
-
-        // Boundary edges, and the boundary neighbours they add or remove at each point.
-        let mut edges = parent.edges.clone();
-        // The edges' changes at each end.
-        let mut change: Vec<EndChange> =
-            Vec::with_capacity(2 * (d.edges_removed.len() + d.edges_added.len()));
-        strictly_increasing(
-            d.edges_removed
-                .iter()
-                .map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)),
-            "removed edges",
-        )?;
-        strictly_increasing(
-            d.edges_added
-                .iter()
-                .map(|&(a, b)| (u64::from(a) << 32) | u64::from(b)),
-            "added edges",
-        )?;
-        for (list, added) in [(&d.edges_removed, false), (&d.edges_added, true)] {
-            for &(a, b) in list {
-                change.extend([EndChange::new(a, b, added), EndChange::new(b, a, added)]);
-            }
-        }
-        // By point; at one neighbour a removal comes before an addition, as they are applied.
-        change.sort_unstable();
-        // No point gains more boundary edges than a point may have (the parent's have at most
-        // that many), checked before any list is built: this bounds the work on each.
-        if let Some(run) = change
-            .chunk_by(|x, y| x.point() == y.point())
-            .find(|run| run.iter().filter(|c| c.added()).count() > MAX_ARCS)
-        {
-            return Err(CheckError::TooManyArcs(run[0].point()));
-        }
-        // Checked as they would apply one by one (the removals first), then written in one
-        // pass.
-        for e in &d.edges_removed {
-            if !parent.edges.contains(e) {
-                return Err(bad(format!(
-                    "removes boundary edge {e:?}, which the parent does not have"
-                )));
-            }
-        }
-        for &e in &d.edges_added {
-            let stays = || parent.edges.contains(&e) && d.edges_removed.binary_search(&e).is_err();
-            if e.0 >= e.1 || e.1 >= n || stays() || is_removed(e.0) || is_removed(e.1) {
-                return Err(CheckError::BadEdge(e));
-            }
-        }
-        for &v in &d.points_removed {
-            let keeps = parent
-                .arcs
-                .get(&v)
-                .into_iter()
-                .flat_map(|a| a.keys().flatten());
-            if let Some(u) = keeps.into_iter().find(|&u| {
-                d.edges_removed
-                    .binary_search(&(v.min(u), v.max(u)))
-                    .is_err()
-            }) {
-                return Err(bad(format!(
-                    "removes point {v} but keeps its boundary edge to {u}"
-                )));
-            }
-        }
-        edges.apply_sorted(&d.edges_removed, &d.edges_added);
-
-        // Colour arcs.
-        strictly_increasing(
-            d.arcs_changed.iter().map(|(id, _)| u64::from(*id)),
-            "changed arcs",
-        )?;
-        let mut arcs = parent.arcs.clone();
-        for (id, a) in &d.arcs_changed {
-            if *id >= n || is_removed(*id) {
-                return Err(bad(format!(
-                    "changes the arcs of point {id}, which does not exist"
-                )));
-            }
-            if a.len() > MAX_ARCS {
-                return Err(CheckError::TooManyArcs(*id));
-            }
-            if a.0.iter().any(|(_, c)| !c.is_valid()) {
-                return Err(CheckError::BadColor(*id));
-            }
-        }
-        arcs.write_sorted(d.arcs_changed.iter().map(|(id, a)| (*id, Some(a.clone()))));
-        arcs.write_sorted(d.points_removed.iter().map(|&v| (v, None)));
-        // The parent has one arc list per point; so has the child unless a list was written for
-        // an id it lacks.
-        if arcs.len() != points.len() {
-            return Err(CheckError::ArcCount {
-                points: points.len(),
-                arcs: arcs.len(),
-            });
-        }
+        let (mut points, keys, n) = new_points(parent, d)?;
+        let removed_at = removed_points(parent, d, &mut points)?;
+        let (edges, change) = boundary_edges(parent, d, n)?;
+        let arcs = changed_arcs(parent, d, n, points.len())?;
         let mut look = Lookup::new(&parent.points, &parent.arcs, d, n0, n)?;
-        // Points whose boundary edges changed must have had their arcs rewritten to match:
-        // the two sorted lists of points, merged.
-        let changed = merged(
-            d.arcs_changed.iter().map(|(id, _)| *id),
-            change.iter().map(|c| c.point()),
-        );
-        // Reused for every point: most have one or two keys, and a fresh set each cost more
-        // than the comparison.
-        let (mut expected, mut keys): (Vec<u32>, Vec<Option<u32>>) = (Vec::new(), Vec::new());
-        // Both sorted by point: `at` walks `change` alongside.
-        let mut at = 0;
-        for &g in &changed {
-            expected.clear();
-            if let Some(a) = parent.arcs.get(&g) {
-                expected.extend(a.keys().flatten());
-            }
-            let from = at;
-            while change.get(at).is_some_and(|c| c.point() == g) {
-                at += 1;
-            }
-            if is_removed(g) {
-                // It keeps no boundary edge and gains none (checked above).
-                continue;
-            }
-            for c in &change[from..at] {
-                if c.added() {
-                    expected.push(c.neighbour());
-                } else {
-                    expected.retain(|&x| x != c.neighbour());
-                }
-            }
-            expected.sort_unstable();
-            expected.dedup();
-            if expected.len() > MAX_ARCS {
-                return Err(CheckError::TooManyArcs(g));
-            }
-            let a = look.arcs(g).ok_or_else(|| CheckError::BadPoint(g))?;
-            if !keyed_by(a, expected.iter().copied(), &mut keys) {
-                return Err(CheckError::ArcKeys {
-                    point: g,
-                    keys: a.keys().collect(),
-                    boundaries: expected,
-                });
-            }
-            let v = look.vertex(g)?;
-            if let Some((a, b)) = same_direction(v.pos, look.around(&v)) {
-                return Err(CheckError::EmptyArc { point: g, a, b });
-            }
-        }
-
-        // Triangles.
-        if d.next_tri > TRI_ID_LIMIT {
-            return Err(bad(format!(
-                "next triangle id {} is more than a canvas may have",
-                d.next_tri
-            )));
-        }
-        strictly_increasing(d.tris_removed.iter().copied(), "removed triangles")?;
-        strictly_increasing(d.tris_added.iter().map(|&(id, _)| id), "added triangles")?;
-        let mut added: Vec<(u64, Tri)> = Vec::with_capacity(d.tris_added.len());
-        for &(id, v) in &d.tris_added {
-            if id >= d.next_tri {
-                return Err(bad(format!(
-                    "adds triangle {id}, not below the next id {}",
-                    d.next_tri
-                )));
-            }
-            let mut p = [DVec2::ZERO; 3];
-            for k in 0..3 {
-                p[k] = look
-                    .pos(v[k])
-                    .ok_or_else(|| CheckError::TriangulationPoints {
-                        tri: v[k] as usize + 1,
-                        model: n as usize,
-                    })?;
-            }
-            if p.iter().any(|q| !q.is_finite()) || orientation(p) <= 0.0 {
-                return Err(CheckError::DegenerateTriangle(v));
-            }
-            let mut c = [Rgba::TRANSPARENT; 3];
-            for (k, ck) in c.iter_mut().enumerate() {
-                *ck = look.corner(&v, &p, k)?;
-            }
-            added.push((id, Tri::unlinked(v, p, c)));
-        }
+        arcs_follow_edges(parent, d, &change, &mut look)?;
+        let mut added = added_tris(d, &mut look, n)?;
         let new_edges =
             link_among(&mut added).map_err(|(a, b)| CheckError::Overlap((a.min(b), a.max(b))))?;
         Ok(Prepared {
@@ -895,18 +754,266 @@ impl Prepared {
             n0,
             n,
             child: Model {
-                size,
+                size: parent.size,
                 points,
                 edges,
                 arcs,
                 next_point: n,
             },
             removed_at,
-            keys: spatial_keys,
+            keys,
             added,
             new_edges,
         })
     }
+}
+
+/// Whether the delta removes point `v`.
+fn removes(d: &SnapshotDelta, v: PointId) -> bool {
+    d.points_removed.binary_search(&v).is_ok()
+}
+
+/// The new points: ids from the parent's next one on, consecutive, positions on the canvas.
+/// Returns the child's points (before removals), the new indexed points' spatial keys, sorted,
+/// and the child's next point id.
+fn new_points(
+    parent: &Model,
+    d: &SnapshotDelta,
+) -> Result<(Dense<PointId, DVec2>, Vec<(u128, PointId)>, PointId), CheckError> {
+    let (size, n0) = (parent.size, parent.next_point);
+    if u64::from(n0.0) + d.points_added.len() as u64 > u64::from(u32::MAX) {
+        return Err(CheckError::TooManyPoints);
+    }
+    let mut points = parent.points.clone();
+    let mut spatial_keys = Vec::with_capacity(d.points_added.len());
+    for (i, &(id, p)) in d.points_added.iter().enumerate() {
+        if id.0 != n0.0 + i as u32 {
+            return Err(bad(format!(
+                "added point {id} should have id {}",
+                n0.0 + i as u32
+            )));
+        }
+        check::position(id, p, size)?;
+        if indexed(id) {
+            spatial_keys.push((morton(p, size), id));
+        }
+    }
+    // Each list in one pass (ids increasing, checked here and below).
+    points.write_sorted(d.points_added.iter().map(|&(id, p)| (id, Some(p))));
+    spatial_keys.sort_unstable();
+    let n = PointId(n0.0 + d.points_added.len() as u32);
+    if let Some(next) = d.next_point.filter(|&next| next != n) {
+        return Err(bad(format!(
+            "next point id {next} is not {n}, the parent's {n0} plus the points added"
+        )));
+    }
+    Ok((points, spatial_keys, n))
+}
+
+/// Removed points: the parent's (with every boundary edge they had, checked with the edges),
+/// taken out of `points`. Returns them, increasing, with their positions.
+fn removed_points(
+    parent: &Model,
+    d: &SnapshotDelta,
+    points: &mut Dense<PointId, DVec2>,
+) -> Result<Vec<(PointId, DVec2)>, CheckError> {
+    check::strictly_increasing(
+        d.points_removed.iter().map(|&v| u64::from(v.0)),
+        "removed points",
+    )?;
+    let mut removed_at = Vec::with_capacity(d.points_removed.len());
+    for &v in &d.points_removed {
+        let p = parent
+            .points
+            .get(&v)
+            .ok_or_else(|| bad(format!("removes point {v}, which the parent does not have")))?;
+        removed_at.push((v, *p));
+    }
+    points.write_sorted(d.points_removed.iter().map(|&v| (v, None)));
+    Ok(removed_at)
+}
+
+/// The child's boundary edges, and the boundary neighbours they add or remove at each point
+/// (sorted by point; at one neighbour a removal before an addition, as they are applied).
+fn boundary_edges(
+    parent: &Model,
+    d: &SnapshotDelta,
+    n: PointId,
+) -> Result<(EdgeSet, Vec<EndChange>), CheckError> {
+    let pack = |&(a, b): &Edge| (u64::from(a.0) << 32) | u64::from(b.0);
+    check::strictly_increasing(d.edges_removed.iter().map(pack), "removed edges")?;
+    check::strictly_increasing(d.edges_added.iter().map(pack), "added edges")?;
+    let mut change: Vec<EndChange> =
+        Vec::with_capacity(2 * (d.edges_removed.len() + d.edges_added.len()));
+    for (list, added) in [(&d.edges_removed, false), (&d.edges_added, true)] {
+        for &(a, b) in list {
+            change.extend([EndChange::new(a, b, added), EndChange::new(b, a, added)]);
+        }
+    }
+    change.sort_unstable();
+    // No point gains more boundary edges than a point may have (the parent's have at most
+    // that many), checked before any list is built: this bounds the work on each.
+    if let Some(run) = change
+        .chunk_by(|x, y| x.point() == y.point())
+        .find(|run| run.iter().filter(|c| c.added()).count() > MAX_ARCS)
+    {
+        return Err(CheckError::TooManyArcs(run[0].point()));
+    }
+    // Checked as they would apply one by one (the removals first), then written in one pass.
+    for e in &d.edges_removed {
+        if !parent.edges.contains(e) {
+            return Err(bad(format!(
+                "removes boundary edge {e:?}, which the parent does not have"
+            )));
+        }
+    }
+    for &e in &d.edges_added {
+        let stays = || parent.edges.contains(&e) && d.edges_removed.binary_search(&e).is_err();
+        if e.0 >= e.1 || e.1 >= n || stays() || removes(d, e.0) || removes(d, e.1) {
+            return Err(CheckError::BadEdge(e));
+        }
+    }
+    for &v in &d.points_removed {
+        let keeps = parent
+            .arcs
+            .get(&v)
+            .into_iter()
+            .flat_map(|a| a.keys().flatten());
+        if let Some(u) = keeps.into_iter().find(|&u| {
+            d.edges_removed
+                .binary_search(&(v.min(u), v.max(u)))
+                .is_err()
+        }) {
+            return Err(bad(format!(
+                "removes point {v} but keeps its boundary edge to {u}"
+            )));
+        }
+    }
+    let mut edges = parent.edges.clone();
+    edges.apply_sorted(&d.edges_removed, &d.edges_added);
+    Ok((edges, change))
+}
+
+/// The child's colour arcs: each changed list of an existing point, valid, and one list per
+/// point of the child's `points`.
+fn changed_arcs(
+    parent: &Model,
+    d: &SnapshotDelta,
+    n: PointId,
+    points: usize,
+) -> Result<Dense<PointId, ColorArcs>, CheckError> {
+    check::strictly_increasing(
+        d.arcs_changed.iter().map(|(id, _)| u64::from(id.0)),
+        "changed arcs",
+    )?;
+    for (id, a) in &d.arcs_changed {
+        if *id >= n || removes(d, *id) {
+            return Err(bad(format!(
+                "changes the arcs of point {id}, which does not exist"
+            )));
+        }
+        check::arc_list(*id, a)?;
+    }
+    let mut arcs = parent.arcs.clone();
+    arcs.write_sorted(d.arcs_changed.iter().map(|(id, a)| (*id, Some(a.clone()))));
+    arcs.write_sorted(d.points_removed.iter().map(|&v| (v, None)));
+    // The parent has one arc list per point; so has the child unless a list was written for
+    // an id it lacks.
+    if arcs.len() != points {
+        return Err(CheckError::ArcCount {
+            points,
+            arcs: arcs.len(),
+        });
+    }
+    Ok(arcs)
+}
+
+/// Points whose boundary edges changed must have had their arcs rewritten to match: for each
+/// of them (the changed arcs' points and `change`'s, merged), the arcs are keyed by the
+/// boundary neighbours after the change, and no arc is empty.
+fn arcs_follow_edges(
+    parent: &Model,
+    d: &SnapshotDelta,
+    change: &[EndChange],
+    look: &mut Lookup<'_>,
+) -> Result<(), CheckError> {
+    let changed = merged(
+        d.arcs_changed.iter().map(|(id, _)| *id),
+        change.iter().map(|c| c.point()),
+    );
+    // Reused for every point: most have one or two keys, and a fresh set each cost more
+    // than the comparison.
+    let (mut expected, mut keys): (Vec<PointId>, Vec<Option<PointId>>) = (Vec::new(), Vec::new());
+    // Both sorted by point: `at` walks `change` alongside.
+    let mut at = 0;
+    for &g in &changed {
+        expected.clear();
+        if let Some(a) = parent.arcs.get(&g) {
+            expected.extend(a.keys().flatten());
+        }
+        let from = at;
+        while change.get(at).is_some_and(|c| c.point() == g) {
+            at += 1;
+        }
+        if removes(d, g) {
+            // It keeps no boundary edge and gains none (checked with the edges).
+            continue;
+        }
+        for c in &change[from..at] {
+            if c.added() {
+                expected.push(c.neighbour());
+            } else {
+                expected.retain(|&x| x != c.neighbour());
+            }
+        }
+        expected.sort_unstable();
+        expected.dedup();
+        if expected.len() > MAX_ARCS {
+            return Err(CheckError::TooManyArcs(g));
+        }
+        let a = look.arcs(g).ok_or_else(|| CheckError::BadPoint(g))?;
+        check::arc_keys(g, a, &expected, &mut keys)?;
+        let v = look.vertex(g)?;
+        check::no_empty_arc(g, v.pos, look.around(&v))?;
+    }
+    Ok(())
+}
+
+/// The added triangles with their positions and corner colours: ids strictly increasing below
+/// the next id (itself within the limit), corners points of the child, positively oriented.
+fn added_tris(
+    d: &SnapshotDelta,
+    look: &mut Lookup<'_>,
+    n: PointId,
+) -> Result<Vec<(TriId, Tri)>, CheckError> {
+    check::triangle_ids(d.next_tri)?;
+    check::strictly_increasing(d.tris_removed.iter().map(|id| id.0), "removed triangles")?;
+    check::strictly_increasing(d.tris_added.iter().map(|&(id, _)| id.0), "added triangles")?;
+    let mut added: Vec<(TriId, Tri)> = Vec::with_capacity(d.tris_added.len());
+    for &(id, v) in &d.tris_added {
+        if id >= d.next_tri {
+            return Err(CheckError::TriangleId {
+                id,
+                next: d.next_tri,
+            });
+        }
+        let mut p = [DVec2::ZERO; 3];
+        for k in 0..3 {
+            p[k] = look
+                .pos(v[k])
+                .ok_or_else(|| CheckError::TriangulationPoints {
+                    tri: v[k].index() + 1,
+                    model: n.index(),
+                })?;
+        }
+        check::positive(v, p)?;
+        let mut c = [Rgba::TRANSPARENT; 3];
+        for (k, ck) in c.iter_mut().enumerate() {
+            *ck = look.corner(&v, &p, k)?;
+        }
+        added.push((id, Tri::unlinked(v, p, c)));
+    }
+    Ok(added)
 }
 
 /// A boundary edge's change at one of its ends: the point, its neighbour across the edge, and
@@ -917,16 +1024,16 @@ impl Prepared {
 struct EndChange(u128);
 
 impl EndChange {
-    fn new(point: u32, neighbour: u32, added: bool) -> EndChange {
-        EndChange((u128::from(point) << 64) | (u128::from(neighbour) << 1) | u128::from(added))
+    fn new(point: PointId, neighbour: PointId, added: bool) -> EndChange {
+        EndChange((u128::from(point.0) << 64) | (u128::from(neighbour.0) << 1) | u128::from(added))
     }
 
-    fn point(self) -> u32 {
-        (self.0 >> 64) as u32
+    fn point(self) -> PointId {
+        PointId((self.0 >> 64) as u32)
     }
 
-    fn neighbour(self) -> u32 {
-        (self.0 >> 1) as u32
+    fn neighbour(self) -> PointId {
+        PointId((self.0 >> 1) as u32)
     }
 
     fn added(self) -> bool {
@@ -935,9 +1042,9 @@ impl EndChange {
 }
 
 /// The ids of two non-decreasing lists, in order, each once.
-fn merged(a: impl Iterator<Item = u32>, b: impl Iterator<Item = u32>) -> Vec<u32> {
+fn merged(a: impl Iterator<Item = PointId>, b: impl Iterator<Item = PointId>) -> Vec<PointId> {
     let (mut a, mut b) = (a.peekable(), b.peekable());
-    let mut out: Vec<u32> = Vec::with_capacity(a.size_hint().0 + b.size_hint().0);
+    let mut out: Vec<PointId> = Vec::with_capacity(a.size_hint().0 + b.size_hint().0);
     loop {
         let next = match (a.peek(), b.peek()) {
             (Some(&x), Some(&y)) if x <= y => a.next(),
@@ -957,7 +1064,7 @@ fn merged(a: impl Iterator<Item = u32>, b: impl Iterator<Item = u32>) -> Vec<u32
 impl Canvas {
     /// Whether a triangle of this (parent) canvas that a delta keeps (is not in `removed`) has
     /// the directed edge `e`: found by turning around its first point.
-    fn keeps_edge(&self, removed: &FastMap<u64, Tri>, (a, b): (u32, u32)) -> bool {
+    fn keeps_edge(&self, removed: &FastMap<TriId, Tri>, (a, b): (PointId, PointId)) -> bool {
         let mut star = Vec::new();
         self.mesh.star(a, &mut star).is_some()
             && star.iter().any(|t| {
@@ -986,37 +1093,42 @@ struct Vertex<'a> {
 /// of a delta's triangles) are found by their index in the delta's lists, the old points whose
 /// arcs changed in a small hash map.
 struct Lookup<'a> {
-    points: &'a Dense<u32, DVec2>,
-    arcs: &'a Dense<u32, ColorArcs>,
+    points: &'a Dense<PointId, DVec2>,
+    arcs: &'a Dense<PointId, ColorArcs>,
     delta: &'a SnapshotDelta,
-    n0: u32,
+    n0: PointId,
     /// Where the new points' arcs start in `delta.arcs_changed` (they are its last entries).
     new_arcs: usize,
     /// Old points whose arcs changed -> their index in `delta.arcs_changed`.
-    arcs_at: FastMap<u32, usize>,
+    arcs_at: FastMap<PointId, usize>,
     /// Old points' corner data, looked up once each.
-    vertices: FastMap<u32, Vertex<'a>>,
+    vertices: FastMap<PointId, Vertex<'a>>,
     /// New points' corner data, by `id - n0`.
     new_vertices: Vec<Option<Vertex<'a>>>,
     /// New points' one colour ([`ColorArcs::uniform`]) by `id - n0`, once asked (`None`: not
     /// yet): most corners are at new points, each the corner of about six triangles.
     new_uniform: Vec<Option<Option<Rgba>>>,
-    around_list: Vec<(u32, DVec2)>,
+    around_list: Vec<(PointId, DVec2)>,
 }
 
 impl<'a> Lookup<'a> {
     /// `Err` unless the delta's changed arcs end with those of every new point, in order (what
     /// sorted, distinct ids below `n` and a child with `n` arc lists imply).
     fn new(
-        points: &'a Dense<u32, DVec2>,
-        arcs: &'a Dense<u32, ColorArcs>,
+        points: &'a Dense<PointId, DVec2>,
+        arcs: &'a Dense<PointId, ColorArcs>,
         delta: &'a SnapshotDelta,
-        n0: u32,
-        n: u32,
+        n0: PointId,
+        n: PointId,
     ) -> Result<Lookup<'a>, CheckError> {
         let new_arcs = delta.arcs_changed.partition_point(|(id, _)| *id < n0);
         let tail = &delta.arcs_changed[new_arcs..];
-        if tail.len() != (n - n0) as usize || tail.iter().zip(n0..).any(|((id, _), v)| *id != v) {
+        if Some(tail.len()) != n.since(n0)
+            || tail
+                .iter()
+                .zip(PointId::range(n0, n))
+                .any(|((id, _), v)| *id != v)
+        {
             return Err(bad("the new points' arcs are not all listed".into()));
         }
         Ok(Lookup {
@@ -1037,13 +1149,9 @@ impl<'a> Lookup<'a> {
         })
     }
 
-    fn pos(&self, v: u32) -> Option<DVec2> {
-        if v >= self.n0 {
-            return self
-                .delta
-                .points_added
-                .get((v - self.n0) as usize)
-                .map(|&(_, p)| p);
+    fn pos(&self, v: PointId) -> Option<DVec2> {
+        if let Some(i) = v.since(self.n0) {
+            return self.delta.points_added.get(i).map(|&(_, p)| p);
         }
         if self.is_removed(v) {
             return None;
@@ -1052,16 +1160,16 @@ impl<'a> Lookup<'a> {
     }
 
     /// Whether the delta removes old point `v` (its list is short, usually empty).
-    fn is_removed(&self, v: u32) -> bool {
+    fn is_removed(&self, v: PointId) -> bool {
         !self.delta.points_removed.is_empty() && self.delta.points_removed.binary_search(&v).is_ok()
     }
 
-    fn arcs(&self, v: u32) -> Option<&'a ColorArcs> {
-        if v >= self.n0 {
+    fn arcs(&self, v: PointId) -> Option<&'a ColorArcs> {
+        if let Some(i) = v.since(self.n0) {
             return self
                 .delta
                 .arcs_changed
-                .get(self.new_arcs + (v - self.n0) as usize)
+                .get(self.new_arcs + i)
                 .map(|(_, a)| a);
         }
         match self.arcs_at.get(&v) {
@@ -1071,9 +1179,9 @@ impl<'a> Lookup<'a> {
         }
     }
 
-    fn vertex(&mut self, v: u32) -> Result<Vertex<'a>, CheckError> {
-        let cached = match v.checked_sub(self.n0) {
-            Some(i) => self.new_vertices.get(i as usize).copied().flatten(),
+    fn vertex(&mut self, v: PointId) -> Result<Vertex<'a>, CheckError> {
+        let cached = match v.since(self.n0) {
+            Some(i) => self.new_vertices.get(i).copied().flatten(),
             None => self.vertices.get(&v).copied(),
         };
         if let Some(x) = cached {
@@ -1092,8 +1200,8 @@ impl<'a> Lookup<'a> {
             from,
             to: self.around_list.len(),
         };
-        match v.checked_sub(self.n0) {
-            Some(i) => self.new_vertices[i as usize] = Some(x),
+        match v.since(self.n0) {
+            Some(i) => self.new_vertices[i] = Some(x),
             None => {
                 self.vertices.insert(v, x);
             }
@@ -1101,7 +1209,7 @@ impl<'a> Lookup<'a> {
         Ok(x)
     }
 
-    fn around(&self, v: &Vertex<'a>) -> &[(u32, DVec2)] {
+    fn around(&self, v: &Vertex<'a>) -> &[(PointId, DVec2)] {
         &self.around_list[v.from..v.to]
     }
 
@@ -1112,16 +1220,16 @@ impl<'a> Lookup<'a> {
     /// through a `Result`, the calls for a load's 2.5 million corners had cost 42 M
     /// instructions.
     #[inline(always)]
-    fn corner(&mut self, v: &[u32; 3], p: &[DVec2; 3], k: usize) -> Result<Rgba, CheckError> {
+    fn corner(&mut self, v: &[PointId; 3], p: &[DVec2; 3], k: usize) -> Result<Rgba, CheckError> {
         // The arc's choice only matters where the arcs differ in colour.
-        let uniform = match v[k]
-            .checked_sub(self.n0)
-            .and_then(|i| self.new_uniform.get(i as usize))
-        {
+        let new = v[k].since(self.n0);
+        let uniform = match new.and_then(|i| self.new_uniform.get(i)) {
             Some(&Some(known)) => known,
             Some(None) => {
                 let known = self.arcs(v[k]).and_then(ColorArcs::uniform);
-                self.new_uniform[(v[k] - self.n0) as usize] = Some(known);
+                if let Some(i) = new {
+                    self.new_uniform[i] = Some(known);
+                }
                 known
             }
             None => self.arcs(v[k]).and_then(ColorArcs::uniform),
@@ -1224,7 +1332,7 @@ mod tests {
         assert!(b.apply_prepared(&d, Some(copy)).unwrap().identical(&c));
         // On a model that differs (an old corner of an added triangle recoloured): made again
         // against the real parent, not finished with the wrong corner colours.
-        let n0 = b.points.len() as u32;
+        let n0 = PointId(b.points.len() as u32);
         let old = d
             .tris_added
             .iter()
@@ -1243,7 +1351,7 @@ mod tests {
             wrong
                 .added
                 .iter()
-                .any(|(_, t)| t.c.contains(&Rgba([0.0, 1.0, 0.0, 1.0])))
+                .any(|(_, t)| t.colours.contains(&Rgba([0.0, 1.0, 0.0, 1.0])))
         );
         assert!(b.apply_prepared(&d, Some(wrong)).unwrap().identical(&c));
         // The child built on the fast path holds the very trees of the model its children are
@@ -1260,16 +1368,17 @@ mod tests {
     #[test]
     fn end_changes_sort_by_point_then_neighbour_removal_first() {
         let mut c = [
-            EndChange::new(7, 2, true),
-            EndChange::new(u32::MAX, u32::MAX, true),
-            EndChange::new(7, 2, false),
-            EndChange::new(3, 9, true),
-            EndChange::new(7, 1, true),
-        ];
+            (7, 2, true),
+            (u32::MAX, u32::MAX, true),
+            (7, 2, false),
+            (3, 9, true),
+            (7, 1, true),
+        ]
+        .map(|(a, b, added)| EndChange::new(PointId(a), PointId(b), added));
         c.sort_unstable();
         let fields: Vec<_> = c
             .iter()
-            .map(|c| (c.point(), c.neighbour(), c.added()))
+            .map(|c| (c.point().0, c.neighbour().0, c.added()))
             .collect();
         assert_eq!(
             fields,
@@ -1281,11 +1390,15 @@ mod tests {
                 (u32::MAX, u32::MAX, true)
             ]
         );
+        let ids = |l: &[u32]| l.iter().copied().map(PointId).collect::<Vec<_>>();
         assert_eq!(
-            merged([1, 3, 3, 5].into_iter(), [0, 3, 6, 6].into_iter()),
-            [0, 1, 3, 5, 6]
+            merged(
+                ids(&[1, 3, 3, 5]).into_iter(),
+                ids(&[0, 3, 6, 6]).into_iter()
+            ),
+            ids(&[0, 1, 3, 5, 6])
         );
-        assert_eq!(merged([].into_iter(), [4].into_iter()), [4]);
+        assert_eq!(merged([].into_iter(), ids(&[4]).into_iter()), ids(&[4]));
     }
 
     /// A delta's next triangle id moves on by at most the number of triangles it adds (fresh
@@ -1301,12 +1414,12 @@ mod tests {
         );
         let (b, mut d) = a.paint_with_delta(&hard).unwrap();
         let (from, added) = (a.mesh.next_tri, d.tris_added.len() as u64);
-        assert!(d.next_tri > from && d.next_tri - from <= added, "{d:?}");
+        assert!(d.next_tri > from && d.next_tri.0 - from.0 <= added, "{d:?}");
         assert!(a.apply_delta(&d).unwrap().identical(&b));
         // As far as the added triangles go, a larger next id is a valid (other) canvas.
-        d.next_tri = from + added;
-        assert_eq!(a.apply_delta(&d).unwrap().mesh.next_tri, from + added);
-        d.next_tri = from + added + 1;
+        d.next_tri = from.plus(added);
+        assert_eq!(a.apply_delta(&d).unwrap().mesh.next_tri, from.plus(added));
+        d.next_tri = from.plus(added + 1);
         let e = a.apply_delta(&d).unwrap_err().to_string();
         assert!(e.contains("beyond the parent's"), "{e}");
         // A delta that adds nothing keeps the next id.
@@ -1315,7 +1428,7 @@ mod tests {
             ..SnapshotDelta::default()
         };
         assert!(a.apply_delta(&keep).unwrap().identical(&a));
-        keep.next_tri = from + 1;
+        keep.next_tri = from.plus(1);
         let e = a.apply_delta(&keep).unwrap_err().to_string();
         assert!(e.contains("beyond the parent's"), "{e}");
     }
@@ -1339,15 +1452,19 @@ mod tests {
             next_tri: parent.mesh.next_tri,
             ..SnapshotDelta::default()
         };
-        let existing: Vec<Edge> = parent.edges().iter().filter(|e| e.0 == 0).collect();
+        let existing: Vec<Edge> = parent
+            .edges()
+            .iter()
+            .filter(|e| e.0 == PointId(0))
+            .collect();
         d.edges_added = (1..n)
-            .map(|b| (0, b))
+            .map(|b| (PointId(0), PointId(b)))
             .filter(|e| !existing.contains(e))
             .take(MAX_ARCS + 1)
             .collect();
         assert_eq!(
             parent.apply_delta(&d).err(),
-            Some(CheckError::TooManyArcs(0))
+            Some(CheckError::TooManyArcs(PointId(0)))
         );
         d.edges_added.truncate(3);
         assert!(!matches!(

@@ -25,7 +25,7 @@ use super::v3::{self, BodyV3, DeltaV3, SnapV3};
 use super::wire::Wire;
 use super::{FileError, MAGIC};
 use crate::canvas::delta::{Model, Prepared, SnapshotDelta};
-use crate::canvas::{Canvas, ColorArcs};
+use crate::canvas::{Canvas, ColorArcs, Edge, PointId, TriId};
 use crate::color::Rgba;
 use crate::history::{History, Node, SharedBytes, SnapshotId};
 use crate::stroke::Stroke;
@@ -69,7 +69,7 @@ pub enum BodyV2 {
     Delta(DeltaV2),
     /// The whole canvas, as a delta from nothing: the root, or a snapshot that is not a
     /// painting of its parent.
-    Full {
+    Whole {
         width: f64,
         height: f64,
         background: [f32; 4],
@@ -129,12 +129,12 @@ impl Gaps {
     }
 }
 
-fn rel(id: u32, base: u32) -> i64 {
-    i64::from(id) - i64::from(base)
+fn rel(id: PointId, base: PointId) -> i64 {
+    i64::from(id.0) - i64::from(base.0)
 }
 
-fn unrel(r: i64, base: u32) -> u32 {
-    r.wrapping_add(i64::from(base)) as u32
+fn unrel(r: i64, base: PointId) -> PointId {
+    PointId(r.wrapping_add(i64::from(base.0)) as u32)
 }
 
 impl DeltaV2 {
@@ -143,13 +143,13 @@ impl DeltaV2 {
         let points = d
             .points_added
             .iter()
-            .map(|&(id, p)| (g.put(id.into()) as u32, p.to_array()))
+            .map(|&(id, p)| (g.put(id.0.into()) as u32, p.to_array()))
             .collect();
-        let edges = |list: &[(u32, u32)]| {
-            let mut prev = 0u32;
+        let edges = |list: &[Edge]| {
+            let mut prev = PointId(0);
             list.iter()
                 .map(|&(a, b)| {
-                    let gap = a.wrapping_sub(prev);
+                    let gap = a.0.wrapping_sub(prev.0);
                     prev = a;
                     (gap, rel(b, a))
                 })
@@ -172,19 +172,19 @@ impl DeltaV2 {
                             (key.map(|k| rel(k, *id)), i)
                         })
                         .collect();
-                (g.put((*id).into()) as u32, list)
+                (g.put(id.0.into()) as u32, list)
             })
             .collect();
         let mut g = Gaps(None);
-        let tris_removed = d.tris_removed.iter().map(|&id| g.put(id)).collect();
-        let (mut g, mut first) = (Gaps(None), 0u32);
+        let tris_removed = d.tris_removed.iter().map(|&id| g.put(id.0)).collect();
+        let (mut g, mut first) = (Gaps(None), PointId(0));
         let tris_added = d
             .tris_added
             .iter()
             .map(|&(id, v)| {
                 let c = [rel(v[0], first), rel(v[1], v[0]), rel(v[2], v[0])];
                 first = v[0];
-                (g.put(id), c)
+                (g.put(id.0), c)
             })
             .collect();
         let mut g = Gaps(None);
@@ -193,8 +193,8 @@ impl DeltaV2 {
             .iter()
             .map(|&(v, t)| {
                 (
-                    g.put(v.into()) as u32,
-                    (d.next_tri as i64).wrapping_sub(t as i64),
+                    g.put(v.0.into()) as u32,
+                    (d.next_tri.0 as i64).wrapping_sub(t.0 as i64),
                 )
             })
             .collect();
@@ -207,7 +207,7 @@ impl DeltaV2 {
             tris_removed,
             tris_added,
             vertex_tri,
-            next_tri: d.next_tri,
+            next_tri: d.next_tri.0,
         }
     }
 
@@ -217,13 +217,13 @@ impl DeltaV2 {
         let points_added = self
             .points
             .iter()
-            .map(|&(gap, p)| (g.take(gap.into()) as u32, DVec2::from(p)))
+            .map(|&(gap, p)| (PointId(g.take(gap.into()) as u32), DVec2::from(p)))
             .collect();
         let edges = |list: &[(u32, i64)]| {
-            let mut prev = 0u32;
+            let mut prev = PointId(0);
             list.iter()
                 .map(|&(gap, r)| {
-                    prev = prev.wrapping_add(gap);
+                    prev = PointId(prev.0.wrapping_add(gap));
                     (prev, unrel(r, prev))
                 })
                 .collect()
@@ -231,7 +231,7 @@ impl DeltaV2 {
         let mut g = Gaps(None);
         let mut arcs_changed = Vec::with_capacity(self.arcs.len());
         for (gap, list) in &self.arcs {
-            let id = g.take((*gap).into()) as u32;
+            let id = PointId(g.take((*gap).into()) as u32);
             if let Some(&(_, i)) = list.iter().find(|a| a.1 as usize >= self.palette.len()) {
                 return Err(format!(
                     "colour {i} of point {id} is outside its palette of {}",
@@ -246,15 +246,19 @@ impl DeltaV2 {
             arcs_changed.push((id, ColorArcs(arcs)));
         }
         let mut g = Gaps(None);
-        let tris_removed = self.tris_removed.iter().map(|&gap| g.take(gap)).collect();
-        let (mut g, mut first) = (Gaps(None), 0u32);
+        let tris_removed = self
+            .tris_removed
+            .iter()
+            .map(|&gap| TriId(g.take(gap)))
+            .collect();
+        let (mut g, mut first) = (Gaps(None), PointId(0));
         let tris_added = self
             .tris_added
             .iter()
             .map(|&(gap, c)| {
                 let v0 = unrel(c[0], first);
                 first = v0;
-                (g.take(gap), [v0, unrel(c[1], v0), unrel(c[2], v0)])
+                (TriId(g.take(gap)), [v0, unrel(c[1], v0), unrel(c[2], v0)])
             })
             .collect();
         let mut g = Gaps(None);
@@ -263,8 +267,8 @@ impl DeltaV2 {
             .iter()
             .map(|&(gap, r)| {
                 (
-                    g.take(gap.into()) as u32,
-                    (self.next_tri as i64).wrapping_sub(r) as u64,
+                    PointId(g.take(gap.into()) as u32),
+                    TriId((self.next_tri as i64).wrapping_sub(r) as u64),
                 )
             })
             .collect();
@@ -276,7 +280,7 @@ impl DeltaV2 {
             tris_removed,
             tris_added,
             vertex_tri,
-            next_tri: self.next_tri,
+            next_tri: TriId(self.next_tri),
             ..SnapshotDelta::default()
         })
     }
@@ -300,13 +304,13 @@ fn read_delta(w: &mut Wire, layout: Layout) -> Option<Result<SnapshotDelta, Stri
     for _ in 0..n {
         let gap = w.u32()?;
         let p = DVec2::new(w.f64()?, w.f64()?);
-        points_added.push((g.take(gap.into()) as u32, p));
+        points_added.push((PointId(g.take(gap.into()) as u32), p));
     }
     let edges = |w: &mut Wire| {
         let n = w.len(2)?;
-        let (mut list, mut prev) = (room(n), 0u32);
+        let (mut list, mut prev) = (room(n), PointId(0));
         for _ in 0..n {
-            prev = prev.wrapping_add(w.u32()?);
+            prev = PointId(prev.0.wrapping_add(w.u32()?));
             list.push((prev, unrel(w.i64()?, prev)));
         }
         Some(list)
@@ -325,7 +329,7 @@ fn read_delta(w: &mut Wire, layout: Layout) -> Option<Result<SnapshotDelta, Stri
     let mut outside = None;
     let mut list = Vec::new();
     for _ in 0..n {
-        let id = g.take(w.u32()?.into()) as u32;
+        let id = PointId(g.take(w.u32()?.into()) as u32);
         list.clear();
         for _ in 0..w.len(2)? {
             let key = match w.some()? {
@@ -345,13 +349,13 @@ fn read_delta(w: &mut Wire, layout: Layout) -> Option<Result<SnapshotDelta, Stri
     let n = w.len(1)?;
     let mut tris_removed = room(n);
     for _ in 0..n {
-        tris_removed.push(g.take(w.u64()?));
+        tris_removed.push(TriId(g.take(w.u64()?)));
     }
-    let (mut g, mut first) = (Gaps(None), 0u32);
+    let (mut g, mut first) = (Gaps(None), PointId(0));
     let n = w.len(4)?;
     let mut tris_added = room(n);
     for _ in 0..n {
-        let id = g.take(w.u64()?);
+        let id = TriId(g.take(w.u64()?));
         let v0 = unrel(w.i64()?, first);
         first = v0;
         tris_added.push((id, [v0, unrel(w.i64()?, v0), unrel(w.i64()?, v0)]));
@@ -361,11 +365,14 @@ fn read_delta(w: &mut Wire, layout: Layout) -> Option<Result<SnapshotDelta, Stri
     // Entries are stored against `next_tri`, which comes after them.
     let mut vertex_tri = room(n);
     for _ in 0..n {
-        vertex_tri.push((g.take(w.u32()?.into()) as u32, w.i64()? as u64));
+        vertex_tri.push((
+            PointId(g.take(w.u32()?.into()) as u32),
+            TriId(w.i64()? as u64),
+        ));
     }
-    let next_tri = w.u64()?;
+    let next_tri = TriId(w.u64()?);
     for e in &mut vertex_tri {
-        e.1 = (next_tri as i64).wrapping_sub(e.1 as i64) as u64;
+        e.1 = TriId((next_tri.0 as i64).wrapping_sub(e.1.0 as i64) as u64);
     }
     let (mut points_removed, mut next_point) = (Vec::new(), None);
     if layout == Layout::V3 {
@@ -373,10 +380,10 @@ fn read_delta(w: &mut Wire, layout: Layout) -> Option<Result<SnapshotDelta, Stri
         let n = w.len(1)?;
         points_removed = room(n);
         for _ in 0..n {
-            points_removed.push(g.take(w.u32()?.into()) as u32);
+            points_removed.push(PointId(g.take(w.u32()?.into()) as u32));
         }
         next_point = match w.some()? {
-            true => Some(w.u32()?),
+            true => Some(PointId(w.u32()?)),
             false => None,
         };
     }
@@ -409,7 +416,7 @@ fn read_body(bytes: &[u8], layout: Layout) -> Option<Body> {
         1 => {
             let size = DVec2::new(w.f64()?, w.f64()?);
             let background = Rgba([w.f32()?, w.f32()?, w.f32()?, w.f32()?]);
-            Body::Full {
+            Body::Whole {
                 size,
                 background,
                 delta: read_delta(&mut w, layout)?,
@@ -435,7 +442,7 @@ fn body(history: &History, node: &Node) -> BodyV3 {
         Stored::Delta(delta) => BodyV3::Delta(DeltaV3::of(&delta)),
         Stored::Whole(whole) => {
             let c = &node.canvas;
-            BodyV3::Full {
+            BodyV3::Whole {
                 width: c.width(),
                 height: c.height(),
                 background: c.background().0,
@@ -460,7 +467,7 @@ fn delta_of(history: &History, node: &Node) -> Stored {
     let parent = node.parent.and_then(|p| history.canvas(p).ok());
     match parent.and_then(|p| node.canvas.delta_from(p).ok()) {
         Some(delta) => Stored::Delta(delta),
-        None => Stored::Whole(node.canvas.snapshot_alone()),
+        None => Stored::Whole(node.canvas.to_whole()),
     }
 }
 
@@ -469,7 +476,7 @@ fn body_v2(history: &History, node: &Node) -> Option<BodyV2> {
     let dense = |d: &SnapshotDelta| {
         d.points_removed.is_empty()
             && d.next_point
-                .is_none_or(|next| next as usize == d.points_added.len())
+                .is_none_or(|next| next.index() == d.points_added.len())
     };
     Some(match delta_of(history, node) {
         Stored::Delta(delta) if delta.points_removed.is_empty() => {
@@ -478,7 +485,7 @@ fn body_v2(history: &History, node: &Node) -> Option<BodyV2> {
         Stored::Delta(_) => return None,
         Stored::Whole(whole) if dense(&whole) => {
             let c = &node.canvas;
-            BodyV2::Full {
+            BodyV2::Whole {
                 width: c.width(),
                 height: c.height(),
                 background: c.background().0,
@@ -621,7 +628,7 @@ struct Decoded {
 #[derive(Debug, PartialEq)]
 enum Body {
     Delta(Result<SnapshotDelta, String>),
-    Full {
+    Whole {
         size: DVec2,
         background: Rgba,
         delta: Result<SnapshotDelta, String>,
@@ -687,12 +694,12 @@ fn prepare_ahead(models: &mut Vec<Option<Model>>, snap: &mut Decoded) {
                 .and_then(|m| Prepared::new(m, d).ok());
             snap.prepared.as_ref().map(Prepared::child_model)
         }
-        Body::Full {
+        Body::Whole {
             size,
             background,
             delta: Ok(d),
         } => {
-            snap.whole = Canvas::from_snapshot(*size, *background, d).ok();
+            snap.whole = Canvas::from_whole(*size, *background, d).ok();
             snap.whole.as_ref().map(Canvas::model)
         }
         _ => None,
@@ -780,12 +787,12 @@ fn decoded(s: SnapV2, body_bytes: Option<SharedBytes>) -> Decoded {
         whole: None,
         body: match s.body {
             BodyV2::Delta(d) => Body::Delta(d.to_delta()),
-            BodyV2::Full {
+            BodyV2::Whole {
                 width,
                 height,
                 background,
                 delta,
-            } => Body::Full {
+            } => Body::Whole {
                 size: DVec2::new(width, height),
                 background: Rgba(background),
                 delta: delta.to_delta(),
@@ -806,12 +813,12 @@ fn decoded_v3(s: SnapV3, body_bytes: Option<SharedBytes>) -> Decoded {
         whole: None,
         body: match s.body {
             BodyV3::Delta(d) => Body::Delta(d.to_delta()),
-            BodyV3::Full {
+            BodyV3::Whole {
                 width,
                 height,
                 background,
                 delta,
-            } => Body::Full {
+            } => Body::Whole {
                 size: DVec2::new(width, height),
                 background: Rgba(background),
                 delta: delta.to_delta(),
@@ -937,11 +944,11 @@ fn add_snapshot(
     // Built whole on the reading thread, or here when it failed there (the same build, for the
     // error).
     let mut whole = snap.whole;
-    let mut full = |size: DVec2, background: Rgba, delta: Result<SnapshotDelta, String>| {
+    let mut build_whole = |size: DVec2, background: Rgba, delta: Result<SnapshotDelta, String>| {
         let delta = delta?;
         match whole.take() {
             Some(canvas) => Ok(canvas),
-            None => Canvas::from_snapshot(size, background, &delta),
+            None => Canvas::from_whole(size, background, &delta),
         }
         .map_err(|e| format!("canvas invalid: {e}"))
     };
@@ -949,7 +956,7 @@ fn add_snapshot(
         if snap.parent.is_some() || snap.stroke.is_some() {
             return Err(corrupt("the root has a parent or a stroke".into()));
         }
-        let Body::Full {
+        let Body::Whole {
             size,
             background,
             delta,
@@ -962,7 +969,7 @@ fn add_snapshot(
                 "the root's size or background differs from the header's".into(),
             ));
         }
-        let history = History::new(full(size, background, delta).map_err(corrupt)?);
+        let history = History::new(build_whole(size, background, delta).map_err(corrupt)?);
         if let Some(bytes) = snap.body_bytes {
             history.cache_encoded(0, bytes);
         }
@@ -982,31 +989,32 @@ fn add_snapshot(
         .validate()
         .map_err(|e| corrupt(format!("stroke invalid: {e}")))?;
     let base = history.canvas(parent).map_err(|e| corrupt(e.to_string()))?;
+    // `None`: stored as its stroke alone, to replay.
     let stored = match snap.body {
-        Body::Delta(delta) => delta.and_then(|d| {
+        Body::Delta(delta) => Some(delta.and_then(|d| {
             base.apply_prepared(&d, prepared.take())
                 .map_err(|e| format!("delta invalid: {e}"))
-        }),
-        Body::Full {
+        })),
+        Body::Whole {
             size,
             background,
             delta,
-        } => full(size, background, delta),
-        Body::Replay => Err(String::new()),
+        } => Some(build_whole(size, background, delta)),
+        Body::Replay => None,
     };
     // A stored canvas that does not fit is rebuilt from its stroke, which the pipeline paints
     // deterministically: only when that fails too is the snapshot lost, and then so is the load.
-    let as_stored = stored.is_ok();
+    let as_stored = matches!(stored, Some(Ok(_)));
     let canvas = match stored {
-        Ok(canvas) => canvas,
-        Err(why) => base.paint(&stroke).map_err(|error| match why.is_empty() {
-            true => FileError::Replay {
-                path: path.into(),
-                snapshot: id,
-                error,
-            },
-            false => corrupt(format!("{why}, and its stroke does not replay: {error}")),
+        Some(Ok(canvas)) => canvas,
+        None => base.paint(&stroke).map_err(|error| FileError::Replay {
+            path: path.into(),
+            snapshot: id,
+            error,
         })?,
+        Some(Err(why)) => base
+            .paint(&stroke)
+            .map_err(|error| corrupt(format!("{why}, and its stroke does not replay: {error}")))?,
     };
     history.jump(parent).map_err(|e| corrupt(e.to_string()))?;
     let id = history.push(canvas, Some(Arc::new(stroke)));
