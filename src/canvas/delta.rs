@@ -773,13 +773,14 @@ fn removes(d: &SnapshotDelta, v: PointId) -> bool {
     d.points_removed.binary_search(&v).is_ok()
 }
 
+/// The child's points before removals, the new indexed points' spatial keys (sorted) and the
+/// child's next point id.
+type NewPoints = (Dense<PointId, DVec2>, Vec<(u128, PointId)>, PointId);
+
 /// The new points: ids from the parent's next one on, consecutive, positions on the canvas.
 /// Returns the child's points (before removals), the new indexed points' spatial keys, sorted,
 /// and the child's next point id.
-fn new_points(
-    parent: &Model,
-    d: &SnapshotDelta,
-) -> Result<(Dense<PointId, DVec2>, Vec<(u128, PointId)>, PointId), CheckError> {
+fn new_points(parent: &Model, d: &SnapshotDelta) -> Result<NewPoints, CheckError> {
     let (size, n0) = (parent.size, parent.next_point);
     if u64::from(n0.0) + d.points_added.len() as u64 > u64::from(u32::MAX) {
         return Err(CheckError::TooManyPoints);
