@@ -424,6 +424,108 @@ fn write_in<K: DenseKey, T: Clone>(
     }
 }
 
+/// What the nodes of one map that another does not share cost (see [`Dense::unshared`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Unshared {
+    pub leaves: usize,
+    pub branches: usize,
+    /// The nodes' own bytes (leaves and branches as allocated, with their reference counts).
+    pub bytes: usize,
+    /// Occupied slots of those leaves, and how many of them differ from the other map's.
+    pub live: usize,
+    pub changed: usize,
+}
+
+impl std::ops::AddAssign for Unshared {
+    fn add_assign(&mut self, o: Unshared) {
+        self.leaves += o.leaves;
+        self.branches += o.branches;
+        self.bytes += o.bytes;
+        self.live += o.live;
+        self.changed += o.changed;
+    }
+}
+
+impl<K: DenseKey, T: Clone + PartialEq> Dense<K, T> {
+    /// The nodes of `self` that `base` does not hold at the same place: what keeping `self`
+    /// costs beyond `base` (a snapshot beyond its parent), values' own heap data not counted.
+    pub fn unshared(&self, base: &Dense<K, T>) -> Unshared {
+        let mut out = Unshared::default();
+        unshared_levels(
+            self.root.as_ref(),
+            self.depth,
+            base.root.as_ref(),
+            base.depth,
+            &mut out,
+        );
+        out
+    }
+}
+
+/// [`Dense::unshared`] of `a` (at level `la`) against `b` (at `lb`), as [`diff_levels`] pairs
+/// them.
+fn unshared_levels<T: PartialEq>(
+    a: Option<&Child<T>>,
+    la: u32,
+    b: Option<&Child<T>>,
+    lb: u32,
+    out: &mut Unshared,
+) {
+    const ARC_HEADER: usize = 2 * std::mem::size_of::<usize>();
+    let Some(a) = a else { return };
+    let (mut b, mut lb) = (b, lb);
+    while lb > la {
+        b = match b {
+            Some(Child::Branch(y)) => y[0].as_ref(),
+            _ => None,
+        };
+        lb -= 1;
+    }
+    if let Some(b) = b
+        && la == lb
+        && a.ptr_eq(b)
+    {
+        return;
+    }
+    match a {
+        Child::Leaf(x) => {
+            let y = match b {
+                Some(Child::Leaf(y)) if la == lb => Some(&**y),
+                _ => None,
+            };
+            out.leaves += 1;
+            out.bytes += ARC_HEADER + std::mem::size_of::<Leaf<T>>();
+            for s in 0..LEAF {
+                if let Some(v) = &x[s] {
+                    out.live += 1;
+                    if y.is_none_or(|y| y[s].as_ref() != Some(v)) {
+                        out.changed += 1;
+                    }
+                }
+            }
+        }
+        Child::Branch(x) => {
+            out.branches += 1;
+            out.bytes += ARC_HEADER + std::mem::size_of::<Branch<T>>();
+            if la > lb {
+                unshared_levels(x[0].as_ref(), la - 1, b, lb, out);
+                for c in &x[1..] {
+                    unshared_levels(c.as_ref(), la - 1, None, 0, out);
+                }
+            } else {
+                let y = match b {
+                    Some(Child::Branch(y)) if la == lb => Some(&**y),
+                    _ => None,
+                };
+                for (s, c) in x.iter().enumerate() {
+                    let other = y.and_then(|y| y[s].as_ref());
+                    unshared_levels(c.as_ref(), la - 1, other, la - 1, out);
+                }
+            }
+        }
+    }
+}
+
 /// Pushes every entry of `child` (at `level`, its keys from `base`) as made by `item`.
 fn all_of<'a, K: DenseKey, T>(
     child: Option<&'a Child<T>>,

@@ -61,6 +61,11 @@ pub enum DiffItem {
 }
 
 impl EdgeSet {
+    /// The trie nodes of `self` that `base` does not share (see [`Dense::unshared`]).
+    pub(crate) fn unshared(&self, base: &EdgeSet) -> dense::Unshared {
+        self.by_low.unshared(&base.by_low)
+    }
+
     /// The set of `edges`, which are strictly increasing: built in one pass.
     pub(crate) fn from_sorted(edges: &[Edge]) -> EdgeSet {
         let by_low = edges

@@ -5,6 +5,8 @@
 //! cargo run --release -p tripaint-bench --bin overpaint -- flat 1000 [MAX_RSS_GB]     # the paper's non-zooming case: every stroke through the centre
 //! cargo run --release -p tripaint-bench --bin overpaint -- zooming 1000 [MAX_RSS_GB]  # the same strokes at a random zoom in 1..10^4
 //! cargo run --release -p tripaint-bench --bin overpaint -- trace flat|zooming N OUT.csv   # per stroke: triangles, commit ms, cumulative s (Figure 10)
+//! cargo run --release -p tripaint-bench --bin overpaint -- scaling flat|zooming   # one fixed stroke on canvases of 100, 1000, 5000 long strokes
+//! cargo run --release -p tripaint-bench --bin overpaint -- load zooming 1000 [MAX_RSS_GB]   # save the painting, load it (median of 5)
 //! ```
 //!
 //! A stroke (`testing::StrokeGen::long`): full pressure, radius 4-40 px, 150-2400 px long (on screen, at its zoom), a gentle
@@ -18,9 +20,10 @@
 use std::time::Instant;
 
 use serde_json::{Value, json};
-use tripaint::canvas::Canvas;
+use tripaint::canvas::{Canvas, Footprint};
 use tripaint::color::Rgba;
 use tripaint::history::History;
+use tripaint::stroke::BrushKind;
 use tripaint::testing::{StrokeGen, Zooms};
 
 const SIZE: f64 = 1000.0;
@@ -60,6 +63,10 @@ struct Row {
     cpu_ms: f64,
     triangles: usize,
     points: usize,
+    /// What the snapshot costs beyond its parent (the history's memory per stroke).
+    footprint: Footprint,
+    /// "hard"/"soft" and "opaque"/"translucent".
+    kind: (&'static str, &'static str),
 }
 
 /// Paints `strokes` long strokes into a history, stopping early past `max_rss_kb`.
@@ -70,6 +77,18 @@ fn paint(strokes: usize, zooming: bool, max_rss_kb: u64) -> (History, Vec<Row>, 
     let mut rows = Vec::with_capacity(strokes);
     for _ in 0..strokes {
         let s = rng.long(if zooming { Zooms::UpTo1e4 } else { Zooms::One });
+        let kind = (
+            match s.brush.kind {
+                BrushKind::Hard => "hard",
+                BrushKind::Soft { .. } => "soft",
+            },
+            if s.brush.color.alpha() >= 1.0 {
+                "opaque"
+            } else {
+                "translucent"
+            },
+        );
+        let parent = history.current().clone();
         let (t, cpu) = (Instant::now(), thread_cpu_ms());
         history.paint(s).expect("stroke paints");
         let (ms, cpu_ms) = (t.elapsed().as_secs_f64() * 1e3, thread_cpu_ms() - cpu);
@@ -79,6 +98,8 @@ fn paint(strokes: usize, zooming: bool, max_rss_kb: u64) -> (History, Vec<Row>, 
             cpu_ms,
             triangles: st.triangles,
             points: st.points,
+            footprint: history.current().footprint_beyond(&parent),
+            kind,
         });
         if status_kb("VmRSS:") > max_rss_kb {
             return (history, rows, true);
@@ -119,7 +140,155 @@ fn run(strokes: usize, zooming: bool, max_rss_kb: u64) -> Value {
         "boundary_edges": st.boundary_edges,
         "triangles": st.triangles,
         "snapshots": history.len(),
+        "history_per_stroke": history_per_stroke(&rows),
         "peak_rss_mb": status_kb("VmHWM:") / 1024,
+    })
+}
+
+/// The mean footprint of a snapshot beyond its parent, over all strokes and by kind of stroke,
+/// in kB, by collection.
+fn history_per_stroke(rows: &[Row]) -> Value {
+    let mean = |rows: Vec<&Row>| {
+        let n = rows.len().max(1) as f64;
+        let kb = |f: &dyn Fn(&Footprint) -> usize| {
+            (rows.iter().map(|r| f(&r.footprint)).sum::<usize>() as f64 / n / 1024.0 * 10.0).round()
+                / 10.0
+        };
+        let per = |f: &dyn Fn(&Footprint) -> usize| {
+            (rows.iter().map(|r| f(&r.footprint)).sum::<usize>() as f64 / n).round()
+        };
+        json!({
+            "strokes": rows.len(),
+            "total_kb": kb(&|f| f.bytes()),
+            "triangles_kb": kb(&|f| f.triangles.bytes),
+            "triangle_leaves": per(&|f| f.triangles.leaves),
+            "triangle_slots_live": per(&|f| f.triangles.live),
+            "triangle_slots_changed": per(&|f| f.triangles.changed),
+            "points_kb": kb(&|f| f.points.bytes),
+            "arcs_kb": kb(&|f| f.arcs.bytes),
+            "arc_lists_kb": kb(&|f| f.arc_lists_bytes),
+            "arc_slots_live": per(&|f| f.arcs.live),
+            "arc_slots_changed": per(&|f| f.arcs.changed),
+            "edges_kb": kb(&|f| f.edges.bytes),
+            "entries_kb": kb(&|f| f.entries.bytes),
+        })
+    };
+    let of =
+        |hard: &str, opaque: &str| mean(rows.iter().filter(|r| r.kind == (hard, opaque)).collect());
+    json!({
+        "all": mean(rows.iter().collect()),
+        "hard_opaque": of("hard", "opaque"),
+        "hard_translucent": of("hard", "translucent"),
+        "soft_opaque": of("soft", "opaque"),
+        "soft_translucent": of("soft", "translucent"),
+    })
+}
+
+/// The same fixed strokes (a hard translucent one and a soft opaque one, long, through the
+/// centre at zoom 1) committed on canvases of 100, 1000 and 5000 long strokes (no history
+/// kept): the median commit CPU time of 7 each, and what each touched.
+fn scaling(zooming: bool) -> Value {
+    let mut rng = StrokeGen::new(0x9E37_79B9_7F4A_7C15, SIZE);
+    let line = |from: (f64, f64), to: (f64, f64)| {
+        (0..=200).map(move |i| {
+            let t = i as f64 / 200.0;
+            (from.0 + (to.0 - from.0) * t, from.1 + (to.1 - from.1) * t)
+        })
+    };
+    let centre = glam::DVec2::splat(SIZE / 2.0);
+    let fixed = [
+        (
+            "hard_translucent",
+            tripaint::stroke::Stroke::hard(18.0, Rgba::new(0.2, 0.5, 0.8, 0.6))
+                .at(centre, 1.0)
+                .through(line((150.0, 420.0), (850.0, 580.0))),
+        ),
+        (
+            "soft_opaque",
+            tripaint::stroke::Stroke::soft(30.0, 0.5, Rgba::new(0.8, 0.3, 0.1, 1.0))
+                .at(centre, 1.0)
+                .through(line((300.0, 200.0), (700.0, 800.0))),
+        ),
+    ];
+    let mut canvas = Canvas::blank(SIZE, SIZE, Rgba::WHITE).expect("a valid canvas");
+    let mut painted = 0;
+    let mut rows = Vec::new();
+    for target in [100, 1000, 5000] {
+        while painted < target {
+            let s = rng.long(if zooming { Zooms::UpTo1e4 } else { Zooms::One });
+            canvas = canvas.paint(&s).expect("stroke paints");
+            painted += 1;
+        }
+        let mut row = json!({"canvas_strokes": target, "triangles": canvas.stats().triangles});
+        for (name, stroke) in &fixed {
+            let mut ms: Vec<f64> = (0..7)
+                .map(|_| {
+                    let cpu = thread_cpu_ms();
+                    let c = canvas.paint(stroke).expect("fixed stroke paints");
+                    let e = thread_cpu_ms() - cpu;
+                    drop(c);
+                    e
+                })
+                .collect();
+            ms.sort_by(f64::total_cmp);
+            let after = canvas.paint(stroke).expect("fixed stroke paints");
+            let d = after.delta_from(&canvas).expect("a child of its parent");
+            row[*name] = json!({
+                "median_cpu_ms": percentile(&ms, 0.5),
+                "points_with_new_arcs": d.arcs_changed.len(),
+                "points_removed": d.points_removed.len(),
+                "triangles_removed": d.tris_removed.len(),
+                "triangles_added": d.tris_added.len(),
+            });
+        }
+        rows.push(row);
+    }
+    let ratio = |name: &str| {
+        let ms: Vec<f64> = rows
+            .iter()
+            .filter_map(|r| r[name]["median_cpu_ms"].as_f64())
+            .collect();
+        ms.iter().copied().fold(0.0, f64::max) / ms[0].max(1e-9)
+    };
+    json!({
+        "mode": if zooming { "zooming" } else { "flat" },
+        "rows": rows,
+        "worst_over_100": {
+            "hard_translucent": ratio("hard_translucent"),
+            "soft_opaque": ratio("soft_opaque"),
+        },
+    })
+}
+
+/// Paints `strokes` long strokes, saves the history and loads it again (median of 5 loads).
+fn load(strokes: usize, zooming: bool, max_rss_kb: u64) -> Value {
+    let (history, rows, stopped) = paint(strokes, zooming, max_rss_kb);
+    let path = std::env::temp_dir().join(format!("tripaint-overpaint-{}.tri", std::process::id()));
+    tripaint::io::save(&history, &path).expect("saves");
+    let bytes = std::fs::metadata(&path).map_or(0, |m| m.len());
+    let mut loaded = None;
+    let mut ms = Vec::new();
+    for _ in 0..5 {
+        drop(loaded.take()); // Freeing the previous copy is not part of loading.
+        let t = Instant::now();
+        loaded = Some(tripaint::io::load(&path, |_, _| {}).expect("loads"));
+        ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let _ = std::fs::remove_file(&path);
+    ms.sort_by(f64::total_cmp);
+    let loaded = loaded.expect("loaded");
+    let exact = history
+        .timeline()
+        .zip(loaded.timeline())
+        .all(|((_, a), (_, b))| a.canvas.identical(&b.canvas));
+    json!({
+        "mode": if zooming { "zooming" } else { "flat" },
+        "strokes": rows.len(),
+        "stopped_at_memory_limit": stopped,
+        "file_mb": bytes as f64 / 1e6,
+        "load_ms": {"median": percentile(&ms, 0.5), "min": ms[0], "max": ms[ms.len() - 1]},
+        "triangles": history.current().stats().triangles,
+        "loads_exactly": exact,
     })
 }
 
@@ -152,6 +321,11 @@ fn main() {
         _ => None,
     };
     let out = match (arg(0), zooming(0), zooming(1)) {
+        (Some("scaling"), _, Some(z)) => scaling(z),
+        (Some("load"), _, Some(z)) => {
+            let max_kb = (num(3, 8.0) * 1024.0 * 1024.0) as u64;
+            load(num(2, 1000.0) as usize, z, max_kb)
+        }
         (Some("trace"), _, Some(z)) => match arg(3) {
             Some(path) => trace(num(2, 1000.0) as usize, z, path),
             None => {
@@ -165,7 +339,7 @@ fn main() {
         }
         _ => {
             eprintln!(
-                "usage: overpaint flat|zooming N [MAX_RSS_GB] | trace flat|zooming N OUT.csv"
+                "usage: overpaint flat|zooming N [MAX_RSS_GB] | trace flat|zooming N OUT.csv | scaling flat|zooming | load flat|zooming N [MAX_RSS_GB]"
             );
             std::process::exit(2);
         }
