@@ -5,10 +5,11 @@
 //! snapshot is O(1):
 //!
 //! * `tris`: triangle id -> the three point ids (counter-clockwise in (x, y)) and the resolved
-//!   colour of each corner. Ids are handed out in creation order, so the triangles one stroke
-//!   creates sit side by side in the tree and the stroke copies only the few tree nodes along
-//!   that run, plus the nodes of the older triangles it replaces (whose ids its new triangles
-//!   take first, see `Mesh::replace`). Keys that follow space were measured and lost: fresh
+//!   colour of each corner. Ids are handed out in creation order, each stroke's run along the
+//!   Z-order curve of the triangles' centroids, so the triangles one stroke creates sit side by
+//!   side in the tree, and so do those of a later stroke's place among them: a stroke copies
+//!   the few tree nodes along its run, plus the nodes of the older triangles it changes or
+//!   removes (see `Mesh::replace`). Keys that follow space were measured and lost: fresh
 //!   triangles keyed by the Z-order cell of their centroid (2^20 cells a side, a serial within
 //!   each) made the 1000-stroke benchmark's p95 commit 9.5 -> 13.8 ms and p99 24 -> 40 ms,
 //!   because a stroke's new triangles then land in thousands of leaves among older ones instead
@@ -332,6 +333,11 @@ pub struct Mesh {
     render: Arc<OnceLock<Vec<RenderTri>>>,
 }
 
+fn centroid(p: [DVec2; 3]) -> DVec2 {
+    // Relative to the first corner, so the centroid of a tiny triangle far out is exact.
+    p[0] + ((p[1] - p[0]) + (p[2] - p[0])) / 3.0
+}
+
 /// Position along the Z-order curve of `p` in a canvas of `size`: each coordinate quantised to
 /// 64 bits of its fraction of the canvas side, bits interleaved.
 pub(crate) fn morton(p: DVec2, size: DVec2) -> u128 {
@@ -450,10 +456,10 @@ impl Mesh {
     /// and under it wherever no new boundary passes): such a triangle keeps its old id, and when
     /// its colours and neighbours did not change either, it is not written at all. Each write
     /// into these persistent maps copies a path of tree nodes, so skipping the unchanged ones is
-    /// most of the cost of a large stroke. The other new triangles take the remaining old ids
-    /// first (they sit where the stroke is, so the nodes they copy are ones the stroke had to
-    /// touch anyway), a triangle on the region's ring preferably the id of the old one across
-    /// from the same outside neighbour, then fresh ones. The triangles just outside the region
+    /// most of the cost of a large stroke. A new triangle on the region's ring takes the id of
+    /// the old one across from the same outside neighbour; the others take fresh ids, in the
+    /// Z-order of their centroids, and the old ids left over are removed. The triangles just
+    /// outside the region
     /// are rewritten only where their neighbour across the region's ring got another id.
     pub(crate) fn replace(
         &mut self,
@@ -475,7 +481,7 @@ impl Mesh {
         // A new triangle on the region's ring takes the id of the old one that had the same
         // ring edge, where that one is spare: the triangle outside then still names its
         // neighbour right and is not written (each write copies a tree leaf that the history
-        // keeps). The rest take the spare ids in order, then fresh ones.
+        // keeps). The rest take fresh ones (below).
         let mut ring_owner: FastMap<(u32, u32), u64> = FastMap::default();
         for &id in by_corners.values() {
             let t = &old[&id];
@@ -496,16 +502,25 @@ impl Mesh {
         }
         let mut spare: Vec<u64> = free.into_iter().collect();
         spare.sort_unstable();
-        let mut spare = spare.into_iter();
+        let spare = spare.into_iter();
         let mut next_tri = self.next_tri;
+        // Fresh ids, along the Z-order curve of their centroids: ids then follow space within
+        // the run a stroke hands out, so a later stroke over part of this one finds its
+        // triangles in few tree leaves (each leaf it writes into is copied whole for the
+        // history). The spare ids are not handed out again: they lie scattered by age, and a
+        // new triangle in one would tie that old leaf to this stroke's place.
+        let mut unassigned: Vec<(u128, usize)> = (0..new.len())
+            .filter(|&i| kept[i].is_none())
+            .map(|i| (morton(centroid(new[i].p), size), i))
+            .collect();
+        unassigned.sort_unstable();
+        for (_, i) in unassigned {
+            kept[i] = Some(next_tri);
+            next_tri += 1;
+        }
         let ids: Vec<u64> = kept
             .into_iter()
-            .map(|id| {
-                id.or_else(|| spare.next()).unwrap_or_else(|| {
-                    next_tri += 1;
-                    next_tri - 1
-                })
-            })
+            .map(|id| id.expect("every new triangle has an id"))
             .collect();
         if next_tri > TRI_ID_LIMIT {
             return Err(Unreplaced::OutOfIds);
@@ -587,22 +602,27 @@ impl Mesh {
     }
 
     /// Gives the triangles `ids` (sorted, all in the mesh) the corner colours `paint` makes of
-    /// their old ones, in place: same corners, same neighbours, same ids. Returns the ids of those
-    /// whose colours changed (as sorted), or `None` if an id is missing.
+    /// their old ones, in place: same corners, same neighbours, same
+    /// ids. Returns the ids of those whose colours changed (as sorted), or `None` if an id is
+    /// missing. The writes go in one pass, each tree node on their way copied and visited once.
     pub(crate) fn recolour(
         &mut self,
         ids: &[u64],
         paint: impl Fn(Rgba) -> Rgba,
     ) -> Option<Vec<u64>> {
         let mut changed = Vec::new();
+        let mut writes = Vec::new();
+        let mut tris = self.tris.cursor();
         for &id in ids {
-            let t = self.tris.get_mut(&id)?;
+            let mut t = *tris.get(&id)?;
             let c = t.c.map(&paint);
             if c != t.c {
                 t.c = c;
                 changed.push(id);
+                writes.push((id, Some(t)));
             }
         }
+        self.tris.write_sorted(writes);
         Some(changed)
     }
 

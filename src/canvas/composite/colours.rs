@@ -230,8 +230,10 @@ fn recolour_interior(
     if interior.points.is_empty() {
         return Ok(());
     }
+    let mut old_arcs = canvas.arcs.cursor();
+    let mut writes = Vec::with_capacity(interior.points.len());
     for &g in &interior.points {
-        let Some(old) = canvas.arcs.get(&g) else {
+        let Some(old) = old_arcs.get(&g) else {
             return Err(CanvasError::Triangulation(format!(
                 "point {g} has no colour arcs"
             )));
@@ -244,9 +246,11 @@ fn recolour_interior(
         );
         if *old != new {
             delta.arcs_changed.push((g, new.clone()));
-            arcs.insert(g, new);
+            writes.push((g, Some(new)));
         }
     }
+    // In id order, one pass: each tree node on the way is copied and visited once.
+    arcs.write_sorted(writes);
     delta.arcs_changed.sort_unstable_by_key(|(g, _)| *g);
     Ok(())
 }
