@@ -77,11 +77,10 @@ impl<'a> Region<'a> {
     /// any more: those of the interior's points that are corners of interior triangles only
     /// (their whole star lies where the stroke covers fully and no contour comes near) are
     /// left out of the local triangulation, with their boundary edges: they are removed from
-    /// the canvas. Their stars, and those of their kept boundary neighbours, are retriangulated
-    /// with the rest of the region; what is left of the interior (a rim too thin to hold a
-    /// removable point) is recoloured in place. Deciding that reads each interior triangle
-    /// once and walks nowhere, so the more old geometry an opaque stroke covers, the more it
-    /// removes and the less the canvas keeps.
+    /// the canvas, and the interior is retriangulated with the rest of the region. Where there
+    /// is no such point (an interior one triangle thin), the interior is recoloured in place.
+    /// Deciding that reads each interior triangle once and walks nowhere, so the more old
+    /// geometry an opaque stroke covers, the more it removes and the less the canvas keeps.
     pub fn find(
         canvas: &'a Canvas,
         contours: &Contours,
@@ -104,17 +103,12 @@ impl<'a> Region<'a> {
         }
         let gone: FastSet<u32> = removed.iter().copied().collect();
         if !removed.is_empty() {
-            // The removed points and their kept boundary neighbours (whose arcs change) take
-            // their whole stars into the local triangulation; the rest of the interior is
-            // recoloured in place as under a translucent brush.
-            let mut around = gone.clone();
-            around.extend(
-                removed
-                    .iter()
-                    .filter_map(|g| canvas.arcs.get(g))
-                    .flat_map(|a| a.keys().flatten()),
-            );
-            tris.extend(interior.take_around(&around));
+            // The interior is retriangulated with the rest, without the removed points. Where
+            // nothing is removed it stays in place, recoloured as under a translucent brush.
+            // (Keeping the rest of it in place here would leave the removed part of the region
+            // cut off from the rest by a ring of kept triangles, with no changed point inside
+            // it to find its faces from.)
+            tris.extend(std::mem::take(&mut interior).tris);
         }
         let removed_neighbours: Vec<u32> = removed
             .iter()
@@ -370,25 +364,6 @@ pub(super) struct Interior {
 }
 
 impl Interior {
-    /// Takes out the triangles with a corner among `points`, leaving the rest (and their
-    /// corners) as the interior.
-    fn take_around(&mut self, points: &FastSet<u32>) -> Vec<(u64, Tri)> {
-        let ids: Vec<u64> = self
-            .tris
-            .iter()
-            .filter(|(_, t)| t.v.iter().any(|v| points.contains(v)))
-            .map(|(&id, _)| id)
-            .collect();
-        let taken = ids
-            .into_iter()
-            .filter_map(|id| Some((id, self.tris.remove(&id)?)))
-            .collect();
-        self.points = self.tris.values().flat_map(|t| t.v).collect();
-        self.points.sort_unstable();
-        self.points.dedup();
-        taken
-    }
-
     fn split_off(
         region: &mut FastMap<u64, Tri>,
         cover: &StrokeCover,
