@@ -487,3 +487,40 @@ fn an_opaque_stroke_over_dense_geometry_removes_it() {
     let inside = covered.color_at(DVec2::new(500.0, 500.0)).unwrap();
     assert!(inside.max_diff_255(opaque.brush.color) < 1e-3, "{inside:?}");
 }
+
+/// An opaque stroke over points that have no boundary edges (a soft dot's falloff refinement)
+/// removes those it covers, retriangulating its interior whole: the removed part of the region
+/// is never cut off from the rest (the flat overpainting benchmark failed every try of a stroke
+/// when the interior's rim was kept in place around it). Then a translucent stroke over the
+/// result recolours its interior in place and looks as the full path paints it.
+#[test]
+fn an_opaque_stroke_over_refined_falloff_removes_it_and_paints() {
+    let blank = Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
+    let mut soft = hard(160.0, Rgba::new(0.1, 0.3, 0.9, 0.8), &[(500.0, 500.0)]);
+    soft.brush.kind = BrushKind::Soft { hardness: 0.1 };
+    let base = blank.paint(&soft).unwrap();
+    base.check().unwrap();
+    assert!(base.points.len() > 100, "{} points", base.points.len());
+    let brush = Rgba::new(0.9, 0.6, 0.1, 1.0);
+    let opaque = hard(70.0, brush, &[(490.0, 500.0), (510.0, 505.0)]);
+    let (covered, d) = base.paint_with_delta(&opaque).unwrap();
+    covered.check().unwrap();
+    assert!(!d.points_removed.is_empty(), "nothing removed");
+    assert!(base.apply_delta(&d).unwrap().identical(&covered));
+    let inside = covered.color_at(DVec2::new(500.0, 500.0)).unwrap();
+    assert!(inside.max_diff_255(brush) < 1e-3, "{inside:?}");
+    let outside = covered.color_at(DVec2::new(500.0, 610.0)).unwrap();
+    let before = base.color_at(DVec2::new(500.0, 610.0)).unwrap();
+    assert!(
+        outside.max_diff_255(before) < 1e-3,
+        "{outside:?} vs {before:?}"
+    );
+    let glaze = hard(
+        40.0,
+        Rgba::new(0.2, 0.9, 0.3, 0.5),
+        &[(500.0, 500.0), (505.0, 502.0)],
+    );
+    let (_, _, local, full) = both_paths(&covered, &glaze);
+    local.check().unwrap();
+    look_alike(&local, &full, 420..=580, 7, 1.0f32.next_up());
+}
