@@ -18,7 +18,7 @@ use super::dense::DenseKey;
 pub struct PointId(pub u32);
 
 /// The id of a triangle of a snapshot's cached triangulation, in creation order. Ids stay
-/// below [`super::mesh::TRI_ID_LIMIT`], so that the mesh can store a neighbour in 32 bits.
+/// below `u32::MAX` (the mesh's `TRI_ID_LIMIT`), so that the mesh can store a neighbour in 32 bits.
 #[derive(Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct TriId(pub u64);
