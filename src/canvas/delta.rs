@@ -63,7 +63,8 @@ use crate::color::Rgba;
 /// increasing (as [`Canvas::delta_from`] produces it and [`Canvas::apply_delta`] requires).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SnapshotDelta {
-    /// New points (points never move), ids from the parent's next point id on, consecutive.
+    /// New points (points never move), ids from the parent's next point id on, increasing:
+    /// consecutive, but for gaps where simplification removed a point the same stroke added.
     pub points_added: Vec<(u32, DVec2)>,
     /// Points removed (an opaque stroke covered them), with their arcs and entry triangles;
     /// their boundary edges are among `edges_removed` and their triangles among
@@ -302,6 +303,8 @@ impl Canvas {
             arcs: Dense::new(),
             next_point: 0,
             mesh: Mesh::default(),
+            painted: Default::default(),
+            simplify: true,
         }
     }
 
@@ -615,6 +618,8 @@ impl Canvas {
             arcs,
             next_point: n,
             mesh,
+            painted: self.painted.clone(),
+            simplify: self.simplify,
         })
     }
 }
@@ -668,13 +673,17 @@ impl Prepared {
         }
         let mut points = parent.points.clone();
         let mut spatial_keys = Vec::with_capacity(d.points_added.len());
-        for (i, &(id, p)) in d.points_added.iter().enumerate() {
-            if id != n0 + i as u32 {
+        // Increasing from the parent's next id on; with gaps where simplification removed a
+        // point the same stroke had added (the next point id then says where the run ends).
+        let mut last_added: Option<u32> = None;
+        for &(id, p) in &d.points_added {
+            if id < n0 || last_added.is_some_and(|last| id <= last) {
                 return Err(bad(format!(
-                    "added point {id} should have id {}",
-                    n0 + i as u32
+                    "added point {id} should have an id above {} and from {n0} on",
+                    last_added.map_or(n0, |l| l + 1).saturating_sub(1)
                 )));
             }
+            last_added = Some(id);
             if !p.is_finite() || p.cmplt(DVec2::ZERO).any() || p.cmpgt(size).any() {
                 return Err(CheckError::BadPoint(id));
             }
@@ -685,10 +694,10 @@ impl Prepared {
         // Each list in one pass (ids increasing, checked here and below).
         points.write_sorted(d.points_added.iter().map(|&(id, p)| (id, Some(p))));
         spatial_keys.sort_unstable();
-        let n = n0 + d.points_added.len() as u32;
-        if let Some(next) = d.next_point.filter(|&next| next != n) {
+        let n = d.next_point.unwrap_or(n0 + d.points_added.len() as u32);
+        if n < n0 || last_added.is_some_and(|last| last >= n) {
             return Err(bad(format!(
-                "next point id {next} is not {n}, the parent's {n0} plus the points added"
+                "next point id {n} is not above the parent's {n0} and every point added"
             )));
         }
         // Removed points: the parent's, with every boundary edge they had (checked below, with

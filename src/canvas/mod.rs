@@ -29,6 +29,7 @@ pub(crate) mod edge_set;
 pub(crate) mod guard;
 pub(crate) mod hashing;
 pub(crate) mod mesh;
+pub mod painted;
 pub mod stroke_mesh;
 pub mod triangulation;
 mod whole;
@@ -47,6 +48,7 @@ pub(crate) use dense::Dense;
 pub(crate) use edge_set::EdgeSet;
 pub use guard::install_quiet_hook;
 use mesh::Mesh;
+pub use painted::PaintedScales;
 pub use stroke_mesh::StrokeMesh;
 pub use triangulation::{Bounds, CHUNK_LEVEL, Chunk, ChunkId, ChunkRef, RenderTri, Triangulation};
 use triangulation::{Cdt, mesh_from_cdt, to_point};
@@ -96,6 +98,12 @@ pub struct Canvas {
     /// The id the next new point gets: above every id ever used in this canvas's line.
     next_point: u32,
     mesh: Mesh,
+    /// The scale each point was painted at (see [`painted`]): not part of the model, and not
+    /// compared.
+    painted: PaintedScales,
+    /// Whether painting on this canvas simplifies the region each stroke touched (module
+    /// `composite::simplify`); the canvases painted from it inherit the setting.
+    simplify: bool,
 }
 
 impl PartialEq for Canvas {
@@ -173,6 +181,8 @@ impl Canvas {
             arcs,
             next_point: n,
             mesh,
+            painted: PaintedScales::default(),
+            simplify: true,
         })
     }
 
@@ -210,6 +220,36 @@ impl Canvas {
     /// Colour arcs by point id.
     pub fn arcs(&self) -> &Dense<u32, ColorArcs> {
         &self.arcs
+    }
+
+    /// This canvas with simplification (paper 6.4, module `composite::simplify`) on or off for
+    /// the strokes painted on it and on the canvases painted from it. On by default; the
+    /// benchmarks and tests turn it off to compare.
+    pub fn with_simplification(mut self, on: bool) -> Canvas {
+        self.simplify = on;
+        self
+    }
+
+    /// Whether painting on this canvas simplifies what each stroke touched.
+    pub fn simplifies(&self) -> bool {
+        self.simplify
+    }
+
+    /// The scale each point was painted at.
+    pub fn painted_scales(&self) -> &PaintedScales {
+        &self.painted
+    }
+
+    /// Records that the points from `first` on were painted through a view of `zoom` (what the
+    /// history does for a snapshot it loads), and inherits `parent`'s record where this canvas
+    /// has none (a snapshot stored whole).
+    pub(crate) fn note_painted(&mut self, parent: &Canvas, zoom: f64) {
+        if self.painted.is_empty() {
+            self.painted = parent.painted.clone();
+        }
+        if self.next_point > parent.next_point {
+            self.painted.record(parent.next_point, 1.0 / zoom);
+        }
     }
 
     /// The cached triangulation of this snapshot.
@@ -303,6 +343,8 @@ impl Canvas {
             edges: edges.into_iter().collect(),
             arcs,
             mesh,
+            painted: PaintedScales::default(),
+            simplify: true,
         };
         canvas.check()?;
         Ok(canvas)

@@ -293,6 +293,8 @@ pub(crate) fn build(
         arcs,
         next_point,
         mesh,
+        painted: Default::default(),
+        simplify: true,
     })
 }
 

@@ -472,7 +472,14 @@ fn body_v2(history: &History, node: &Node) -> Option<BodyV2> {
                 .is_none_or(|next| next as usize == d.points_added.len())
     };
     Some(match delta_of(history, node) {
-        Stored::Delta(delta) if delta.points_removed.is_empty() => {
+        // Version 2 has no next point id: its new points must run on without gaps.
+        Stored::Delta(delta)
+            if delta.points_removed.is_empty()
+                && delta.points_added.first().is_none_or(|first| {
+                    delta.next_point
+                        == Some(first.0 + delta.points_added.len() as u32)
+                }) =>
+        {
             BodyV2::Delta(DeltaV2::of(&delta))
         }
         Stored::Delta(_) => return None,
