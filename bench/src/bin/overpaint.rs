@@ -4,7 +4,7 @@
 //! ```text
 //! cargo run --release -p tripaint-bench --bin overpaint -- flat 1000 [MAX_RSS_GB]     # the paper's non-zooming case: every stroke through the centre
 //! cargo run --release -p tripaint-bench --bin overpaint -- zooming 1000 [MAX_RSS_GB]  # the same strokes at a random zoom in 1..10^4
-//! cargo run --release -p tripaint-bench --bin overpaint -- trace flat|zooming N OUT.csv   # per stroke: triangles, commit ms, cumulative s (Figure 10)
+//! cargo run --release -p tripaint-bench --bin overpaint -- trace flat|zooming N OUT.csv [MAX_RSS_GB]  # the same, and per stroke: triangles, commit ms, cumulative s (Figure 10)
 //! cargo run --release -p tripaint-bench --bin overpaint -- --no-simplify flat 1000        # any of these without simplification (paper 6.4)
 //! ```
 //!
@@ -97,6 +97,17 @@ fn paint(
 
 fn run(strokes: usize, zooming: bool, max_rss_kb: u64, simplify: bool) -> Value {
     let (history, rows, stopped) = paint(strokes, zooming, max_rss_kb, simplify);
+    summarise(&history, &rows, stopped, zooming, simplify)
+}
+
+/// The run's figures as JSON.
+fn summarise(
+    history: &History,
+    rows: &[Row],
+    stopped: bool,
+    zooming: bool,
+    simplify: bool,
+) -> Value {
     let summary = |mut ms: Vec<f64>| {
         ms.sort_by(f64::total_cmp);
         json!({
@@ -132,8 +143,8 @@ fn run(strokes: usize, zooming: bool, max_rss_kb: u64, simplify: bool) -> Value 
     })
 }
 
-fn trace(strokes: usize, zooming: bool, out: &str, simplify: bool) -> Value {
-    let (_, rows, stopped) = paint(strokes, zooming, 8 << 20, simplify);
+fn trace(strokes: usize, zooming: bool, out: &str, max_rss_kb: u64, simplify: bool) -> Value {
+    let (history, rows, stopped) = paint(strokes, zooming, max_rss_kb, simplify);
     let mut csv = String::from("stroke,triangles,points,commit_cpu_ms,cumulative_cpu_s\n");
     let mut total = 0.0;
     for (i, r) in rows.iter().enumerate() {
@@ -148,7 +159,9 @@ fn trace(strokes: usize, zooming: bool, out: &str, simplify: bool) -> Value {
         ));
     }
     std::fs::write(out, csv).expect("the trace file is writable");
-    json!({"written": out, "strokes": rows.len(), "stopped_at_memory_limit": stopped})
+    let mut out_json = summarise(&history, &rows, stopped, zooming, simplify);
+    out_json["written"] = json!(out);
+    out_json
 }
 
 fn main() {
@@ -164,9 +177,12 @@ fn main() {
     };
     let out = match (arg(0), zooming(0), zooming(1)) {
         (Some("trace"), _, Some(z)) => match arg(3) {
-            Some(path) => trace(num(2, 1000.0) as usize, z, path, simplify),
+            Some(path) => {
+                let max_kb = (num(4, 8.0) * 1024.0 * 1024.0) as u64;
+                trace(num(2, 1000.0) as usize, z, path, max_kb, simplify)
+            }
             None => {
-                eprintln!("usage: overpaint trace flat|zooming N OUT.csv");
+                eprintln!("usage: overpaint trace flat|zooming N OUT.csv [MAX_RSS_GB]");
                 std::process::exit(2);
             }
         },
@@ -176,7 +192,7 @@ fn main() {
         }
         _ => {
             eprintln!(
-                "usage: overpaint [--no-simplify] flat|zooming N [MAX_RSS_GB] | trace flat|zooming N OUT.csv"
+                "usage: overpaint [--no-simplify] flat|zooming N [MAX_RSS_GB] | trace flat|zooming N OUT.csv [MAX_RSS_GB]"
             );
             std::process::exit(2);
         }

@@ -77,7 +77,12 @@ pub const MOVE_TOLERANCE: f64 = 0.25;
 /// keeps the phase proportional to the region.
 const TRIES_PER_SEED: usize = 4;
 /// Fan targets whose colour change is measured, per point (the best-shaped first).
-const TARGETS_MEASURED: usize = 3;
+const TARGETS_MEASURED: usize = 2;
+/// Most triangles around a point that a collapse may leave. Collapsing one point after another
+/// onto the same neighbour would make a hub with a fan of thousands of slivers, whose star every
+/// later stroke near it retriangulates whole (a region takes full stars) and whose own collapse
+/// would cost the square of its degree.
+const MAX_VALENCE: usize = 12;
 
 /// `child` (painted on `parent`, with `delta` between them) simplified where the stroke
 /// changed it, with its delta against `parent`; `None` where nothing could be simplified, or
@@ -218,6 +223,22 @@ fn field_change(old: &[Face], new: &[Face], limit: f32) -> f32 {
         }
     }
     worst
+}
+
+/// Whether the new faces' field at the collapsed point (the origin) is within
+/// [`COLOUR_TOLERANCE`] of the old one there (every old face has it as a corner).
+fn change_at_point_within(old: &[Face], new: &[Face]) -> bool {
+    let Some(was) = old
+        .iter()
+        .find_map(|f| f.p.iter().position(|x| *x == DVec2::ZERO).map(|k| f.c[k]))
+    else {
+        return true;
+    };
+    let spent = old.iter().map(|f| f.spent).fold(0.0, f32::max);
+    let inside = |f: &Face| barycentric(f.p, DVec2::ZERO).iter().all(|&b| b >= -1e-9);
+    new.iter()
+        .filter(|f| inside(f))
+        .all(|f| spent + f.eval(DVec2::ZERO).max_diff_255(was) <= COLOUR_TOLERANCE)
 }
 
 /// Distance from `x` to the segment `a b`.
@@ -467,6 +488,9 @@ impl Simplifier {
             _ => return None,
         };
         let star = self.star(p)?;
+        if star.len() > MAX_VALENCE {
+            return None;
+        }
         let link = link_cycle(p, &star)?;
         let n = link.len();
         if n < 3 {
@@ -490,9 +514,15 @@ impl Simplifier {
             .iter()
             .map(|&v| self.pos(v))
             .collect::<Option<_>>()?;
-        // The fans that tile the polygon, best shaped first.
+        // The fans that tile the polygon and leave their centre within the valence, best
+        // shaped first.
         let mut fans: Vec<(f64, usize)> = targets
             .into_iter()
+            .filter(|&t| {
+                let mut around = Vec::new();
+                canvas.mesh.star(link[t], &mut around).is_some()
+                    && around.len() + n - 3 <= MAX_VALENCE
+            })
             .filter_map(|t| {
                 let fan: Vec<[DVec2; 3]> = (1..n - 1)
                     .map(|i| [pos_of[t], pos_of[(t + i) % n], pos_of[(t + i + 1) % n]])
@@ -597,6 +627,10 @@ impl Simplifier {
         let same_colour = flat && faces.iter().all(|f| f.c.iter().all(|c| *c == old[0].c[0]));
         let spent = if same_colour {
             old.iter().map(|f| f.spent).fold(0.0, f32::max)
+        } else if chain.is_none() && !change_at_point_within(old, &faces) {
+            // The change at `p` itself, where it is often largest: a gradient's points fail
+            // here, before the overlay is clipped.
+            return None;
         } else {
             let change = field_change(old, &faces, COLOUR_TOLERANCE);
             let carried = old.iter().map(|f| f.spent).fold(0.0, f32::max);
