@@ -13,20 +13,22 @@
 
 use imbl::OrdMap;
 
+use super::PointId;
+
 /// First point id of each stroke's run -> the canvas size of one screen pixel there.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct PaintedScales(OrdMap<u32, f64>);
+pub struct PaintedScales(OrdMap<PointId, f64>);
 
 impl PaintedScales {
     /// The size of a screen pixel, in canvas units, of the view that painted point `id`.
-    pub fn pixel_of(&self, id: u32) -> Option<f64> {
+    pub fn pixel_of(&self, id: PointId) -> Option<f64> {
         self.0.get_prev(&id).map(|(_, &px)| px)
     }
 
     /// Records that the points `first..` (up to the next entry) were painted with pixels of
     /// `pixel` canvas units. A pixel that is not finite and positive is not recorded (its points
     /// stay unmoved).
-    pub fn record(&mut self, first: u32, pixel: f64) {
+    pub fn record(&mut self, first: PointId, pixel: f64) {
         if pixel.is_finite() && pixel > 0.0 && self.0.get(&first) != Some(&pixel) {
             self.0.insert(first, pixel);
         }
@@ -48,15 +50,15 @@ mod tests {
     #[test]
     fn a_point_takes_the_scale_of_the_run_it_is_in() {
         let mut s = PaintedScales::default();
-        assert_eq!(s.pixel_of(3), None);
-        s.record(8, 1.0);
-        s.record(20, 1e-9);
-        s.record(30, f64::NAN);
-        assert_eq!(s.pixel_of(7), None);
-        assert_eq!(s.pixel_of(8), Some(1.0));
-        assert_eq!(s.pixel_of(19), Some(1.0));
-        assert_eq!(s.pixel_of(20), Some(1e-9));
-        assert_eq!(s.pixel_of(1000), Some(1e-9));
+        assert_eq!(s.pixel_of(PointId(3)), None);
+        s.record(PointId(8), 1.0);
+        s.record(PointId(20), 1e-9);
+        s.record(PointId(30), f64::NAN);
+        assert_eq!(s.pixel_of(PointId(7)), None);
+        assert_eq!(s.pixel_of(PointId(8)), Some(1.0));
+        assert_eq!(s.pixel_of(PointId(19)), Some(1.0));
+        assert_eq!(s.pixel_of(PointId(20)), Some(1e-9));
+        assert_eq!(s.pixel_of(PointId(1000)), Some(1e-9));
         assert_eq!(s.len(), 2);
     }
 }

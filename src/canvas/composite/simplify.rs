@@ -65,7 +65,7 @@ use super::super::delta::SnapshotDelta;
 use super::super::hashing::{FastMap, FastSet};
 use super::super::mesh::Tri;
 use super::super::triangulation::{barycentric, orientation};
-use super::super::{Canvas, ColorArcs, Edge};
+use super::super::{Canvas, ColorArcs, Edge, PointId, TriId};
 use crate::color::Rgba;
 
 /// The largest colour change simplification may make, per channel, in units of 1/255.
@@ -104,8 +104,8 @@ pub(super) fn simplify(
 }
 
 /// The points of the triangles the stroke added or changed, and its new points, sorted.
-fn seeds(canvas: &Canvas, delta: &SnapshotDelta) -> Vec<u32> {
-    let mut seeds: Vec<u32> = delta
+fn seeds(canvas: &Canvas, delta: &SnapshotDelta) -> Vec<PointId> {
+    let mut seeds: Vec<PointId> = delta
         .tris_added
         .iter()
         .flat_map(|(_, v)| *v)
@@ -122,12 +122,12 @@ fn on_border(p: DVec2, size: DVec2) -> bool {
     p.x == 0.0 || p.y == 0.0 || p.x == size.x || p.y == size.y
 }
 
-fn key(a: u32, b: u32) -> Edge {
+fn key(a: PointId, b: PointId) -> Edge {
     (a.min(b), a.max(b))
 }
 
 /// `arcs` with the key `from` renamed `to` (a chain `a - p - b` collapsed onto `a - b`).
-fn renamed(arcs: &ColorArcs, from: u32, to: u32) -> ColorArcs {
+fn renamed(arcs: &ColorArcs, from: PointId, to: PointId) -> ColorArcs {
     ColorArcs::new(
         arcs.0
             .iter()
@@ -268,19 +268,19 @@ fn fan_quality(fan: &[[DVec2; 3]]) -> f64 {
 
 /// A collapse that passed every test, ready to write.
 struct Plan {
-    p: u32,
-    star: FastMap<u64, Tri>,
+    p: PointId,
+    star: FastMap<TriId, Tri>,
     fan: Vec<Tri>,
     spent: f32,
     /// The chain `a - p - b`, collapsed onto `a - b`.
-    chain: Option<(u32, u32)>,
-    link: Vec<u32>,
+    chain: Option<(PointId, PointId)>,
+    link: Vec<PointId>,
 }
 
 struct Simplifier {
     canvas: Canvas,
     /// The colour change each triangle's area has taken in this phase (none when absent).
-    spent: FastMap<u64, f32>,
+    spent: FastMap<TriId, f32>,
     /// For boundary edges made by a collapse in this phase: the chain points it replaced.
     removed_on: FastMap<Edge, Vec<DVec2>>,
 }
@@ -295,7 +295,7 @@ impl Simplifier {
         }
     }
 
-    fn pos(&self, v: u32) -> Option<DVec2> {
+    fn pos(&self, v: PointId) -> Option<DVec2> {
         self.canvas.points.get(&v).copied()
     }
 
@@ -314,7 +314,7 @@ impl Simplifier {
     }
 
     /// The triangles around `v`, by id.
-    fn star(&self, v: u32) -> Option<Vec<(u64, Tri)>> {
+    fn star(&self, v: PointId) -> Option<Vec<(TriId, Tri)>> {
         let mut ids = Vec::new();
         self.canvas.mesh.star(v, &mut ids)?;
         ids.iter()
@@ -323,13 +323,13 @@ impl Simplifier {
     }
 
     /// Step 1: the faded boundaries at the seeds stop being boundaries. Whether any did.
-    fn fade_boundaries(&mut self, seeds: &[u32]) -> bool {
+    fn fade_boundaries(&mut self, seeds: &[PointId]) -> bool {
         let mut any = false;
         for &u in seeds {
             let Some(arcs) = self.canvas.arcs.get(&u) else {
                 continue;
             };
-            let others: Vec<u32> = arcs.keys().flatten().collect();
+            let others: Vec<PointId> = arcs.keys().flatten().collect();
             for v in others {
                 if let Some(change) = self.faded(u, v)
                     && self.remove_boundary(u, v, change)
@@ -343,7 +343,7 @@ impl Simplifier {
 
     /// The colour step across boundary edge `u - v` at its larger end, if it is faded (see the
     /// module docs).
-    fn faded(&self, u: u32, v: u32) -> Option<f32> {
+    fn faded(&self, u: PointId, v: PointId) -> Option<f32> {
         let (pu, pv) = (self.pos(u)?, self.pos(v)?);
         let size = self.canvas.size;
         let along_border = (pu.x == pv.x && (pu.x == 0.0 || pu.x == size.x))
@@ -367,12 +367,12 @@ impl Simplifier {
     /// Whether the two triangles on edge `u - v` have one colour at all six corners (a
     /// boundary with the same colour on both sides there draws nothing and guards no
     /// gradient).
-    fn flat_across(&self, u: u32, v: u32) -> Option<bool> {
+    fn flat_across(&self, u: PointId, v: PointId) -> Option<bool> {
         let star = self.star(u)?;
         let mut colours = star
             .iter()
-            .filter(|(_, t)| t.v.contains(&v))
-            .flat_map(|(_, t)| t.c);
+            .filter(|(_, t)| t.corners.contains(&v))
+            .flat_map(|(_, t)| t.colours);
         let first = colours.next()?;
         let bits = |c: Rgba| c.0.map(f32::to_bits);
         Some(colours.all(|c| bits(c) == bits(first)))
@@ -380,7 +380,7 @@ impl Simplifier {
 
     /// The colours on the two sides of boundary edge `w - other` at `w`: the arc that starts
     /// at it (counter-clockwise side), and the one that ends there.
-    fn sides(&self, w: u32, other: u32) -> Option<(Rgba, Rgba)> {
+    fn sides(&self, w: PointId, other: PointId) -> Option<(Rgba, Rgba)> {
         let arcs = self.canvas.arcs.get(&w)?;
         let (pw, po) = (self.pos(w)?, self.pos(other)?);
         let mut around = Vec::new();
@@ -397,7 +397,7 @@ impl Simplifier {
     }
 
     /// Removes boundary edge `u - v` (faded by `change`) and recolours the corners at its ends.
-    fn remove_boundary(&mut self, u: u32, v: u32, change: f32) -> bool {
+    fn remove_boundary(&mut self, u: PointId, v: PointId, change: f32) -> bool {
         let (Some(star_u), Some(star_v)) = (self.star(u), self.star(v)) else {
             return false;
         };
@@ -406,7 +406,7 @@ impl Simplifier {
             let Some(arcs) = self.canvas.arcs.get(&w) else {
                 return false;
             };
-            let rest: Vec<(Option<u32>, Rgba)> = arcs
+            let rest: Vec<(Option<PointId>, Rgba)> = arcs
                 .0
                 .iter()
                 .filter(|(k, _)| *k != Some(other))
@@ -428,17 +428,19 @@ impl Simplifier {
             if !seen.insert(id) {
                 continue;
             }
-            let mut c = t.c;
+            let mut c = t.colours;
             for k in 0..3 {
-                if t.v[k] == u || t.v[k] == v {
-                    let arcs = &self.canvas.arcs[&t.v[k]];
+                if t.corners[k] == u || t.corners[k] == v {
+                    let arcs = &self.canvas.arcs[&t.corners[k]];
                     c[k] = self
-                        .corner(arcs, t.p[k], t.p[(k + 1) % 3])
+                        .corner(arcs, t.positions[k], t.positions[(k + 1) % 3])
                         .unwrap_or(c[k]);
                 }
             }
-            if c != t.c {
-                self.canvas.mesh.tris.insert(id, Tri { c, ..t });
+            if c != t.colours {
+                let mut t = t;
+                t.colours = c;
+                self.canvas.mesh.tris.insert(id, t);
                 let spent = self.spent.entry(id).or_insert(0.0);
                 *spent = spent.max(change);
             }
@@ -448,9 +450,9 @@ impl Simplifier {
 
     /// Step 2: collapses from the seeds, each success queueing its link again. Whether any
     /// collapse was made.
-    fn collapse_all(&mut self, seeds: &[u32]) -> bool {
-        let mut queue: Vec<u32> = seeds.iter().rev().copied().collect();
-        let mut queued: FastSet<u32> = seeds.iter().copied().collect();
+    fn collapse_all(&mut self, seeds: &[PointId]) -> bool {
+        let mut queue: Vec<PointId> = seeds.iter().rev().copied().collect();
+        let mut queued: FastSet<PointId> = seeds.iter().copied().collect();
         let mut budget = TRIES_PER_SEED * seeds.len();
         let mut any = false;
         while let Some(p) = queue.pop() {
@@ -474,14 +476,14 @@ impl Simplifier {
     }
 
     /// The best collapse of point `p` that passes every test, if any.
-    fn plan(&self, p: u32) -> Option<Plan> {
+    fn plan(&self, p: PointId) -> Option<Plan> {
         let canvas = &self.canvas;
         let at = self.pos(p)?;
         if on_border(at, canvas.size) {
             return None;
         }
         let arcs_p = canvas.arcs.get(&p)?;
-        let bounds: Vec<u32> = arcs_p.keys().flatten().collect();
+        let bounds: Vec<PointId> = arcs_p.keys().flatten().collect();
         let chain = match bounds[..] {
             [] => None,
             [a, b] => Some((a, b)),
@@ -510,10 +512,7 @@ impl Simplifier {
                     .collect()
             }
         };
-        let pos_of: Vec<DVec2> = link
-            .iter()
-            .map(|&v| self.pos(v))
-            .collect::<Option<_>>()?;
+        let pos_of: Vec<DVec2> = link.iter().map(|&v| self.pos(v)).collect::<Option<_>>()?;
         // The fans that tile the polygon and leave their centre within the valence, best
         // shaped first.
         let mut fans: Vec<(f64, usize)> = targets
@@ -536,15 +535,15 @@ impl Simplifier {
         // The old star, relative to `p`, each triangle on its side of the chain.
         let side_of_old = |t: &Tri| -> bool {
             let Some((_, b)) = chain else { return false };
-            let k = t.v.iter().position(|&v| v == p).unwrap_or(0);
+            let k = t.corners.iter().position(|&v| v == p).unwrap_or(0);
             // The sector keyed `b` at p holds the triangles from p -> b counter-clockwise.
             arcs_p_key(at, t, k, &bounds, canvas) == Some(b)
         };
         let old: Vec<Face> = star
             .iter()
             .map(|(id, t)| Face {
-                p: t.p.map(|x| x - at),
-                c: t.c,
+                p: t.positions.map(|x| x - at),
+                c: t.colours,
                 side: side_of_old(t),
                 spent: self.spent.get(id).copied().unwrap_or(0.0),
             })
@@ -562,11 +561,11 @@ impl Simplifier {
     #[allow(clippy::too_many_arguments)]
     fn try_fan(
         &self,
-        p: u32,
+        p: PointId,
         at: DVec2,
-        chain: Option<(u32, u32)>,
-        star: &[(u64, Tri)],
-        link: &[u32],
+        chain: Option<(PointId, PointId)>,
+        star: &[(TriId, Tri)],
+        link: &[PointId],
         t: usize,
         old: &[Face],
         flat: bool,
@@ -591,7 +590,7 @@ impl Simplifier {
             arcs_a = Some((qa, renamed(&canvas.arcs[&qa], p, qb)));
             arcs_b = Some((qb, renamed(&canvas.arcs[&qb], p, qa)));
         }
-        let arcs_of = |v: u32| -> &ColorArcs {
+        let arcs_of = |v: PointId| -> &ColorArcs {
             match (&arcs_a, &arcs_b) {
                 (Some((a, x)), _) if *a == v => x,
                 (_, Some((b, x))) if *b == v => x,
@@ -652,7 +651,7 @@ impl Simplifier {
     /// How far collapsing the chain `a - p - b` onto `a - b` moves the boundary: the distance
     /// from the new edge of `p` (at `at`) and of the points earlier collapses removed from the
     /// two edges.
-    fn boundary_move(&self, at: DVec2, p: u32, a: u32, b: u32) -> Option<f64> {
+    fn boundary_move(&self, at: DVec2, p: PointId, a: PointId, b: PointId) -> Option<f64> {
         let (pa, pb) = (self.pos(a)?, self.pos(b)?);
         let mut worst = distance_to_segment(at, pa, pb);
         for e in [key(a, p), key(p, b)] {
@@ -682,12 +681,12 @@ impl Simplifier {
             if plan.spent > 0.0 {
                 self.spent.insert(id, plan.spent);
             }
-            for v in t.v {
+            for v in t.corners {
                 let live = mesh
                     .vertex_tri
                     .get(&v)
                     .and_then(|e| mesh.tris.get(e))
-                    .is_some_and(|e| e.v.contains(&v));
+                    .is_some_and(|e| e.corners.contains(&v));
                 if !live {
                     mesh.vertex_tri.insert(v, id);
                 }
@@ -715,25 +714,34 @@ impl Simplifier {
 
 /// The key of `p`'s arc that holds corner `k` (at `p`) of triangle `t`, among `p`'s boundary
 /// neighbours `bounds`.
-fn arcs_p_key(at: DVec2, t: &Tri, k: usize, bounds: &[u32], canvas: &Canvas) -> Option<u32> {
-    let around: Vec<(u32, DVec2)> = bounds
+fn arcs_p_key(
+    at: DVec2,
+    t: &Tri,
+    k: usize,
+    bounds: &[PointId],
+    canvas: &Canvas,
+) -> Option<PointId> {
+    let around: Vec<(PointId, DVec2)> = bounds
         .iter()
         .filter_map(|&b| Some((b, *canvas.points.get(&b)?)))
         .collect();
-    arc_key_of_corner(at, t.p[(k + 1) % 3], around.into_iter())
+    arc_key_of_corner(at, t.positions[(k + 1) % 3], around.into_iter())
 }
 
 /// The link of `p` (its star's outer edges) as a cycle of point ids, counter-clockwise; `None`
 /// if the star does not close up around `p`.
-fn link_cycle(p: u32, star: &[(u64, Tri)]) -> Option<Vec<u32>> {
-    let mut next: FastMap<u32, u32> = FastMap::default();
+fn link_cycle(p: PointId, star: &[(TriId, Tri)]) -> Option<Vec<PointId>> {
+    let mut next: FastMap<PointId, PointId> = FastMap::default();
     for (_, t) in star {
-        let k = t.v.iter().position(|&v| v == p)?;
-        if next.insert(t.v[(k + 1) % 3], t.v[(k + 2) % 3]).is_some() {
+        let k = t.corners.iter().position(|&v| v == p)?;
+        if next
+            .insert(t.corners[(k + 1) % 3], t.corners[(k + 2) % 3])
+            .is_some()
+        {
             return None;
         }
     }
-    let start = star.first()?.1.v[(star[0].1.v.iter().position(|&v| v == p)? + 1) % 3];
+    let start = star.first()?.1.corners[(star[0].1.corners.iter().position(|&v| v == p)? + 1) % 3];
     let mut cycle = vec![start];
     let mut v = start;
     loop {
@@ -772,7 +780,10 @@ mod tests {
         let rebuilt = canvas
             .apply_delta(&delta)
             .unwrap_or_else(|e| panic!("{what}: the delta does not apply: {e}"));
-        assert!(rebuilt.identical(&next), "{what}: the delta rebuilds another canvas");
+        assert!(
+            rebuilt.identical(&next),
+            "{what}: the delta rebuilds another canvas"
+        );
         assert_eq!(
             next.delta_from(canvas).unwrap(),
             delta,
@@ -828,8 +839,15 @@ mod tests {
                 })
                 .count()
         };
-        assert!(near(&off) > 0, "the outline is still a boundary without simplification");
-        assert_eq!(near(&on), 0, "no faded boundary is left near the red outline");
+        assert!(
+            near(&off) > 0,
+            "the outline is still a boundary without simplification"
+        );
+        assert_eq!(
+            near(&on),
+            0,
+            "no faded boundary is left near the red outline"
+        );
         assert!(on.edges().len() < off.edges().len());
         assert!(on.edges().len() <= edges_before + 8);
         assert!(
@@ -858,9 +876,19 @@ mod tests {
             .unwrap_or(3);
         for seed in 0..seeds {
             let mut g = StrokeGen::new(seed, 1000.0);
-            let zooms = if seed % 2 == 0 { Zooms::One } else { Zooms::UpTo1e4 };
+            let zooms = if seed % 2 == 0 {
+                Zooms::One
+            } else {
+                Zooms::UpTo1e4
+            };
             let strokes: Vec<Stroke> = (0..24)
-                .map(|i| if i % 3 == 0 { g.long(zooms) } else { g.short(zooms) })
+                .map(|i| {
+                    if i % 3 == 0 {
+                        g.long(zooms)
+                    } else {
+                        g.short(zooms)
+                    }
+                })
                 .collect();
             let (mut on, mut off) = (blank(true), blank(false));
             for (i, s) in strokes.iter().enumerate() {
@@ -917,7 +945,7 @@ mod tests {
         };
         let share = share_within_2(&on, &off, &view);
         assert!(share >= 0.999, "{share}");
-        assert_eq!(on.painted_scales().pixel_of(8), Some(1e-9));
+        assert_eq!(on.painted_scales().pixel_of(PointId(8)), Some(1e-9));
     }
 
     /// Without simplification the phase does nothing: the canvas is the one the pipeline made.
@@ -955,10 +983,17 @@ mod tests {
         let loaded = crate::io::load(&path, |_, _| {}).unwrap();
         for (id, node) in h.timeline() {
             let back = loaded.canvas(id).unwrap();
-            assert_eq!(back.painted_scales(), node.canvas.painted_scales(), "snapshot {id}");
+            assert_eq!(
+                back.painted_scales(),
+                node.canvas.painted_scales(),
+                "snapshot {id}"
+            );
         }
         assert_eq!(h.current().painted_scales().len(), 2);
-        assert_eq!(h.current().painted_scales().pixel_of(8), Some(1e-6));
+        assert_eq!(
+            h.current().painted_scales().pixel_of(PointId(8)),
+            Some(1e-6)
+        );
         let next = Stroke::hard(25.0, Rgba::new(1.0, 1.0, 1.0, 0.4))
             .through([(350.0, 450.0), (650.0, 560.0)]);
         let (a, da) = h.current().paint_with_delta(&next).unwrap();
@@ -969,15 +1004,27 @@ mod tests {
 
     #[test]
     fn clipping_a_triangle_by_another_gives_their_overlap() {
-        let a = [DVec2::new(0.0, 0.0), DVec2::new(2.0, 0.0), DVec2::new(0.0, 2.0)];
-        let b = [DVec2::new(1.0, -1.0), DVec2::new(1.0, 3.0), DVec2::new(-3.0, 1.0)];
+        let a = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(2.0, 0.0),
+            DVec2::new(0.0, 2.0),
+        ];
+        let b = [
+            DVec2::new(1.0, -1.0),
+            DVec2::new(1.0, 3.0),
+            DVec2::new(-3.0, 1.0),
+        ];
         let poly = clip(&a, &b);
         let area: f64 = (0..poly.len())
             .map(|i| poly[i].perp_dot(poly[(i + 1) % poly.len()]) * 0.5)
             .sum();
         // The part of `a` left of x = 1 and below the hypotenuse of `b`.
         assert!((area - 1.5).abs() < 1e-12, "{area} {poly:?}");
-        let far = [DVec2::new(5.0, 5.0), DVec2::new(6.0, 5.0), DVec2::new(5.0, 6.0)];
+        let far = [
+            DVec2::new(5.0, 5.0),
+            DVec2::new(6.0, 5.0),
+            DVec2::new(5.0, 6.0),
+        ];
         assert!(clip(&a, &far).is_empty());
     }
 }
