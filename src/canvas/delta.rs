@@ -310,7 +310,7 @@ impl Canvas {
             next_point: PointId(0),
             mesh: Mesh::default(),
             painted: Default::default(),
-            simplify: true,
+            simplify: false,
         }
     }
 
@@ -1215,7 +1215,9 @@ mod tests {
     #[test]
     fn a_delta_kept_as_ids_expands_to_itself() {
         let red = Rgba([0.9, 0.1, 0.1, 1.0]);
-        let a = Canvas::blank(400.0, 400.0, Rgba([1.0; 4])).unwrap();
+        let a = Canvas::blank(400.0, 400.0, Rgba([1.0; 4]))
+            .unwrap()
+            .with_simplification(false); // DeltaIds holds only runs of new points
         let hard = stroke(
             BrushKind::Hard,
             30.0,
@@ -1383,6 +1385,7 @@ mod tests {
     #[test]
     fn a_delta_may_not_give_a_point_too_many_boundary_edges() {
         let parent = Canvas::blank(400.0, 400.0, Rgba::WHITE)
+            .map(|c| c.with_simplification(false))
             .unwrap()
             .paint(&stroke(
                 BrushKind::Soft { hardness: 0.2 },

@@ -298,7 +298,7 @@ pub(crate) fn build(
         next_point,
         mesh,
         painted: Default::default(),
-        simplify: true,
+        simplify: false,
     })
 }
 
@@ -329,6 +329,7 @@ mod tests {
         let red = Rgba([0.9, 0.1, 0.1, 1.0]);
         let blue = Rgba([0.1, 0.2, 0.9, 0.8]);
         Canvas::blank(100.0, 100.0, Rgba::WHITE)
+            .map(|c| c.with_simplification(false))
             .unwrap()
             .paint(&stroke(
                 BrushKind::Hard,

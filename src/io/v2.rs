@@ -1101,7 +1101,11 @@ mod tests {
     }
 
     fn snap_chunks_of_layout_read_as_serde_reads_them(layout: Layout) {
-        let mut history = History::new(Canvas::blank(100.0, 100.0, Rgba::WHITE).unwrap());
+        let mut history = History::new(
+            Canvas::blank(100.0, 100.0, Rgba::WHITE)
+                .unwrap()
+                .with_simplification(false),
+        );
         for (i, c) in [Rgba::new(0.9, 0.1, 0.1, 1.0), Rgba::new(0.1, 0.3, 0.9, 0.6)]
             .into_iter()
             .enumerate()

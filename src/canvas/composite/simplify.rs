@@ -1009,7 +1009,9 @@ mod tests {
         let next = Stroke::hard(25.0, Rgba::new(1.0, 1.0, 1.0, 0.4))
             .through([(350.0, 450.0), (650.0, 560.0)]);
         let (a, da) = h.current().paint_with_delta(&next).unwrap();
-        let (b, db) = loaded.current().paint_with_delta(&next).unwrap();
+        // The switch is a setting of the session, not of the file.
+        let back = loaded.current().clone().with_simplification(true);
+        let (b, db) = back.paint_with_delta(&next).unwrap();
         assert!(a.identical(&b));
         assert_eq!(da, db);
     }
