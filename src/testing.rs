@@ -62,6 +62,32 @@ impl Rng {
         self.0.random_bool(p.clamp(0.0, 1.0))
     }
 
+    /// Soft (hardness 0-0.9) with probability `soft_share`, otherwise hard.
+    pub fn brush_kind(&mut self, soft_share: f64) -> BrushKind {
+        if self.chance(1.0 - soft_share) {
+            BrushKind::Hard
+        } else {
+            BrushKind::Soft {
+                hardness: self.range(0.0, 0.9),
+            }
+        }
+    }
+
+    /// A random colour, opaque or translucent (alpha 0.2-0.9) with even odds.
+    pub fn colour(&mut self) -> Rgba {
+        let alpha = if self.chance(0.5) {
+            1.0
+        } else {
+            self.range(0.2, 0.9) as f32
+        };
+        Rgba::new(
+            self.range(0.0, 1.0) as f32,
+            self.range(0.0, 1.0) as f32,
+            self.range(0.0, 1.0) as f32,
+            alpha,
+        )
+    }
+
     /// An index into `weights`, drawn in proportion to them (0 when they are all 0).
     pub fn weighted(&mut self, weights: &[u32]) -> usize {
         let total: u64 = weights.iter().map(|&w| u64::from(w)).sum();
@@ -157,24 +183,8 @@ impl StrokeGen {
     /// Radius 4-40 px, hard or soft, opaque or translucent, a random colour; the view is the
     /// default 1000 x 1000 window, placed by the caller.
     fn brush(&mut self) -> StrokeBuilder {
-        let kind = if self.chance(0.5) {
-            BrushKind::Hard
-        } else {
-            BrushKind::Soft {
-                hardness: self.range(0.0, 0.9),
-            }
-        };
-        let alpha = if self.chance(0.5) {
-            1.0
-        } else {
-            self.range(0.2, 0.9) as f32
-        };
-        let color = Rgba::new(
-            self.range(0.0, 1.0) as f32,
-            self.range(0.0, 1.0) as f32,
-            self.range(0.0, 1.0) as f32,
-            alpha,
-        );
+        let kind = self.rng.brush_kind(0.5);
+        let color = self.rng.colour();
         StrokeBuilder::new(kind, self.range(4.0, 40.0), color).view(View::DEFAULT)
     }
 }

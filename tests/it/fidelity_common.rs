@@ -4,9 +4,8 @@
 #![allow(dead_code)]
 
 use glam::DVec2;
-use tripaint::color::Rgba;
 use tripaint::render::reference::near_hard_edge_mask;
-use tripaint::stroke::{BrushKind, Sample, Stroke, StrokeBuilder, View};
+use tripaint::stroke::{Sample, Stroke, StrokeBuilder, View};
 
 pub const EDGE_PX: f64 = 1.5;
 pub const WITHIN_3_TARGET: f64 = 0.995;
@@ -33,24 +32,8 @@ pub fn random_stroke(rng: &mut Rng, view: View, spread: f64, soft_share: f64) ->
             Sample { pos: p, pressure }
         })
         .collect();
-    let kind = if rng.chance(1.0 - soft_share) {
-        BrushKind::Hard
-    } else {
-        BrushKind::Soft {
-            hardness: rng.range(0.0, 0.9),
-        }
-    };
-    let alpha = if rng.chance(0.5) {
-        1.0
-    } else {
-        rng.range(0.2, 0.9) as f32
-    };
-    let color = Rgba::new(
-        rng.range(0.0, 1.0) as f32,
-        rng.range(0.0, 1.0) as f32,
-        rng.range(0.0, 1.0) as f32,
-        alpha,
-    );
+    let kind = rng.brush_kind(soft_share);
+    let color = rng.colour();
     StrokeBuilder::new(kind, rng.range(4.0, 40.0), color)
         .view(view)
         .samples(samples)

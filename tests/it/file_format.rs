@@ -29,24 +29,8 @@ fn random_stroke(rng: &mut Rng) -> Stroke {
             )
         })
         .collect();
-    let kind = if rng.below(2) == 0 {
-        BrushKind::Hard
-    } else {
-        BrushKind::Soft {
-            hardness: rng.range(0.0, 0.9),
-        }
-    };
-    let alpha = if rng.below(2) == 0 {
-        1.0
-    } else {
-        rng.range(0.2, 0.9) as f32
-    };
-    let color = Rgba::new(
-        rng.range(0.0, 1.0) as f32,
-        rng.range(0.0, 1.0) as f32,
-        rng.range(0.0, 1.0) as f32,
-        alpha,
-    );
+    let kind = rng.brush_kind(0.5);
+    let color = rng.colour();
     StrokeBuilder::new(kind, rng.range(3.0, 30.0), color)
         .at(center, zoom)
         .samples(samples)
