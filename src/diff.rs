@@ -18,7 +18,7 @@ use crate::canvas::edge_set::DiffItem as SetItem;
 use glam::DVec2;
 use serde::Serialize;
 
-use crate::canvas::{Canvas, CheckError, ColorArcs, Edge, PointId};
+use crate::canvas::{Canvas, CheckError, ColorArcs, Edge, PointId, RenderTri};
 use crate::history::{History, SnapshotId};
 
 /// Everything that differs between two snapshots, with the values of `b`.
@@ -351,5 +351,224 @@ pub fn common_snapshot(
             return Some((ia, id));
         }
         id = hb.node(id).ok()?.parent?;
+    }
+}
+
+/// A second history (another file) rebuilt on the structure of a first one, so that diffs
+/// between the two skip what they share: see [`graft`].
+#[derive(Clone, Debug)]
+pub struct Grafted {
+    /// `hb` with the same snapshot ids, parents and strokes, and equal canvases.
+    pub history: History,
+    /// For each snapshot of `history`, the snapshot of `ha` with the same stroke chain, whose
+    /// canvas it holds (the very same structure).
+    pub shared: Vec<Option<SnapshotId>>,
+}
+
+impl Grafted {
+    /// Whether the two histories share a root (the same blank canvas), so that every snapshot
+    /// of the graft descends from structure of `ha`.
+    pub fn related(&self) -> bool {
+        self.shared.first().is_some_and(Option::is_some)
+    }
+}
+
+/// Rebuilds `hb` on `ha`'s structure: a snapshot whose stroke chain from the root
+/// ([`chain_hashes`]) also occurs in `ha` takes `ha`'s canvas for it (the same persistent maps,
+/// not a copy); a later one is its stroke painted again on its rebuilt parent (painting is
+/// deterministic, so it equals `hb`'s own), which shares with the parent all the stroke left
+/// alone. Then [`diff`] of a snapshot of `ha` and one of the graft walks only what differs
+/// since their last shared snapshot, as within one history. Histories without a shared root
+/// are returned as they are. `progress(done, total)` counts the snapshots rebuilt.
+pub fn graft(ha: &History, hb: &History, mut progress: impl FnMut(usize, usize)) -> Grafted {
+    let (xa, xb) = (chain_hashes(ha), chain_hashes(hb));
+    let in_a: std::collections::HashMap<u64, SnapshotId> = xa
+        .iter()
+        .enumerate()
+        .map(|(i, &h)| (h, i as SnapshotId))
+        .collect();
+    let shared: Vec<Option<SnapshotId>> = xb.iter().map(|h| in_a.get(h).copied()).collect();
+    let Some(root) = shared[0] else {
+        return Grafted {
+            history: hb.clone(),
+            shared,
+        };
+    };
+    let canvas_of = |id: SnapshotId| ha.canvas(id).expect("a shared id is in ha").clone();
+    let mut history = History::new(canvas_of(root));
+    let total = hb.len();
+    for (id, node) in hb.timeline().skip(1) {
+        let parent = node.parent.expect("only the root has no parent");
+        history
+            .jump(parent)
+            .expect("parents come before their children");
+        let canvas = match (shared[id as usize], node.stroke.as_deref()) {
+            (Some(ia), _) => canvas_of(ia),
+            // Painted before, so it paints again; should it not, `hb`'s own canvas is right.
+            (None, Some(stroke)) => history
+                .current()
+                .paint(stroke)
+                .unwrap_or_else(|_| node.canvas.clone()),
+            (None, None) => node.canvas.clone(),
+        };
+        history.push(canvas, node.stroke.clone());
+        progress(id as usize + 1, total);
+    }
+    history
+        .jump(hb.current_id())
+        .expect("the current snapshot exists");
+    Grafted { history, shared }
+}
+
+/// A triangle's exact corners and colours, as bits.
+fn key(t: &RenderTri) -> [u64; 12] {
+    let mut k = [0u64; 12];
+    for i in 0..3 {
+        k[2 * i] = t.p[i].x.to_bits();
+        k[2 * i + 1] = t.p[i].y.to_bits();
+        let c = t.c[i].0;
+        k[6 + 2 * i] = ((c[0].to_bits() as u64) << 32) | c[1].to_bits() as u64;
+        k[7 + 2 * i] = ((c[2].to_bits() as u64) << 32) | c[3].to_bits() as u64;
+    }
+    k
+}
+
+/// The triangles of `b` that `a` does not have (corners and colours compared exactly): what a
+/// stroke rewrote, not a bounding box. Snapshots of one history share their unchanged
+/// triangles exactly, so this marks only the changed areas however far apart they are.
+pub fn changed_triangles(a: &Canvas, b: &Canvas) -> Vec<RenderTri> {
+    let old: std::collections::HashSet<[u64; 12]> =
+        a.triangulation().triangles().iter().map(key).collect();
+    b.triangulation()
+        .triangles()
+        .iter()
+        .filter(|t| !old.contains(&key(t)))
+        .copied()
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::color::Rgba;
+    use crate::stroke::{Brush, BrushKind, Sample, Stroke, View};
+
+    #[test]
+    fn changed_triangles_are_only_where_the_stroke_went() {
+        let a = Canvas::blank(100.0, 100.0, Rgba::WHITE).unwrap();
+        let stroke = Stroke {
+            brush: Brush {
+                kind: BrushKind::Hard,
+                radius: 4.0,
+                color: Rgba::BLACK,
+            },
+            view: View {
+                center: DVec2::new(50.0, 50.0),
+                zoom: 1.0,
+                width: 100,
+                height: 100,
+            },
+            samples: vec![Sample::new(20.0, 20.0), Sample::new(30.0, 20.0)],
+        };
+        let b = a.paint(&stroke).unwrap();
+        let c = b
+            .paint(&Stroke {
+                samples: vec![Sample::new(80.0, 80.0)],
+                ..stroke.clone()
+            })
+            .unwrap();
+        assert!(changed_triangles(&b, &b).is_empty());
+        let changed = changed_triangles(&b, &c);
+        assert!(!changed.is_empty());
+        assert!(changed.len() < c.triangulation().num_triangles());
+        // The second dab's centre lies in a changed triangle; the middle of the first stroke,
+        // which the second does not reach, in none.
+        let contains = |t: &RenderTri, p: DVec2| {
+            let side = |a: DVec2, b: DVec2| (b - a).perp_dot(p - a);
+            let s = [
+                side(t.p[0], t.p[1]),
+                side(t.p[1], t.p[2]),
+                side(t.p[2], t.p[0]),
+            ];
+            s.iter().all(|&v| v >= 0.0) || s.iter().all(|&v| v <= 0.0)
+        };
+        assert!(changed.iter().any(|t| contains(t, DVec2::new(80.0, 80.0))));
+        assert!(!changed.iter().any(|t| contains(t, DVec2::new(24.0, 20.0))));
+        let black = changed
+            .iter()
+            .filter(|t| t.c.iter().all(|c| *c == Rgba::BLACK))
+            .count();
+        assert!(black > 0);
+    }
+
+    fn line(y: f64, color: Rgba) -> Stroke {
+        Stroke::hard(3.0, color).through([(10.0, y), (90.0, y)])
+    }
+
+    /// Two files that continue one history: `a` paints 1, 2, 3; `b` is `a` after 2, with 4.
+    fn two_files() -> (History, History) {
+        let blank = Canvas::blank(100.0, 100.0, Rgba::WHITE).unwrap();
+        let mut a = History::new(blank);
+        for (i, y) in [20.0, 40.0, 60.0].into_iter().enumerate() {
+            a.paint(line(y, Rgba::new(0.1 * i as f32, 0.2, 0.7, 1.0)))
+                .unwrap();
+        }
+        let mut b = a.clone();
+        b.jump(2).unwrap();
+        b.paint(line(80.0, Rgba::new(0.9, 0.1, 0.1, 1.0))).unwrap();
+        // Through a file, as the editor loads it: nothing is shared in memory any more.
+        let bytes = crate::io::v2::encode(&b);
+        let b = crate::io::decode(std::path::Path::new("b.tri"), &bytes, |_, _| {}).unwrap();
+        assert!(
+            !b.canvas(2)
+                .unwrap()
+                .points()
+                .ptr_eq(a.canvas(2).unwrap().points())
+        );
+        (a, b)
+    }
+
+    #[test]
+    fn a_graft_shares_the_common_snapshots_and_repaints_the_rest() {
+        let (a, b) = two_files();
+        let g = graft(&a, &b, |_, _| {});
+        assert!(g.related());
+        assert_eq!(g.shared, vec![Some(0), Some(1), Some(2), Some(3), None]);
+        assert_eq!(g.history.len(), b.len());
+        assert_eq!(g.history.current_id(), 4);
+        for (id, node) in b.timeline() {
+            let n = g.history.node(id).unwrap();
+            assert_eq!(n.parent, node.parent);
+            assert_eq!(n.stroke, node.stroke);
+            assert!(n.canvas == node.canvas, "snapshot {id} differs");
+        }
+        // The shared snapshot is `a`'s own structure; the repainted one shares with it all
+        // the stroke did not touch.
+        let (sa, sb) = (a.canvas(2).unwrap(), g.history.canvas(2).unwrap());
+        assert!(sa.points().ptr_eq(sb.points()) && sa.edges().ptr_eq(sb.edges()));
+        let (a3, b4) = (a.canvas(3).unwrap(), g.history.canvas(4).unwrap());
+        let d = diff(a3, b4);
+        assert_eq!(d, naive_diff(a3, b4));
+        assert!(!d.is_empty());
+        assert_eq!(d.apply(a3).unwrap(), *b4);
+        // Only the two lines that differ changed: the ones at y 20 and 40 are left alone.
+        let changed = changed_triangles(a3, b4);
+        let near = |y: f64| {
+            changed
+                .iter()
+                .any(|t| t.p.iter().all(|p| (p.y - y).abs() < 4.0))
+        };
+        assert!(near(80.0) && !near(20.0) && !near(40.0));
+    }
+
+    #[test]
+    fn unrelated_histories_are_not_grafted() {
+        let (a, _) = two_files();
+        let mut other = History::new(Canvas::blank(100.0, 100.0, Rgba::BLACK).unwrap());
+        other.paint(line(20.0, Rgba::WHITE)).unwrap();
+        let g = graft(&a, &other, |_, _| {});
+        assert!(!g.related());
+        assert_eq!(g.shared, vec![None, None]);
+        assert!(g.history.current() == other.current());
     }
 }

@@ -4,14 +4,16 @@
 //! * **Onion skin**: the two CPU-rendered pictures mixed per pixel, `(1 - t) a + t b`.
 //! * **Difference**: per pixel, unchanged pixels as a faded grey of `a`, changed ones in magenta
 //!   whose strength is the largest channel difference, so a small change still shows.
-//! * **Changed triangles**: the triangles of `b` that are not in `a` (same corners, same
-//!   colours), which the view tints over a greyed-out picture. Snapshots of one history share
-//!   their unchanged triangles exactly, so this marks what a stroke rewrote, not a bounding box.
+//! * **Changed triangles**: [`crate::diff::changed_triangles`], the triangles of `b` that are
+//!   not in `a`, which the view tints over a greyed-out picture.
 
-use std::collections::HashSet;
+use std::path::PathBuf;
+use std::sync::mpsc::{self, Receiver};
+use std::sync::{Arc, Mutex};
 
-use crate::canvas::{Canvas, RenderTri};
-use crate::history::SnapshotId;
+use crate::diff::{Grafted, graft};
+use crate::history::{History, SnapshotId};
+use crate::io;
 use crate::render::Image;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -40,13 +42,148 @@ impl CompareMode {
     }
 }
 
-/// The compare view's settings: the shown snapshot against `other`.
+/// Where the compared snapshot comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Source {
+    /// The document's own history.
+    ThisHistory,
+    /// The second file ([`OtherFile`]).
+    OtherFile,
+}
+
+/// The compare view's settings: the shown snapshot against snapshot `other` of `source`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Compare {
+    pub source: Source,
     pub other: SnapshotId,
     pub mode: CompareMode,
     /// Onion skin mix: 0 shows the shown snapshot, 1 the other.
     pub onion: f32,
+}
+
+/// A second `.tri` file loaded for comparing, rebuilt on the document's structure where the
+/// two share their history ([`graft`]): then its snapshots share every untouched subtree with
+/// the document's, the structural diff walks only what differs since the last shared snapshot
+/// and the changed triangles are exactly what the strokes since then rewrote. Unrelated
+/// paintings are compared as pictures (side by side, onion skin, difference).
+#[derive(Debug)]
+pub struct LoadedFile {
+    pub path: PathBuf,
+    pub grafted: Grafted,
+    /// Counts the files loaded, so caches can tell one from the next.
+    pub serial: u64,
+}
+
+impl LoadedFile {
+    pub fn history(&self) -> &History {
+        &self.grafted.history
+    }
+
+    /// How many of its snapshots the document has too.
+    pub fn shared(&self) -> usize {
+        self.grafted.shared.iter().flatten().count()
+    }
+}
+
+/// Progress of the file being loaded: `(what, done, total)`.
+type Progress = Arc<Mutex<(String, usize, usize)>>;
+
+struct Loading {
+    path: PathBuf,
+    result: Receiver<Result<Grafted, String>>,
+    progress: Progress,
+}
+
+/// The compare view's second file: loaded and grafted on a thread of its own, so the window
+/// and the document's worker go on meanwhile.
+#[derive(Default)]
+pub struct OtherFile {
+    pub loaded: Option<Arc<LoadedFile>>,
+    loading: Option<Loading>,
+    serial: u64,
+}
+
+impl std::fmt::Debug for OtherFile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OtherFile")
+            .field("loaded", &self.loaded.as_ref().map(|l| &l.path))
+            .field("loading", &self.loading.as_ref().map(|l| &l.path))
+            .finish()
+    }
+}
+
+impl OtherFile {
+    /// Starts loading `path` and grafting it on `ours`; `wake` repaints the window as it goes.
+    pub fn load(&mut self, path: PathBuf, ours: Arc<History>, wake: Arc<dyn Fn() + Send + Sync>) {
+        let (tx, result) = mpsc::channel();
+        let progress: Progress = Arc::new(Mutex::new(("Loading".into(), 0, 0)));
+        let shared = progress.clone();
+        let file = path.clone();
+        let report = move |what: &str, done: usize, total: usize| {
+            if let Ok(mut p) = shared.lock() {
+                *p = (what.to_string(), done, total);
+            }
+            wake();
+        };
+        let spawned = std::thread::Builder::new()
+            .name("tripaint-compare-file".into())
+            .spawn(move || {
+                let loaded = io::load(&file, |d, t| report("Loading", d, t))
+                    .map(|theirs| graft(&ours, &theirs, |d, t| report("Matching", d, t)))
+                    .map_err(|e| e.to_string());
+                let _ = tx.send(loaded);
+                report("Done", 0, 0);
+            });
+        match spawned {
+            Ok(_) => {
+                self.loading = Some(Loading {
+                    path,
+                    result,
+                    progress,
+                })
+            }
+            Err(e) => {
+                let (tx, result) = mpsc::channel();
+                let _ = tx.send(Err(format!("cannot start a thread: {e}")));
+                self.loading = Some(Loading {
+                    path,
+                    result,
+                    progress,
+                });
+            }
+        }
+    }
+
+    /// The load's outcome once it has finished (then the file is [`OtherFile::loaded`]).
+    pub fn poll(&mut self) -> Option<Result<Arc<LoadedFile>, String>> {
+        let loading = self.loading.as_ref()?;
+        let result = match loading.result.try_recv() {
+            Ok(r) => r,
+            Err(mpsc::TryRecvError::Empty) => return None,
+            Err(mpsc::TryRecvError::Disconnected) => Err("the load failed".into()),
+        };
+        let path = self.loading.take().map(|l| l.path).unwrap_or_default();
+        Some(result.map(|grafted| {
+            self.serial += 1;
+            let loaded = Arc::new(LoadedFile {
+                path,
+                grafted,
+                serial: self.serial,
+            });
+            self.loaded = Some(loaded.clone());
+            loaded
+        }))
+    }
+
+    /// What the load is doing, while it runs: `(what, done, total)`.
+    pub fn progress(&self) -> Option<(String, usize, usize)> {
+        let l = self.loading.as_ref()?;
+        l.progress.lock().ok().map(|p| p.clone())
+    }
+
+    pub fn is_loading(&self) -> bool {
+        self.loading.is_some()
+    }
 }
 
 /// `(1 - t) a + t b` per channel; the images must have one size.
@@ -98,84 +235,9 @@ pub fn difference(a: &Image, b: &Image) -> (Image, usize) {
     )
 }
 
-/// A triangle's exact corners and colours, as bits.
-fn key(t: &RenderTri) -> [u64; 12] {
-    let mut k = [0u64; 12];
-    for i in 0..3 {
-        k[2 * i] = t.p[i].x.to_bits();
-        k[2 * i + 1] = t.p[i].y.to_bits();
-        let c = t.c[i].0;
-        k[6 + 2 * i] = ((c[0].to_bits() as u64) << 32) | c[1].to_bits() as u64;
-        k[7 + 2 * i] = ((c[2].to_bits() as u64) << 32) | c[3].to_bits() as u64;
-    }
-    k
-}
-
-/// The triangles of `b` that `a` does not have (corners and colours compared exactly).
-pub fn changed_triangles(a: &Canvas, b: &Canvas) -> Vec<RenderTri> {
-    let old: HashSet<[u64; 12]> = a.triangulation().triangles().iter().map(key).collect();
-    b.triangulation()
-        .triangles()
-        .iter()
-        .filter(|t| !old.contains(&key(t)))
-        .copied()
-        .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::color::Rgba;
-    use crate::stroke::{Brush, BrushKind, Sample, Stroke, View};
-    use glam::DVec2;
-
-    #[test]
-    fn changed_triangles_are_only_where_the_stroke_went() {
-        let a = Canvas::blank(100.0, 100.0, Rgba::WHITE).unwrap();
-        let stroke = Stroke {
-            brush: Brush {
-                kind: BrushKind::Hard,
-                radius: 4.0,
-                color: Rgba::BLACK,
-            },
-            view: View {
-                center: DVec2::new(50.0, 50.0),
-                zoom: 1.0,
-                width: 100,
-                height: 100,
-            },
-            samples: vec![Sample::new(20.0, 20.0), Sample::new(30.0, 20.0)],
-        };
-        let b = a.paint(&stroke).unwrap();
-        let c = b
-            .paint(&Stroke {
-                samples: vec![Sample::new(80.0, 80.0)],
-                ..stroke.clone()
-            })
-            .unwrap();
-        assert!(changed_triangles(&b, &b).is_empty());
-        let changed = changed_triangles(&b, &c);
-        assert!(!changed.is_empty());
-        assert!(changed.len() < c.triangulation().num_triangles());
-        // The second dab's centre lies in a changed triangle; the middle of the first stroke,
-        // which the second does not reach, in none.
-        let contains = |t: &RenderTri, p: DVec2| {
-            let side = |a: DVec2, b: DVec2| (b - a).perp_dot(p - a);
-            let s = [
-                side(t.p[0], t.p[1]),
-                side(t.p[1], t.p[2]),
-                side(t.p[2], t.p[0]),
-            ];
-            s.iter().all(|&v| v >= 0.0) || s.iter().all(|&v| v <= 0.0)
-        };
-        assert!(changed.iter().any(|t| contains(t, DVec2::new(80.0, 80.0))));
-        assert!(!changed.iter().any(|t| contains(t, DVec2::new(24.0, 20.0))));
-        let black = changed
-            .iter()
-            .filter(|t| t.c.iter().all(|c| *c == Rgba::BLACK))
-            .count();
-        assert!(black > 0);
-    }
 
     #[test]
     fn difference_marks_exactly_the_pixels_that_differ() {

@@ -15,13 +15,14 @@ use std::time::{Duration, Instant};
 
 use glam::DVec2;
 
-use super::compare::Compare;
+use super::compare::{Compare, CompareMode, LoadedFile, OtherFile, Source};
 use super::tools::{Gesture, Tool, ToolSettings};
 use super::view::{Camera, CameraError, Viewport};
 use super::worker::{Busy, Command, Document, Event, Recovery, Ticket, WorkerHandle};
 use crate::canvas::Canvas;
 use crate::color::Rgba;
 use crate::history::{History, SnapshotId};
+use crate::io::{self, preview::Preview};
 use crate::stroke::{Stroke, View};
 
 /// How long an information message stays in the status bar (errors stay until the next one).
@@ -33,6 +34,16 @@ pub struct StatusLine {
     pub text: String,
     pub error: bool,
     pub at: Instant,
+}
+
+/// A file being opened: its preview (if it has one) is shown while the worker builds the
+/// history, and painting waits for it.
+#[derive(Clone, Debug)]
+pub struct Opening {
+    pub path: PathBuf,
+    pub preview: Option<Preview>,
+    /// Counts opens, so the window can tell one preview's texture from the next.
+    pub serial: u64,
 }
 
 /// A stroke sent to the worker whose snapshot is not shown yet.
@@ -53,6 +64,8 @@ pub struct Editor {
     /// The snapshot the timeline shows while it is scrubbed (not yet jumped to).
     pub scrub: Option<SnapshotId>,
     pub gesture: Option<Gesture>,
+    /// The pen force the platform last reported (`None` with a mouse: full pressure).
+    pub pen_force: Option<f32>,
     pub pending: Vec<PendingStroke>,
     pub wireframe: bool,
     /// The compare view, when on: the shown snapshot against another.
@@ -62,6 +75,12 @@ pub struct Editor {
     pub last_commit: Option<Duration>,
     /// The recovery file, if autosave has one.
     pub recovery: Option<Recovery>,
+    /// The file being opened, until its history is there (or it fails to load).
+    pub opening: Option<Opening>,
+    opens: u64,
+    /// The second file the compare view can show (see [`OtherFile`]).
+    pub other: OtherFile,
+    wake: Arc<dyn Fn() + Send + Sync>,
 }
 
 impl Editor {
@@ -80,19 +99,24 @@ impl Editor {
             opened: 0,
         };
         Editor {
-            worker: WorkerHandle::spawn(history, path, recovery.clone(), wake),
+            worker: WorkerHandle::spawn(history, path, recovery.clone(), wake.clone()),
             doc,
             tools: ToolSettings::default(),
             camera: None,
             viewport: Viewport::of(1.0, 1.0),
             scrub: None,
             gesture: None,
+            pen_force: None,
             pending: Vec::new(),
             wireframe: false,
             compare: None,
             status: None,
             last_commit: None,
             recovery,
+            opening: None,
+            opens: 0,
+            other: OtherFile::default(),
+            wake,
         }
     }
 
@@ -108,9 +132,13 @@ impl Editor {
     /// Applies what the worker reported since the last frame. Returns true if anything came.
     pub fn poll(&mut self) -> bool {
         let events = self.worker.poll();
-        let any = !events.is_empty();
+        let mut any = !events.is_empty();
         for event in events {
             self.on_event(event);
+        }
+        if let Some(result) = self.other.poll() {
+            any = true;
+            self.on_other_file(result);
         }
         if let Some(s) = &self.status
             && !s.error
@@ -125,6 +153,14 @@ impl Editor {
         match event {
             Event::Changed { doc, finished } => {
                 let replaced = doc.opened != self.doc.opened;
+                if replaced
+                    && self
+                        .opening
+                        .as_ref()
+                        .is_some_and(|o| doc.path.as_ref() == Some(&o.path))
+                {
+                    self.opening = None;
+                }
                 self.doc = doc;
                 if let Some((ticket, took)) = finished {
                     self.pending.retain(|p| p.ticket != ticket);
@@ -137,10 +173,12 @@ impl Editor {
                     self.scrub = None;
                 }
                 if replaced {
-                    // Another painting: show it whole.
+                    // Another painting: show it whole. The second file was grafted on the
+                    // one before, so it goes too.
                     self.camera = None;
                     self.scrub = None;
                     self.compare = None;
+                    self.other.loaded = None;
                 }
             }
             Event::StrokeDropped { ticket, why } => {
@@ -151,9 +189,65 @@ impl Editor {
                     self.error(format!("stroke not painted: {why}"));
                 }
             }
+            Event::OpenFailed { path, error } => {
+                if self.opening.as_ref().is_some_and(|o| o.path == path) {
+                    self.opening = None;
+                    // Back to the document that stays, as it was framed.
+                    self.camera = None;
+                }
+                self.error(error);
+            }
             Event::Saved(path) => self.info(format!("Saved {}", path.display())),
             Event::Exported(path) => self.info(format!("Exported {}", path.display())),
             Event::Error(e) => self.error(e),
+        }
+    }
+
+    /// Starts loading a second file to compare with (the file dialog's answer); once loaded,
+    /// the compare view shows its current snapshot against the shown one.
+    pub fn compare_with_file(&mut self, path: PathBuf) {
+        self.info(format!("Loading {} to compare", path.display()));
+        self.other
+            .load(path, self.doc.history.clone(), self.wake.clone());
+    }
+
+    fn on_other_file(&mut self, result: Result<Arc<LoadedFile>, String>) {
+        let file = match result {
+            Ok(f) => f,
+            Err(e) => return self.error(format!("cannot compare: {e}")),
+        };
+        let name = file.path.file_name().unwrap_or_default().to_string_lossy();
+        let related = file.grafted.related();
+        self.info(if related {
+            format!(
+                "{name} shares {} of its {} snapshots with this painting",
+                file.shared(),
+                file.history().len()
+            )
+        } else {
+            format!("{name} is another painting: compared as pictures")
+        });
+        if self.compare.is_none() {
+            // The view changes shape (two halves for side by side): fit it again.
+            self.camera = None;
+        }
+        self.compare = Some(Compare {
+            source: Source::OtherFile,
+            other: file.history().current_id(),
+            mode: if related {
+                CompareMode::Highlight
+            } else {
+                CompareMode::SideBySide
+            },
+            onion: 0.5,
+        });
+    }
+
+    /// The history the compare view takes its second snapshot from.
+    pub fn compare_history(&self, source: Source) -> Option<&History> {
+        match source {
+            Source::ThisHistory => Some(&self.doc.history),
+            Source::OtherFile => self.other.loaded.as_ref().map(|f| f.history()),
         }
     }
 
@@ -232,9 +326,18 @@ impl Editor {
         }
     }
 
+    /// The size of what the canvas area shows: the file being opened (its preview), else the
+    /// shown snapshot.
+    fn content_size(&self) -> DVec2 {
+        match self.opening.as_ref().and_then(|o| o.preview.as_ref()) {
+            Some(p) => p.canvas_size,
+            None => self.shown_canvas().size(),
+        }
+    }
+
     pub fn camera(&self) -> Camera {
         self.camera
-            .unwrap_or_else(|| Camera::fit(self.shown_canvas().size(), self.viewport))
+            .unwrap_or_else(|| Camera::fit(self.content_size(), self.viewport))
     }
 
     /// The view the canvas area shows now.
@@ -251,7 +354,7 @@ impl Editor {
 
     /// Ctrl+0 / Home: the whole canvas in view.
     pub fn fit(&mut self) {
-        self.camera = Some(Camera::fit(self.shown_canvas().size(), self.viewport));
+        self.camera = Some(Camera::fit(self.content_size(), self.viewport));
     }
 
     pub fn pan(&mut self, delta: DVec2) {
@@ -276,6 +379,9 @@ impl Editor {
 
     /// Starts a drag at `screen` with pen `pressure`. The eyedropper picks at once instead.
     pub fn begin_stroke(&mut self, screen: DVec2, pressure: f64) {
+        if self.refuse_while_opening() {
+            return;
+        }
         let background = self.shown_canvas().background();
         match self.tools.brush(background) {
             Some(brush) => {
@@ -328,6 +434,24 @@ impl Editor {
         }
     }
 
+    /// While a file opens, the document on screen is about to be replaced: painting and moving
+    /// through its history wait (with a message) until the new one is there.
+    fn refuse_while_opening(&mut self) -> bool {
+        let Some(o) = &self.opening else {
+            return false;
+        };
+        let name = o
+            .path
+            .file_name()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .to_string();
+        self.info(format!(
+            "Still opening {name}: painting starts once its history is ready"
+        ));
+        true
+    }
+
     // ----- history -----
 
     /// Leaves the scrubbed snapshot (if any) as the current one first, so undo and redo move
@@ -339,25 +463,31 @@ impl Editor {
     }
 
     pub fn undo(&mut self) {
+        if self.refuse_while_opening() {
+            return;
+        }
         self.settle_scrub();
         self.worker.send(Command::Undo);
     }
 
     pub fn redo(&mut self) {
+        if self.refuse_while_opening() {
+            return;
+        }
         self.settle_scrub();
         self.worker.send(Command::Redo);
     }
 
     /// Shows snapshot `id` at once (scrubbing); [`Editor::jump`] makes it current.
     pub fn scrub_to(&mut self, id: SnapshotId) {
-        if (id as usize) < self.doc.history.len() {
+        if self.opening.is_none() && (id as usize) < self.doc.history.len() {
             self.scrub = Some(id);
         }
     }
 
     /// Makes snapshot `id` current.
     pub fn jump(&mut self, id: SnapshotId) {
-        if (id as usize) < self.doc.history.len() {
+        if self.opening.is_none() && (id as usize) < self.doc.history.len() {
             self.scrub = Some(id);
             self.settle_scrub();
         }
@@ -374,7 +504,22 @@ impl Editor {
         self.worker.send(Command::Replace(Box::new(history)));
     }
 
+    /// Opens `path` on the worker. Its preview picture, if the file has one, is read here and
+    /// shown at once: only the file's first chunks are read (see [`io::preview`]), so this is
+    /// quick whatever the file's size. A file that does not load reports on the worker.
     pub fn open(&mut self, path: PathBuf) {
+        self.gesture = None;
+        let preview = io::preview::read(&path).ok().flatten();
+        self.opens += 1;
+        self.opening = Some(Opening {
+            path: path.clone(),
+            preview,
+            serial: self.opens,
+        });
+        // Framed as the opened painting will be.
+        self.camera = None;
+        self.scrub = None;
+        self.compare = None;
         self.worker.send(Command::Open(path));
     }
 
@@ -494,5 +639,57 @@ mod tests {
         assert_eq!(e.history().len(), 1);
         let s = e.status.as_ref().expect("an error line");
         assert!(s.error && s.text.contains("radius"), "{}", s.text);
+    }
+
+    #[test]
+    fn opening_shows_the_files_preview_and_paints_once_the_history_is_there() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.tri");
+        let mut h = Editor::blank(200.0, 100.0, Rgba::WHITE).unwrap();
+        h.paint(Stroke::hard(10.0, Rgba::BLACK).through([(20.0, 50.0), (180.0, 50.0)]))
+            .unwrap();
+        let image = super::super::worker::preview_image(h.current());
+        assert_eq!((image.width, image.height), (200, 100));
+        assert_eq!(image.get(100, 50), [0, 0, 0, 255]);
+        assert_eq!(image.get(100, 20), [255; 4]);
+        io::save_with_preview(&h, &path, Some(&image)).unwrap();
+
+        let mut e = editor();
+        e.open(path.clone());
+        // At once, before the worker has loaded anything.
+        let o = e.opening.as_ref().expect("the open is under way");
+        assert_eq!(o.preview.as_ref().unwrap().image, image);
+        assert_eq!(e.history().len(), 1);
+        let on = e.view().to_screen(DVec2::new(100.0, 20.0));
+        e.begin_stroke(on, 1.0);
+        assert!(e.gesture.is_none(), "painting waits for the history");
+        e.undo();
+        assert!(e.settle(Duration::from_secs(60)));
+        assert!(e.opening.is_none());
+        assert_eq!(e.history().len(), 2);
+        assert_eq!(e.history().current_id(), 1, "the undo was refused");
+        assert_eq!(e.doc.path.as_deref(), Some(path.as_path()));
+        e.begin_stroke(on, 1.0);
+        assert!(e.gesture.is_some());
+    }
+
+    #[test]
+    fn a_file_that_does_not_open_leaves_the_document_as_it_was() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("broken.tri");
+        std::fs::write(&path, b"TRIPAINT\x03\0\0\0garbage").unwrap();
+        let mut e = editor();
+        line(&mut e, 30.0);
+        assert!(e.settle(Duration::from_secs(60)));
+        e.open(path);
+        assert!(e.opening.as_ref().is_some_and(|o| o.preview.is_none()));
+        assert!(e.settle(Duration::from_secs(60)));
+        assert!(e.opening.is_none());
+        assert_eq!(e.history().len(), 2);
+        let s = e.status.as_ref().expect("an error line");
+        assert!(s.error && s.text.contains("broken.tri"), "{}", s.text);
+        line(&mut e, 60.0);
+        assert!(e.settle(Duration::from_secs(60)));
+        assert_eq!(e.history().len(), 3);
     }
 }

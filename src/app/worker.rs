@@ -92,6 +92,11 @@ pub enum Event {
         ticket: Ticket,
         why: String,
     },
+    /// A file asked for with [`Command::Open`] did not load (the document is unchanged).
+    OpenFailed {
+        path: PathBuf,
+        error: String,
+    },
     Saved(PathBuf),
     Exported(PathBuf),
     /// A one-line error for the status bar.
@@ -480,7 +485,7 @@ impl Worker {
                 self.forget_recovery();
                 self.publish(None);
             }
-            Err(e) => self.emit(Event::Error(e)),
+            Err(error) => self.emit(Event::OpenFailed { path, error }),
         }
     }
 
@@ -512,7 +517,9 @@ impl Worker {
             progress: None,
             ticket: None,
         }));
-        let result = io::save(&self.history, &path);
+        // The picture a later open shows before the history is built (see `io::preview`).
+        let preview = preview_image(self.history.current());
+        let result = io::save_with_preview(&self.history, &path, Some(&preview));
         self.set_busy(None);
         match result {
             Ok(()) => {
@@ -566,6 +573,25 @@ impl Worker {
             r.remove();
         }
     }
+}
+
+/// The preview picture a saved file carries: the whole canvas, at most
+/// [`io::preview::MAX_SIDE`] pixels a side.
+pub fn preview_image(canvas: &crate::canvas::Canvas) -> crate::render::Image {
+    use crate::render::cpu::{RenderOptions, render};
+    let size = canvas.size();
+    let (width, height) = io::preview::pixel_size(size);
+    let view = crate::stroke::View {
+        center: size * 0.5,
+        zoom: (f64::from(width) / size.x).min(f64::from(height) / size.y),
+        width,
+        height,
+    };
+    render(
+        canvas.triangulation().triangles(),
+        &view,
+        &RenderOptions::default(),
+    )
 }
 
 /// Writes `canvas` to `path` in the format its extension names: PNG renders the whole canvas at

@@ -16,6 +16,8 @@ pub const CHUNK_HEADER_BYTES: usize = 16;
 
 pub const HEAD: [u8; 4] = *b"HEAD";
 pub const SNAP: [u8; 4] = *b"SNAP";
+/// The optional preview picture (see [`super::preview`]), right after `HEAD`.
+pub const PREV: [u8; 4] = *b"PREV";
 pub const END: [u8; 4] = *b"END ";
 
 /// Continues a CRC-32 over more bytes: start from `0`, feed every part in order. `crc32fast`
@@ -33,7 +35,7 @@ pub fn crc32(bytes: &[u8]) -> u32 {
 }
 
 /// A chunk's CRC: over its tag, its length and its payload (given in `parts`, in order).
-fn chunk_crc(tag: [u8; 4], len: u64, parts: &[&[u8]]) -> u32 {
+pub fn chunk_crc(tag: [u8; 4], len: u64, parts: &[&[u8]]) -> u32 {
     let crc = crc32_update(0, &tag);
     let crc = crc32_update(crc, &len.to_le_bytes());
     parts.iter().fold(crc, |crc, p| crc32_update(crc, p))

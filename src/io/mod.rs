@@ -20,6 +20,7 @@
 
 pub mod atomic;
 pub mod container;
+pub mod preview;
 pub mod v0;
 pub mod v1;
 pub mod v2;
@@ -57,6 +58,8 @@ pub enum FileError {
     Version { path: PathBuf, found: u32 },
     #[error("{path}: corrupted or truncated: {reason}")]
     Corrupt { path: PathBuf, reason: String },
+    #[error("{path}: cannot encode the preview picture: {reason}")]
+    Preview { path: PathBuf, reason: String },
     #[error("{path}: snapshot {snapshot} does not replay: {error}")]
     Replay {
         path: PathBuf,
@@ -75,6 +78,27 @@ pub enum FileError {
 /// on any error the file on disk is left as it was.
 pub fn save(history: &History, path: &Path) -> Result<(), FileError> {
     write_atomically(path, &v2::encode(history))
+}
+
+/// [`save`] with a preview picture of the current snapshot (see [`preview`]) when `image` is
+/// given: the editor's saves carry one, so that opening shows the painting at once.
+pub fn save_with_preview(
+    history: &History,
+    path: &Path,
+    image: Option<&crate::render::Image>,
+) -> Result<(), FileError> {
+    let payload = match image {
+        Some(image) => Some(
+            preview::encode_payload(history.current_id(), image).map_err(|reason| {
+                FileError::Preview {
+                    path: path.into(),
+                    reason,
+                }
+            })?,
+        ),
+        None => None,
+    };
+    write_atomically(path, &v2::encode_with_preview(history, payload.as_deref()))
 }
 
 /// The bytes of `history` in format `version` (one of [`READABLE_VERSIONS`]), for tests and

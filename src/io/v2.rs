@@ -529,6 +529,14 @@ pub fn encode_v2(history: &History) -> Option<Vec<u8>> {
     Some(w.finish())
 }
 
+/// The canvas size a `HEAD` payload records.
+pub(crate) fn head_size(payload: &[u8]) -> Result<DVec2, String> {
+    let config = bincode::config::standard().with_limit::<DECODE_LIMIT>();
+    let (head, _): (HeadV2, usize) = bincode::serde::decode_from_slice(payload, config)
+        .map_err(|e| format!("HEAD chunk: {e}"))?;
+    Ok(DVec2::new(head.width, head.height))
+}
+
 fn head_of(history: &History, root: &Canvas) -> HeadV2 {
     HeadV2 {
         width: root.width(),
@@ -552,9 +560,18 @@ fn prefix_of(id: SnapshotId, node: &Node) -> SnapPrefixV2 {
 /// one another here, so they are encoded on several threads; a snapshot already saved or
 /// loaded once costs only a copy of its cached body.
 pub fn encode(history: &History) -> Vec<u8> {
+    encode_with_preview(history, None)
+}
+
+/// [`encode`] with a `PREV` chunk (a payload of [`super::preview::encode_payload`]) after
+/// `HEAD` when `preview` is given.
+pub fn encode_with_preview(history: &History, preview: Option<&[u8]>) -> Vec<u8> {
     let root = history.canvas(0).expect("the root always exists");
     let mut w = Writer::new(MAGIC, v3::VERSION);
     w.chunk(container::HEAD, &encode_value(&head_of(history, root)));
+    if let Some(payload) = preview {
+        w.chunk(container::PREV, payload);
+    }
     let nodes: Vec<(SnapshotId, &Node)> = history.timeline().collect();
     // The chunks of a run of snapshots, back to back.
     let encode_run = |run: &[(SnapshotId, &Node)]| {

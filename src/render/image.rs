@@ -1,7 +1,7 @@
 //! A straight-alpha RGBA8 image and its PNG I/O.
 
 use std::fs::File;
-use std::io::{BufReader, BufWriter};
+use std::io::{BufRead, BufReader, BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
 
 /// Why an image could not be written or read. Each message is one line naming the file.
@@ -65,21 +65,28 @@ impl Image {
             path: path.to_path_buf(),
             err,
         };
+        let file = File::create(path).map_err(|e| fail(e.to_string()))?;
+        let mut out = BufWriter::new(file);
+        self.encode_png(&mut out).map_err(fail)?;
+        out.flush().map_err(|e| fail(e.to_string()))
+    }
+
+    /// The image as an 8-bit RGBA PNG stream into `out`.
+    pub fn encode_png(&self, out: impl Write) -> Result<(), String> {
         if self.width == 0 || self.height == 0 {
-            return Err(fail(format!(
+            return Err(format!(
                 "image is {}x{}, PNG needs at least 1x1",
                 self.width, self.height
-            )));
+            ));
         }
-        let file = File::create(path).map_err(|e| fail(e.to_string()))?;
-        let mut encoder = png::Encoder::new(BufWriter::new(file), self.width, self.height);
+        let mut encoder = png::Encoder::new(out, self.width, self.height);
         encoder.set_color(png::ColorType::Rgba);
         encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder.write_header().map_err(|e| fail(e.to_string()))?;
+        let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
         writer
             .write_image_data(self.pixels.as_flattened())
-            .map_err(|e| fail(e.to_string()))?;
-        writer.finish().map_err(|e| fail(e.to_string()))
+            .map_err(|e| e.to_string())?;
+        writer.finish().map_err(|e| e.to_string())
     }
 
     /// Reads any PNG (grey, grey+alpha, RGB, RGBA, palette, 1 to 16 bits) as straight RGBA8.
@@ -89,18 +96,21 @@ impl Image {
             err,
         };
         let file = File::open(path).map_err(|e| fail(e.to_string()))?;
-        let mut decoder = png::Decoder::new(BufReader::new(file));
+        Image::decode_png(BufReader::new(file)).map_err(fail)
+    }
+
+    /// [`Image::read_png`] of a PNG stream (a file, or bytes in memory through a `Cursor`).
+    pub fn decode_png(input: impl BufRead + Seek) -> Result<Image, String> {
+        let mut decoder = png::Decoder::new(input);
         decoder.set_transformations(png::Transformations::normalize_to_color8());
-        let mut reader = decoder.read_info().map_err(|e| fail(e.to_string()))?;
+        let mut reader = decoder.read_info().map_err(|e| e.to_string())?;
         let size = reader
             .output_buffer_size()
-            .ok_or_else(|| fail("image too large".into()))?;
+            .ok_or_else(|| "image too large".to_string())?;
         let mut buf = vec![0; size];
-        let info = reader
-            .next_frame(&mut buf)
-            .map_err(|e| fail(e.to_string()))?;
+        let info = reader.next_frame(&mut buf).map_err(|e| e.to_string())?;
         if info.bit_depth != png::BitDepth::Eight {
-            return Err(fail(format!("unsupported bit depth {:?}", info.bit_depth)));
+            return Err(format!("unsupported bit depth {:?}", info.bit_depth));
         }
         let (width, height) = (info.width, info.height);
         let n = width as usize * height as usize;
@@ -111,9 +121,7 @@ impl Image {
             png::ColorType::GrayscaleAlpha => 2,
             png::ColorType::Rgb => 3,
             png::ColorType::Rgba => 4,
-            png::ColorType::Indexed => {
-                return Err(fail("palette was not expanded".into()));
-            }
+            png::ColorType::Indexed => return Err("palette was not expanded".into()),
         };
         let mut pixels = Vec::with_capacity(n);
         for y in 0..height as usize {

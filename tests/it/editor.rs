@@ -10,6 +10,7 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use glam::DVec2;
 
+use tripaint::app::compare::{CompareMode, Source};
 use tripaint::app::{AppOptions, Recovery, TripaintApp};
 use tripaint::color::Rgba;
 use tripaint::history::History;
@@ -398,69 +399,206 @@ fn zoom_stops_at_the_engine_limit_with_a_message() {
     assert!(h.state().editor.view().zoom < 1.0);
 }
 
-/// Frame times while scrubbing a 1000-zooming-stroke history end to end and back, the
-/// timeline's path (`Editor::scrub_to` per frame). Not a check: it prints figures.
-/// `cargo test --release --test it editor::scrub_frame_times -- --ignored --nocapture`
-/// (TRIPAINT_SCRUB_STROKES sets the number of strokes).
 #[test]
-#[ignore]
-fn scrub_frame_times() {
-    let strokes: usize = std::env::var("TRIPAINT_SCRUB_STROKES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1000);
-    let dir = temp_dir("scrub");
-    let file = match std::env::var_os("TRIPAINT_SCRUB_FILE") {
-        // A history painted beforehand (docs/notes/zooming-script.py and a release build).
-        Some(f) => PathBuf::from(f),
-        None => {
-            let mut rng = tripaint::testing::StrokeGen::new(0x9E37_79B9_7F4A_7C15, 1000.0);
-            let blank = tripaint::canvas::Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
-            let mut history = History::new(blank);
-            for _ in 0..strokes {
-                history
-                    .paint(rng.short(tripaint::testing::Zooms::UpTo1e4))
-                    .expect("stroke paints");
-            }
-            let file = dir.join("zooming.tri");
-            tripaint::io::save(&history, &file).unwrap();
-            file
-        }
+fn a_saved_file_carries_a_preview_that_opening_shows_before_the_history() {
+    let dir = temp_dir("preview");
+    let file = dir.join("painting.tri");
+    let mut h = app(AppOptions::default());
+    set_color(&mut h, RED);
+    paint_line(&mut h, 400.0);
+    h.state_mut().editor.save_to(file.clone());
+    step_until(&mut h, "the save", |a| !a.editor.is_dirty() && settled(a));
+    let preview = tripaint::io::preview::read(&file)
+        .unwrap()
+        .expect("the editor's save stores a preview");
+    assert_eq!(preview.snapshot, 1);
+    assert_eq!(preview.canvas_size, DVec2::new(1200.0, 800.0));
+    assert_eq!((preview.image.width, preview.image.height), (1024, 683));
+    // The picture is the painting: red on the line (y 400 of 800 is row 341), white off it.
+    let at = |x: f64, y: f64| {
+        let s = 1024.0 / 1200.0;
+        preview.image.get((x * s) as u32, (y * s) as u32)
     };
-    let strokes = tripaint::io::load(&file, |_, _| {}).unwrap().len() - 1;
-    let mut h = app(AppOptions {
-        open: Some(file),
-        recovery: None,
-    });
-    step_until(&mut h, "the load", |a| {
-        a.editor.history().len() == strokes + 1
-    });
-    h.render().unwrap();
-    let ids: Vec<u64> = (0..=strokes as u64)
-        .chain((0..=strokes as u64).rev())
-        .collect();
-    let (mut frame, mut cpu) = (Vec::new(), Vec::new());
-    for &id in &ids {
-        let t = Instant::now();
-        h.state_mut().editor.scrub_to(id);
-        h.step();
-        let ui = t.elapsed();
-        h.render().unwrap();
-        frame.push(t.elapsed().as_secs_f64() * 1e3);
-        cpu.push((ui + h.state().last_prepare().cpu).as_secs_f64() * 1e3);
-    }
-    let pct = |v: &mut Vec<f64>, q: f64| {
-        v.sort_by(f64::total_cmp);
-        v[((v.len() - 1) as f64 * q).round() as usize]
-    };
-    println!(
-        "scrub {} frames over {} snapshots: frame p50 {:.2} ms p95 {:.2} ms; CPU part (ui + prepare) p50 {:.2} ms p95 {:.2} ms",
-        ids.len(),
-        strokes + 1,
-        pct(&mut frame, 0.5),
-        pct(&mut frame, 0.95),
-        pct(&mut cpu, 0.5),
-        pct(&mut cpu, 0.95)
+    assert!(
+        close(at(600.0, 400.0), RED.to_rgba8()),
+        "{:?}",
+        at(600.0, 400.0)
     );
+    assert!(close(at(600.0, 200.0), [255; 4]));
+
+    // Dropped on a fresh window: the preview is on screen in the very frame the file is
+    // dropped, before the worker has built anything.
+    let mut next = app(AppOptions::default());
+    next.input_mut()
+        .dropped_files
+        .push(std::sync::Arc::new(Dropped(file.clone())));
+    next.step();
+    let editor = &next.state().editor;
+    assert!(editor.opening.as_ref().is_some_and(|o| o.preview.is_some()));
+    assert_eq!(editor.history().len(), 1, "the history is not there yet");
+    let red = pixel(&mut next, DVec2::new(600.0, 400.0));
+    assert!(close(red, RED.to_rgba8()), "the preview shows {red:?}");
+    assert!(close(pixel(&mut next, DVec2::new(600.0, 200.0)), [255; 4]));
+    // Painting waits for the history.
+    let on = next
+        .state()
+        .editor
+        .view()
+        .to_screen(DVec2::new(600.0, 600.0));
+    next.state_mut().editor.begin_stroke(on, 1.0);
+    let editor = &next.state().editor;
+    assert!(editor.gesture.is_none());
+    assert!(
+        editor
+            .status
+            .as_ref()
+            .is_some_and(|s| s.text.contains("Still opening")),
+        "{:?}",
+        editor.status
+    );
+    step_until(&mut next, "the load", |a| a.editor.opening.is_none());
+    assert_eq!(next.state().editor.history().len(), 2);
+    assert!(close(
+        pixel(&mut next, DVec2::new(600.0, 400.0)),
+        RED.to_rgba8()
+    ));
+    set_color(&mut next, BLUE);
+    paint_line(&mut next, 600.0);
+    assert_eq!(next.state().editor.history().len(), 3);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn comparing_with_a_file_that_shares_the_history_marks_only_what_differs() {
+    let dir = temp_dir("compare-file");
+    let other = dir.join("version-a.tri");
+    let mut h = app(AppOptions::default());
+    set_color(&mut h, RED);
+    paint_line(&mut h, 200.0);
+    paint_line(&mut h, 350.0);
+    h.state_mut().editor.save_to(other.clone());
+    step_until(&mut h, "the save", |a| !a.editor.is_dirty() && settled(a));
+    // The document goes on past what the file holds.
+    set_color(&mut h, BLUE);
+    paint_line(&mut h, 550.0);
+    assert_eq!(h.state().editor.history().current_id(), 3);
+
+    // The file dialog's answer, given directly.
+    h.state_mut().editor.compare_with_file(other.clone());
+    step_until(&mut h, "the second file", |a| {
+        a.editor.other.loaded.is_some()
+    });
+    let editor = &h.state().editor;
+    let file = editor.other.loaded.clone().unwrap();
+    assert!(file.grafted.related());
+    assert_eq!(
+        file.shared(),
+        3,
+        "the file's three snapshots are the document's"
+    );
+    let c = editor.compare.expect("the compare view is on");
+    assert_eq!(
+        (c.source, c.other, c.mode),
+        (Source::OtherFile, 2, CompareMode::Highlight)
+    );
+    h.step();
+    h.step();
+    // The file's snapshot lacks the blue line: there its triangles are tinted; the red lines,
+    // which both have, are greyed out, and so is the untouched paper.
+    let tinted = pixel(&mut h, DVec2::new(600.0, 550.0));
+    let shared = pixel(&mut h, DVec2::new(600.0, 200.0));
+    let paper = pixel(&mut h, DVec2::new(600.0, 100.0));
+    let grey = |p: [u8; 4]| p[0].abs_diff(p[1]) < 8 && p[1].abs_diff(p[2]) < 8;
+    assert!(tinted[0] > tinted[2] + 60, "tint {tinted:?}");
+    assert!(grey(paper) && paper[0] < 200, "paper {paper:?}");
+    assert!(
+        shared[0] < 200 && !close(shared, RED.to_rgba8()),
+        "{shared:?}"
+    );
+    snapshot(&mut h, "editor_compare_file");
+
+    // Another painting altogether: compared as pictures, no changed triangles offered.
+    let unrelated = dir.join("other.tri");
+    let blank = tripaint::canvas::Canvas::blank(1200.0, 800.0, Rgba::BLACK).unwrap();
+    tripaint::io::save(&History::new(blank), &unrelated).unwrap();
+    h.state_mut().editor.compare_with_file(unrelated);
+    step_until(&mut h, "the unrelated file", |a| {
+        a.editor
+            .other
+            .loaded
+            .as_ref()
+            .is_some_and(|f| !f.grafted.related())
+    });
+    let c = h.state().editor.compare.unwrap();
+    assert_eq!(
+        (c.source, c.other, c.mode),
+        (Source::OtherFile, 0, CompareMode::SideBySide)
+    );
+    let status = &h.state().editor.status.as_ref().unwrap().text;
+    assert!(status.contains("another painting"), "{status}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A pen's force arrives as touch events before the pointer moves; each sample takes the force
+/// reported last, and a mouse (no force) paints at full pressure.
+#[test]
+fn pen_force_becomes_the_samples_pressure() {
+    let mut h = app(AppOptions::default());
+    set_color(&mut h, BLUE);
+    let pts: Vec<Pos2> = (0..=6)
+        .map(|i| window_pos(&h, DVec2::new(300.0 + 100.0 * i as f64, 400.0)))
+        .collect();
+    let touch = |h: &Harness<'_, TripaintApp>, pos: Pos2, phase, force: f32| {
+        h.event(Event::Touch {
+            device_id: egui::TouchDeviceId(1),
+            id: egui::TouchId(0),
+            phase,
+            pos,
+            force: Some(force),
+        });
+        h.event(Event::PointerMoved(pos));
+    };
+    touch(&h, pts[0], egui::TouchPhase::Start, 0.25);
+    h.event(Event::PointerButton {
+        pos: pts[0],
+        button: PointerButton::Primary,
+        pressed: true,
+        modifiers: Modifiers::NONE,
+    });
+    h.step();
+    for (i, &p) in pts.iter().enumerate().skip(1) {
+        touch(&h, p, egui::TouchPhase::Move, 0.25 + 0.125 * i as f32);
+        h.step();
+    }
+    h.event(Event::PointerButton {
+        pos: pts[6],
+        button: PointerButton::Primary,
+        pressed: false,
+        modifiers: Modifiers::NONE,
+    });
+    h.step();
+    step_until(&mut h, "the commit", settled);
+    let history = h.state().editor.history();
+    let stroke = history.node(1).unwrap().stroke.clone().unwrap();
+    let pressures: Vec<f64> = stroke.samples.iter().map(|s| s.pressure).collect();
+    assert_eq!(pressures.first(), Some(&0.25), "{pressures:?}");
+    assert_eq!(pressures.last(), Some(&1.0), "{pressures:?}");
+    assert!(pressures.windows(2).all(|w| w[0] <= w[1]), "{pressures:?}");
+    assert!(stroke.sample_radius(0) < stroke.sample_radius(stroke.samples.len() - 1));
+
+    // The mouse reports no force.
+    paint_line(&mut h, 600.0);
+    let history = h.state().editor.history();
+    let stroke = history.node(2).unwrap().stroke.clone().unwrap();
+    assert!(stroke.samples.iter().all(|s| s.pressure == 1.0));
+}
+
+#[test]
+fn the_history_panel_counts_in_words() {
+    let mut h = app(AppOptions::default());
+    h.get_by_label("1 snapshot, 1 branch tip");
+    set_color(&mut h, RED);
+    paint_line(&mut h, 300.0);
+    h.step();
+    h.get_by_label("2 snapshots, 1 branch tip");
 }

@@ -10,7 +10,9 @@
 
 use std::sync::{Arc, Mutex};
 
-use egui::{Color32, CursorIcon, Key, PointerButton, Pos2, Sense, Shape, Stroke as Line};
+use egui::{
+    Color32, CursorIcon, Key, PointerButton, Pos2, Sense, Shape, Stroke as Line, TextureHandle,
+};
 use glam::DVec2;
 
 use super::paint_callback::{CanvasCallback, PrepareReport, Slot};
@@ -43,11 +45,16 @@ pub fn color32(c: Rgba) -> Color32 {
     Color32::from_rgba_unmultiplied(r, g, b, a)
 }
 
+/// The texture of the preview picture of the file being opened, kept while that open lasts.
+#[derive(Default)]
+pub struct PreviewTexture(Option<(u64, TextureHandle)>);
+
 /// Shows the canvas area filling `ui`, handling its input.
 pub fn show(
     ui: &mut egui::Ui,
     editor: &mut Editor,
     report: &Arc<Mutex<PrepareReport>>,
+    preview: &mut PreviewTexture,
 ) -> CanvasFrame {
     let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
     let ppp = ui.ctx().pixels_per_point() as f64;
@@ -60,6 +67,27 @@ pub fn show(
     handle_input(ui, editor, &response, &to_px, ppp);
 
     let view = editor.view();
+    let painter = ui.painter_at(rect);
+    let to_pt = |p: DVec2| {
+        let s = view.to_screen(p) / ppp;
+        Pos2::new(rect.min.x + s.x as f32, rect.min.y + s.y as f32)
+    };
+    if editor.opening.is_some() {
+        // The document on screen is about to be replaced: the file's preview, if it has one,
+        // stands for it until its history is built.
+        painter.rect_filled(rect, 0.0, color32(OUTSIDE));
+        if let Some(o) = &editor.opening
+            && let Some(p) = &o.preview
+        {
+            let texture = preview_texture(ui.ctx(), preview, o.serial, &p.image);
+            let at = egui::Rect::from_min_max(to_pt(DVec2::ZERO), to_pt(p.canvas_size));
+            let uv = egui::Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
+            painter.image(texture.id(), at, uv, Color32::WHITE);
+        }
+        opening_progress(ui, editor, rect);
+        return CanvasFrame { rect, cursor: None };
+    }
+    preview.0 = None;
     ui.painter().add(egui_wgpu::Callback::new_paint_callback(
         rect,
         CanvasCallback {
@@ -73,11 +101,6 @@ pub fn show(
             report: report.clone(),
         },
     ));
-    let painter = ui.painter_at(rect);
-    let to_pt = |p: DVec2| {
-        let s = view.to_screen(p) / ppp;
-        Pos2::new(rect.min.x + s.x as f32, rect.min.y + s.y as f32)
-    };
     for p in &editor.pending {
         painter.extend(stroke_shapes(&p.stroke, &view, ppp, &to_pt));
     }
@@ -93,6 +116,58 @@ pub fn show(
         rect,
         cursor: hover.map(|p| editor.to_canvas(to_px(p))),
     }
+}
+
+/// The preview's texture, uploaded once per open.
+fn preview_texture(
+    ctx: &egui::Context,
+    cache: &mut PreviewTexture,
+    serial: u64,
+    image: &crate::render::Image,
+) -> TextureHandle {
+    match &cache.0 {
+        Some((s, t)) if *s == serial => t.clone(),
+        _ => {
+            let t = ctx.load_texture(
+                "tripaint-preview",
+                egui::ColorImage::from_rgba_unmultiplied(
+                    [image.width as usize, image.height as usize],
+                    image.pixels.as_flattened(),
+                ),
+                egui::TextureOptions::LINEAR,
+            );
+            cache.0 = Some((serial, t.clone()));
+            t
+        }
+    }
+}
+
+/// A progress bar over the canvas area while a file opens.
+fn opening_progress(ui: &mut egui::Ui, editor: &Editor, rect: egui::Rect) {
+    let name = editor
+        .opening
+        .as_ref()
+        .and_then(|o| o.path.file_name())
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let progress = editor.busy().and_then(|b| b.progress);
+    let (fraction, text) = match progress {
+        Some((done, total)) if total > 0 => (
+            done as f32 / total as f32,
+            format!("Opening {name}: {done} of {total} snapshots"),
+        ),
+        _ => (0.0, format!("Opening {name}")),
+    };
+    let at = egui::Rect::from_center_size(
+        Pos2::new(rect.center().x, rect.max.y - 40.0),
+        egui::vec2(rect.width().min(420.0), 22.0),
+    );
+    ui.put(
+        at,
+        egui::ProgressBar::new(fraction)
+            .text(text)
+            .animate(progress.is_none()),
+    );
 }
 
 /// Wheel events of this frame as notches (lines), whatever unit the platform sent.
@@ -151,32 +226,18 @@ fn handle_input(
     ppp: f64,
 ) {
     navigate(ui, editor, response, to_px, ppp, false);
-    let (space, alt, pressure, moves, primary_down, primary_pressed, press_origin) =
-        ui.input(|i| {
-            // A pen reports its pressure as a touch's force.
-            let pressure = i.events.iter().rev().find_map(|e| match e {
-                egui::Event::Touch { force, .. } => *force,
-                _ => None,
-            });
-            let moves: Vec<Pos2> = i
-                .events
-                .iter()
-                .filter_map(|e| match e {
-                    egui::Event::PointerMoved(p) => Some(*p),
-                    _ => None,
-                })
-                .collect();
-            (
-                i.key_down(Key::Space),
-                i.modifiers.alt,
-                pressure,
-                moves,
-                i.pointer.primary_down(),
-                i.pointer.primary_pressed(),
-                i.pointer.press_origin(),
-            )
-        });
-    let pressure = pressure.map_or(1.0, |f| f as f64);
+    let (space, alt, moves, primary_down, primary_pressed, press_origin) = ui.input(|i| {
+        (
+            i.key_down(Key::Space),
+            i.modifiers.alt,
+            pointer_moves(&i.events, &mut editor.pen_force),
+            i.pointer.primary_down(),
+            i.pointer.primary_pressed(),
+            i.pointer.press_origin(),
+        )
+    });
+    // Where the platform reports no force (a mouse, X11 tablets), full pressure.
+    let pressure = editor.pen_force.map_or(1.0, f64::from);
 
     // Paint: from the press on the canvas until the button comes up.
     let painting_tool = editor.tools.tool != Tool::Eyedropper && !alt;
@@ -198,16 +259,32 @@ fn handle_input(
         }
     }
     if editor.gesture.is_some() {
-        for p in moves {
-            editor.extend_stroke(to_px(p), pressure);
+        for (p, force) in moves {
+            editor.extend_stroke(to_px(p), force.map_or(1.0, f64::from));
         }
         if !primary_down {
             editor.end_stroke();
+            editor.pen_force = None;
         } else if ui.input(|i| i.key_pressed(Key::Escape)) {
             editor.abort_stroke();
             editor.info("Stroke abandoned".into());
         }
     }
+}
+
+/// The frame's pointer moves in order, each with the pen force last reported before it. A pen
+/// or a touch screen reports its force as an [`egui::Event::Touch`] ahead of the pointer move
+/// egui-winit makes of it; `force` carries the last one over from frame to frame.
+fn pointer_moves(events: &[egui::Event], force: &mut Option<f32>) -> Vec<(Pos2, Option<f32>)> {
+    let mut moves = Vec::new();
+    for e in events {
+        match e {
+            egui::Event::Touch { force: f, .. } if f.is_some() => *force = *f,
+            egui::Event::PointerMoved(p) => moves.push((*p, *force)),
+            _ => {}
+        }
+    }
+    moves
 }
 
 /// The brush outline under the pointer (a crosshair for the eyedropper).

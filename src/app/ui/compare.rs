@@ -11,10 +11,12 @@ use glam::DVec2;
 
 use super::canvas::{OUTSIDE, color32, navigate};
 use super::paint_callback::{CanvasCallback, PrepareReport, Slot};
-use crate::app::compare::{Compare, CompareMode, changed_triangles, difference, onion};
+use super::plural;
+use crate::app::compare::{Compare, CompareMode, Source, difference, onion};
 use crate::app::state::Editor;
 use crate::app::view::Viewport;
 use crate::canvas::{Canvas, RenderTri};
+use crate::diff::{DiffCounts, changed_triangles, diff};
 use crate::gpu::DrawOptions;
 use crate::history::SnapshotId;
 use crate::render::{Image, RenderOptions, render};
@@ -24,21 +26,27 @@ use crate::stroke::View;
 const MAX_HIGHLIGHT: usize = 400_000;
 const TINT: [f32; 3] = [1.0, 0.45, 0.0];
 
-/// Which document (its `opened` count) and which two snapshots a cached result is of.
-type Pair = (u64, SnapshotId, SnapshotId);
+/// Which two snapshots a cached result is of: the document (its `opened` count) and a snapshot
+/// of it, and the other history (0 for the document's own, else the second file's serial) and
+/// a snapshot of that.
+type Pair = (u64, SnapshotId, u64, SnapshotId);
 
 /// What the compare view keeps between frames.
 #[derive(Default)]
 pub struct CompareCache {
     images: Option<(ImageKey, TextureHandle, usize)>,
-    changed: Option<(Pair, Arc<Vec<RenderTri>>)>,
+    changed: Option<(Pair, Arc<Changed>)>,
+}
+
+/// What the highlight shows of a pair: the changed triangles and the structural diff's counts.
+struct Changed {
+    triangles: Vec<RenderTri>,
+    counts: DiffCounts,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct ImageKey {
-    opened: u64,
-    a: SnapshotId,
-    b: SnapshotId,
+    pair: Pair,
     view: View,
     mode: CompareMode,
     onion: f32,
@@ -55,33 +63,110 @@ pub fn controls(ui: &mut egui::Ui, editor: &mut Editor) {
         // The view changes shape (two halves for side by side): fit it again.
         editor.camera = None;
         editor.compare = on.then_some(Compare {
+            source: Source::ThisHistory,
             other,
             mode: CompareMode::SideBySide,
             onion: 0.5,
         });
     }
-    let last = editor.history().len().saturating_sub(1) as SnapshotId;
+    file_controls(ui, editor);
+    let Some(c) = editor.compare else {
+        return;
+    };
+    let Some(history) = editor.compare_history(c.source) else {
+        return;
+    };
+    let last = history.len().saturating_sub(1) as SnapshotId;
+    // Changed triangles mean something only between snapshots that share their history.
+    let related = c.source == Source::ThisHistory
+        || editor
+            .other
+            .loaded
+            .as_ref()
+            .is_some_and(|f| f.grafted.related());
     let Some(c) = &mut editor.compare else {
         return;
     };
     ui.add(egui::Slider::new(&mut c.other, 0..=last.max(1)).text("other snapshot"));
     c.other = c.other.min(last);
     for mode in CompareMode::ALL {
-        ui.radio_value(&mut c.mode, mode, mode.label());
+        let enabled = mode != CompareMode::Highlight || related;
+        ui.add_enabled_ui(enabled, |ui| {
+            ui.radio_value(&mut c.mode, mode, mode.label())
+        })
+        .response
+        .on_disabled_hover_text("Another painting: it shares no triangles with this one");
+    }
+    if !related && c.mode == CompareMode::Highlight {
+        c.mode = CompareMode::SideBySide;
     }
     if c.mode == CompareMode::Onion {
         ui.add(egui::Slider::new(&mut c.onion, 0.0..=1.0).text("onion"));
     }
 }
 
-/// The compare view filling `ui`.
+/// Comparing with a second file: pick it, see its load progress, choose which history the
+/// other snapshot comes from.
+fn file_controls(ui: &mut egui::Ui, editor: &mut Editor) {
+    if let Some((what, done, total)) = editor.other.progress() {
+        let fraction = if total > 0 {
+            done as f32 / total as f32
+        } else {
+            0.0
+        };
+        ui.add(egui::ProgressBar::new(fraction).text(format!("{what} {done}/{total}")));
+    } else if ui
+        .button("Compare with a file...")
+        .on_hover_text("A snapshot of another .tri file: a version saved apart, say")
+        .clicked()
+        && let Some(path) = rfd::FileDialog::new()
+            .add_filter("tripaint painting", &["tri"])
+            .pick_file()
+    {
+        editor.compare_with_file(path);
+    }
+    let Some(file) = editor.other.loaded.clone() else {
+        return;
+    };
+    let before_current = editor.history().current_id().saturating_sub(1);
+    let Some(c) = &mut editor.compare else {
+        return;
+    };
+    let name = file.path.file_name().unwrap_or_default().to_string_lossy();
+    let before = c.source;
+    ui.horizontal(|ui| {
+        ui.label("Against");
+        ui.radio_value(&mut c.source, Source::ThisHistory, "this painting");
+        ui.radio_value(&mut c.source, Source::OtherFile, name.to_string());
+    });
+    if c.source != before {
+        c.other = match c.source {
+            Source::OtherFile => file.history().current_id(),
+            Source::ThisHistory => before_current,
+        };
+    }
+    if c.source == Source::OtherFile {
+        ui.label(if file.grafted.related() {
+            format!(
+                "shares {} of its {} with this painting",
+                plural(file.shared(), "snapshot"),
+                file.history().len()
+            )
+        } else {
+            "another painting: compared as pictures".to_string()
+        });
+    }
+}
+
+/// The compare view filling `ui`; returns the area the shown snapshot's view is in (the left
+/// half, side by side).
 pub fn show(
     ui: &mut egui::Ui,
     editor: &mut Editor,
     compare: Compare,
     cache: &mut CompareCache,
     report: &Arc<Mutex<PrepareReport>>,
-) {
+) -> Rect {
     let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
     let ppp = ui.ctx().pixels_per_point() as f64;
     let side = compare.mode == CompareMode::SideBySide;
@@ -105,8 +190,22 @@ pub fn show(
     };
     navigate(ui, editor, &response, &local, ppp, true);
     let (a_id, b_id) = (editor.shown_id(), compare.other);
-    let (Ok(a), Ok(b)) = (editor.history().canvas(a_id), editor.history().canvas(b_id)) else {
-        return;
+    let other_key = match compare.source {
+        Source::ThisHistory => 0,
+        Source::OtherFile => editor.other.loaded.as_ref().map_or(0, |f| f.serial),
+    };
+    let Some(b) = editor
+        .compare_history(compare.source)
+        .and_then(|h| h.canvas(b_id).ok())
+    else {
+        return area;
+    };
+    let Ok(a) = editor.history().canvas(a_id) else {
+        return area;
+    };
+    let b_name = match compare.source {
+        Source::ThisHistory => format!("#{b_id}"),
+        Source::OtherFile => format!("#{b_id} of the other file"),
     };
     let f = Frame {
         ui,
@@ -115,8 +214,8 @@ pub fn show(
         ppp,
         wireframe: editor.wireframe,
         report,
-        opened: editor.doc.opened,
-        ids: (a_id, b_id),
+        pair: (editor.doc.opened, a_id, other_key, b_id),
+        b_name,
         a: a.clone(),
         b: b.clone(),
     };
@@ -126,11 +225,12 @@ pub fn show(
             f.draw(Slot::Main, &f.a, area);
             f.draw(Slot::Second, &f.b, right);
             f.label(format!("#{a_id}"), area.min);
-            f.label(format!("#{b_id}"), right.min);
+            f.label(f.b_name.clone(), right.min);
         }
         CompareMode::Onion | CompareMode::Difference => f.pictures(compare, cache),
         CompareMode::Highlight => f.changed(cache),
     }
+    area
 }
 
 /// One frame of the compare view: where it draws and the two snapshots.
@@ -141,8 +241,9 @@ struct Frame<'a> {
     ppp: f64,
     wireframe: bool,
     report: &'a Arc<Mutex<PrepareReport>>,
-    opened: u64,
-    ids: (SnapshotId, SnapshotId),
+    pair: Pair,
+    /// How labels name the other snapshot.
+    b_name: String,
     a: Canvas,
     b: Canvas,
 }
@@ -179,11 +280,9 @@ impl Frame<'_> {
 
     /// Onion skin or difference: CPU renders of both snapshots, kept while nothing changes.
     fn pictures(&self, compare: Compare, cache: &mut CompareCache) {
-        let (a_id, b_id) = self.ids;
+        let (_, a_id, _, _) = self.pair;
         let key = ImageKey {
-            opened: self.opened,
-            a: a_id,
-            b: b_id,
+            pair: self.pair,
             view: self.view,
             mode: compare.mode,
             onion: compare.onion,
@@ -209,7 +308,7 @@ impl Frame<'_> {
             );
             if compare.mode == CompareMode::Difference {
                 self.label(
-                    format!("#{a_id} against #{b_id}: {changed} pixels differ"),
+                    format!("#{a_id} against {}: {changed} pixels differ", self.b_name),
                     self.area.min,
                 );
             }
@@ -218,33 +317,41 @@ impl Frame<'_> {
 
     /// The other snapshot greyed out, with its triangles that the shown one lacks tinted.
     fn changed(&self, cache: &mut CompareCache) {
-        let (a_id, b_id) = self.ids;
+        let (_, a_id, _, _) = self.pair;
         self.draw(Slot::Main, &self.b, self.area);
-        let pair = (self.opened, a_id, b_id);
-        if cache.changed.as_ref().is_none_or(|(k, _)| *k != pair) {
-            cache.changed = Some((pair, Arc::new(changed_triangles(&self.a, &self.b))));
+        if cache.changed.as_ref().is_none_or(|(k, _)| *k != self.pair) {
+            let changed = Changed {
+                triangles: changed_triangles(&self.a, &self.b),
+                counts: diff(&self.a, &self.b).counts(),
+            };
+            cache.changed = Some((self.pair, Arc::new(changed)));
         }
-        let changed = cache
-            .changed
-            .as_ref()
-            .map(|(_, c)| c.clone())
-            .unwrap_or_default();
+        let Some(changed) = cache.changed.as_ref().map(|(_, c)| c.clone()) else {
+            return;
+        };
         let painter = self.ui.painter_at(self.area);
         painter.rect_filled(
             self.area,
             0.0,
             Color32::from_rgba_unmultiplied(110, 110, 110, 170),
         );
-        let drawn = highlight(&painter, &changed, &self.view, self.area, self.ppp);
-        let partial = if drawn < changed.len() {
+        let tris = &changed.triangles;
+        let drawn = highlight(&painter, tris, &self.view, self.area, self.ppp);
+        let partial = if drawn < tris.len() {
             format!(" ({drawn} in view drawn)")
         } else {
             String::new()
         };
+        let c = changed.counts;
         self.label(
             format!(
-                "{} triangles of #{b_id} not in #{a_id}{partial}",
-                changed.len()
+                "{} of {} not in #{a_id}{partial}; points +{} -{}, edges +{} -{}",
+                plural(tris.len(), "triangle"),
+                self.b_name,
+                c.points_added,
+                c.points_removed,
+                c.edges_added,
+                c.edges_removed,
             ),
             self.area.min,
         );

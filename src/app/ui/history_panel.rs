@@ -7,6 +7,7 @@
 use egui::{Color32, Pos2, Rect, Sense, Slider, Stroke as Line, Vec2};
 
 use super::canvas::color32;
+use super::plural;
 use crate::app::state::Editor;
 use crate::app::tree::TreeLayout;
 use crate::history::SnapshotId;
@@ -38,9 +39,9 @@ pub fn show(ui: &mut egui::Ui, editor: &mut Editor, panel: &mut HistoryPanel) {
         }
     });
     ui.label(format!(
-        "{} snapshots, {} branch tips",
-        editor.history().len(),
-        editor.history().branches().len()
+        "{}, {}",
+        plural(editor.history().len(), "snapshot"),
+        plural(editor.history().branches().len(), "branch tip")
     ));
     ui.separator();
     let key = (editor.doc.opened, editor.history().len());

@@ -24,6 +24,15 @@ use canvas::CanvasFrame;
 use history_panel::HistoryPanel;
 use paint_callback::PrepareReport;
 
+/// "1 snapshot", "2 snapshots".
+pub fn plural(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
 /// Default size of a new canvas, in canvas units.
 pub const NEW_CANVAS: (f64, f64) = (1200.0, 800.0);
 
@@ -60,17 +69,21 @@ pub struct TripaintApp {
     allow_close: bool,
     title: String,
     report: Arc<Mutex<PrepareReport>>,
+    preview: canvas::PreviewTexture,
     /// Where the canvas area was last frame (egui points), for tests that aim at it.
     pub canvas_frame: Option<CanvasFrame>,
     /// Where the status bar was last frame (its timings change from run to run: tests mask it).
     pub status_rect: Option<egui::Rect>,
+    /// The wgpu adapter eframe renders with, for benchmark reports.
+    adapter: Option<String>,
 }
 
 impl TripaintApp {
     pub fn new(cc: &eframe::CreationContext<'_>, options: AppOptions) -> TripaintApp {
-        if let Some(state) = &cc.wgpu_render_state {
+        let adapter = cc.wgpu_render_state.as_ref().map(|state| {
             paint_callback::install(state);
-        }
+            state.adapter.get_info().name
+        });
         let ctx = cc.egui_ctx.clone();
         let wake = Arc::new(move || ctx.request_repaint());
         let (w, h) = NEW_CANVAS;
@@ -92,14 +105,21 @@ impl TripaintApp {
             allow_close: false,
             title: String::new(),
             report: Arc::new(Mutex::new(PrepareReport::default())),
+            preview: canvas::PreviewTexture::default(),
             canvas_frame: None,
             status_rect: None,
+            adapter,
         }
     }
 
     /// The CPU time the renderer's last prepare took (for the frame-time measurement).
     pub fn last_prepare(&self) -> PrepareReport {
         self.report.lock().map(|r| *r).unwrap_or_default()
+    }
+
+    /// The name of the GPU adapter (`llvmpipe` for Mesa's lavapipe), if rendering on wgpu.
+    pub fn gpu_adapter(&self) -> Option<String> {
+        self.adapter.clone()
     }
 
     // ----- file actions -----
@@ -447,20 +467,30 @@ impl eframe::App for TripaintApp {
             });
         egui::CentralPanel::no_frame().show(ui, |ui| match self.editor.compare {
             Some(c) => {
-                self.canvas_frame = None;
-                compare::show(
+                let rect = compare::show(
                     ui,
                     &mut self.editor,
                     c,
                     &mut self.compare_cache,
                     &self.report,
                 );
+                self.canvas_frame = Some(CanvasFrame { rect, cursor: None });
             }
-            None => self.canvas_frame = Some(canvas::show(ui, &mut self.editor, &self.report)),
+            None => {
+                self.canvas_frame = Some(canvas::show(
+                    ui,
+                    &mut self.editor,
+                    &self.report,
+                    &mut self.preview,
+                ))
+            }
         });
         self.dialogs(&ctx);
         // Keep frames coming while something is in flight, so progress shows.
-        if !self.editor.pending.is_empty() || self.editor.busy().is_some() {
+        if !self.editor.pending.is_empty()
+            || self.editor.busy().is_some()
+            || self.editor.other.is_loading()
+        {
             ctx.request_repaint_after(std::time::Duration::from_millis(50));
         }
     }

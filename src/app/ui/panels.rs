@@ -94,7 +94,10 @@ pub fn status_bar(ui: &mut egui::Ui, editor: &mut Editor, frame: Option<CanvasFr
             ui.separator();
         }
         if !editor.pending.is_empty() {
-            ui.label(format!("{} stroke(s) committing", editor.pending.len()));
+            ui.label(format!(
+                "{} committing",
+                super::plural(editor.pending.len(), "stroke")
+            ));
             ui.separator();
         }
         if let Some(busy) = editor.busy()
