@@ -4,8 +4,11 @@
 //! and back, one pointer move per frame, fine enough that every snapshot is shown.
 //!
 //! ```text
-//! cargo run --release -p tripaint-bench --bin scrub -- [STROKES] [MAX_RSS_GB]
+//! cargo run --release -p tripaint-bench --bin scrub -- [STROKES] [MAX_RSS_GB] [MOVES]
 //! ```
+//!
+//! `MOVES` (default 1) is pointer moves per snapshot along the slider: at 1 a few snapshots
+//! fall between two moves (the JSON says how many were shown), at 3 every one is shown.
 //!
 //! Per frame it times:
 //! * **ui**: the app's `ui` (every panel, the history tree, the canvas callback) in egui;
@@ -86,13 +89,13 @@ fn wait_for_load(h: &mut Harness<'_, TripaintApp>, snapshots: usize) -> f64 {
     start.elapsed().as_secs_f64() * 1e3
 }
 
-/// The pointer positions of a drag along the timeline slider, left end to right end and back.
-fn sweep(h: &Harness<'_, TripaintApp>, snapshots: usize) -> Vec<Pos2> {
+/// The pointer positions of a drag along the timeline slider, left end to right end and back,
+/// `moves` per snapshot each way.
+fn sweep(h: &Harness<'_, TripaintApp>, snapshots: usize, moves: usize) -> Vec<Pos2> {
     let rail = h
         .get_by_role_and_label(egui::accesskit::Role::Slider, "snapshot")
         .rect();
-    // Three moves per snapshot: each value is under the pointer at least once.
-    let n = 3 * snapshots;
+    let n = moves.max(1) * snapshots;
     let x = |i: usize| rail.min.x + rail.width() * i as f32 / n as f32;
     let y = rail.center().y;
     (0..=n)
@@ -105,6 +108,7 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let strokes: usize = args.first().and_then(|s| s.parse().ok()).unwrap_or(1000);
     let max_gb: f64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(4.0);
+    let moves: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
     let painted_at = Instant::now();
     let (history, stopped) = paint(strokes, (max_gb * 1024.0 * 1024.0) as u64);
     let paint_s = painted_at.elapsed().as_secs_f64();
@@ -135,7 +139,7 @@ fn main() {
         .gpu_adapter()
         .unwrap_or_else(|| "unknown".to_string());
 
-    let path = sweep(&h, snapshots);
+    let path = sweep(&h, snapshots, moves);
     let (mut frame, mut ui, mut tess, mut prepare, mut cpu) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut shown = std::collections::BTreeSet::new();
