@@ -190,4 +190,26 @@ mod tests {
         std::fs::write(&old, super::super::encode_version(&painted(), 1).unwrap()).unwrap();
         assert_eq!(read(&old).unwrap(), None);
     }
+
+    /// The history reader knows nothing of `PREV` and skips it as any chunk it does not know,
+    /// as builds from before the chunk do: a `PREV` holding no picture at all (its CRC intact)
+    /// still loads the same history; only [`read`] finds fault with it.
+    #[test]
+    fn the_history_reader_skips_the_chunk_whatever_it_holds() {
+        let dir = tempfile::tempdir().unwrap();
+        let h = painted();
+        let plain = super::super::v2::encode(&h);
+        let head_len = u64::from_le_bytes(plain[16..24].try_into().unwrap()) as usize;
+        let at = HEADER_BYTES + CHUNK_HEADER_BYTES + head_len;
+        let mut odd = plain[..at].to_vec();
+        odd.extend(container::encode_chunk(container::PREV, &[b"not a picture"]));
+        odd.extend(&plain[at..]);
+        let path = dir.path().join("odd.tri");
+        std::fs::write(&path, &odd).unwrap();
+        let loaded = super::super::load(&path, |_, _| {}).unwrap();
+        assert_eq!(loaded.len(), h.len());
+        assert!(loaded.current() == h.current());
+        let e = read(&path).unwrap_err().to_string();
+        assert!(e.contains("preview PNG"), "{e}");
+    }
 }

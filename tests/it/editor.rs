@@ -414,6 +414,10 @@ fn a_saved_file_carries_a_preview_that_opening_shows_before_the_history() {
     assert_eq!(preview.snapshot, 1);
     assert_eq!(preview.canvas_size, DVec2::new(1200.0, 800.0));
     assert_eq!((preview.image.width, preview.image.height), (1024, 683));
+    // Pixel for pixel the render of the snapshot it names, as the reopened file holds it.
+    let saved = tripaint::io::load(&file, |_, _| {}).unwrap();
+    let pictured = saved.canvas(preview.snapshot).unwrap();
+    assert!(preview.image == tripaint::app::worker::preview_image(pictured));
     // The picture is the painting: red on the line (y 400 of 800 is row 341), white off it.
     let at = |x: f64, y: f64| {
         let s = 1024.0 / 1200.0;
@@ -503,8 +507,10 @@ fn comparing_with_a_file_that_shares_the_history_marks_only_what_differs() {
     );
     h.step();
     h.step();
-    // The file's snapshot lacks the blue line: there its triangles are tinted; the red lines,
-    // which both have, are greyed out, and so is the untouched paper.
+    // The file's snapshot lacks the blue line: the triangles the blue stroke rewrote are
+    // tinted (the paper it crossed; the engine may also re-triangulate the next red line,
+    // whose picture stays the same); the red line far from it and the paper above it, which
+    // both have untouched, are greyed out.
     let tinted = pixel(&mut h, DVec2::new(600.0, 550.0));
     let shared = pixel(&mut h, DVec2::new(600.0, 200.0));
     let paper = pixel(&mut h, DVec2::new(600.0, 100.0));
