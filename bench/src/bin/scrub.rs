@@ -7,8 +7,9 @@
 //! cargo run --release -p tripaint-bench --bin scrub -- [STROKES] [MAX_RSS_GB] [MOVES]
 //! ```
 //!
-//! `MOVES` (default 1) is pointer moves per snapshot along the slider: at 1 a few snapshots
-//! fall between two moves (the JSON says how many were shown), at 3 every one is shown.
+//! `MOVES` (default 1) is pointer moves per snapshot along the slider: at 1 each move lands on
+//! the next snapshot. The JSON says how many snapshots were shown, and the run fails unless it
+//! was every one, both ways.
 //!
 //! Per frame it times:
 //! * **ui**: the app's `ui` (every panel, the history tree, the canvas callback) in egui;
@@ -89,14 +90,18 @@ fn wait_for_load(h: &mut Harness<'_, TripaintApp>, snapshots: usize) -> f64 {
     start.elapsed().as_secs_f64() * 1e3
 }
 
-/// The pointer positions of a drag along the timeline slider, left end to right end and back,
-/// `moves` per snapshot each way.
+/// The pointer positions of a drag along the timeline slider, first snapshot to last and back,
+/// `moves` per snapshot each way. The handle's centre travels the rail inset by its radius (egui
+/// makes it `rect.height() / 2.5` for a round handle); the value follows it linearly, so one
+/// move per snapshot lands on each snapshot's exact position.
 fn sweep(h: &Harness<'_, TripaintApp>, snapshots: usize, moves: usize) -> Vec<Pos2> {
     let rail = h
         .get_by_role_and_label(egui::accesskit::Role::Slider, "snapshot")
         .rect();
-    let n = moves.max(1) * snapshots;
-    let x = |i: usize| rail.min.x + rail.width() * i as f32 / n as f32;
+    let radius = rail.height() / 2.5;
+    let (left, right) = (rail.min.x + radius, rail.max.x - radius);
+    let n = moves.max(1) * snapshots.saturating_sub(1).max(1);
+    let x = |i: usize| left + (right - left) * i as f32 / n as f32;
     let y = rail.center().y;
     (0..=n)
         .chain((0..=n).rev())
@@ -142,7 +147,7 @@ fn main() {
     let path = sweep(&h, snapshots, moves);
     let (mut frame, mut ui, mut tess, mut prepare, mut cpu) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut shown = std::collections::BTreeSet::new();
+    let mut shown = Vec::with_capacity(path.len());
     let ppp = h.ctx.pixels_per_point();
     for (i, &p) in path.iter().enumerate() {
         let t = Instant::now();
@@ -163,7 +168,7 @@ fn main() {
         let _ = h.ctx.tessellate(h.output().shapes.clone(), ppp);
         let tess_ms = t.elapsed().as_secs_f64() * 1e3;
         let prepare_ms = h.state().last_prepare().cpu.as_secs_f64() * 1e3;
-        shown.insert(h.state().editor.shown_id());
+        shown.push(h.state().editor.shown_id());
         frame.push(frame_ms);
         ui.push(ui_ms);
         tess.push(tess_ms);
@@ -177,6 +182,10 @@ fn main() {
         modifiers: Modifiers::NONE,
     });
     h.step();
+    // Each half of the path is one way along the slider.
+    let distinct = |ids: &[u64]| ids.iter().collect::<std::collections::BTreeSet<_>>().len();
+    let (forward, back) = shown.split_at(path.len() / 2);
+    let (forward, back) = (distinct(forward), distinct(back));
     let out = json!({
         "adapter": adapter,
         "window": WINDOW,
@@ -186,7 +195,7 @@ fn main() {
         "triangles_last": triangles,
         "load_ms": load_ms,
         "frames": path.len(),
-        "snapshots_shown": shown.len(),
+        "snapshots_shown": { "forward": forward, "back": back },
         "frame": stats(frame),
         "cpu_part": stats(cpu),
         "ui": stats(ui),
@@ -195,4 +204,10 @@ fn main() {
     });
     println!("{}", serde_json::to_string_pretty(&out).expect("JSON"));
     let _ = std::fs::remove_dir_all(&dir);
+    if forward != snapshots || back != snapshots {
+        eprintln!(
+            "the sweep showed {forward} and {back} of the {snapshots} snapshots: not end to end"
+        );
+        std::process::exit(1);
+    }
 }

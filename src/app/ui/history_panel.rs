@@ -60,7 +60,10 @@ fn timeline(ui: &mut egui::Ui, editor: &mut Editor) {
     let response = ui.add(
         Slider::new(&mut shown, 0..=last.max(1))
             .text("snapshot")
-            .clamping(egui::SliderClamping::Always),
+            .clamping(egui::SliderClamping::Always)
+            // Smart aim snaps a drag to round numbers within a pixel of the pointer, which
+            // skips most snapshots of a long history: every snapshot must be reachable.
+            .smart_aim(false),
     );
     let response = response.on_hover_text("Drag to scrub through every snapshot");
     if response.changed() {
