@@ -332,6 +332,20 @@ pub fn chain_hashes(history: &History) -> Vec<u64> {
     hashes
 }
 
+/// For each snapshot of `hb`, the snapshot of `ha` with the same stroke chain from the root
+/// ([`chain_hashes`]), if there is one.
+fn shared_snapshots(ha: &History, hb: &History) -> Vec<Option<SnapshotId>> {
+    let in_a: std::collections::HashMap<u64, SnapshotId> = chain_hashes(ha)
+        .into_iter()
+        .enumerate()
+        .map(|(i, h)| (h, i as SnapshotId))
+        .collect();
+    chain_hashes(hb)
+        .iter()
+        .map(|h| in_a.get(h).copied())
+        .collect()
+}
+
 /// For snapshot `b` of history `hb`, the nearest ancestor (or itself) whose stroke chain also
 /// occurs in history `ha`: `(id in ha, id in hb)`, or `None` for unrelated paintings.
 pub fn common_snapshot(
@@ -339,15 +353,10 @@ pub fn common_snapshot(
     hb: &History,
     b: SnapshotId,
 ) -> Option<(SnapshotId, SnapshotId)> {
-    let (xa, xb) = (chain_hashes(ha), chain_hashes(hb));
-    let in_a: std::collections::HashMap<u64, SnapshotId> = xa
-        .iter()
-        .enumerate()
-        .map(|(i, &h)| (h, i as SnapshotId))
-        .collect();
+    let shared = shared_snapshots(ha, hb);
     let mut id = b;
     loop {
-        if let Some(&ia) = in_a.get(xb.get(id as usize)?) {
+        if let Some(ia) = *shared.get(id as usize)? {
             return Some((ia, id));
         }
         id = hb.node(id).ok()?.parent?;
@@ -381,13 +390,7 @@ impl Grafted {
 /// since their last shared snapshot, as within one history. Histories without a shared root
 /// are returned as they are. `progress(done, total)` counts the snapshots rebuilt.
 pub fn graft(ha: &History, hb: &History, mut progress: impl FnMut(usize, usize)) -> Grafted {
-    let (xa, xb) = (chain_hashes(ha), chain_hashes(hb));
-    let in_a: std::collections::HashMap<u64, SnapshotId> = xa
-        .iter()
-        .enumerate()
-        .map(|(i, &h)| (h, i as SnapshotId))
-        .collect();
-    let shared: Vec<Option<SnapshotId>> = xb.iter().map(|h| in_a.get(h).copied()).collect();
+    let shared = shared_snapshots(ha, hb);
     let Some(root) = shared[0] else {
         return Grafted {
             history: hb.clone(),

@@ -202,7 +202,10 @@ mod tests {
         let head_len = u64::from_le_bytes(plain[16..24].try_into().unwrap()) as usize;
         let at = HEADER_BYTES + CHUNK_HEADER_BYTES + head_len;
         let mut odd = plain[..at].to_vec();
-        odd.extend(container::encode_chunk(container::PREV, &[b"not a picture"]));
+        odd.extend(container::encode_chunk(
+            container::PREV,
+            &[b"not a picture"],
+        ));
         odd.extend(&plain[at..]);
         let path = dir.path().join("odd.tri");
         std::fs::write(&path, &odd).unwrap();

@@ -60,28 +60,28 @@ fn window_pos(h: &Harness<'_, TripaintApp>, p: DVec2) -> Pos2 {
     Pos2::new(rect.min.x + s.x as f32, rect.min.y + s.y as f32)
 }
 
+/// The primary button pressed or released at `pos`.
+fn button(h: &Harness<'_, TripaintApp>, pos: Pos2, pressed: bool) {
+    h.event(Event::PointerButton {
+        pos,
+        button: PointerButton::Primary,
+        pressed,
+        modifiers: Modifiers::NONE,
+    });
+}
+
 /// Drags the primary button through canvas points `path`, as a mouse does.
 fn drag(h: &mut Harness<'_, TripaintApp>, path: &[DVec2]) {
     let pts: Vec<Pos2> = path.iter().map(|&p| window_pos(h, p)).collect();
     h.event(Event::PointerMoved(pts[0]));
     h.step();
-    h.event(Event::PointerButton {
-        pos: pts[0],
-        button: PointerButton::Primary,
-        pressed: true,
-        modifiers: Modifiers::NONE,
-    });
+    button(h, pts[0], true);
     h.step();
     for &p in &pts[1..] {
         h.event(Event::PointerMoved(p));
         h.step();
     }
-    h.event(Event::PointerButton {
-        pos: *pts.last().unwrap(),
-        button: PointerButton::Primary,
-        pressed: false,
-        modifiers: Modifiers::NONE,
-    });
+    button(h, *pts.last().unwrap(), false);
     h.step();
 }
 
@@ -565,23 +565,13 @@ fn pen_force_becomes_the_samples_pressure() {
         h.event(Event::PointerMoved(pos));
     };
     touch(&h, pts[0], egui::TouchPhase::Start, 0.25);
-    h.event(Event::PointerButton {
-        pos: pts[0],
-        button: PointerButton::Primary,
-        pressed: true,
-        modifiers: Modifiers::NONE,
-    });
+    button(&h, pts[0], true);
     h.step();
     for (i, &p) in pts.iter().enumerate().skip(1) {
         touch(&h, p, egui::TouchPhase::Move, 0.25 + 0.125 * i as f32);
         h.step();
     }
-    h.event(Event::PointerButton {
-        pos: pts[6],
-        button: PointerButton::Primary,
-        pressed: false,
-        modifiers: Modifiers::NONE,
-    });
+    button(&h, pts[6], false);
     h.step();
     step_until(&mut h, "the commit", settled);
     let history = h.state().editor.history();
@@ -607,4 +597,62 @@ fn the_history_panel_counts_in_words() {
     paint_line(&mut h, 300.0);
     h.step();
     h.get_by_label("2 snapshots, 1 branch tip");
+}
+
+/// Dragging the timeline passes through every snapshot of a long history, not only round
+/// numbers: egui's slider snaps a drag to the simplest value within a pixel of the pointer
+/// unless told not to ("smart aim"), which skipped most snapshots of a long history.
+#[test]
+fn dragging_the_timeline_shows_every_snapshot() {
+    let dir = temp_dir("timeline");
+    let file = dir.join("long.tri");
+    let blank = tripaint::canvas::Canvas::blank(1200.0, 800.0, Rgba::WHITE).unwrap();
+    let mut history = History::new(blank);
+    let strokes = 300;
+    for i in 0..strokes {
+        let x = 20.0 + 3.5 * i as f64;
+        let dab =
+            tripaint::stroke::Stroke::hard(2.0, Rgba::BLACK).through([(x, 100.0), (x, 104.0)]);
+        history.paint(dab).unwrap();
+    }
+    tripaint::io::save(&history, &file).unwrap();
+    let mut h = app(AppOptions {
+        open: Some(file),
+        recovery: None,
+    });
+    step_until(&mut h, "the load", |a| {
+        a.editor.history().len() == strokes + 1 && settled(a)
+    });
+    let rail = h
+        .get_by_role_and_label(egui::accesskit::Role::Slider, "snapshot")
+        .rect();
+    // Far finer moves than one snapshot each, end to end.
+    let moves = 4 * (strokes + 1);
+    let at = |i: usize| {
+        Pos2::new(
+            rail.min.x + rail.width() * i as f32 / moves as f32,
+            rail.center().y,
+        )
+    };
+    h.event(Event::PointerMoved(at(0)));
+    button(&h, at(0), true);
+    h.step();
+    let mut shown = std::collections::BTreeSet::new();
+    for i in 1..=moves {
+        h.event(Event::PointerMoved(at(i)));
+        h.step();
+        shown.insert(h.state().editor.shown_id());
+    }
+    button(&h, at(moves), false);
+    h.step();
+    let missed: Vec<u64> = (0..=strokes as u64)
+        .filter(|i| !shown.contains(i))
+        .collect();
+    assert!(
+        missed.is_empty(),
+        "{} snapshots never shown: {missed:?}",
+        missed.len()
+    );
+    assert_eq!(h.state().editor.history().current_id(), strokes as u64);
+    let _ = std::fs::remove_dir_all(&dir);
 }
