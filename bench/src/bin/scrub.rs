@@ -1,15 +1,15 @@
 //! The editor's scrubbing frame time: the real app (egui_kittest driving `TripaintApp` on
 //! wgpu, Mesa's lavapipe where there is no GPU) with a history of zooming strokes open, and the
 //! history panel's timeline slider dragged by the pointer from the first snapshot to the last
-//! and back, one pointer move per frame, fine enough that every snapshot is shown.
+//! and back, one frame per snapshot, every snapshot shown.
 //!
 //! ```text
-//! cargo run --release -p tripaint-bench --bin scrub -- [STROKES] [MAX_RSS_GB] [MOVES]
+//! cargo run --release -p tripaint-bench --bin scrub -- [STROKES] [MAX_RSS_GB]
 //! ```
 //!
-//! `MOVES` (default 1) is pointer moves per snapshot along the slider: at 1 each move lands on
-//! the next snapshot. The JSON says how many snapshots were shown, and the run fails unless it
-//! was every one, both ways.
+//! The JSON says how many snapshots each way were shown and in how many frames (a frame that
+//! missed its snapshot is followed by one that corrects the pointer); the run fails unless
+//! every snapshot was shown both ways.
 //!
 //! Per frame it times:
 //! * **ui**: the app's `ui` (every panel, the history tree, the canvas callback) in egui;
@@ -23,6 +23,7 @@
 //! JSON with p50/p95/max of each. Painting the history stops early past `MAX_RSS_GB`
 //! (default 4) of resident memory, and the JSON says so.
 
+use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -34,7 +35,7 @@ use serde_json::{Value, json};
 use tripaint::app::{AppOptions, TripaintApp};
 use tripaint::canvas::Canvas;
 use tripaint::color::Rgba;
-use tripaint::history::History;
+use tripaint::history::{History, SnapshotId};
 use tripaint::testing::{StrokeGen, Zooms};
 
 /// The window of the editor as it opens.
@@ -90,30 +91,108 @@ fn wait_for_load(h: &mut Harness<'_, TripaintApp>, snapshots: usize) -> f64 {
     start.elapsed().as_secs_f64() * 1e3
 }
 
-/// The pointer positions of a drag along the timeline slider, first snapshot to last and back,
-/// `moves` per snapshot each way. The handle's centre travels the rail inset by its radius (egui
-/// makes it `rect.height() / 2.5` for a round handle); the value follows it linearly, so one
-/// move per snapshot lands on each snapshot's exact position.
-fn sweep(h: &Harness<'_, TripaintApp>, snapshots: usize, moves: usize) -> Vec<Pos2> {
+/// The timings of every frame of the sweep, in milliseconds.
+#[derive(Default)]
+struct Timings {
+    frame: Vec<f64>,
+    ui: Vec<f64>,
+    tessellate: Vec<f64>,
+    prepare: Vec<f64>,
+    cpu: Vec<f64>,
+}
+
+/// One frame with the pointer moved to `p`, timed into `t`. Returns the snapshot it shows.
+fn frame_at(h: &mut Harness<'_, TripaintApp>, p: Pos2, t: &mut Timings) -> SnapshotId {
+    let start = Instant::now();
+    h.event(Event::PointerMoved(p));
+    h.step();
+    let ui = start.elapsed().as_secs_f64() * 1e3;
+    h.render().expect("the window renders");
+    let frame = start.elapsed().as_secs_f64() * 1e3;
+    let start = Instant::now();
+    let _ = h.ctx.tessellate(h.output().shapes.clone(), h.ctx.pixels_per_point());
+    let tessellate = start.elapsed().as_secs_f64() * 1e3;
+    let prepare = h.state().last_prepare().cpu.as_secs_f64() * 1e3;
+    t.frame.push(frame);
+    t.ui.push(ui);
+    t.tessellate.push(tessellate);
+    t.prepare.push(prepare);
+    t.cpu.push(ui + tessellate + prepare);
+    h.state().editor.shown_id()
+}
+
+fn button(h: &Harness<'_, TripaintApp>, pos: Pos2, pressed: bool) {
+    h.event(Event::PointerButton {
+        pos,
+        button: PointerButton::Primary,
+        pressed,
+        modifiers: Modifiers::NONE,
+    });
+}
+
+/// What the sweep showed: the distinct snapshots each way, and the frames it took.
+struct Sweep {
+    forward: BTreeSet<SnapshotId>,
+    back: BTreeSet<SnapshotId>,
+    frames: usize,
+}
+
+/// Drags the timeline's handle to every snapshot in turn, first to last and back, one frame
+/// each. The handle's centre travels the rail inset by its radius (egui makes it
+/// `rect.height() / 2.5` for a round handle) and the value follows it linearly, so the
+/// pointer aims at each snapshot's position; should a frame show another snapshot, the
+/// pointer moves by the difference and tries again (at most `TRIES` frames per snapshot,
+/// all of them timed), and later aims take the correction along.
+fn sweep(h: &mut Harness<'_, TripaintApp>, last: SnapshotId, t: &mut Timings) -> Sweep {
+    const TRIES: usize = 4;
     let rail = h
         .get_by_role_and_label(egui::accesskit::Role::Slider, "snapshot")
         .rect();
     let radius = rail.height() / 2.5;
     let (left, right) = (rail.min.x + radius, rail.max.x - radius);
-    let n = moves.max(1) * snapshots.saturating_sub(1).max(1);
-    let x = |i: usize| left + (right - left) * i as f32 / n as f32;
+    let per_snapshot = (right - left) / last.max(1) as f32;
     let y = rail.center().y;
-    (0..=n)
-        .chain((0..=n).rev())
-        .map(|i| Pos2::new(x(i), y))
-        .collect()
+    // Grab the handle at the first snapshot and move past egui's drag threshold (off the
+    // rail's left end, still the first snapshot), so that every later move scrubs.
+    button(h, Pos2::new(left, y), true);
+    h.step();
+    h.event(Event::PointerMoved(Pos2::new(rail.min.x - 20.0, y)));
+    h.step();
+    let mut out = Sweep {
+        forward: BTreeSet::new(),
+        back: BTreeSet::new(),
+        frames: 0,
+    };
+    // Where the pointer lands off the aim, learnt from the misses (the widget's rect as
+    // AccessKit reports it is a little larger than the rail egui measures the handle on).
+    let mut offset = 0.0;
+    for (i, target) in (0..=last).chain((0..=last).rev()).enumerate() {
+        let mut x = left + per_snapshot * target as f32 + offset;
+        for _ in 0..TRIES {
+            let shown = frame_at(h, Pos2::new(x, y), t);
+            out.frames += 1;
+            if i as SnapshotId <= last {
+                out.forward.insert(shown);
+            } else {
+                out.back.insert(shown);
+            }
+            if shown == target {
+                break;
+            }
+            let miss = per_snapshot * (target as f32 - shown as f32);
+            x += miss;
+            offset += miss;
+        }
+    }
+    button(h, Pos2::new(right, y), false);
+    h.step();
+    out
 }
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let strokes: usize = args.first().and_then(|s| s.parse().ok()).unwrap_or(1000);
     let max_gb: f64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(4.0);
-    let moves: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
     let painted_at = Instant::now();
     let (history, stopped) = paint(strokes, (max_gb * 1024.0 * 1024.0) as u64);
     let paint_s = painted_at.elapsed().as_secs_f64();
@@ -144,48 +223,9 @@ fn main() {
         .gpu_adapter()
         .unwrap_or_else(|| "unknown".to_string());
 
-    let path = sweep(&h, snapshots, moves);
-    let (mut frame, mut ui, mut tess, mut prepare, mut cpu) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut shown = Vec::with_capacity(path.len());
-    let ppp = h.ctx.pixels_per_point();
-    for (i, &p) in path.iter().enumerate() {
-        let t = Instant::now();
-        h.event(Event::PointerMoved(p));
-        if i == 0 {
-            h.event(Event::PointerButton {
-                pos: p,
-                button: PointerButton::Primary,
-                pressed: true,
-                modifiers: Modifiers::NONE,
-            });
-        }
-        h.step();
-        let ui_ms = t.elapsed().as_secs_f64() * 1e3;
-        h.render().expect("the window renders");
-        let frame_ms = t.elapsed().as_secs_f64() * 1e3;
-        let t = Instant::now();
-        let _ = h.ctx.tessellate(h.output().shapes.clone(), ppp);
-        let tess_ms = t.elapsed().as_secs_f64() * 1e3;
-        let prepare_ms = h.state().last_prepare().cpu.as_secs_f64() * 1e3;
-        shown.push(h.state().editor.shown_id());
-        frame.push(frame_ms);
-        ui.push(ui_ms);
-        tess.push(tess_ms);
-        prepare.push(prepare_ms);
-        cpu.push(ui_ms + tess_ms + prepare_ms);
-    }
-    h.event(Event::PointerButton {
-        pos: *path.last().expect("a path"),
-        button: PointerButton::Primary,
-        pressed: false,
-        modifiers: Modifiers::NONE,
-    });
-    h.step();
-    // Each half of the path is one way along the slider.
-    let distinct = |ids: &[u64]| ids.iter().collect::<std::collections::BTreeSet<_>>().len();
-    let (forward, back) = shown.split_at(path.len() / 2);
-    let (forward, back) = (distinct(forward), distinct(back));
+    let mut t = Timings::default();
+    let swept = sweep(&mut h, snapshots as SnapshotId - 1, &mut t);
+    let (forward, back) = (swept.forward.len(), swept.back.len());
     let out = json!({
         "adapter": adapter,
         "window": WINDOW,
@@ -194,13 +234,13 @@ fn main() {
         "paint_s": paint_s,
         "triangles_last": triangles,
         "load_ms": load_ms,
-        "frames": path.len(),
+        "frames": swept.frames,
         "snapshots_shown": { "forward": forward, "back": back },
-        "frame": stats(frame),
-        "cpu_part": stats(cpu),
-        "ui": stats(ui),
-        "tessellate": stats(tess),
-        "prepare": stats(prepare),
+        "frame": stats(t.frame),
+        "cpu_part": stats(t.cpu),
+        "ui": stats(t.ui),
+        "tessellate": stats(t.tessellate),
+        "prepare": stats(t.prepare),
     });
     println!("{}", serde_json::to_string_pretty(&out).expect("JSON"));
     let _ = std::fs::remove_dir_all(&dir);
