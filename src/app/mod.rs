@@ -31,6 +31,15 @@ use std::path::PathBuf;
 pub use ui::TripaintApp;
 pub use worker::Recovery;
 
+/// A count and its noun for the window's words: "1 snapshot", "2 snapshots".
+pub fn plural(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
 /// How the editor starts.
 #[derive(Clone, Debug, Default)]
 pub struct AppOptions {

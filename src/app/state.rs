@@ -220,9 +220,9 @@ impl Editor {
         let related = file.grafted.related();
         self.info(if related {
             format!(
-                "{name} shares {} of its {} snapshots with this painting",
+                "{name} shares {} of its {} with this painting",
                 file.shared(),
-                file.history().len()
+                super::plural(file.history().len(), "snapshot")
             )
         } else {
             format!("{name} is another painting: compared as pictures")

@@ -494,6 +494,11 @@ fn comparing_with_a_file_that_shares_the_history_marks_only_what_differs() {
     });
     let editor = &h.state().editor;
     let file = editor.other.loaded.clone().unwrap();
+    let status = &editor.status.as_ref().unwrap().text;
+    assert_eq!(
+        status, "version-a.tri shares 3 of its 3 snapshots with this painting",
+        "{status}"
+    );
     assert!(file.grafted.related());
     assert_eq!(
         file.shared(),
@@ -654,5 +659,14 @@ fn dragging_the_timeline_shows_every_snapshot() {
         missed.len()
     );
     assert_eq!(h.state().editor.history().current_id(), strokes as u64);
+    // Focused (as Tab reaches it), the slider steps one snapshot per arrow key, not one point
+    // of its rail.
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "snapshot")
+        .focus();
+    h.step();
+    key(&mut h, Modifiers::NONE, egui::Key::ArrowLeft);
+    step_until(&mut h, "the step back", |a| {
+        a.editor.history().current_id() == strokes as u64 - 1
+    });
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -110,7 +110,9 @@ fn frame_at(h: &mut Harness<'_, TripaintApp>, p: Pos2, t: &mut Timings) -> Snaps
     h.render().expect("the window renders");
     let frame = start.elapsed().as_secs_f64() * 1e3;
     let start = Instant::now();
-    let _ = h.ctx.tessellate(h.output().shapes.clone(), h.ctx.pixels_per_point());
+    let _ = h
+        .ctx
+        .tessellate(h.output().shapes.clone(), h.ctx.pixels_per_point());
     let tessellate = start.elapsed().as_secs_f64() * 1e3;
     let prepare = h.state().last_prepare().cpu.as_secs_f64() * 1e3;
     t.frame.push(frame);

@@ -62,8 +62,10 @@ fn timeline(ui: &mut egui::Ui, editor: &mut Editor) {
             .text("snapshot")
             .clamping(egui::SliderClamping::Always)
             // Smart aim snaps a drag to round numbers within a pixel of the pointer, which
-            // skips most snapshots of a long history: every snapshot must be reachable.
-            .smart_aim(false),
+            // skips most snapshots of a long history: every snapshot must be reachable. For
+            // the same reason an arrow key steps one snapshot, not one point of the rail.
+            .smart_aim(false)
+            .step_by(1.0),
     );
     let response = response.on_hover_text("Drag to scrub through every snapshot");
     if response.changed() {
@@ -177,10 +179,10 @@ fn describe(editor: &Editor, id: SnapshotId) -> String {
             };
             let [r, g, b, a] = s.brush.color.to_rgba8();
             format!(
-                "#{id}: {kind}, {:.1} px at zoom {:.3e}, colour #{r:02x}{g:02x}{b:02x}{a:02x}, {} samples",
+                "#{id}: {kind}, {:.1} px at zoom {:.3e}, colour #{r:02x}{g:02x}{b:02x}{a:02x}, {}",
                 s.brush.radius,
                 s.view.zoom,
-                s.samples.len()
+                plural(s.samples.len(), "sample")
             )
         }
     }

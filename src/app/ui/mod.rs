@@ -24,14 +24,7 @@ use canvas::CanvasFrame;
 use history_panel::HistoryPanel;
 use paint_callback::PrepareReport;
 
-/// "1 snapshot", "2 snapshots".
-pub fn plural(n: usize, noun: &str) -> String {
-    if n == 1 {
-        format!("1 {noun}")
-    } else {
-        format!("{n} {noun}s")
-    }
-}
+pub use super::plural;
 
 /// Default size of a new canvas, in canvas units.
 pub const NEW_CANVAS: (f64, f64) = (1200.0, 800.0);
