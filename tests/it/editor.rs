@@ -60,28 +60,28 @@ fn window_pos(h: &Harness<'_, TripaintApp>, p: DVec2) -> Pos2 {
     Pos2::new(rect.min.x + s.x as f32, rect.min.y + s.y as f32)
 }
 
-/// The primary button pressed or released at `pos`.
-fn button(h: &Harness<'_, TripaintApp>, pos: Pos2, pressed: bool) {
-    h.event(Event::PointerButton {
-        pos,
-        button: PointerButton::Primary,
-        pressed,
-        modifiers: Modifiers::NONE,
-    });
-}
-
 /// Drags the primary button through canvas points `path`, as a mouse does.
 fn drag(h: &mut Harness<'_, TripaintApp>, path: &[DVec2]) {
     let pts: Vec<Pos2> = path.iter().map(|&p| window_pos(h, p)).collect();
     h.event(Event::PointerMoved(pts[0]));
     h.step();
-    button(h, pts[0], true);
+    h.event(Event::PointerButton {
+        pos: pts[0],
+        button: PointerButton::Primary,
+        pressed: true,
+        modifiers: Modifiers::NONE,
+    });
     h.step();
     for &p in &pts[1..] {
         h.event(Event::PointerMoved(p));
         h.step();
     }
-    button(h, *pts.last().unwrap(), false);
+    h.event(Event::PointerButton {
+        pos: *pts.last().unwrap(),
+        button: PointerButton::Primary,
+        pressed: false,
+        modifiers: Modifiers::NONE,
+    });
     h.step();
 }
 
@@ -570,13 +570,13 @@ fn pen_force_becomes_the_samples_pressure() {
         h.event(Event::PointerMoved(pos));
     };
     touch(&h, pts[0], egui::TouchPhase::Start, 0.25);
-    button(&h, pts[0], true);
+    h.drag_at(pts[0]);
     h.step();
     for (i, &p) in pts.iter().enumerate().skip(1) {
         touch(&h, p, egui::TouchPhase::Move, 0.25 + 0.125 * i as f32);
         h.step();
     }
-    button(&h, pts[6], false);
+    h.drop_at(pts[6]);
     h.step();
     step_until(&mut h, "the commit", settled);
     let history = h.state().editor.history();
@@ -640,7 +640,7 @@ fn dragging_the_timeline_shows_every_snapshot() {
         )
     };
     h.event(Event::PointerMoved(at(0)));
-    button(&h, at(0), true);
+    h.drag_at(at(0));
     h.step();
     let mut shown = std::collections::BTreeSet::new();
     for i in 1..=moves {
@@ -648,7 +648,7 @@ fn dragging_the_timeline_shows_every_snapshot() {
         h.step();
         shown.insert(h.state().editor.shown_id());
     }
-    button(&h, at(moves), false);
+    h.drop_at(at(moves));
     h.step();
     let missed: Vec<u64> = (0..=strokes as u64)
         .filter(|i| !shown.contains(i))

@@ -27,7 +27,7 @@ use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use egui::{Event, Modifiers, PointerButton, Pos2};
+use egui::{Event, Pos2};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use serde_json::{Value, json};
@@ -123,15 +123,6 @@ fn frame_at(h: &mut Harness<'_, TripaintApp>, p: Pos2, t: &mut Timings) -> Snaps
     h.state().editor.shown_id()
 }
 
-fn button(h: &Harness<'_, TripaintApp>, pos: Pos2, pressed: bool) {
-    h.event(Event::PointerButton {
-        pos,
-        button: PointerButton::Primary,
-        pressed,
-        modifiers: Modifiers::NONE,
-    });
-}
-
 /// What the sweep showed: the distinct snapshots each way, and the frames it took.
 struct Sweep {
     forward: BTreeSet<SnapshotId>,
@@ -156,7 +147,7 @@ fn sweep(h: &mut Harness<'_, TripaintApp>, last: SnapshotId, t: &mut Timings) ->
     let y = rail.center().y;
     // Grab the handle at the first snapshot and move past egui's drag threshold (off the
     // rail's left end, still the first snapshot), so that every later move scrubs.
-    button(h, Pos2::new(left, y), true);
+    h.drag_at(Pos2::new(left, y));
     h.step();
     h.event(Event::PointerMoved(Pos2::new(rail.min.x - 20.0, y)));
     h.step();
@@ -186,7 +177,7 @@ fn sweep(h: &mut Harness<'_, TripaintApp>, last: SnapshotId, t: &mut Timings) ->
             offset += miss;
         }
     }
-    button(h, Pos2::new(right, y), false);
+    h.drop_at(Pos2::new(right, y));
     h.step();
     out
 }
