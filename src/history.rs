@@ -267,9 +267,14 @@ impl History {
     }
 
     /// Adds an already computed snapshot as a child of the current one (used by file loading).
-    pub fn push(&mut self, canvas: Canvas, stroke: Option<Arc<Stroke>>) -> SnapshotId {
+    pub fn push(&mut self, mut canvas: Canvas, stroke: Option<Arc<Stroke>>) -> SnapshotId {
         let id = self.nodes.len() as SnapshotId;
         let parent = self.current;
+        // A loaded snapshot learns the scale its stroke's points were painted at (painting
+        // recorded it already).
+        if let Some(s) = &stroke {
+            canvas.note_painted(&self.nodes[parent as usize].canvas, s.view.zoom);
+        }
         self.nodes.push(Node {
             canvas,
             parent: Some(parent),

@@ -61,7 +61,8 @@ use crate::color::Rgba;
 /// increasing (as [`Canvas::delta_from`] produces it and [`Canvas::apply_delta`] requires).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SnapshotDelta {
-    /// New points (points never move), ids from the parent's next point id on, consecutive.
+    /// New points (points never move), ids from the parent's next point id on, increasing:
+    /// consecutive, but for gaps where simplification removed a point the same stroke added.
     pub points_added: Vec<(PointId, DVec2)>,
     /// Points removed (an opaque stroke covered them), with their arcs and entry triangles;
     /// their boundary edges are among `edges_removed` and their triangles among
@@ -291,6 +292,8 @@ impl Canvas {
             arcs: Dense::new(),
             next_point: PointId(0),
             mesh: Mesh::default(),
+            painted: Default::default(),
+            simplify: false,
         }
     }
 
@@ -427,6 +430,8 @@ impl Canvas {
             arcs,
             next_point: n,
             mesh,
+            painted: self.painted.clone(),
+            simplify: self.simplify,
         })
     }
 
@@ -440,10 +445,18 @@ impl Canvas {
             )));
         }
         // Compositing hands out a fresh id only to an added triangle, so the next id moves on
-        // by at most their number. Held here, a file's triangle ids span no more than the
-        // triangles it adds: a crafted delta cannot spread a few triangles over the whole id
-        // range, each in a trie leaf of its own (kilobytes of memory per triangle of the file).
-        if d.next_tri.0 - self.mesh.next_tri.0 > d.tris_added.len() as u64 {
+        // by at most their number, and by two more for each point that simplification then
+        // removed (a collapse takes two triangles away, maybe fresh ones): the removed points,
+        // and the ids the stroke's new points skip. Held here, a file's triangle ids span no
+        // more than a few times the triangles and points it changes: a crafted delta cannot
+        // spread a few triangles over the whole id range, each in a trie leaf of its own
+        // (kilobytes of memory per triangle of the file).
+        let skipped = d.next_point.map_or(0, |next| {
+            u64::from(next.0.saturating_sub(self.next_point.0))
+                .saturating_sub(d.points_added.len() as u64)
+        });
+        let collapsed = 2 * (d.points_removed.len() as u64 + skipped);
+        if d.next_tri.0 - self.mesh.next_tri.0 > d.tris_added.len() as u64 + collapsed {
             return Err(bad(format!(
                 "next triangle id {} is more than the {} added triangles beyond the parent's {}",
                 d.next_tri,
@@ -604,8 +617,11 @@ impl Canvas {
         }
         // Every new point has an entry (the list is sorted, so they are its last ones).
         let new_entries = d.vertex_tri.len() - d.vertex_tri.partition_point(|e| e.0 < n0);
-        if Some(new_entries) != n.since(n0) {
-            let missing = PointId::range(n0, n)
+        if new_entries != d.points_added.len() {
+            let missing = d
+                .points_added
+                .iter()
+                .map(|p| p.0)
                 .find(|v| d.vertex_tri.binary_search_by_key(v, |e| e.0).is_err());
             return Err(CheckError::UnusedPoint(missing.unwrap_or(n0)));
         }
@@ -787,13 +803,17 @@ fn new_points(parent: &Model, d: &SnapshotDelta) -> Result<NewPoints, CheckError
     }
     let mut points = parent.points.clone();
     let mut spatial_keys = Vec::with_capacity(d.points_added.len());
-    for (i, &(id, p)) in d.points_added.iter().enumerate() {
-        if id.0 != n0.0 + i as u32 {
+    // Increasing from the parent's next id on; with gaps where simplification removed a point
+    // the same stroke had added (the next point id then says where the run ends).
+    let mut last_added: Option<PointId> = None;
+    for &(id, p) in &d.points_added {
+        if id < n0 || last_added.is_some_and(|last| id <= last) {
             return Err(bad(format!(
-                "added point {id} should have id {}",
-                n0.0 + i as u32
+                "added point {id} should have an id above {} and from {n0} on",
+                last_added.unwrap_or(n0)
             )));
         }
+        last_added = Some(id);
         check::position(id, p, size)?;
         if indexed(id) {
             spatial_keys.push((morton(p, size), id));
@@ -802,10 +822,12 @@ fn new_points(parent: &Model, d: &SnapshotDelta) -> Result<NewPoints, CheckError
     // Each list in one pass (ids increasing, checked here and below).
     points.write_sorted(d.points_added.iter().map(|&(id, p)| (id, Some(p))));
     spatial_keys.sort_unstable();
-    let n = PointId(n0.0 + d.points_added.len() as u32);
-    if let Some(next) = d.next_point.filter(|&next| next != n) {
+    let n = d
+        .next_point
+        .unwrap_or(PointId(n0.0 + d.points_added.len() as u32));
+    if n < n0 || last_added.is_some_and(|last| last >= n) {
         return Err(bad(format!(
-            "next point id {next} is not {n}, the parent's {n0} plus the points added"
+            "next point id {n} is not above the parent's {n0} and every point added"
         )));
     }
     Ok((points, spatial_keys, n))
@@ -1110,9 +1132,25 @@ struct Lookup<'a> {
     /// yet): most corners are at new points, each the corner of about six triangles.
     new_uniform: Vec<Option<Option<Rgba>>>,
     around_list: Vec<(PointId, DVec2)>,
+    /// Whether the new points' ids run on without gaps (then a new point's index in the
+    /// delta's lists is its id minus `n0`).
+    dense: bool,
 }
 
 impl<'a> Lookup<'a> {
+    /// The index of new point `v` in the delta's list of added points (and of their arcs).
+    fn new_index(&self, v: PointId) -> Option<usize> {
+        let i = v.since(self.n0)?;
+        if self.dense {
+            (i < self.delta.points_added.len()).then_some(i)
+        } else {
+            self.delta
+                .points_added
+                .binary_search_by_key(&v, |p| p.0)
+                .ok()
+        }
+    }
+
     /// `Err` unless the delta's changed arcs end with those of every new point, in order (what
     /// sorted, distinct ids below `n` and a child with `n` arc lists imply).
     fn new(
@@ -1124,19 +1162,25 @@ impl<'a> Lookup<'a> {
     ) -> Result<Lookup<'a>, CheckError> {
         let new_arcs = delta.arcs_changed.partition_point(|(id, _)| *id < n0);
         let tail = &delta.arcs_changed[new_arcs..];
-        if Some(tail.len()) != n.since(n0)
+        if tail.len() != delta.points_added.len()
+            || n.since(n0).is_none()
             || tail
                 .iter()
-                .zip(PointId::range(n0, n))
-                .any(|((id, _), v)| *id != v)
+                .zip(&delta.points_added)
+                .any(|((id, _), (v, _))| id != v)
         {
             return Err(bad("the new points' arcs are not all listed".into()));
         }
+        let dense = delta
+            .points_added
+            .last()
+            .is_none_or(|last| last.0.since(n0) == Some(delta.points_added.len() - 1));
         Ok(Lookup {
             points,
             arcs,
             delta,
             n0,
+            dense,
             new_arcs,
             arcs_at: delta.arcs_changed[..new_arcs]
                 .iter()
@@ -1151,7 +1195,7 @@ impl<'a> Lookup<'a> {
     }
 
     fn pos(&self, v: PointId) -> Option<DVec2> {
-        if let Some(i) = v.since(self.n0) {
+        if let Some(i) = self.new_index(v) {
             return self.delta.points_added.get(i).map(|&(_, p)| p);
         }
         if self.is_removed(v) {
@@ -1166,7 +1210,7 @@ impl<'a> Lookup<'a> {
     }
 
     fn arcs(&self, v: PointId) -> Option<&'a ColorArcs> {
-        if let Some(i) = v.since(self.n0) {
+        if let Some(i) = self.new_index(v) {
             return self
                 .delta
                 .arcs_changed
@@ -1181,7 +1225,7 @@ impl<'a> Lookup<'a> {
     }
 
     fn vertex(&mut self, v: PointId) -> Result<Vertex<'a>, CheckError> {
-        let cached = match v.since(self.n0) {
+        let cached = match self.new_index(v) {
             Some(i) => self.new_vertices.get(i).copied().flatten(),
             None => self.vertices.get(&v).copied(),
         };
@@ -1201,7 +1245,7 @@ impl<'a> Lookup<'a> {
             from,
             to: self.around_list.len(),
         };
-        match v.since(self.n0) {
+        match self.new_index(v) {
             Some(i) => self.new_vertices[i] = Some(x),
             None => {
                 self.vertices.insert(v, x);
@@ -1223,7 +1267,7 @@ impl<'a> Lookup<'a> {
     #[inline(always)]
     fn corner(&mut self, v: &[PointId; 3], p: &[DVec2; 3], k: usize) -> Result<Rgba, CheckError> {
         // The arc's choice only matters where the arcs differ in colour.
-        let new = v[k].since(self.n0);
+        let new = self.new_index(v[k]);
         let uniform = match new.and_then(|i| self.new_uniform.get(i)) {
             Some(&Some(known)) => known,
             Some(None) => {
@@ -1271,7 +1315,9 @@ mod tests {
     #[test]
     fn a_delta_kept_as_ids_expands_to_itself() {
         let red = Rgba([0.9, 0.1, 0.1, 1.0]);
-        let a = Canvas::blank(400.0, 400.0, Rgba([1.0; 4])).unwrap();
+        let a = Canvas::blank(400.0, 400.0, Rgba([1.0; 4]))
+            .unwrap()
+            .with_simplification(false); // DeltaIds holds only runs of new points
         let hard = stroke(
             BrushKind::Hard,
             30.0,
@@ -1439,6 +1485,7 @@ mod tests {
     #[test]
     fn a_delta_may_not_give_a_point_too_many_boundary_edges() {
         let parent = Canvas::blank(400.0, 400.0, Rgba::WHITE)
+            .map(|c| c.with_simplification(false))
             .unwrap()
             .paint(&stroke(
                 BrushKind::Soft { hardness: 0.2 },

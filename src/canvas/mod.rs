@@ -30,6 +30,7 @@ pub(crate) mod guard;
 pub(crate) mod hashing;
 mod ids;
 pub(crate) mod mesh;
+pub mod painted;
 pub mod stroke_mesh;
 pub mod triangulation;
 mod whole;
@@ -49,6 +50,7 @@ pub(crate) use edge_set::EdgeSet;
 pub use guard::install_quiet_hook;
 pub use ids::{PointId, TriId};
 use mesh::Mesh;
+pub use painted::PaintedScales;
 pub use stroke_mesh::StrokeMesh;
 pub use triangulation::{Bounds, CHUNK_LEVEL, Chunk, ChunkId, ChunkRef, RenderTri, Triangulation};
 use triangulation::{Cdt, mesh_from_cdt, to_point};
@@ -98,6 +100,12 @@ pub struct Canvas {
     /// The id the next new point gets: above every id ever used in this canvas's line.
     next_point: PointId,
     mesh: Mesh,
+    /// The scale each point was painted at (see [`painted`]): not part of the model, and not
+    /// compared.
+    painted: PaintedScales,
+    /// Whether painting on this canvas simplifies the region each stroke touched (module
+    /// `composite::simplify`); the canvases painted from it inherit the setting.
+    simplify: bool,
 }
 
 impl PartialEq for Canvas {
@@ -176,6 +184,8 @@ impl Canvas {
             arcs,
             next_point: PointId(n),
             mesh,
+            painted: PaintedScales::default(),
+            simplify: false,
         })
     }
 
@@ -213,6 +223,38 @@ impl Canvas {
     /// Colour arcs by point id.
     pub fn arcs(&self) -> &Dense<PointId, ColorArcs> {
         &self.arcs
+    }
+
+    /// This canvas with simplification (paper 6.4, module `composite::simplify`) on or off for
+    /// the strokes painted on it and on the canvases painted from it. Off by default: with it
+    /// on, strokes painted at zoom 10^9 miss the brush-model fidelity target (`tests/fidelity.rs`,
+    /// 98% of far pixels within 3/255 instead of 99.5%), which is not yet understood. The
+    /// overpainting benchmark turns it on (`--no-simplify` leaves it off).
+    pub fn with_simplification(mut self, on: bool) -> Canvas {
+        self.simplify = on;
+        self
+    }
+
+    /// Whether painting on this canvas simplifies what each stroke touched.
+    pub fn simplifies(&self) -> bool {
+        self.simplify
+    }
+
+    /// The scale each point was painted at.
+    pub fn painted_scales(&self) -> &PaintedScales {
+        &self.painted
+    }
+
+    /// Records that the points from `first` on were painted through a view of `zoom` (what the
+    /// history does for a snapshot it loads), and inherits `parent`'s record where this canvas
+    /// has none (a snapshot stored whole).
+    pub(crate) fn note_painted(&mut self, parent: &Canvas, zoom: f64) {
+        if self.painted.is_empty() {
+            self.painted = parent.painted.clone();
+        }
+        if self.next_point > parent.next_point {
+            self.painted.record(parent.next_point, 1.0 / zoom);
+        }
     }
 
     /// The cached triangulation of this snapshot.
@@ -306,6 +348,8 @@ impl Canvas {
             edges: edges.into_iter().collect(),
             arcs,
             mesh,
+            painted: PaintedScales::default(),
+            simplify: false,
         };
         canvas.check()?;
         Ok(canvas)

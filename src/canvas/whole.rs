@@ -74,6 +74,8 @@ pub(crate) fn build(
         arcs,
         next_point: points.next_point,
         mesh,
+        painted: Default::default(),
+        simplify: false,
     })
 }
 
@@ -382,6 +384,7 @@ mod tests {
         let red = Rgba([0.9, 0.1, 0.1, 1.0]);
         let blue = Rgba([0.1, 0.2, 0.9, 0.8]);
         Canvas::blank(100.0, 100.0, Rgba::WHITE)
+            .map(|c| c.with_simplification(false))
             .unwrap()
             .paint(&stroke(
                 BrushKind::Hard,

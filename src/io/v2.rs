@@ -479,7 +479,13 @@ fn body_v2(history: &History, node: &Node) -> Option<BodyV2> {
                 .is_none_or(|next| next.index() == d.points_added.len())
     };
     Some(match delta_of(history, node) {
-        Stored::Delta(delta) if delta.points_removed.is_empty() => {
+        // Version 2 has no next point id: its new points must run on without gaps.
+        Stored::Delta(delta)
+            if delta.points_removed.is_empty()
+                && delta.points_added.first().is_none_or(|first| {
+                    delta.next_point == Some(PointId(first.0.0 + delta.points_added.len() as u32))
+                }) =>
+        {
             BodyV2::Delta(DeltaV2::of(&delta))
         }
         Stored::Delta(_) => return None,
@@ -1096,7 +1102,11 @@ mod tests {
     }
 
     fn snap_chunks_of_layout_read_as_serde_reads_them(layout: Layout) {
-        let mut history = History::new(Canvas::blank(100.0, 100.0, Rgba::WHITE).unwrap());
+        let mut history = History::new(
+            Canvas::blank(100.0, 100.0, Rgba::WHITE)
+                .unwrap()
+                .with_simplification(false),
+        );
         for (i, c) in [Rgba::new(0.9, 0.1, 0.1, 1.0), Rgba::new(0.1, 0.3, 0.9, 0.6)]
             .into_iter()
             .enumerate()

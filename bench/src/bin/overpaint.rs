@@ -4,7 +4,8 @@
 //! ```text
 //! cargo run --release -p tripaint-bench --bin overpaint -- flat 1000 [MAX_RSS_GB]     # the paper's non-zooming case: every stroke through the centre
 //! cargo run --release -p tripaint-bench --bin overpaint -- zooming 1000 [MAX_RSS_GB]  # the same strokes at a random zoom in 1..10^4
-//! cargo run --release -p tripaint-bench --bin overpaint -- trace flat|zooming N OUT.csv   # per stroke: triangles, commit ms, cumulative s (Figure 10)
+//! cargo run --release -p tripaint-bench --bin overpaint -- trace flat|zooming N OUT.csv [MAX_RSS_GB]  # the same, and per stroke: triangles, commit ms, cumulative s (Figure 10)
+//! cargo run --release -p tripaint-bench --bin overpaint -- --no-simplify flat 1000        # any of these without simplification (paper 6.4)
 //! ```
 //!
 //! A stroke (`testing::StrokeGen::long`): full pressure, radius 4-40 px, 150-2400 px long (on screen, at its zoom), a gentle
@@ -63,9 +64,16 @@ struct Row {
 }
 
 /// Paints `strokes` long strokes into a history, stopping early past `max_rss_kb`.
-fn paint(strokes: usize, zooming: bool, max_rss_kb: u64) -> (History, Vec<Row>, bool) {
+fn paint(
+    strokes: usize,
+    zooming: bool,
+    max_rss_kb: u64,
+    simplify: bool,
+) -> (History, Vec<Row>, bool) {
     let mut rng = StrokeGen::new(0x2545_F491_4F6C_DD1D, SIZE);
-    let blank = Canvas::blank(SIZE, SIZE, Rgba::WHITE).expect("a valid canvas");
+    let blank = Canvas::blank(SIZE, SIZE, Rgba::WHITE)
+        .expect("a valid canvas")
+        .with_simplification(simplify);
     let mut history = History::new(blank);
     let mut rows = Vec::with_capacity(strokes);
     for _ in 0..strokes {
@@ -87,8 +95,19 @@ fn paint(strokes: usize, zooming: bool, max_rss_kb: u64) -> (History, Vec<Row>, 
     (history, rows, false)
 }
 
-fn run(strokes: usize, zooming: bool, max_rss_kb: u64) -> Value {
-    let (history, rows, stopped) = paint(strokes, zooming, max_rss_kb);
+fn run(strokes: usize, zooming: bool, max_rss_kb: u64, simplify: bool) -> Value {
+    let (history, rows, stopped) = paint(strokes, zooming, max_rss_kb, simplify);
+    summarise(&history, &rows, stopped, zooming, simplify)
+}
+
+/// The run's figures as JSON.
+fn summarise(
+    history: &History,
+    rows: &[Row],
+    stopped: bool,
+    zooming: bool,
+    simplify: bool,
+) -> Value {
     let summary = |mut ms: Vec<f64>| {
         ms.sort_by(f64::total_cmp);
         json!({
@@ -107,6 +126,7 @@ fn run(strokes: usize, zooming: bool, max_rss_kb: u64) -> Value {
     };
     json!({
         "mode": if zooming { "zooming" } else { "flat" },
+        "simplification": simplify,
         "strokes": rows.len(),
         "stopped_at_memory_limit": stopped,
         "commit_ms": summary(rows.iter().map(|r| r.ms).collect()),
@@ -123,8 +143,8 @@ fn run(strokes: usize, zooming: bool, max_rss_kb: u64) -> Value {
     })
 }
 
-fn trace(strokes: usize, zooming: bool, out: &str) -> Value {
-    let (_, rows, stopped) = paint(strokes, zooming, 8 << 20);
+fn trace(strokes: usize, zooming: bool, out: &str, max_rss_kb: u64, simplify: bool) -> Value {
+    let (history, rows, stopped) = paint(strokes, zooming, max_rss_kb, simplify);
     let mut csv = String::from("stroke,triangles,points,commit_cpu_ms,cumulative_cpu_s\n");
     let mut total = 0.0;
     for (i, r) in rows.iter().enumerate() {
@@ -139,11 +159,15 @@ fn trace(strokes: usize, zooming: bool, out: &str) -> Value {
         ));
     }
     std::fs::write(out, csv).expect("the trace file is writable");
-    json!({"written": out, "strokes": rows.len(), "stopped_at_memory_limit": stopped})
+    let mut out_json = summarise(&history, &rows, stopped, zooming, simplify);
+    out_json["written"] = json!(out);
+    out_json
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let simplify = !args.iter().any(|a| a == "--no-simplify");
+    args.retain(|a| a != "--no-simplify");
     let arg = |i: usize| args.get(i).map(String::as_str);
     let num = |i: usize, d: f64| arg(i).and_then(|s| s.parse().ok()).unwrap_or(d);
     let zooming = |i: usize| match arg(i) {
@@ -153,19 +177,22 @@ fn main() {
     };
     let out = match (arg(0), zooming(0), zooming(1)) {
         (Some("trace"), _, Some(z)) => match arg(3) {
-            Some(path) => trace(num(2, 1000.0) as usize, z, path),
+            Some(path) => {
+                let max_kb = (num(4, 8.0) * 1024.0 * 1024.0) as u64;
+                trace(num(2, 1000.0) as usize, z, path, max_kb, simplify)
+            }
             None => {
-                eprintln!("usage: overpaint trace flat|zooming N OUT.csv");
+                eprintln!("usage: overpaint trace flat|zooming N OUT.csv [MAX_RSS_GB]");
                 std::process::exit(2);
             }
         },
         (_, Some(z), _) => {
             let max_kb = (num(2, 8.0) * 1024.0 * 1024.0) as u64;
-            run(num(1, 1000.0) as usize, z, max_kb)
+            run(num(1, 1000.0) as usize, z, max_kb, simplify)
         }
         _ => {
             eprintln!(
-                "usage: overpaint flat|zooming N [MAX_RSS_GB] | trace flat|zooming N OUT.csv"
+                "usage: overpaint [--no-simplify] flat|zooming N [MAX_RSS_GB] | trace flat|zooming N OUT.csv [MAX_RSS_GB]"
             );
             std::process::exit(2);
         }

@@ -16,6 +16,9 @@
 //!    `stroke over old`, the old colour read by a side-aware walk in the old mesh.
 //! 4. [`write_back`]: the new triangles replace the region's in the persistent mesh, reusing
 //!    their ids, and the snapshot's delta is completed.
+//! 5. [`simplify`]: in the region the stroke touched, faded boundaries go and edges collapse
+//!    where nothing visible changes at the scale the geometry was painted at (paper 6.4); off
+//!    with [`Canvas::with_simplification`].
 //!
 //! [`composite`] runs the pipeline ([`composite_in`]) and retries it with the contours nudged
 //! where the triangulator trips over a near-degenerate crossing.
@@ -24,6 +27,7 @@ mod colours;
 mod refine;
 mod region;
 mod retriangulate;
+pub mod simplify;
 #[cfg(test)]
 mod tests;
 mod write_back;
@@ -113,7 +117,7 @@ pub(super) fn composite(
             outcome => outcome,
         };
         match outcome {
-            Outcome::Done(c) => return Ok(*c),
+            Outcome::Done(c) => return Ok(finish(canvas, stroke, *c)),
             Outcome::RingTouched => {
                 return Err(CanvasError::Triangulation(
                     "no region holds the stroke".into(),
@@ -128,6 +132,23 @@ pub(super) fn composite(
         ),
         None => "the stroke's boundaries meet too degenerately to triangulate, at every try".into(),
     }))
+}
+
+/// The composited canvas with its stroke's painted scale recorded, simplified (phase 5). A
+/// panic in simplification (a bug, never user input) keeps the composited canvas as it is.
+fn finish(
+    parent: &Canvas,
+    stroke: &Stroke,
+    (mut child, delta): (Canvas, SnapshotDelta),
+) -> (Canvas, SnapshotDelta) {
+    child.note_painted(parent, stroke.view.zoom);
+    if !child.simplify {
+        return (child, delta);
+    }
+    match guard::quietly(|| simplify::simplify(parent, &child, &delta)) {
+        Ok(Some(simplified)) => simplified,
+        _ => (child, delta),
+    }
 }
 
 /// The least time a try at compositing may take before it counts as hung ...

@@ -334,7 +334,9 @@ fn opaque_strokes_remove_what_they_cover_and_nothing_visible_changes() {
     };
     let (seed, strokes) = (env("SEED", 1), env("STROKES", 30));
     let mut rng = Mix(seed);
-    let mut canvas = Canvas::blank(1000.0, 1000.0, Rgba::WHITE).unwrap();
+    let mut canvas = Canvas::blank(1000.0, 1000.0, Rgba::WHITE)
+        .unwrap()
+        .with_simplification(false); // translucent strokes remove nothing here
     let mut removed = 0;
     for i in 0..strokes {
         let stroke = random_stroke(&mut rng);

@@ -113,6 +113,8 @@ pub(super) fn write_back(
             arcs,
             next_point,
             mesh,
+            painted: canvas.painted.clone(),
+            simplify: canvas.simplify,
         },
         delta,
     ))))
