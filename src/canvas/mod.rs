@@ -185,7 +185,7 @@ impl Canvas {
             next_point: PointId(n),
             mesh,
             painted: PaintedScales::default(),
-            simplify: false,
+            simplify: true,
         })
     }
 
@@ -226,10 +226,8 @@ impl Canvas {
     }
 
     /// This canvas with simplification (paper 6.4, module `composite::simplify`) on or off for
-    /// the strokes painted on it and on the canvases painted from it. Off by default: with it
-    /// on, strokes painted at zoom 10^9 miss the brush-model fidelity target (`tests/fidelity.rs`,
-    /// 98% of far pixels within 3/255 instead of 99.5%), which is not yet understood. The
-    /// overpainting benchmark turns it on (`--no-simplify` leaves it off).
+    /// the strokes painted on it and on the canvases painted from it. On by default; the
+    /// overpainting benchmark's `--no-simplify` turns it off, to compare.
     pub fn with_simplification(mut self, on: bool) -> Canvas {
         self.simplify = on;
         self
@@ -349,7 +347,7 @@ impl Canvas {
             arcs,
             mesh,
             painted: PaintedScales::default(),
-            simplify: false,
+            simplify: true,
         };
         canvas.check()?;
         Ok(canvas)

@@ -167,7 +167,7 @@ impl SegmentGrid {
     }
 
     /// [`Stroke::coverage`] at `p`.
-    fn coverage(&self, p: DVec2) -> f64 {
+    pub(crate) fn coverage(&self, p: DVec2) -> f64 {
         max_coverage(p, self.listed_at(p), self.hardness)
     }
 

@@ -75,7 +75,7 @@ pub(crate) fn build(
         next_point: points.next_point,
         mesh,
         painted: Default::default(),
-        simplify: false,
+        simplify: true,
     })
 }
 

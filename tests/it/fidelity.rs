@@ -307,3 +307,28 @@ fn a_soft_loop_dips_inside_its_opaque_core() {
         "mesh {mesh:?}, brush model {model:?}"
     );
 }
+
+/// Simplification leaves long triangles, and a stroke at zoom 10^12 over them once coloured a
+/// wedge outside itself (up to 62/255): a sliver's centroid along its contour, rounded across
+/// it, made an old point off the stroke look covered. Painted with simplification and without,
+/// the deep hard painting renders the same at 10^12 but for sub-pixel shifts of edges.
+#[test]
+fn a_deep_stroke_over_simplified_geometry_colours_only_itself() {
+    let strokes = deep_painting(0.0);
+    let view = view_at(DVec2::new(250.0, 250.0), 1e12);
+    let blank = Canvas::blank(SIZE, SIZE, Rgba::WHITE).unwrap();
+    let (mut on, mut off) = (blank.clone(), blank.with_simplification(false));
+    for s in &strokes {
+        on = on.paint(s).unwrap();
+        off = off.paint(s).unwrap();
+    }
+    assert!(on.stats().triangles < off.stats().triangles);
+    let opts = RenderOptions::default();
+    let a = render(on.triangulation().triangles(), &view, &opts);
+    let b = render(off.triangulation().triangles(), &view, &opts);
+    let far_off = (0..view.height)
+        .flat_map(|y| (0..view.width).map(move |x| (x, y)))
+        .filter(|&(x, y)| pixel_diff(a.get(x, y), b.get(x, y)) > 16.0)
+        .count();
+    assert_eq!(far_off, 0, "pixels more than 16/255 apart");
+}

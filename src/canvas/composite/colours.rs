@@ -26,6 +26,7 @@
 
 use spade::Triangulation as _;
 use spade::handles::{FaceHandle, FixedVertexHandle, InnerTag};
+use spade::{CdtEdge, Point2};
 
 use super::super::arcs::MAX_ARCS;
 use super::super::delta::SnapshotDelta;
@@ -49,6 +50,8 @@ pub(super) struct Changed {
     pub is_dirty: Vec<bool>,
     /// The dirty local indices, increasing.
     pub dirty: Vec<usize>,
+    /// Per local index: whether a piece of the stroke's contours ends there.
+    pub on_contour: Vec<bool>,
 }
 
 /// The points whose arcs change; `None` when one of them lies on the region's ring (or is one
@@ -64,7 +67,9 @@ pub(super) fn changed_points(
     let old_count = region.old_count();
     let mut is_dirty = vec![false; cdt.num_vertices()];
     is_dirty[old_count..].fill(true);
+    let mut contour_ends = vec![false; cdt.num_vertices()];
     for &v in on_contour {
+        contour_ends[v] = true;
         is_dirty[v] = true;
         for e in cdt.vertex(FixedVertexHandle::from_index(v)).out_edges() {
             if e.is_constraint_edge() {
@@ -120,7 +125,11 @@ pub(super) fn changed_points(
     {
         return None;
     }
-    Some(Changed { is_dirty, dirty })
+    Some(Changed {
+        is_dirty,
+        dirty,
+        on_contour: contour_ends,
+    })
 }
 
 /// The new canvas's model, and the mesh with the new points added (its triangles are written
@@ -175,7 +184,7 @@ pub(super) fn recolour(
         if is_old && let Some(t) = region.old_entry[v] {
             colours.hint = Some(t);
         }
-        let new_arcs = colours.arcs_of(cdt, region, v, refined)?;
+        let new_arcs = colours.arcs_of(cdt, region, v, &changed.on_contour, refined)?;
         let old_arcs = if is_old { region.old_arcs_of[v] } else { None };
         // The boundary neighbours before and after (a handful: linear scans beat sets).
         let was: Vec<PointId> = old_arcs.map_or_else(Vec::new, |a| a.keys().flatten().collect());
@@ -212,6 +221,22 @@ pub(super) fn recolour(
         mesh,
         delta,
     })
+}
+
+/// Where to judge which side of the stroke's contours `face` lies on. No
+/// contour crosses a face, so any of its corners off the contours tells (the first of them, as
+/// loaded: the point itself when it is off them); only a face with all three corners on them
+/// needs its centroid `probe`. A centroid alone could be misjudged: that of a sliver along a
+/// long contour segment lies within rounding of the segment at deep zoom.
+fn side_probe(
+    face: FaceHandle<'_, InnerTag, Point2<f64>, (), CdtEdge<()>, ()>,
+    probe: DVec2,
+    contour_ends: &[bool],
+) -> DVec2 {
+    face.vertices()
+        .into_iter()
+        .find(|v| !contour_ends[v.fix().index()])
+        .map_or(probe, |v| to_dvec(v.position()))
 }
 
 fn missing(g: PointId) -> CanvasError {
@@ -278,13 +303,15 @@ impl<'a> PointColours<'a> {
         }
     }
 
-    /// The new arcs of changed point `v` (a local index): one per boundary edge at it in the
-    /// local triangulation, or a single unkeyed one when it has none.
+    /// The new arcs of changed point `v` (a local index; `contour_ends` says where pieces of
+    /// the stroke's contours end): one per boundary edge at it in the local triangulation, or
+    /// a single unkeyed one when it has none.
     fn arcs_of(
         &mut self,
         cdt: &Cdt,
         region: &Region<'_>,
         v: usize,
+        contour_ends: &[bool],
         refined: &FastMap<usize, Rgba>,
     ) -> Result<ColorArcs, CanvasError> {
         let vh = cdt.vertex(FixedVertexHandle::from_index(v));
@@ -292,7 +319,8 @@ impl<'a> PointColours<'a> {
         let mut model = None;
         let mut color_of = |face: FaceHandle<'_, InnerTag, _, _, _, _>| {
             let probe = centroid(face.positions().map(to_dvec));
-            let coverage = self.field.coverage_at(x, probe, &mut model);
+            let side = side_probe(face, probe, contour_ends);
+            let coverage = self.field.coverage_at(x, side, &mut model);
             if coverage >= 1.0 && self.brush.alpha() >= 1.0 {
                 // An opaque brush hides whatever was there: no need to look.
                 return self.brush;

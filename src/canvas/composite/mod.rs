@@ -145,7 +145,7 @@ fn finish(
     if !child.simplify {
         return (child, delta);
     }
-    match guard::quietly(|| simplify::simplify(parent, &child, &delta)) {
+    match guard::quietly(|| simplify::simplify(parent, &child, &delta, stroke)) {
         Ok(Some(simplified)) => simplified,
         _ => (child, delta),
     }

@@ -65,9 +65,11 @@ use super::super::arcs::arc_key_of_corner;
 use super::super::delta::SnapshotDelta;
 use super::super::hashing::{FastMap, FastSet};
 use super::super::mesh::Tri;
+use super::super::stroke_mesh::SegmentGrid;
 use super::super::triangulation::{barycentric, orientation};
 use super::super::{Canvas, ColorArcs, Edge, PointId, TriId};
 use crate::color::Rgba;
+use crate::stroke::Stroke;
 
 /// The largest colour change simplification may make, per channel, in units of 1/255.
 pub const COLOUR_TOLERANCE: f32 = 0.5;
@@ -92,9 +94,10 @@ pub(super) fn simplify(
     parent: &Canvas,
     child: &Canvas,
     delta: &SnapshotDelta,
+    stroke: &Stroke,
 ) -> Option<(Canvas, SnapshotDelta)> {
     let seeds = seeds(child, delta);
-    let mut s = Simplifier::new(child.clone());
+    let mut s = Simplifier::new(child.clone(), Overwrite::new(stroke));
     let faded = s.fade_boundaries(&seeds);
     let collapsed = s.collapse_all(&seeds);
     if !faded && !collapsed {
@@ -226,9 +229,9 @@ fn field_change(old: &[Face], new: &[Face], limit: f32) -> f32 {
     worst
 }
 
-/// Whether the new faces' field at the collapsed point (the origin) is within
-/// [`COLOUR_TOLERANCE`] of the old one there (every old face has it as a corner).
-fn change_at_point_within(old: &[Face], new: &[Face]) -> bool {
+/// Whether the new faces' field at the collapsed point (the origin) is within `limit` (in
+/// 1/255) of the old one there (every old face has it as a corner).
+fn change_at_point_within(old: &[Face], new: &[Face], limit: f32) -> bool {
     let Some(was) = old
         .iter()
         .find_map(|f| f.p.iter().position(|x| *x == DVec2::ZERO).map(|k| f.c[k]))
@@ -239,7 +242,7 @@ fn change_at_point_within(old: &[Face], new: &[Face]) -> bool {
     let inside = |f: &Face| barycentric(f.p, DVec2::ZERO).iter().all(|&b| b >= -1e-9);
     new.iter()
         .filter(|f| inside(f))
-        .all(|f| spent + f.eval(DVec2::ZERO).max_diff_255(was) <= COLOUR_TOLERANCE)
+        .all(|f| spent + f.eval(DVec2::ZERO).max_diff_255(was) <= limit)
 }
 
 /// Distance from `x` to the segment `a b`.
@@ -267,6 +270,15 @@ fn fan_quality(fan: &[[DVec2; 3]]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// Which fan of a point's link a collapse tries: onto `link[t]`, over an old star of one colour
+/// (`flat`) or not, with `budget` the colour change allowed there.
+#[derive(Clone, Copy)]
+struct Fan {
+    t: usize,
+    flat: bool,
+    budget: f32,
+}
+
 /// A collapse that passed every test, ready to write.
 struct Plan {
     p: PointId,
@@ -278,8 +290,37 @@ struct Plan {
     link: Vec<PointId>,
 }
 
+/// How much of what lay beneath the stroke shows through it: at a point where the stroke's
+/// alpha is `a`, `1 - a` of any earlier error stays visible, so simplification may add up to
+/// `a` times [`COLOUR_TOLERANCE`] there and the error against the painting without
+/// simplification stays within the tolerance however many strokes simplify the same place.
+struct Overwrite {
+    coverage: SegmentGrid,
+    opacity: f64,
+}
+
+impl Overwrite {
+    fn new(stroke: &Stroke) -> Overwrite {
+        Overwrite {
+            coverage: SegmentGrid::new(stroke),
+            opacity: f64::from(stroke.brush.color.alpha()),
+        }
+    }
+
+    /// The colour change simplification may make over the polygon with corners `xs` (the
+    /// stroke's least alpha among them times the tolerance).
+    fn budget(&self, xs: impl IntoIterator<Item = DVec2>) -> f32 {
+        let alpha = xs
+            .into_iter()
+            .map(|x| self.coverage.coverage(x) * self.opacity)
+            .fold(1.0, f64::min);
+        COLOUR_TOLERANCE * alpha.clamp(0.0, 1.0) as f32
+    }
+}
+
 struct Simplifier {
     canvas: Canvas,
+    overwrite: Overwrite,
     /// The colour change each triangle's area has taken in this phase (none when absent).
     spent: FastMap<TriId, f32>,
     /// For boundary edges made by a collapse in this phase: the chain points it replaced.
@@ -287,10 +328,11 @@ struct Simplifier {
 }
 
 impl Simplifier {
-    fn new(mut canvas: Canvas) -> Simplifier {
+    fn new(mut canvas: Canvas, overwrite: Overwrite) -> Simplifier {
         canvas.mesh = canvas.mesh.edited();
         Simplifier {
             canvas,
+            overwrite,
             spent: FastMap::default(),
             removed_on: FastMap::default(),
         }
@@ -359,7 +401,7 @@ impl Simplifier {
             step = step.max(c_ccw.max_diff_255(c_cw));
             identical &= c_ccw.0.map(f32::to_bits) == c_cw.0.map(f32::to_bits);
         }
-        if step > COLOUR_TOLERANCE || (identical && !self.flat_across(u, v)?) {
+        if step > self.overwrite.budget([pu, pv]) || (identical && !self.flat_across(u, v)?) {
             return None;
         }
         Some(step)
@@ -550,16 +592,17 @@ impl Simplifier {
             })
             .collect();
         let flat = old.iter().all(|f| f.c.iter().all(|c| *c == old[0].c[0]));
+        let budget = self.overwrite.budget(pos_of.iter().copied().chain([at]));
         for &(_, t) in fans.iter().take(TARGETS_MEASURED) {
-            if let Some(plan) = self.try_fan(p, at, chain, &star, &link, t, &old, flat) {
+            let fan = Fan { t, flat, budget };
+            if let Some(plan) = self.try_fan(p, at, chain, &star, &link, &old, fan) {
                 return Some(plan);
             }
         }
         None
     }
 
-    /// The collapse of `p` onto `link[t]`, if it passes the colour and boundary tests.
-    #[allow(clippy::too_many_arguments)]
+    /// The collapse of `p` onto `link[fan.t]`, if it passes the colour and boundary tests.
     fn try_fan(
         &self,
         p: PointId,
@@ -567,10 +610,10 @@ impl Simplifier {
         chain: Option<(PointId, PointId)>,
         star: &[(TriId, Tri)],
         link: &[PointId],
-        t: usize,
         old: &[Face],
-        flat: bool,
+        fan: Fan,
     ) -> Option<Plan> {
+        let Fan { t, flat, budget } = fan;
         let canvas = &self.canvas;
         let n = link.len();
         let q = link[t];
@@ -593,7 +636,11 @@ impl Simplifier {
                 let (x, y) = self.sides(w, other)?;
                 step = step.max(x.max_diff_255(y));
             }
-            let allowed = MOVE_TOLERANCE.min(f64::from(COLOUR_TOLERANCE / step.max(1e-6)));
+            let allowed = if step > 0.0 {
+                MOVE_TOLERANCE.min(f64::from(budget / step))
+            } else {
+                MOVE_TOLERANCE
+            };
             if moved > allowed * pixel {
                 return None;
             }
@@ -636,16 +683,17 @@ impl Simplifier {
         let same_colour = flat && faces.iter().all(|f| f.c.iter().all(|c| *c == old[0].c[0]));
         let spent = if same_colour {
             old.iter().map(|f| f.spent).fold(0.0, f32::max)
-        } else if chain.is_none() && !change_at_point_within(old, &faces) {
+        } else if chain.is_none() && !change_at_point_within(old, &faces, budget) {
             // The change at `p` itself, where it is often largest: a gradient's points fail
             // here, before the overlay is clipped.
             return None;
         } else {
-            let change = field_change(old, &faces, COLOUR_TOLERANCE);
+            let change = field_change(old, &faces, budget);
             let carried = old.iter().map(|f| f.spent).fold(0.0, f32::max);
             change.max(carried)
         };
-        if spent > COLOUR_TOLERANCE {
+        // A flat star's fan changes nothing: what it carries was admitted already.
+        if !same_colour && spent > budget {
             return None;
         }
         Some(Plan {
@@ -832,12 +880,13 @@ mod tests {
         };
         let mut on = paint_checked(&blank(true), &red, "red");
         let mut off = blank(false).paint(&red).unwrap();
-        for i in 0..9 {
+        for i in 0..10 {
             on = paint_checked(&on, &veil(i), &format!("veil {i}"));
             off = off.paint(&veil(i)).unwrap();
         }
-        // 0.5^9 of full red is 0.5/255: the red outline and the veils' own edges inside the
-        // last veil have faded.
+        // 0.5^10 of full red is 0.25/255, what a veil of alpha 0.5 lets simplification change
+        // (half the tolerance): the red outline and the veils' own edges inside the last veil
+        // have faded.
         let at = DVec2::new(500.0, 500.0 + 30.0);
         let near = |c: &Canvas| {
             c.edges()
@@ -873,7 +922,7 @@ mod tests {
     /// Seeded random long and short strokes, zooming and not: every invariant holds after
     /// every stroke, every delta rebuilds its canvas exactly, simplification keeps fewer
     /// triangles, and the simplified painting renders as the unsimplified one at each stroke's
-    /// own view (at least 99% of the pixels within 2/255; see the bar's comment).
+    /// own view (at least 99.5% of the pixels within 2/255).
     #[cfg(feature = "testing")]
     #[test]
     fn random_paintings_keep_every_invariant_and_look_the_same() {
@@ -882,6 +931,7 @@ mod tests {
             .ok()
             .and_then(|s| s.parse().ok())
             .unwrap_or(3);
+        let mut worst = 1.0f64;
         for seed in 0..seeds {
             let mut g = StrokeGen::new(seed, 1000.0);
             let zooms = if seed % 2 == 0 {
@@ -912,14 +962,16 @@ mod tests {
             for (i, s) in strokes.iter().enumerate() {
                 let mut view = s.view;
                 (view.width, view.height) = (200, 200);
-                // Issue 21 asks for 99.9%; the worst views here are at 99.875% (seed 0) and
-                // 99.06% (seed 2, every stroke through the centre): the changes that successive
-                // strokes' passes make over one area add up, as `spent` is only carried within
-                // a pass. The bar below is what holds today, not the target.
+                // Issue 21's target is 99.9%; the worst view (seed 2, every stroke through
+                // the centre) holds 99.57%. The brush-model fidelity of the simplified
+                // painting is that of the unsimplified one (tests/it/fidelity.rs): what
+                // differs is where later strokes' linear pieces sample a simplified field.
                 let share = share_within_2(&on, &off, &view);
-                assert!(share >= 0.99, "seed {seed}, view of stroke {i}: {share}");
+                assert!(share >= 0.995, "seed {seed}, view of stroke {i}: {share}");
+                worst = worst.min(share);
             }
         }
+        eprintln!("worst view: {worst}");
     }
 
     /// Detail painted at zoom 10^9 and then washed over at zoom 1 stays where it was at 10^9:
