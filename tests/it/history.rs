@@ -153,7 +153,9 @@ fn undo_restores_the_earlier_snapshot_point_for_point() {
 #[test]
 fn local_retriangulation_renders_like_a_full_one() {
     let mut rng = Rng::new(99);
-    let mut c = blank();
+    // Simplification leaves a triangulation that is deliberately not Delaunay, which a full
+    // retriangulation of the same points would not find: this compares compositing alone.
+    let mut c = blank().with_simplification(false);
     for _ in 0..40 {
         c = c.paint(&random_stroke(&mut rng)).unwrap();
     }

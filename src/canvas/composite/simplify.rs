@@ -35,16 +35,21 @@
 //! * every fan triangle is counter-clockwise by the exact predicate (then the fan tiles the
 //!   star's polygon: the triangles' winding numbers add up to the polygon's), so the mesh stays
 //!   a tiling and no boundary is crossed (the only edges inside the polygon are `p`'s);
-//! * the colour field changes by at most [`COLOUR_TOLERANCE`] per channel anywhere, against the
-//!   field before this phase: both fields are linear over each piece of the overlay of the old
-//!   star and the new fan, so the largest change is at the corners of those pieces (each old
-//!   triangle clipped against each new one on the same side of the boundary, if any), and each
-//!   triangle carries the change its area has already taken in this phase, which a collapse
-//!   over it adds to;
+//! * the colour field changes by at most the budget there, against the field before this
+//!   phase. The budget is [`COLOUR_TOLERANCE`] per channel times the stroke's least alpha over
+//!   the star: the stroke leaves `1 - a` of any earlier error visible where its alpha is `a`,
+//!   so the error against the painting without simplification stays within the tolerance
+//!   however many strokes simplify the same place (`(1 - a) e + a t <= max(e, t)`), and a
+//!   stroke changes nothing where it did not paint. Both fields are linear over each piece of
+//!   the overlay of the old star and the new fan, so the largest change is at the corners of
+//!   those pieces (each old triangle clipped against each new one on the same side of the
+//!   boundary, if any), and each triangle carries the change its area has already taken in
+//!   this phase, which a collapse over it adds to;
 //! * a boundary moves by at most [`MOVE_TOLERANCE`] screen pixels at the scale the geometry was
-//!   painted at, and by no more than keeps the pixels it sweeps across within the colour
-//!   tolerance (the move times the colour step across it; a sharp edge barely moves): the distance of `p`, and of the chain points earlier collapses in this phase
-//!   removed between `a` and `p` or `p` and `b`, from the new edge `a - b`. Detail painted at
+//!   painted at, and by no more than keeps the pixels it sweeps across within the budget (the
+//!   move times the colour step across it; a sharp edge barely moves): the distance of `p`,
+//!   and of the chain points earlier collapses in this phase removed between `a` and `p` or `p`
+//!   and `b`, from the new edge `a - b`. Detail painted at
 //!   zoom 10^9 moves by at most a quarter pixel viewed at 10^9, and a stroke at zoom 1 over it
 //!   does not coarsen it (the smallest scale of `p`, `a` and `b` applies).
 //!
@@ -556,6 +561,16 @@ impl Simplifier {
             }
         };
         let pos_of: Vec<DVec2> = link.iter().map(|&v| self.pos(v)).collect::<Option<_>>()?;
+        // Where the stroke did not paint, only a star of one colour may collapse (it changes
+        // nothing): most seeds at a stroke's edge end here, before any fan is measured.
+        let first = star[0].1.colours[0];
+        let flat = star
+            .iter()
+            .all(|(_, t)| t.colours.iter().all(|c| *c == first));
+        let budget = self.overwrite.budget(pos_of.iter().copied().chain([at]));
+        if budget <= 0.0 && !flat {
+            return None;
+        }
         // The fans that tile the polygon and leave their centre within the valence, best
         // shaped first.
         let mut fans: Vec<(f64, usize)> = targets
@@ -591,8 +606,6 @@ impl Simplifier {
                 spent: self.spent.get(id).copied().unwrap_or(0.0),
             })
             .collect();
-        let flat = old.iter().all(|f| f.c.iter().all(|c| *c == old[0].c[0]));
-        let budget = self.overwrite.budget(pos_of.iter().copied().chain([at]));
         for &(_, t) in fans.iter().take(TARGETS_MEASURED) {
             let fan = Fan { t, flat, budget };
             if let Some(plan) = self.try_fan(p, at, chain, &star, &link, &old, fan) {
