@@ -121,6 +121,19 @@ impl Field {
 pub struct Piece {
     pub poly: Vec<DVec2>,
     pub field: Field,
+    /// The triangle's own premultiplied corner colours when `poly` is the whole triangle
+    /// (unclipped): exact, where the field evaluated at a corner of a sliver is not.
+    pub corners: Option<[[f64; 4]; 3]>,
+}
+
+impl Piece {
+    /// The premultiplied colour at corner `k` of `poly`.
+    pub fn at_corner(&self, k: usize) -> [f64; 4] {
+        match self.corners {
+            Some(q) if k < 3 => q[k],
+            _ => self.field.at(self.poly[k]),
+        }
+    }
 }
 
 /// Every triangle of `tris` that reaches `frame` (grown by [`MARGIN`]), clipped to it, in order.
@@ -136,6 +149,7 @@ pub fn pieces<'a>(tris: &'a [RenderTri], frame: &'a Frame) -> impl Iterator<Item
         }
         let field = Field::of_triangle(p, q)?;
         let mut poly = p.to_vec();
+        let mut corners = Some(q);
         if min.x < lo.x || min.y < lo.y || max.x > hi.x || max.y > hi.y {
             for (n, c) in [
                 (DVec2::new(-1.0, 0.0), -lo.x),
@@ -148,8 +162,13 @@ pub fn pieces<'a>(tris: &'a [RenderTri], frame: &'a Frame) -> impl Iterator<Item
             if poly.len() < 3 {
                 return None;
             }
+            corners = None;
         }
-        Some(Piece { poly, field })
+        Some(Piece {
+            poly,
+            field,
+            corners,
+        })
     })
 }
 

@@ -184,13 +184,13 @@ fn write_mesh<W: Write>(
     let mut buf = [0u8; BYTES_PER_TRIANGLE as usize];
     for (i, piece) in pieces(tris, frame).enumerate() {
         for k in 1..piece.poly.len() - 1 {
-            let corners = [piece.poly[0], piece.poly[k], piece.poly[k + 1]];
-            for (j, p) in corners.iter().enumerate() {
+            for (j, corner) in [0, k, k + 1].into_iter().enumerate() {
+                let p = &piece.poly[corner];
                 let v = &mut buf[j * 15..(j + 1) * 15];
                 v[0] = 0; // Flag 0: every triangle is given by its own three vertices.
                 v[1..5].copy_from_slice(&quantize(p.x, x0, x1).to_be_bytes());
                 v[5..9].copy_from_slice(&quantize(p.y, y0, y1).to_be_bytes());
-                let rgb = flatten_premultiplied(piece.field.at(*p), backdrop);
+                let rgb = flatten_premultiplied(piece.at_corner(corner), backdrop);
                 for (c, channel) in rgb.into_iter().enumerate() {
                     let c16 = (channel * 65535.0).round() as u16;
                     v[9 + 2 * c..11 + 2 * c].copy_from_slice(&c16.to_be_bytes());

@@ -636,6 +636,7 @@ mod tests {
             let piece = Piece {
                 poly: p.to_vec(),
                 field,
+                corners: Some(q),
             };
             let shapes = shapes(&piece);
             let collinear = q[1] == q[2];

@@ -504,7 +504,12 @@ fn check_pdf(bytes: Vec<u8>, canvas: &Canvas) {
             let want = pdf::flatten(t.c[k], backdrop);
             for j in 0..3 {
                 let c = u16::from_be_bytes([v[9 + 2 * j], v[10 + 2 * j]]) as f64 / 65535.0;
-                assert!((c - want[j]).abs() <= 0.5 / 65535.0 + 1e-12);
+                assert!(
+                    (c - want[j]).abs() <= 0.5 / 65535.0 + 1e-12,
+                    "{c} vs {} ({:?})",
+                    want[j],
+                    t.c[k]
+                );
             }
         }
     }
