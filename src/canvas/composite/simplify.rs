@@ -275,6 +275,18 @@ fn fan_quality(fan: &[[DVec2; 3]]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// The point a collapse removes, at `at`, on the boundary chain `a - p - b` if any, with its
+/// star, the star's link (counter-clockwise) and the star's faces relative to `at`.
+#[derive(Clone, Copy)]
+struct Collapse<'a> {
+    p: PointId,
+    at: DVec2,
+    chain: Option<(PointId, PointId)>,
+    star: &'a [(TriId, Tri)],
+    link: &'a [PointId],
+    old: &'a [Face],
+}
+
 /// Which fan of a point's link a collapse tries: onto `link[t]`, over an old star of one colour
 /// (`flat`) or not, with `budget` the colour change allowed there.
 #[derive(Clone, Copy)]
@@ -477,12 +489,12 @@ impl Simplifier {
                 continue;
             }
             let mut c = t.colours;
-            for k in 0..3 {
+            for (k, ck) in c.iter_mut().enumerate() {
                 if t.corners[k] == u || t.corners[k] == v {
                     let arcs = &self.canvas.arcs[&t.corners[k]];
-                    c[k] = self
+                    *ck = self
                         .corner(arcs, t.positions[k], t.positions[(k + 1) % 3])
-                        .unwrap_or(c[k]);
+                        .unwrap_or(*ck);
                 }
             }
             if c != t.colours {
@@ -606,9 +618,17 @@ impl Simplifier {
                 spent: self.spent.get(id).copied().unwrap_or(0.0),
             })
             .collect();
+        let collapse = Collapse {
+            p,
+            at,
+            chain,
+            star: &star,
+            link: &link,
+            old: &old,
+        };
         for &(_, t) in fans.iter().take(TARGETS_MEASURED) {
             let fan = Fan { t, flat, budget };
-            if let Some(plan) = self.try_fan(p, at, chain, &star, &link, &old, fan) {
+            if let Some(plan) = self.try_fan(&collapse, fan) {
                 return Some(plan);
             }
         }
@@ -616,16 +636,15 @@ impl Simplifier {
     }
 
     /// The collapse of `p` onto `link[fan.t]`, if it passes the colour and boundary tests.
-    fn try_fan(
-        &self,
-        p: PointId,
-        at: DVec2,
-        chain: Option<(PointId, PointId)>,
-        star: &[(TriId, Tri)],
-        link: &[PointId],
-        old: &[Face],
-        fan: Fan,
-    ) -> Option<Plan> {
+    fn try_fan(&self, c: &Collapse<'_>, fan: Fan) -> Option<Plan> {
+        let Collapse {
+            p,
+            at,
+            chain,
+            star,
+            link,
+            old,
+        } = *c;
         let Fan { t, flat, budget } = fan;
         let canvas = &self.canvas;
         let n = link.len();
