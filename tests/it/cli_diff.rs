@@ -1,50 +1,25 @@
 //! `tripaint diff` end to end: JSON fields, strokes in between, images of every mode.
 
-use std::path::PathBuf;
-use std::process::Command;
+use std::path::{Path, PathBuf};
 
 use tripaint::render::image::Image;
 
-fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("tripaint-cli-diff-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
+use crate::cli_kit::{Scratch, example, ok, one_line_error, tripaint};
 
-fn tripaint(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_tripaint"))
-        .args(args)
-        .output()
-        .expect("binary runs")
-}
-
-fn painted(name: &str) -> PathBuf {
-    let file = tmp(name);
-    let out = tripaint(&[
-        "paint",
-        "examples/scripts/undo.json",
-        "-o",
-        file.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+/// undo.json painted into `dir`.
+fn painted(dir: &Scratch) -> PathBuf {
+    let file = dir.path("undo.tri");
+    ok(&[&"paint", &example("undo.json"), &"-o", &file]);
     file
 }
 
 #[test]
 fn json_names_counts_strokes_and_regions() {
-    let file = painted("json.tri");
+    let dir = Scratch::new("diff-json");
+    let file = painted(&dir);
     let f = file.to_str().unwrap();
-    let out = tripaint(&["diff", f, f, "--at-a", "1", "--at-b", "2", "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let out = ok(&[&"diff", &f, &f, &"--at-a", &"1", &"--at-b", &"2", &"--json"]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["common"]["a"], 1);
     assert_eq!(v["strokes"]["applied"].as_array().unwrap().len(), 1);
     assert_eq!(v["strokes"]["applied"][0]["snapshot"], 2);
@@ -54,15 +29,16 @@ fn json_names_counts_strokes_and_regions() {
     let r = &v["regions"][0];
     assert!(r[0].as_f64().unwrap() < r[2].as_f64().unwrap());
     // A snapshot against itself.
-    let out = tripaint(&["diff", f, f, "--at-a", "2", "--at-b", "2", "--json"]);
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let out = ok(&[&"diff", &f, &f, &"--at-a", &"2", &"--at-b", &"2", &"--json"]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["identical"], true);
     assert_eq!(v["regions"].as_array().unwrap().len(), 0);
 }
 
 #[test]
 fn every_image_mode_writes_a_png_of_the_right_size() {
-    let file = painted("image.tri");
+    let dir = Scratch::new("diff-image");
+    let file = painted(&dir);
     let f = file.to_str().unwrap();
     for (mode, width) in [
         ("highlight", 120),
@@ -70,29 +46,24 @@ fn every_image_mode_writes_a_png_of_the_right_size() {
         ("onion", 120),
         ("difference", 120),
     ] {
-        let png = tmp(&format!("{mode}.png"));
-        let out = tripaint(&[
-            "diff",
-            f,
-            f,
-            "--at-a",
-            "1",
-            "--at-b",
-            "3",
-            "--image",
-            png.to_str().unwrap(),
-            "--view",
-            "500,500,0.12",
-            "--size",
-            "120,100",
-            "--mode",
-            mode,
+        let png = dir.path(&format!("{mode}.png"));
+        ok(&[
+            &"diff",
+            &f,
+            &f,
+            &"--at-a",
+            &"1",
+            &"--at-b",
+            &"3",
+            &"--image",
+            &png.to_str().unwrap(),
+            &"--view",
+            &"500,500,0.12",
+            &"--size",
+            &"120,100",
+            &"--mode",
+            &mode,
         ]);
-        assert!(
-            out.status.success(),
-            "{mode}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
         let img = Image::read_png(&png).unwrap();
         assert_eq!((img.width, img.height), (width, 100), "{mode}");
     }
@@ -100,35 +71,26 @@ fn every_image_mode_writes_a_png_of_the_right_size() {
 
 #[test]
 fn bad_arguments_are_one_line_errors() {
-    let file = painted("bad.tri");
+    let dir = Scratch::new("diff-bad");
+    let file = painted(&dir);
     let f = file.to_str().unwrap();
-    let out = tripaint(&["diff", f, f, "--at-a", "999"]);
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(err.contains("999"), "{err}");
-    let out = tripaint(&["diff", f, "/nonexistent/x.tri"]);
-    assert_eq!(out.status.code(), Some(2));
+    one_line_error(&[&"diff", &f, &f, &"--at-a", &"999"], &["999"]);
+    tripaint(["diff", f, "/nonexistent/x.tri"]).code(2);
 }
 
-fn render(file: &str, at: &str, png: &std::path::Path, view: &str, size: &str) -> Image {
-    let out = tripaint(&[
-        "render",
-        file,
-        "--at",
-        at,
-        "-o",
-        png.to_str().unwrap(),
-        "--view",
-        view,
-        "--size",
-        size,
+fn render(file: &str, at: &str, png: &Path, view: &str, size: &str) -> Image {
+    ok(&[
+        &"render",
+        &file,
+        &"--at",
+        &at,
+        &"-o",
+        &png.to_str().unwrap(),
+        &"--view",
+        &view,
+        &"--size",
+        &size,
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     Image::read_png(png).unwrap()
 }
 
@@ -141,32 +103,28 @@ fn is_grey(p: [u8; 4]) -> bool {
 /// stroke is retriangulated, but where the colours stayed, nothing is marked).
 #[test]
 fn highlight_marks_only_what_changed() {
-    let file = painted("highlight.tri");
+    let dir = Scratch::new("diff-highlight");
+    let file = painted(&dir);
     let f = file.to_str().unwrap();
     let (view, size) = ("500,500,0.2", "200,200");
-    let a = render(f, "1", &tmp("hl-a.png"), view, size);
-    let b = render(f, "2", &tmp("hl-b.png"), view, size);
-    let png = tmp("hl.png");
-    let out = tripaint(&[
-        "diff",
-        f,
-        f,
-        "--at-a",
-        "1",
-        "--at-b",
-        "2",
-        "--image",
-        png.to_str().unwrap(),
-        "--view",
-        view,
-        "--size",
-        size,
+    let a = render(f, "1", &dir.path("hl-a.png"), view, size);
+    let b = render(f, "2", &dir.path("hl-b.png"), view, size);
+    let png = dir.path("hl.png");
+    ok(&[
+        &"diff",
+        &f,
+        &f,
+        &"--at-a",
+        &"1",
+        &"--at-b",
+        &"2",
+        &"--image",
+        &png.to_str().unwrap(),
+        &"--view",
+        &view,
+        &"--size",
+        &size,
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let hl = Image::read_png(&png).unwrap();
     assert_eq!((hl.width, hl.height), (200, 200));
     assert_ne!(hl, b, "highlight is not a plain render");

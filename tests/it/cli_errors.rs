@@ -3,106 +3,16 @@
 //! Every class of bad input must exit with status 2 and print exactly one line on stderr that
 //! names the problem, and never panic.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::PathBuf;
 
 use serde_json::Value;
 
-/// A scratch folder under the system temp dir, removed on drop.
-struct Scratch(PathBuf);
+use crate::cli_kit::{Scratch, example, ok, one_line_error, usage_error};
 
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let dir =
-            std::env::temp_dir().join(format!("tripaint-cli-errors-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        Scratch(dir)
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-
-    fn write(&self, name: &str, bytes: impl AsRef<[u8]>) -> PathBuf {
-        let p = self.path(name);
-        std::fs::write(&p, bytes).unwrap();
-        p
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn example(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("examples/scripts")
-        .join(name)
-}
-
-fn tripaint(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tripaint"))
-        .args(args.iter().map(|a| a.as_ref()))
-        .output()
-        .expect("the binary runs")
-}
-
-fn describe(args: &[&dyn AsRef<std::ffi::OsStr>], out: &Output) -> String {
-    let args: Vec<String> = args
-        .iter()
-        .map(|a| a.as_ref().to_string_lossy().into_owned())
-        .collect();
-    format!(
-        "tripaint {}\nstatus: {:?}\nstdout: {}\nstderr: {}",
-        args.join(" "),
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
-}
-
-/// Runs the binary and asserts it succeeds; returns stdout.
-fn ok(args: &[&dyn AsRef<std::ffi::OsStr>]) -> String {
-    let out = tripaint(args);
-    assert_eq!(out.status.code(), Some(0), "{}", describe(args, &out));
-    assert!(
-        !String::from_utf8_lossy(&out.stderr).contains("panicked"),
-        "{}",
-        describe(args, &out)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
-
-/// Runs the binary on bad input: status 2, no panic, and stderr's first line contains every
-/// one of `expect`. Returns stderr.
-fn usage_error(args: &[&dyn AsRef<std::ffi::OsStr>], expect: &[&str]) -> String {
-    let out = tripaint(args);
-    let what = describe(args, &out);
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(!stderr.contains("panicked"), "{what}");
-    assert_eq!(out.status.code(), Some(2), "{what}");
-    let first = stderr.lines().next().unwrap_or_default();
-    for e in expect {
-        assert!(
-            first.contains(e),
-            "expected `{e}` in the first line\n{what}"
-        );
-    }
-    stderr
-}
-
-/// [`usage_error`], and stderr is exactly that one line.
+/// Runs the binary on bad input: status 2, one line on stderr containing every one of
+/// `expect`, no panic.
 fn bad_input(args: &[&dyn AsRef<std::ffi::OsStr>], expect: &[&str]) {
-    let stderr = usage_error(args, expect);
-    assert_eq!(
-        stderr.trim_end_matches('\n').lines().count(),
-        1,
-        "expected exactly one line on stderr\n{}",
-        describe(args, &tripaint(args))
-    );
+    one_line_error(args, expect);
 }
 
 /// The text of examples/scripts/undo.json with `from` replaced by `to` (once, checked).

@@ -4,52 +4,14 @@
 //! interrupt, and no painting replaced by accident.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
 
 use crate::json_schema::{Required, check_schema, validate_def};
 
-/// A scratch folder under the system temp dir, removed on drop.
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!(
-            "tripaint-cli-usability-{}-{name}",
-            std::process::id()
-        ));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        Scratch(dir)
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-
-    fn write(&self, name: &str, text: &str) -> PathBuf {
-        let p = self.path(name);
-        std::fs::write(&p, text).unwrap();
-        p
-    }
-
-    fn files(&self) -> Vec<String> {
-        let mut names: Vec<String> = std::fs::read_dir(&self.0)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        names.sort();
-        names
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+use crate::cli_kit::{Scratch, ok, one_line_error};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -57,40 +19,6 @@ fn root() -> PathBuf {
 
 fn undo_script() -> PathBuf {
     root().join("examples/scripts/undo.json")
-}
-
-fn run(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tripaint"))
-        .args(args.iter().map(|a| a.as_ref()))
-        .output()
-        .expect("the binary runs")
-}
-
-fn text(out: &Output) -> (String, String) {
-    (
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn ok(args: &[&dyn AsRef<std::ffi::OsStr>]) -> String {
-    let out = run(args);
-    let (stdout, stderr) = text(&out);
-    assert_eq!(out.status.code(), Some(0), "{stderr}");
-    stdout
-}
-
-/// Status 2 and one line on stderr containing every one of `expect`; returns that line.
-fn one_line_error(args: &[&dyn AsRef<std::ffi::OsStr>], expect: &[&str]) -> String {
-    let out = run(args);
-    let (_, stderr) = text(&out);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
-    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    for e in expect {
-        assert!(stderr.contains(e), "expected `{e}` in: {stderr}");
-    }
-    stderr
 }
 
 /// undo.json painted: snapshots 0 (blank), 1, 2, 3 and 4, where 3 and 4 are siblings on 2.
@@ -199,7 +127,7 @@ fn messages_say_what_to_do() {
     let v: Value = serde_json::from_str(&script).unwrap();
     let mut big_zoom = v.clone();
     big_zoom["events"][0]["stroke"]["view"]["zoom"] = json!(1e20);
-    let path = dir.write("zoom.json", &big_zoom.to_string());
+    let path = dir.write("zoom.json", big_zoom.to_string());
     one_line_error(
         &[&"paint", &path, &"-o", &dir.path("z.tri")],
         &["zoom.json: ", "zoom 1e20 is outside"],
@@ -207,7 +135,7 @@ fn messages_say_what_to_do() {
     // Every script error starts with the file name, the jump's too.
     let mut jump = v.clone();
     jump["events"] = json!([{"jump": 9}]);
-    let path = dir.write("jump.json", &jump.to_string());
+    let path = dir.write("jump.json", jump.to_string());
     one_line_error(
         &[&"paint", &path, &"-o", &dir.path("j.tri")],
         &["jump.json: events[0]: ", "no snapshot 9"],
@@ -251,7 +179,7 @@ fn every_script_step_must_be_possible() {
     ] {
         let mut s = script.clone();
         s["events"] = events;
-        let path = dir.write(&format!("{name}.json"), &s.to_string());
+        let path = dir.write(&format!("{name}.json"), s.to_string());
         let out = dir.path(&format!("{name}.tri"));
         one_line_error(&[&"paint", &path, &"-o", &out], &[expect, "events["]);
         assert!(!out.exists(), "{name}");

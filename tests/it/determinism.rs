@@ -2,7 +2,6 @@
 //! files, in process and through two runs of the binary, and the same snapshots.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use crate::common::Scratch;
 use glam::DVec2;
@@ -186,14 +185,13 @@ fn two_runs_of_the_binary_give_identical_files() {
         let mut files = Vec::new();
         for run in 0..2 {
             let out = dir.path(&format!("{name}-{run}.tri"));
-            let status = Command::new(env!("CARGO_BIN_EXE_tripaint"))
-                .arg("paint")
-                .arg(&path)
-                .arg("-o")
-                .arg(&out)
-                .status()
-                .unwrap();
-            assert!(status.success(), "{name}: paint failed");
+            crate::cli_kit::tripaint([
+                "paint".as_ref(),
+                path.as_os_str(),
+                "-o".as_ref(),
+                out.as_os_str(),
+            ])
+            .success();
             files.push(std::fs::read(&out).unwrap());
         }
         assert!(

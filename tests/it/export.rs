@@ -24,6 +24,7 @@ use tripaint::render::image::Image;
 use tripaint::render::reference::near_hard_edge_mask;
 use tripaint::stroke::{Stroke, View};
 
+use crate::cli_kit::{one_line_error, tripaint, usage_error};
 use crate::json_schema::{Required, check_schema, validate};
 
 fn root() -> PathBuf {
@@ -38,21 +39,9 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-fn tripaint(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tripaint"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
+/// Runs the binary and asserts it succeeds.
 fn ok(args: &[&str]) -> Output {
-    let out = tripaint(args);
-    assert!(
-        out.status.success(),
-        "tripaint {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
+    tripaint(args).success().get_output().clone()
 }
 
 fn s(p: &Path) -> &str {
@@ -275,35 +264,28 @@ fn json_export_of_an_earlier_snapshot() {
 #[test]
 fn export_errors_are_one_line_and_leave_no_file() {
     let dir = scratch("errors");
-    let out = tripaint(&["export", s(hello()), "-o", s(&dir.join("x.png"))]);
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("x.png") && err.contains(".json, .pdf or .svg"),
-        "{err}"
+    one_line_error(
+        &[&"export", &s(hello()), &"-o", &s(&dir.join("x.png"))],
+        &["x.png", ".json, .pdf or .svg"],
     );
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-    let out = tripaint(&[
-        "export",
-        s(hello()),
-        "-o",
-        "/nonexistent-tripaint-dir/x.pdf",
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("cannot write /nonexistent-tripaint-dir/x.pdf"),
-        "{err}"
+    usage_error(
+        &[
+            &"export",
+            &s(hello()),
+            &"-o",
+            &"/nonexistent-tripaint-dir/x.pdf",
+        ],
+        &["cannot write /nonexistent-tripaint-dir/x.pdf"],
     );
-    let out = tripaint(&[
+    tripaint([
         "export",
         s(hello()),
         "-o",
         s(&dir.join("x.json")),
         "--at",
         "999",
-    ]);
-    assert_eq!(out.status.code(), Some(2));
+    ])
+    .code(2);
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
 }
 
@@ -906,21 +888,22 @@ fn svg_is_well_formed_and_shares_its_gradients() {
         assert_eq!(again, &line.replace(&format!(r#" stroke="{fill}""#), ""));
     }
     // A view of a JSON mesh is refused.
-    let out = tripaint(&[
-        "export",
-        s(overlapping()),
-        "-o",
-        s(&dir.join("m.json")),
-        "--view",
-        "1,1,1",
-        "--size",
-        "9,9",
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains(".svg and .pdf"));
+    usage_error(
+        &[
+            &"export",
+            &s(overlapping()),
+            &"-o",
+            &s(&dir.join("m.json")),
+            &"--view",
+            &"1,1,1",
+            &"--size",
+            &"9,9",
+        ],
+        &[".svg and .pdf"],
+    );
     let svg = dir.join("v.svg");
-    let out = tripaint(&["export", s(overlapping()), "-o", s(&svg), "--view", "1,1,1"]);
-    assert_eq!(out.status.code(), Some(2), "--view without --size");
+    // --view without --size.
+    tripaint(["export", s(overlapping()), "-o", s(&svg), "--view", "1,1,1"]).code(2);
 }
 
 #[test]

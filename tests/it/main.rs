@@ -3,6 +3,7 @@
 
 mod cli_diff;
 mod cli_errors;
+mod cli_kit;
 mod cli_usability;
 mod common;
 mod determinism;
