@@ -113,3 +113,18 @@ impl Scratch {
         names
     }
 }
+
+/// A scratch folder reads as its path: `dir.join("a.png")`, `std::fs::read_dir(&dir)`.
+impl std::ops::Deref for Scratch {
+    type Target = std::path::Path;
+
+    fn deref(&self) -> &std::path::Path {
+        self.dir()
+    }
+}
+
+impl AsRef<std::path::Path> for Scratch {
+    fn as_ref(&self) -> &std::path::Path {
+        self.dir()
+    }
+}

@@ -25,15 +25,22 @@ use tripaint::render::reference::near_hard_edge_mask;
 use tripaint::stroke::{Stroke, View};
 
 use crate::cli_kit::{one_line_error, tripaint, usage_error};
+use crate::common::Scratch;
 use crate::json_schema::{Required, check_schema, validate};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A fresh, empty folder for one test.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("tripaint-export-{}-{name}", std::process::id()));
+/// A fresh, empty folder for one test, removed when the test ends.
+fn scratch(name: &str) -> Scratch {
+    Scratch::new(&format!("export-{name}"))
+}
+
+/// A fresh, empty folder under cargo's scratch space for the tests' shared paintings, which live
+/// as long as the test process (made anew by the next run).
+fn fixture_dir(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("export-{name}"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
@@ -52,7 +59,7 @@ fn s(p: &Path) -> &str {
 fn hello() -> &'static Path {
     static PATH: OnceLock<PathBuf> = OnceLock::new();
     PATH.get_or_init(|| {
-        let dir = scratch("hello");
+        let dir = fixture_dir("hello");
         let tri = dir.join("hello.tri");
         ok(&[
             "paint",
@@ -69,7 +76,7 @@ fn hello() -> &'static Path {
 fn translucent() -> &'static Path {
     static PATH: OnceLock<PathBuf> = OnceLock::new();
     PATH.get_or_init(|| {
-        let dir = scratch("translucent");
+        let dir = fixture_dir("translucent");
         let view = json!({"center": [200.0, 150.0], "zoom": 1.0, "width": 400, "height": 300});
         let script = json!({
             "version": 1,
@@ -670,7 +677,7 @@ fn pdf_export_of_a_deep_view() {
 fn overlapping() -> &'static Path {
     static PATH: OnceLock<PathBuf> = OnceLock::new();
     PATH.get_or_init(|| {
-        let dir = scratch("overlapping");
+        let dir = fixture_dir("overlapping");
         let view = json!({"center": [200.0, 150.0], "zoom": 1.0, "width": 400, "height": 300});
         let stroke = |kind: Value, color: [f64; 4], points: Value| {
             let mut brush = kind;
@@ -705,7 +712,7 @@ fn overlapping() -> &'static Path {
 fn deep_zoom() -> &'static Path {
     static PATH: OnceLock<PathBuf> = OnceLock::new();
     PATH.get_or_init(|| {
-        let tri = scratch("deep-zoom").join("deep-zoom.tri");
+        let tri = fixture_dir("deep-zoom").join("deep-zoom.tri");
         ok(&[
             "paint",
             s(&root().join("examples/scripts/deep-zoom.json")),
@@ -769,8 +776,12 @@ fn view_args(view: &View) -> [String; 4] {
 
 /// Exports `tri` as SVG (of `view`, or the whole canvas), rasterizes it with resvg and compares
 /// it with `tripaint render`: the issue's bar is at least 99% of the pixels away from hard edges
-/// within 3/255 and a 99th percentile of at most 8/255.
-fn svg_matches_render(tri: &Path, name: &str, view: Option<View>) -> fidelity::FidelityReport {
+/// within 3/255 and a 99th percentile of at most 8/255. Returns the comparison and the SVG.
+fn svg_matches_render(
+    tri: &Path,
+    name: &str,
+    view: Option<View>,
+) -> (fidelity::FidelityReport, String) {
     let dir = scratch(name);
     let out = dir.join("painting.svg");
     let mut args: Vec<String> = vec!["export".into(), s(tri).into(), "-o".into(), s(&out).into()];
@@ -789,7 +800,7 @@ fn svg_matches_render(tri: &Path, name: &str, view: Option<View>) -> fidelity::F
         "{name}: resvg vs tripaint render: {report:?}, {} bytes",
         std::fs::metadata(&out).unwrap().len()
     );
-    report
+    (report, std::fs::read_to_string(&out).unwrap())
 }
 
 fn assert_meets_the_bar(report: &fidelity::FidelityReport) {
@@ -801,7 +812,7 @@ fn assert_meets_the_bar(report: &fidelity::FidelityReport) {
 #[test]
 fn svg_export_looks_like_the_render() {
     for (tri, name) in [(hello(), "svg-hello"), (overlapping(), "svg-overlapping")] {
-        assert_meets_the_bar(&svg_matches_render(tri, name, None));
+        assert_meets_the_bar(&svg_matches_render(tri, name, None).0);
     }
 }
 
@@ -813,21 +824,14 @@ fn svg_export_of_a_deep_view_looks_like_the_render() {
         width: 320,
         height: 240,
     };
-    let report = svg_matches_render(deep_zoom(), "svg-deep", Some(view));
+    let (report, text) = svg_matches_render(deep_zoom(), "svg-deep", Some(view));
     assert_meets_the_bar(&report);
     // Coordinates relative to the view: short numbers, never 500.000000001-style ones.
-    let text = std::fs::read_to_string(scratch_file("svg-deep", "painting.svg")).unwrap();
     assert!(text.contains(r#"viewBox="0 0 320 240""#));
     assert!(
         !text.contains("500.0000"),
         "coordinates are not relative to the view"
     );
-}
-
-fn scratch_file(name: &str, file: &str) -> PathBuf {
-    std::env::temp_dir()
-        .join(format!("tripaint-export-{}-{name}", std::process::id()))
-        .join(file)
 }
 
 #[test]

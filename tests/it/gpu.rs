@@ -512,8 +512,7 @@ fn a_big_image_is_drawn_in_tiles_that_meet_exactly() {
 #[test]
 fn render_gpu_writes_the_png_the_cpu_path_writes_and_fails_in_one_line_without_an_adapter() {
     use std::process::Command;
-    let dir = std::env::temp_dir().join(format!("tripaint-gpu-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = crate::common::Scratch::new("gpu-cli");
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let file = dir.join("hello.tri");
     let run = |args: &[&std::ffi::OsStr], env: Option<(&str, &str)>| {
@@ -596,5 +595,4 @@ fn render_gpu_writes_the_png_the_cpu_path_writes_and_fails_in_one_line_without_a
         changed > w.pixels.len() / 20,
         "{changed} pixels show the wireframe"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -6,6 +6,7 @@
 //! cargo run --release -p tripaint-bench --bin overpaint -- zooming 1000 [MAX_RSS_GB]  # the same strokes at a random zoom in 1..10^4
 //! cargo run --release -p tripaint-bench --bin overpaint -- trace flat|zooming N OUT.csv [MAX_RSS_GB]  # the same, and per stroke: triangles, commit ms, cumulative s (Figure 10)
 //! cargo run --release -p tripaint-bench --bin overpaint -- --no-simplify flat 1000        # any of these without simplification (paper 6.4)
+//! cargo run --release -p tripaint-bench --bin overpaint -- --save OUT.tri zooming 1000    # any of these, then save the history and time its load
 //! ```
 //!
 //! A stroke (`testing::StrokeGen::long`): full pressure, radius 4-40 px, 150-2400 px long (on screen, at its zoom), a gentle
@@ -95,9 +96,35 @@ fn paint(
     (history, rows, false)
 }
 
-fn run(strokes: usize, zooming: bool, max_rss_kb: u64, simplify: bool) -> Value {
+fn run(strokes: usize, zooming: bool, max_rss_kb: u64, simplify: bool) -> (History, Value) {
     let (history, rows, stopped) = paint(strokes, zooming, max_rss_kb, simplify);
-    summarise(&history, &rows, stopped, zooming, simplify)
+    let out = summarise(&history, &rows, stopped, zooming, simplify);
+    (history, out)
+}
+
+/// Saves `history` to `path` and loads it back three times: the file's size and the median
+/// load time.
+fn save_and_load(history: &History, path: &str) -> Value {
+    let path = std::path::Path::new(path);
+    let t = Instant::now();
+    tripaint::io::save(history, path).expect("the file is writable");
+    let save_ms = t.elapsed().as_secs_f64() * 1e3;
+    let mut load_ms: Vec<f64> = (0..3)
+        .map(|_| {
+            let t = Instant::now();
+            let loaded = tripaint::io::load(path, |_, _| {}).expect("the file loads");
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            assert_eq!(loaded.len(), history.len());
+            ms
+        })
+        .collect();
+    load_ms.sort_by(f64::total_cmp);
+    json!({
+        "file": path.display().to_string(),
+        "file_bytes": std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+        "save_ms": save_ms,
+        "load_ms_median": load_ms[1],
+    })
 }
 
 /// The run's figures as JSON.
@@ -143,7 +170,13 @@ fn summarise(
     })
 }
 
-fn trace(strokes: usize, zooming: bool, out: &str, max_rss_kb: u64, simplify: bool) -> Value {
+fn trace(
+    strokes: usize,
+    zooming: bool,
+    out: &str,
+    max_rss_kb: u64,
+    simplify: bool,
+) -> (History, Value) {
     let (history, rows, stopped) = paint(strokes, zooming, max_rss_kb, simplify);
     let mut csv = String::from("stroke,triangles,points,commit_cpu_ms,cumulative_cpu_s\n");
     let mut total = 0.0;
@@ -161,13 +194,22 @@ fn trace(strokes: usize, zooming: bool, out: &str, max_rss_kb: u64, simplify: bo
     std::fs::write(out, csv).expect("the trace file is writable");
     let mut out_json = summarise(&history, &rows, stopped, zooming, simplify);
     out_json["written"] = json!(out);
-    out_json
+    (history, out_json)
 }
 
 fn main() {
     let mut args: Vec<String> = std::env::args().skip(1).collect();
     let simplify = !args.iter().any(|a| a == "--no-simplify");
     args.retain(|a| a != "--no-simplify");
+    let save = args.iter().position(|a| a == "--save").map(|i| {
+        args.remove(i);
+        if i < args.len() {
+            args.remove(i)
+        } else {
+            eprintln!("overpaint: --save needs a file name");
+            std::process::exit(2);
+        }
+    });
     let arg = |i: usize| args.get(i).map(String::as_str);
     let num = |i: usize, d: f64| arg(i).and_then(|s| s.parse().ok()).unwrap_or(d);
     let zooming = |i: usize| match arg(i) {
@@ -175,7 +217,7 @@ fn main() {
         Some("flat") => Some(false),
         _ => None,
     };
-    let out = match (arg(0), zooming(0), zooming(1)) {
+    let (history, mut out) = match (arg(0), zooming(0), zooming(1)) {
         (Some("trace"), _, Some(z)) => match arg(3) {
             Some(path) => {
                 let max_kb = (num(4, 8.0) * 1024.0 * 1024.0) as u64;
@@ -192,10 +234,13 @@ fn main() {
         }
         _ => {
             eprintln!(
-                "usage: overpaint [--no-simplify] flat|zooming N [MAX_RSS_GB] | trace flat|zooming N OUT.csv [MAX_RSS_GB]"
+                "usage: overpaint [--no-simplify] [--save OUT.tri] flat|zooming N [MAX_RSS_GB] | trace flat|zooming N OUT.csv [MAX_RSS_GB]"
             );
             std::process::exit(2);
         }
     };
+    if let Some(path) = save {
+        out["file"] = save_and_load(&history, &path);
+    }
     println!("{}", serde_json::to_string_pretty(&out).expect("JSON"));
 }
