@@ -64,6 +64,8 @@
 //! parent ([`Canvas::delta_from`], which costs what changed), so it lists the removed points,
 //! boundary edges and triangles. The work is bounded: each seed is tried a few times.
 
+use std::cell::RefCell;
+
 use glam::DVec2;
 
 use super::super::arcs::arc_key_of_corner;
@@ -314,6 +316,9 @@ struct Plan {
 struct Overwrite {
     coverage: SegmentGrid,
     opacity: f64,
+    /// The stroke's alpha at each point asked about so far: a point is in the link of each of
+    /// its neighbours, and the brush model's coverage is the dearest part of a budget.
+    alpha: RefCell<FastMap<PointId, f64>>,
 }
 
 impl Overwrite {
@@ -321,16 +326,24 @@ impl Overwrite {
         Overwrite {
             coverage: SegmentGrid::new(stroke),
             opacity: f64::from(stroke.brush.color.alpha()),
+            alpha: RefCell::default(),
         }
     }
 
-    /// The colour change simplification may make over the polygon with corners `xs` (the
+    /// The colour change simplification may make over the polygon with corners `points` (the
     /// stroke's least alpha among them times the tolerance).
-    fn budget(&self, xs: impl IntoIterator<Item = DVec2>) -> f32 {
-        let alpha = xs
-            .into_iter()
-            .map(|x| self.coverage.coverage(x) * self.opacity)
-            .fold(1.0, f64::min);
+    fn budget(&self, points: impl IntoIterator<Item = (PointId, DVec2)>) -> f32 {
+        let mut known = self.alpha.borrow_mut();
+        let mut alpha = 1.0f64;
+        for (v, x) in points {
+            let a = *known
+                .entry(v)
+                .or_insert_with(|| self.coverage.coverage(x) * self.opacity);
+            alpha = alpha.min(a);
+            if alpha <= 0.0 {
+                break;
+            }
+        }
         COLOUR_TOLERANCE * alpha.clamp(0.0, 1.0) as f32
     }
 }
@@ -418,7 +431,9 @@ impl Simplifier {
             step = step.max(c_ccw.max_diff_255(c_cw));
             identical &= c_ccw.0.map(f32::to_bits) == c_cw.0.map(f32::to_bits);
         }
-        if step > self.overwrite.budget([pu, pv]) || (identical && !self.flat_across(u, v)?) {
+        if step > self.overwrite.budget([(u, pu), (v, pv)])
+            || (identical && !self.flat_across(u, v)?)
+        {
             return None;
         }
         Some(step)
@@ -579,7 +594,8 @@ impl Simplifier {
         let flat = star
             .iter()
             .all(|(_, t)| t.colours.iter().all(|c| *c == first));
-        let budget = self.overwrite.budget(pos_of.iter().copied().chain([at]));
+        let points = link.iter().copied().zip(pos_of.iter().copied());
+        let budget = self.overwrite.budget(points.chain([(p, at)]));
         if budget <= 0.0 && !flat {
             return None;
         }
