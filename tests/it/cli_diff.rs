@@ -47,24 +47,7 @@ fn every_image_mode_writes_a_png_of_the_right_size() {
         ("difference", 120),
     ] {
         let png = dir.path(&format!("{mode}.png"));
-        ok(&[
-            &"diff",
-            &f,
-            &f,
-            &"--at-a",
-            &"1",
-            &"--at-b",
-            &"3",
-            &"--image",
-            &png.to_str().unwrap(),
-            &"--view",
-            &"500,500,0.12",
-            &"--size",
-            &"120,100",
-            &"--mode",
-            &mode,
-        ]);
-        let img = Image::read_png(&png).unwrap();
+        let img = diff_image(f, ("1", "3"), &png, ("500,500,0.12", "120,100"), mode);
         assert_eq!((img.width, img.height), (width, 100), "{mode}");
     }
 }
@@ -94,6 +77,22 @@ fn render(file: &str, at: &str, png: &Path, view: &str, size: &str) -> Image {
     Image::read_png(png).unwrap()
 }
 
+/// `tripaint diff FILE FILE --image PNG` of snapshots `at` (a, b) through `view` at `size`, in
+/// `mode`; the image it wrote.
+fn diff_image(
+    f: &str,
+    at: (&str, &str),
+    png: &Path,
+    (view, size): (&str, &str),
+    mode: &str,
+) -> Image {
+    ok(&[
+        &"diff", &f, &f, &"--at-a", &at.0, &"--at-b", &at.1, &"--image", &png, &"--view", &view,
+        &"--size", &size, &"--mode", &mode,
+    ]);
+    Image::read_png(png).unwrap()
+}
+
 fn is_grey(p: [u8; 4]) -> bool {
     p[0] == p[1] && p[1] == p[2]
 }
@@ -110,22 +109,7 @@ fn highlight_marks_only_what_changed() {
     let a = render(f, "1", &dir.path("hl-a.png"), view, size);
     let b = render(f, "2", &dir.path("hl-b.png"), view, size);
     let png = dir.path("hl.png");
-    ok(&[
-        &"diff",
-        &f,
-        &f,
-        &"--at-a",
-        &"1",
-        &"--at-b",
-        &"2",
-        &"--image",
-        &png.to_str().unwrap(),
-        &"--view",
-        &view,
-        &"--size",
-        &size,
-    ]);
-    let hl = Image::read_png(&png).unwrap();
+    let hl = diff_image(f, ("1", "2"), &png, (view, size), "highlight");
     assert_eq!((hl.width, hl.height), (200, 200));
     assert_ne!(hl, b, "highlight is not a plain render");
     let (mut changed, mut unchanged) = (0, 0);
