@@ -599,15 +599,9 @@ impl Simplifier {
         if budget <= 0.0 && !flat {
             return None;
         }
-        // The fans that tile the polygon and leave their centre within the valence, best
-        // shaped first.
+        // The fans that tile the polygon, best shaped first.
         let mut fans: Vec<(f64, usize)> = targets
             .into_iter()
-            .filter(|&t| {
-                let mut around = Vec::new();
-                canvas.mesh.star(link[t], &mut around).is_some()
-                    && around.len() + n - 3 <= MAX_VALENCE
-            })
             .filter_map(|t| {
                 let fan: Vec<[DVec2; 3]> = (1..n - 1)
                     .map(|i| [pos_of[t], pos_of[(t + i) % n], pos_of[(t + i + 1) % n]])
@@ -618,6 +612,15 @@ impl Simplifier {
             })
             .collect();
         fans.sort_by(|x, y| y.0.total_cmp(&x.0));
+        if fans.is_empty() {
+            return None;
+        }
+        // The valence a fan leaves at its centre, asked of the best-shaped ones only: each asks
+        // for the centre's star.
+        let within_valence = |t: usize| {
+            let mut around = Vec::new();
+            canvas.mesh.star(link[t], &mut around).is_some() && around.len() + n - 3 <= MAX_VALENCE
+        };
         // The old star, relative to `p`, each triangle on its side of the chain.
         let side_of_old = |t: &Tri| -> bool {
             let Some((_, b)) = chain else { return false };
@@ -642,7 +645,8 @@ impl Simplifier {
             link: &link,
             old: &old,
         };
-        for &(_, t) in fans.iter().take(TARGETS_MEASURED) {
+        let best = fans.iter().filter(|&&(_, t)| within_valence(t));
+        for &(_, t) in best.take(TARGETS_MEASURED) {
             let fan = Fan { t, flat, budget };
             if let Some(plan) = self.try_fan(&collapse, fan) {
                 return Some(plan);
