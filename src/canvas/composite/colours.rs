@@ -223,11 +223,10 @@ pub(super) fn recolour(
     })
 }
 
-/// Where to judge which side of the stroke's contours `face` lies on. No
-/// contour crosses a face, so any of its corners off the contours tells (the first of them, as
-/// loaded: the point itself when it is off them); only a face with all three corners on them
-/// needs its centroid `probe`. A centroid alone could be misjudged: that of a sliver along a
-/// long contour segment lies within rounding of the segment at deep zoom.
+/// Where to judge which side of the stroke's contours `face` lies on. No contour crosses a
+/// face, so any of its corners off the contours tells (the first of them); only a face with all
+/// three corners on them needs its centroid `probe`. A centroid alone could be misjudged: that
+/// of a sliver along a long contour segment lies within rounding of the segment at deep zoom.
 fn side_probe(
     face: FaceHandle<'_, InnerTag, Point2<f64>, (), CdtEdge<()>, ()>,
     probe: DVec2,
