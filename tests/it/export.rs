@@ -9,7 +9,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::sync::OnceLock;
 
 use glam::DVec2;
@@ -46,9 +46,10 @@ fn fixture_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// Runs the binary and asserts it succeeds.
-fn ok(args: &[&str]) -> Output {
-    tripaint(args).success().get_output().clone()
+/// Runs the binary and asserts it succeeds without a panic; returns stdout.
+fn ok(args: &[&str]) -> String {
+    let args: Vec<&dyn AsRef<std::ffi::OsStr>> = args.iter().map(|a| a as _).collect();
+    crate::cli_kit::ok(&args)
 }
 
 fn s(p: &Path) -> &str {
@@ -236,8 +237,7 @@ fn json_export_is_the_mesh_exactly() {
     let out = dir.join("hello.json");
     ok(&["export", s(hello()), "-o", s(&out)]);
     let doc = read_json(&out);
-    let stats: Value =
-        serde_json::from_slice(&ok(&["stats", s(hello()), "--json"]).stdout).unwrap();
+    let stats: Value = serde_json::from_str(&ok(&["stats", s(hello()), "--json"])).unwrap();
     let history = load(hello());
     check_mesh_json(&doc, history.current(), &stats);
     let schema = schema();
@@ -255,7 +255,7 @@ fn json_export_of_an_earlier_snapshot() {
     let tri = translucent();
     ok(&["export", s(tri), "-o", s(&out), "--at", "1"]);
     let stats: Value =
-        serde_json::from_slice(&ok(&["stats", s(tri), "--json", "--at", "1"]).stdout).unwrap();
+        serde_json::from_str(&ok(&["stats", s(tri), "--json", "--at", "1"])).unwrap();
     let history = load(tri);
     let doc = read_json(&out);
     check_mesh_json(&doc, history.canvas(1).unwrap(), &stats);

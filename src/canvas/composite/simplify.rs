@@ -278,7 +278,8 @@ fn fan_quality(fan: &[[DVec2; 3]]) -> f64 {
 }
 
 /// The point a collapse removes, at `at`, on the boundary chain `a - p - b` if any, with its
-/// star, the star's link (counter-clockwise) and the star's faces relative to `at`.
+/// star, the star's link (counter-clockwise) and the star's faces relative to `at`; whether the
+/// star is of one colour (`flat`), and the colour change allowed there (`budget`).
 #[derive(Clone, Copy)]
 struct Collapse<'a> {
     p: PointId,
@@ -287,13 +288,6 @@ struct Collapse<'a> {
     star: &'a [(TriId, Tri)],
     link: &'a [PointId],
     old: &'a [Face],
-}
-
-/// Which fan of a point's link a collapse tries: onto `link[t]`, over an old star of one colour
-/// (`flat`) or not, with `budget` the colour change allowed there.
-#[derive(Clone, Copy)]
-struct Fan {
-    t: usize,
     flat: bool,
     budget: f32,
 }
@@ -644,19 +638,20 @@ impl Simplifier {
             star: &star,
             link: &link,
             old: &old,
+            flat,
+            budget,
         };
         let best = fans.iter().filter(|&&(_, t)| within_valence(t));
         for &(_, t) in best.take(TARGETS_MEASURED) {
-            let fan = Fan { t, flat, budget };
-            if let Some(plan) = self.try_fan(&collapse, fan) {
+            if let Some(plan) = self.try_fan(&collapse, t) {
                 return Some(plan);
             }
         }
         None
     }
 
-    /// The collapse of `p` onto `link[fan.t]`, if it passes the colour and boundary tests.
-    fn try_fan(&self, c: &Collapse<'_>, fan: Fan) -> Option<Plan> {
+    /// The collapse of `c.p` onto `c.link[t]`, if it passes the colour and boundary tests.
+    fn try_fan(&self, c: &Collapse<'_>, t: usize) -> Option<Plan> {
         let Collapse {
             p,
             at,
@@ -664,8 +659,9 @@ impl Simplifier {
             star,
             link,
             old,
+            flat,
+            budget,
         } = *c;
-        let Fan { t, flat, budget } = fan;
         let canvas = &self.canvas;
         let n = link.len();
         let q = link[t];
