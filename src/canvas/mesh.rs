@@ -5,14 +5,16 @@
 //! snapshot is O(1):
 //!
 //! * `tris`: triangle id -> the three point ids (counter-clockwise in (x, y)) and the resolved
-//!   colour of each corner. Ids are handed out in creation order, so the triangles one stroke
-//!   creates sit side by side in the tree and the stroke copies only the few tree nodes along
-//!   that run, plus the nodes of the older triangles it replaces (whose ids its new triangles
-//!   take first, see `Mesh::replace`). Keys that follow space were measured and lost: fresh
-//!   triangles keyed by the Z-order cell of their centroid (2^20 cells a side, a serial within
-//!   each) made the 1000-stroke benchmark's p95 commit 9.5 -> 13.8 ms and p99 24 -> 40 ms,
-//!   because a stroke's new triangles then land in thousands of leaves among older ones instead
-//!   of one appended run, which costs far more than the replaced triangles being spread by age.
+//!   colour of each corner. Ids are handed out in creation order, each stroke's run along the
+//!   Z-order curve of its new triangles' centroids, so the triangles one stroke creates sit side
+//!   by side in the tree, and so do those of one place among them: a later stroke copies the
+//!   few tree nodes along its own run, plus the nodes of the older triangles it changes or
+//!   removes (see `Mesh::replace`), and those are few because the ones it covers lie together.
+//!   Keys that follow space globally were measured and lost: fresh triangles keyed by the
+//!   Z-order cell of their centroid (2^20 cells a side, a serial within each) made the
+//!   1000-stroke benchmark's p95 commit 9.5 -> 13.8 ms and p99 24 -> 40 ms, because a stroke's
+//!   new triangles then land in thousands of leaves among older ones instead of one appended
+//!   run.
 //!   Each triangle also holds its three neighbours' ids, so a walk (point location, the
 //!   side-aware colour limit of compositing, the region flood) steps from triangle to triangle
 //!   with one lookup per step. A separate map from directed edges to triangles would cost three
@@ -355,6 +357,12 @@ pub(crate) fn morton(p: DVec2, size: DVec2) -> u128 {
     spread(q(p.x, size.x)) | (spread(q(p.y, size.y)) << 1)
 }
 
+/// The centroid of `p`, relative to its first corner so that a tiny triangle far out keeps it
+/// exact.
+fn triangle_centroid(p: [DVec2; 3]) -> DVec2 {
+    p[0] + ((p[1] - p[0]) + (p[2] - p[0])) / 3.0
+}
+
 /// Bit `i` of `x` moved to bit `2 i` (the classic halving masks: six steps, not 64).
 fn spread(x: u64) -> u128 {
     let mut r = x as u128;
@@ -469,10 +477,9 @@ impl Mesh {
     /// and under it wherever no new boundary passes): such a triangle keeps its old id, and when
     /// its colours and neighbours did not change either, it is not written at all. Each write
     /// into these persistent maps copies a path of tree nodes, so skipping the unchanged ones is
-    /// most of the cost of a large stroke. The other new triangles take the remaining old ids
-    /// first (they sit where the stroke is, so the nodes they copy are ones the stroke had to
-    /// touch anyway), a triangle on the region's ring preferably the id of the old one across
-    /// from the same outside neighbour, then fresh ones. The triangles just outside the region
+    /// most of the cost of a large stroke. A new triangle on the region's ring takes the id of
+    /// the old one across from the same outside neighbour; the others take fresh ids in the
+    /// Z-order of their centroids, and the old ids left over are removed. The triangles just outside the region
     /// are rewritten only where their neighbour across the region's ring got another id.
     pub(crate) fn replace(
         &mut self,
@@ -496,7 +503,7 @@ impl Mesh {
         // A new triangle on the region's ring takes the id of the old one that had the same
         // ring edge, where that one is spare: the triangle outside then still names its
         // neighbour right and is not written (each write copies a tree leaf that the history
-        // keeps). The rest take the spare ids in order, then fresh ones.
+        // keeps). The rest take fresh ones (below).
         let mut ring_owner: FastMap<(PointId, PointId), TriId> = FastMap::default();
         for &id in by_corners.values() {
             let t = &old[&id];
@@ -517,20 +524,27 @@ impl Mesh {
         }
         let mut spare: Vec<TriId> = free.into_iter().collect();
         spare.sort_unstable();
-        let mut spare = spare.into_iter();
-        let mut next_tri = self.next_tri;
-        let ids: Vec<TriId> = kept
-            .into_iter()
-            .map(|id| {
-                id.or_else(|| spare.next()).unwrap_or_else(|| {
-                    next_tri = next_tri.plus(1);
-                    TriId(next_tri.0 - 1)
-                })
-            })
+        let spare = spare.into_iter();
+        // The others take fresh ids along the Z-order curve of their centroids, so that ids
+        // follow space within the run a stroke appends: a later stroke over part of this one
+        // finds its triangles in few tree leaves, and each leaf it writes into is copied whole
+        // for the history. Spare ids are not handed out again: they lie scattered by age, and
+        // a new triangle in one would tie that old leaf to this stroke's place.
+        let mut unassigned: Vec<(u128, usize)> = (0..new.len())
+            .filter(|&i| kept[i].is_none())
+            .map(|i| (morton(triangle_centroid(new[i].positions), size), i))
             .collect();
-        if next_tri > TRI_ID_LIMIT {
+        unassigned.sort_unstable();
+        let fresh = unassigned.len() as u64;
+        if self.next_tri.plus(fresh) > TRI_ID_LIMIT {
             return Err(Unreplaced::OutOfIds);
         }
+        for (n, (_, i)) in unassigned.into_iter().enumerate() {
+            kept[i] = Some(self.next_tri.plus(n as u64));
+        }
+        let next_tri = self.next_tri.plus(fresh);
+        let ids: Vec<TriId> = kept.into_iter().flatten().collect();
+        debug_assert_eq!(ids.len(), new.len(), "every new triangle has an id");
 
         let mut new: Vec<(TriId, Tri)> = ids.iter().copied().zip(new).collect();
         link_among(&mut new).map_err(|_| Unreplaced::Untiled)?;

@@ -20,8 +20,8 @@ use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation as _};
 use crate::stroke::{Stroke, best_segment, max_coverage, project_with};
 use crate::vectorize::{Contour, Contours, Level, Shape};
 
-/// One loop's segments, bucketed by rows for fast even-odd queries.
-struct LoopSet {
+/// One level's loops' segments, bucketed by rows for fast even-odd queries.
+pub(crate) struct LoopSet {
     edges: Vec<(DVec2, DVec2)>,
     y0: f64,
     row_height: f64,
@@ -29,7 +29,7 @@ struct LoopSet {
 }
 
 impl LoopSet {
-    fn new<'a>(loops: impl Iterator<Item = &'a Contour>) -> LoopSet {
+    pub(crate) fn new<'a>(loops: impl Iterator<Item = &'a Contour>) -> LoopSet {
         let mut edges = Vec::new();
         for c in loops {
             let n = c.points.len();
@@ -70,7 +70,7 @@ impl LoopSet {
     }
 
     /// Even-odd containment (half-open crossing rule, so shared vertices count once).
-    fn contains(&self, p: DVec2) -> bool {
+    pub(crate) fn contains(&self, p: DVec2) -> bool {
         if self.edges.is_empty() {
             return false;
         }

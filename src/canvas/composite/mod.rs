@@ -24,6 +24,7 @@
 //! where the triangulator trips over a near-degenerate crossing.
 
 mod colours;
+mod cover;
 mod refine;
 mod region;
 mod retriangulate;

@@ -4,8 +4,8 @@
 //! serve strokes twelve decades of scale apart (one cell would hold a whole zoomed-in painting,
 //! or a stroke would cover millions of cells). Instead a flood fill over the persistent mesh's
 //! adjacency, started under the stroke, collects the triangles that meet the stroke (tested
-//! against a grid of up to 128 x 128 cells fitted to the stroke itself, so it adapts to any
-//! scale), and adds the full star of each of their points. The region's outer ring and the old
+//! exactly against its contours, see [`cover`](super::cover), so it adapts to any scale and any
+//! shape), and adds the full star of each of their points. The region's outer ring and the old
 //! boundaries inside it become constraints of a small spade triangulation
 //! ([`Region::triangulate`]); everything outside the ring is reused as it is. Taking whole stars
 //! means every point whose arcs can change has its entire neighbourhood inside the region, so
@@ -26,8 +26,9 @@ use super::super::mesh::{Mesh, Tri, Walk};
 use super::super::stroke_mesh::StrokeField;
 use super::super::triangulation::{Cdt, to_point};
 use super::super::{Canvas, CanvasError, ColorArcs};
+use super::cover::{Cover, StrokeCover};
 use crate::canvas::{PointId, TriId};
-use crate::vectorize::{Contours, Level, Shape};
+use crate::vectorize::{Contours, Level};
 
 /// The old triangles a stroke replaces and what the later phases need to know of them: the
 /// region's points by local index (the local triangulation's vertex indices: the old points
@@ -262,7 +263,7 @@ impl Walk for RegionView<'_> {
 }
 
 /// The old triangles to retriangulate: every triangle that meets the stroke (its contours or
-/// the area they enclose, on a coarse grid of cells), found by a flood fill from the triangle
+/// the area they enclose), found by a flood fill from the triangle
 /// under the first point of each outer contour, plus the stars of the corners on its ring.
 /// With `interior`, the part of it deep inside the stroke is split off (see [`Interior`]).
 pub(super) fn affected_region(
@@ -271,7 +272,7 @@ pub(super) fn affected_region(
     interior: Option<&StrokeField>,
 ) -> Result<(FastMap<TriId, Tri>, Interior), CanvasError> {
     let mesh = &canvas.mesh;
-    let cells = StrokeCells::new(contours);
+    let cover = StrokeCover::new(contours);
     let mut near: FastMap<TriId, Tri> = FastMap::default();
     let mut queue = Vec::new();
     for c in contours.contours.iter().filter(|c| c.level == Level::Outer) {
@@ -302,7 +303,7 @@ pub(super) fn affected_region(
                 continue;
             }
             let next = mesh.tris[&n];
-            if cells.meets(next.positions) {
+            if cover.meets(next.positions) {
                 near.insert(n, next);
                 queue.push(next);
             } else {
@@ -326,7 +327,7 @@ pub(super) fn affected_region(
         }
     }
     let interior = match interior {
-        Some(field) => Interior::split_off(&mut region, &cells, field),
+        Some(field) => Interior::split_off(&mut region, &cover, field),
         None => Interior::default(),
     };
     Ok((region, interior))
@@ -337,11 +338,10 @@ pub(super) fn affected_region(
 /// old point wholly covered by the stroke). Nothing of the stroke's geometry comes near them,
 /// so triangulating them again would only find them again: on a large stroke over dense old
 /// geometry that is most of the region (the zooming benchmark's slowest stroke, 36 px over dense
-/// paint: 11,038 of its 16,383 triangles), and recolouring them in place costs a fraction of it
-/// (that stroke 230 M -> 156 M instructions, with the finer grid of [`StrokeCells`]).
+/// paint: 11,038 of its 16,383 triangles), and recolouring them in place costs a fraction of it.
 ///
-/// A triangle is held when its bounding box lies in [`Cell::Inside`] cells and it is not on the
-/// canvas border; a point is held when every triangle around it is (its whole star is in the
+/// A triangle is held when the stroke covers all of it with no contour near
+/// ([`Cover::Inside`]) and it is not on the canvas border; a point is held when every triangle around it is (its whole star is in the
 /// region: it is a corner of a triangle that meets the stroke) and the brush model covers it
 /// fully (a soft core's contour only follows the model's to within its pruning); the interior
 /// is the held triangles whose three corners are held. The rest of the region keeps the
@@ -357,14 +357,16 @@ pub(super) struct Interior {
 impl Interior {
     fn split_off(
         region: &mut FastMap<TriId, Tri>,
-        cells: &StrokeCells,
+        cover: &StrokeCover,
         field: &StrokeField,
     ) -> Interior {
         // A point is not held when it is a corner of a triangle that is not.
         let mut held: Vec<TriId> = Vec::new();
         let mut not_held: FastSet<PointId> = FastSet::default();
         for (&id, t) in region.iter() {
-            if (0..3).all(|k| t.neighbour(k).is_some()) && cells.holds(t.positions) {
+            if (0..3).all(|k| t.neighbour(k).is_some())
+                && cover.classify(t.positions) == Cover::Inside
+            {
                 held.push(id);
             } else {
                 not_held.extend(t.corners);
@@ -392,164 +394,5 @@ impl Interior {
         points.sort_unstable();
         points.dedup();
         Interior { tris, points }
-    }
-}
-
-/// The cells of a grid over the stroke that its contour segments come near, or that lie inside
-/// it: a cheap, conservative "does this triangle meet the stroke" test, much tighter than the
-/// stroke's bounding box for long diagonal or curved strokes, and (with [`Cell::Inside`]) a
-/// "does the stroke cover all of this triangle, with no contour near" test.
-pub(super) struct StrokeCells {
-    lo: DVec2,
-    cell: DVec2,
-    n: usize,
-    state: Vec<Cell>,
-}
-
-/// What a cell of [`StrokeCells`] holds of the stroke.
-#[derive(Clone, Copy, PartialEq)]
-enum Cell {
-    Outside,
-    /// A contour segment comes within a raster step of the cell.
-    Contour,
-    /// Inside a soft stroke's outer contours, outside its core, no contour near.
-    Covered,
-    /// Where the stroke covers fully (inside a hard stroke's outer contours, a soft one's
-    /// inner ones), no contour near: on one side of every boundary the stroke makes.
-    Inside,
-}
-
-impl StrokeCells {
-    /// Cells per side: finer cells make a tighter region and a larger interior; the grid is
-    /// filled row by row, so it costs about its 16,384 cells, small beside any commit (from 64,
-    /// commits of strokes under 8 px went 4% faster under valgrind, the tighter region paying).
-    const MAX_CELLS_PER_SIDE: usize = 128;
-
-    pub fn new(contours: &Contours) -> StrokeCells {
-        let mut lo = DVec2::splat(f64::INFINITY);
-        let mut hi = DVec2::splat(f64::NEG_INFINITY);
-        for p in contours.contours.iter().flat_map(|c| &c.points) {
-            lo = lo.min(*p);
-            hi = hi.max(*p);
-        }
-        let pad = contours.grid_step;
-        let (lo, hi) = (lo - DVec2::splat(pad), hi + DVec2::splat(pad));
-        let n = Self::MAX_CELLS_PER_SIDE;
-        let cell = ((hi - lo) / n as f64).max(DVec2::splat(f64::MIN_POSITIVE));
-        let mut cells = StrokeCells {
-            lo,
-            cell,
-            n,
-            state: vec![Cell::Outside; n * n],
-        };
-        let centre = |x: usize, y: usize| lo + (DVec2::new(x as f64, y as f64) + 0.5) * cell;
-        // Covered: by the even-odd rule of the outer contours (as `StrokeField::in_outer`) at
-        // each cell's centre. A hard stroke's cover is full everywhere inside; a soft one's only
-        // inside its core, the inner contours.
-        match contours.shape {
-            Shape::Hard => cells.fill(contours, Level::Outer, Cell::Inside),
-            Shape::Soft { .. } => {
-                cells.fill(contours, Level::Outer, Cell::Covered);
-                cells.fill(contours, Level::Inner, Cell::Inside);
-            }
-        }
-        // Near a segment: the segment meets the cell grown by `pad` (their bounding boxes
-        // overlap, and the grown cell's corners are not all on one side of the segment's line:
-        // the separating-axis test of a segment and a box).
-        let half = cell * 0.5 + DVec2::splat(pad);
-        for c in &contours.contours {
-            let m = c.points.len();
-            for i in 0..m {
-                let (a, b) = (c.points[i], c.points[(i + 1) % m]);
-                let (x0, y0) = cells.index(a.min(b) - DVec2::splat(pad));
-                let (x1, y1) = cells.index(a.max(b) + DVec2::splat(pad));
-                let normal = (b - a).perp();
-                let reach = normal.abs().dot(half);
-                for y in y0..=y1 {
-                    for x in x0..=x1 {
-                        if normal.dot(centre(x, y) - a).abs() <= reach {
-                            cells.state[y * n + x] = Cell::Contour;
-                        }
-                    }
-                }
-            }
-        }
-        cells
-    }
-
-    /// Gives `state` to the cells whose centre lies inside the contours of `level` (even-odd),
-    /// from where they cross each row's centre line.
-    fn fill(&mut self, contours: &Contours, level: Level, state: Cell) {
-        let (lo, cell, n) = (self.lo, self.cell, self.n);
-        let row_y = |row: usize| lo.y + (row as f64 + 0.5) * cell.y;
-        let mut crossings: Vec<Vec<f64>> = vec![Vec::new(); n];
-        for c in contours.contours.iter().filter(|c| c.level == level) {
-            let m = c.points.len();
-            for i in 0..m {
-                let (a, b) = (c.points[i], c.points[(i + 1) % m]);
-                if a.y == b.y {
-                    continue;
-                }
-                // Rows whose centre line lies in [min y, max y) of the segment.
-                let (y0, y1) = (a.y.min(b.y), a.y.max(b.y));
-                let first = ((y0 - lo.y) / cell.y - 0.5).ceil().max(0.0) as usize;
-                for (row, cross) in crossings.iter_mut().enumerate().skip(first) {
-                    let yc = row_y(row);
-                    if yc >= y1 {
-                        break;
-                    }
-                    if yc >= y0 {
-                        cross.push(a.x + (b.x - a.x) * ((yc - a.y) / (b.y - a.y)));
-                    }
-                }
-            }
-        }
-        for (y, cross) in crossings.iter_mut().enumerate() {
-            cross.sort_unstable_by(f64::total_cmp);
-            for pair in cross.chunks_exact(2) {
-                // The cells whose centre lies strictly between the two crossings.
-                let from = ((pair[0] - lo.x) / cell.x - 0.5).floor() + 1.0;
-                let to = ((pair[1] - lo.x) / cell.x - 0.5).ceil() - 1.0;
-                let (from, to) = (from.max(0.0) as usize, to.min(n as f64 - 1.0));
-                if to >= from as f64 {
-                    self.state[y * n + from..=y * n + to as usize].fill(state);
-                }
-            }
-        }
-    }
-
-    fn index(&self, p: DVec2) -> (usize, usize) {
-        let q = ((p - self.lo) / self.cell).floor();
-        let clamp = |v: f64| (v.max(0.0) as usize).min(self.n - 1);
-        (clamp(q.x), clamp(q.y))
-    }
-
-    /// The rows of cells under the bounding box of triangle `p` (clipped to the grid), and
-    /// whether the box lies on the grid whole; `None` when it misses the grid.
-    fn under(&self, p: [DVec2; 3]) -> Option<(bool, impl Iterator<Item = &[Cell]>)> {
-        let (tl, th) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
-        let hi = self.lo + self.cell * self.n as f64;
-        if tl.cmpgt(hi).any() || th.cmplt(self.lo).any() {
-            return None;
-        }
-        let whole = tl.cmpge(self.lo).all() && th.cmplt(hi).all();
-        let ((x0, y0), (x1, y1)) = (self.index(tl), self.index(th));
-        let rows = (y0..=y1).map(move |y| &self.state[y * self.n + x0..=y * self.n + x1]);
-        Some((whole, rows))
-    }
-
-    /// Whether the bounding box of triangle `p` overlaps a cell the stroke covers or comes
-    /// near.
-    pub fn meets(&self, p: [DVec2; 3]) -> bool {
-        self.under(p)
-            .is_some_and(|(_, mut rows)| rows.any(|row| row.iter().any(|&c| c != Cell::Outside)))
-    }
-
-    /// Whether the bounding box of triangle `p` lies in [`Cell::Inside`] cells alone: the
-    /// stroke covers the whole triangle and no contour comes near it.
-    pub fn holds(&self, p: [DVec2; 3]) -> bool {
-        self.under(p).is_some_and(|(whole, mut rows)| {
-            whole && rows.all(|row| row.iter().all(|&c| c == Cell::Inside))
-        })
     }
 }

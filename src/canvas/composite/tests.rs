@@ -2,7 +2,8 @@
 
 use glam::DVec2;
 
-use super::region::{Interior, StrokeCells, affected_region};
+use super::cover::{Cover, StrokeCover};
+use super::region::{Interior, affected_region};
 use super::{Outcome, composite_in, composite_with};
 use crate::canvas::hashing::FastMap;
 use crate::canvas::mesh::{TRI_ID_LIMIT, Tri, morton};
@@ -242,7 +243,7 @@ fn the_spatial_index_holds_every_eighth_point_under_its_key() {
 }
 
 #[test]
-fn stroke_cells_tell_inside_from_near_the_contour() {
+fn stroke_cover_tells_inside_from_near_the_contour() {
     let square = |lo: f64, hi: f64| Contour {
         level: Level::Outer,
         points: vec![
@@ -260,7 +261,7 @@ fn stroke_cells_tell_inside_from_near_the_contour() {
         grid_step: 1.0,
         contours: vec![square(0.0, 128.0), hole],
     };
-    let cells = StrokeCells::new(&contours);
+    let cells = StrokeCover::new(&contours);
     let tri =
         |x: f64, y: f64, s: f64| [DVec2::new(x, y), DVec2::new(x + s, y), DVec2::new(x, y + s)];
     assert!(cells.holds(tri(10.0, 10.0, 20.0)));
@@ -277,6 +278,62 @@ fn stroke_cells_tell_inside_from_near_the_contour() {
     // Outside the stroke altogether.
     assert!(!cells.meets(tri(140.0, 10.0, 5.0)));
     assert!(!cells.holds(tri(140.0, 10.0, 5.0)));
+}
+
+/// A long thin diagonal stroke covers what lies in its middle: the cover test is exact, not a
+/// grid fitted to the stroke's bounds (whose cells, 1/128 of the bounds, were wider than this
+/// 4 px band, so that nothing under it counted as covered and nothing was removed). Also a
+/// soft stroke's falloff and core, and a triangle that holds a whole contour loop.
+#[test]
+fn the_cover_test_is_exact_for_a_long_thin_stroke() {
+    // A band 4 px wide from (100, 100) to (1100, 1100).
+    let d = DVec2::new(1.0, 1.0).normalize();
+    let n = d.perp() * 2.0;
+    let (a, b) = (DVec2::splat(100.0), DVec2::splat(1100.0));
+    let band = |w: f64| Contour {
+        level: Level::Outer,
+        points: vec![a - n * w, b - n * w, b + n * w, a + n * w],
+    };
+    let hard_band = Contours {
+        shape: Shape::Hard,
+        grid_step: 0.25,
+        contours: vec![band(1.0)],
+    };
+    let cover = StrokeCover::new(&hard_band);
+    // A 1 px triangle on the band's centre line, one across its edge, one beside it.
+    let at = |c: DVec2| [c, c + DVec2::new(1.0, 0.0), c + DVec2::new(0.0, 1.0)];
+    let mid = DVec2::splat(600.0) - DVec2::splat(0.3);
+    assert_eq!(cover.classify(at(mid)), Cover::Inside);
+    assert_eq!(cover.classify(at(mid + n * 0.8)), Cover::Contour);
+    assert_eq!(cover.classify(at(mid + n * 3.0)), Cover::Outside);
+    // A big triangle around the whole band meets it (its contour lies inside the triangle).
+    let big = [
+        DVec2::splat(-5000.0),
+        DVec2::new(9000.0, -5000.0),
+        DVec2::new(-5000.0, 9000.0),
+    ];
+    assert_eq!(cover.classify(big), Cover::Contour);
+    // Soft: the band of width 4 is the outer contour, the one of width 1 the core.
+    let mut core = band(0.25);
+    core.level = Level::Inner;
+    let soft_band = Contours {
+        shape: Shape::Soft {
+            inner_fraction: 0.25,
+        },
+        grid_step: 0.05,
+        contours: vec![band(1.0), core],
+    };
+    let cover = StrokeCover::new(&soft_band);
+    let small = |c: DVec2| [c, c + DVec2::new(0.1, 0.0), c + DVec2::new(0.0, 0.1)];
+    assert_eq!(cover.classify(small(DVec2::splat(600.0))), Cover::Inside);
+    assert_eq!(
+        cover.classify(small(DVec2::splat(600.0) + n * 0.7)),
+        Cover::Covered
+    );
+    assert_eq!(
+        cover.classify(small(DVec2::splat(600.0) + n * 0.25)),
+        Cover::Contour
+    );
 }
 
 /// splitmix64: the property tests' seeded strokes.
