@@ -8,6 +8,7 @@
 //! cargo run --release -p tripaint-bench -- diff 1000
 //! cargo run --release -p tripaint-bench -- file
 //! cargo run --release -p tripaint-bench -- save OUT.tri [1000]   # the benchmark's painting, to profile load
+//! cargo run --release -p tripaint-bench -- load FILE.tri [TIMES]  # load a file TIMES times: the median, to profile loading
 //! cargo run --release -p tripaint-bench -- gpu [1000]             # the GPU renderer (needs an adapter)
 //! ```
 //! It is a package of its own rather than an example so that it builds without the test-only
@@ -387,6 +388,25 @@ fn memory_in_child(strokes: usize, keep: bool) -> Value {
     serde_json::from_slice(&out.stdout).unwrap_or(Value::Null)
 }
 
+/// Loads `path` `times` times (to profile loading alone): the snapshots and the median load.
+fn load(path: &std::path::Path, times: usize) -> Value {
+    let mut ms = Vec::with_capacity(times);
+    let mut snapshots = 0;
+    for _ in 0..times.max(1) {
+        let start = Instant::now();
+        match tripaint::io::load(path, |_, _| {}) {
+            Ok(history) => snapshots = history.len(),
+            Err(e) => {
+                eprintln!("tripaint-bench: {e}");
+                std::process::exit(1);
+            }
+        }
+        ms.push(start.elapsed().as_secs_f64() * 1e3);
+    }
+    ms.sort_by(f64::total_cmp);
+    json!({"file": path, "snapshots": snapshots, "load_ms_median": ms[ms.len() / 2]})
+}
+
 fn main() {
     // A stroke that trips the triangulator is retried silently, as in `tripaint`.
     tripaint::canvas::install_quiet_hook("tripaint-bench");
@@ -412,6 +432,13 @@ fn main() {
                 std::process::exit(1);
             }
             json!({"file": path, "snapshots": history.len()})
+        }
+        "load" => {
+            let Some(path) = arg(1) else {
+                eprintln!("tripaint-bench: load needs a file name");
+                std::process::exit(2);
+            };
+            load(std::path::Path::new(path), n(2, 1))
         }
         "all" => {
             let keep = memory_in_child(1000, true);
