@@ -19,6 +19,7 @@ use glam::DVec2;
 use serde::Serialize;
 
 use crate::canvas::{Canvas, CheckError, ColorArcs, Edge, PointId, RenderTri};
+use crate::color::Rgba;
 use crate::history::{History, SnapshotId};
 
 /// Everything that differs between two snapshots, with the values of `b`.
@@ -436,24 +437,252 @@ fn key(t: &RenderTri) -> [u64; 12] {
     k
 }
 
-/// The triangles of `b` that `a` does not have (corners and colours compared exactly): what a
-/// stroke rewrote, not a bounding box. Snapshots of one history share their unchanged
-/// triangles exactly, so this marks only the changed areas however far apart they are.
+/// How far apart two colours must be to count as a change: more than 1/255 in a premultiplied
+/// channel. Simplification moves the picture by less than half of that.
+const CHANGE: f64 = 1.0 / 255.0;
+
+/// Where the picture of `b` differs from that of `a`, as triangles with `b`'s colours: what a
+/// stroke changed, not a bounding box, and not the mesh that was merely redone around it.
+///
+/// A triangle of `b` that `a` has too (corners and colours compared exactly) is left out at
+/// once: snapshots of one history share their unchanged triangles exactly. The rest of `b`
+/// and the rest of `a` then cover the same part of the canvas, so each remaining triangle of
+/// `b` is cut by the remaining triangles of `a` it overlaps. On each piece both colour fields
+/// are linear (in premultiplied space), so they differ by more than [`CHANGE`] somewhere on
+/// the piece exactly when they do at one of its corners: the comparison is exact, with no
+/// sampling to miss a thin line. A triangle of `b` that differs on every piece (or reaches
+/// past `a`'s canvas) is returned whole; one that differs on some pieces only, for example a
+/// large triangle of paper in `b` across which `a` has a stroke, is returned as those pieces;
+/// one that differs nowhere, such as background that simplification re-meshed around a stroke,
+/// is left out.
 pub fn changed_triangles(a: &Canvas, b: &Canvas) -> Vec<RenderTri> {
-    let old: std::collections::HashSet<[u64; 12]> =
-        a.triangulation().triangles().iter().map(key).collect();
-    b.triangulation()
-        .triangles()
+    let (ta, tb) = (a.triangulation().triangles(), b.triangulation().triangles());
+    let in_a: std::collections::HashSet<[u64; 12]> = ta.iter().map(key).collect();
+    let rewritten: Vec<&RenderTri> = tb.iter().filter(|t| !in_a.contains(&key(t))).collect();
+    if rewritten.is_empty() {
+        return Vec::new();
+    }
+    let in_b: std::collections::HashSet<[u64; 12]> = tb.iter().map(key).collect();
+    let replaced: Vec<Field> = ta
         .iter()
-        .filter(|t| !old.contains(&key(t)))
-        .copied()
-        .collect()
+        .filter(|t| !in_b.contains(&key(t)))
+        .filter_map(Field::new)
+        .collect();
+    let tree = BoxTree::new(&replaced);
+    let mut out = Vec::new();
+    let mut near = Vec::new();
+    for t in rewritten {
+        let Some(f) = Field::new(t) else { continue };
+        near.clear();
+        tree.overlapping(&f.bounds, &mut near);
+        changed_parts(t, &f, near.iter().map(|&i| &replaced[i]), &mut out);
+    }
+    out
+}
+
+/// Appends to `out` where triangle `t` of `b` (its field `f`) differs from the triangles `near`
+/// of `a`: `t` itself, its changed pieces, or nothing.
+fn changed_parts<'a>(
+    t: &RenderTri,
+    f: &Field,
+    near: impl Iterator<Item = &'a Field>,
+    out: &mut Vec<RenderTri>,
+) {
+    let mut covered = 0.0;
+    let mut pieces: Vec<Vec<DVec2>> = Vec::new();
+    let mut every = true;
+    let meets =
+        |s: &Field| s.bounds[0].cmple(f.bounds[1]).all() && f.bounds[0].cmple(s.bounds[1]).all();
+    for s in near.filter(|s| meets(s)) {
+        let piece = clip(&f.p, s);
+        let area = polygon_area(&piece);
+        // Triangles that only touch along an edge or at a corner share no picture.
+        if area <= 1e-9 * f.area.min(s.area) {
+            continue;
+        }
+        covered += area;
+        if piece.iter().any(|&x| differs(f.at(x), s.at(x))) {
+            pieces.push(piece);
+        } else {
+            every = false;
+        }
+    }
+    // Changed all over, or partly off `a`'s canvas (another painting, of another size).
+    if every || covered < (1.0 - 1e-6) * f.area {
+        out.push(*t);
+        return;
+    }
+    for piece in pieces {
+        let colour = |x: DVec2| Rgba::from_premultiplied(f.at(x).map(|v| v as f32));
+        for w in piece[1..].windows(2) {
+            let p = [piece[0], w[0], w[1]];
+            if polygon_area(&p) > 0.0 {
+                out.push(RenderTri {
+                    p,
+                    c: p.map(colour),
+                });
+            }
+        }
+    }
+}
+
+/// Whether two premultiplied colours differ by more than [`CHANGE`] in some channel.
+fn differs(x: [f64; 4], y: [f64; 4]) -> bool {
+    x.iter().zip(&y).any(|(a, b)| (a - b).abs() > CHANGE)
+}
+
+/// A triangle's colour as the linear function of position it is in premultiplied space.
+struct Field {
+    p: [DVec2; 3],
+    /// Premultiplied colour at `p[0]` and its changes towards `p[1]` and `p[2]`.
+    c0: [f64; 4],
+    d1: [f64; 4],
+    d2: [f64; 4],
+    /// Twice the signed area (positive counter-clockwise).
+    det: f64,
+    area: f64,
+    bounds: [DVec2; 2],
+}
+
+impl Field {
+    /// `None` for a triangle without area, which shows nothing.
+    fn new(t: &RenderTri) -> Option<Field> {
+        let det = (t.p[1] - t.p[0]).perp_dot(t.p[2] - t.p[0]);
+        if det == 0.0 || !det.is_finite() {
+            return None;
+        }
+        let q = t.c.map(|c| c.premultiplied().map(f64::from));
+        Some(Field {
+            p: t.p,
+            c0: q[0],
+            d1: std::array::from_fn(|i| q[1][i] - q[0][i]),
+            d2: std::array::from_fn(|i| q[2][i] - q[0][i]),
+            det,
+            area: det.abs() / 2.0,
+            bounds: [
+                t.p[0].min(t.p[1]).min(t.p[2]),
+                t.p[0].max(t.p[1]).max(t.p[2]),
+            ],
+        })
+    }
+
+    /// The premultiplied colour at `x` (extended linearly past the triangle).
+    fn at(&self, x: DVec2) -> [f64; 4] {
+        let r = x - self.p[0];
+        let u = r.perp_dot(self.p[2] - self.p[0]) / self.det;
+        let v = (self.p[1] - self.p[0]).perp_dot(r) / self.det;
+        std::array::from_fn(|i| self.c0[i] + u * self.d1[i] + v * self.d2[i])
+    }
+}
+
+/// The part of triangle `t` inside triangle `s` (Sutherland-Hodgman), in `t`'s orientation.
+fn clip(t: &[DVec2; 3], s: &Field) -> Vec<DVec2> {
+    let mut poly: Vec<DVec2> = t.to_vec();
+    let sign = s.det.signum();
+    for k in 0..3 {
+        let (e0, e1) = (s.p[k], s.p[(k + 1) % 3]);
+        let side = |p: DVec2| sign * (e1 - e0).perp_dot(p - e0);
+        let mut next = Vec::with_capacity(poly.len() + 1);
+        for (i, &p) in poly.iter().enumerate() {
+            let q = poly[(i + 1) % poly.len()];
+            let (sp, sq) = (side(p), side(q));
+            if sp >= 0.0 {
+                next.push(p);
+            }
+            if (sp > 0.0 && sq < 0.0) || (sp < 0.0 && sq > 0.0) {
+                next.push(p + (q - p) * (sp / (sp - sq)));
+            }
+        }
+        poly = next;
+        if poly.len() < 3 {
+            return Vec::new();
+        }
+    }
+    poly
+}
+
+/// The unsigned area of a polygon.
+fn polygon_area(poly: &[DVec2]) -> f64 {
+    let n = poly.len();
+    (0..n)
+        .map(|i| poly[i].perp_dot(poly[(i + 1) % n]))
+        .sum::<f64>()
+        .abs()
+        / 2.0
+}
+
+/// A bounding-box hierarchy over triangles, split at the median along the longer side, so
+/// that it adapts to triangles of every scale (a stroke at zoom 10^9 beside one at zoom 1).
+struct BoxTree {
+    /// `(bounds, first, count)`: a leaf holds `order[first..first + count]`; an inner node
+    /// (`count == 0`) has its children at `first` and `first + 1`.
+    nodes: Vec<([DVec2; 2], usize, usize)>,
+    order: Vec<usize>,
+}
+
+impl BoxTree {
+    const LEAF: usize = 8;
+
+    fn new(fields: &[Field]) -> BoxTree {
+        let mut tree = BoxTree {
+            nodes: Vec::new(),
+            order: (0..fields.len()).collect(),
+        };
+        if !fields.is_empty() {
+            tree.nodes.push(([DVec2::ZERO; 2], 0, 0));
+            tree.build(fields, 0, 0, fields.len());
+        }
+        tree
+    }
+
+    fn build(&mut self, fields: &[Field], node: usize, lo: usize, hi: usize) {
+        let items = &mut self.order[lo..hi];
+        let bounds = items
+            .iter()
+            .fold([DVec2::INFINITY, DVec2::NEG_INFINITY], |[a, b], &i| {
+                [a.min(fields[i].bounds[0]), b.max(fields[i].bounds[1])]
+            });
+        if items.len() <= Self::LEAF {
+            self.nodes[node] = (bounds, lo, items.len());
+            return;
+        }
+        let extent = bounds[1] - bounds[0];
+        let axis = usize::from(extent.y > extent.x);
+        let centre = |i: usize| (fields[i].bounds[0] + fields[i].bounds[1])[axis];
+        let mid = items.len() / 2;
+        items.select_nth_unstable_by(mid, |&i, &j| centre(i).total_cmp(&centre(j)));
+        let child = self.nodes.len();
+        self.nodes[node] = (bounds, child, 0);
+        self.nodes.push(([DVec2::ZERO; 2], 0, 0));
+        self.nodes.push(([DVec2::ZERO; 2], 0, 0));
+        self.build(fields, child, lo, lo + mid);
+        self.build(fields, child + 1, lo + mid, hi);
+    }
+
+    /// Appends to `out` every triangle whose bounds meet `b`.
+    fn overlapping(&self, b: &[DVec2; 2], out: &mut Vec<usize>) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let meets = |n: &[DVec2; 2]| n[0].cmple(b[1]).all() && b[0].cmple(n[1]).all();
+        let mut stack = vec![0];
+        while let Some(n) = stack.pop() {
+            let (bounds, first, count) = self.nodes[n];
+            if !meets(&bounds) {
+                continue;
+            }
+            if count == 0 {
+                stack.extend([first, first + 1]);
+            } else {
+                out.extend(self.order[first..first + count].iter().copied());
+            }
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::color::Rgba;
     use crate::stroke::{Brush, BrushKind, Sample, Stroke, View};
 
     #[test]
@@ -486,15 +715,6 @@ mod tests {
         assert!(changed.len() < c.triangulation().num_triangles());
         // The second dab's centre lies in a changed triangle; the middle of the first stroke,
         // which the second does not reach, in none.
-        let contains = |t: &RenderTri, p: DVec2| {
-            let side = |a: DVec2, b: DVec2| (b - a).perp_dot(p - a);
-            let s = [
-                side(t.p[0], t.p[1]),
-                side(t.p[1], t.p[2]),
-                side(t.p[2], t.p[0]),
-            ];
-            s.iter().all(|&v| v >= 0.0) || s.iter().all(|&v| v <= 0.0)
-        };
         assert!(changed.iter().any(|t| contains(t, DVec2::new(80.0, 80.0))));
         assert!(!changed.iter().any(|t| contains(t, DVec2::new(24.0, 20.0))));
         let black = changed
@@ -502,6 +722,133 @@ mod tests {
             .filter(|t| t.c.iter().all(|c| *c == Rgba::BLACK))
             .count();
         assert!(black > 0);
+    }
+
+    fn contains(t: &RenderTri, p: DVec2) -> bool {
+        let side = |a: DVec2, b: DVec2| (b - a).perp_dot(p - a);
+        let s = [
+            side(t.p[0], t.p[1]),
+            side(t.p[1], t.p[2]),
+            side(t.p[2], t.p[0]),
+        ];
+        s.iter().all(|&v| v >= 0.0) || s.iter().all(|&v| v <= 0.0)
+    }
+
+    /// Points inside `t`: its centroid and its corners pulled towards it.
+    fn sample_points(t: &RenderTri) -> Vec<DVec2> {
+        let c = (t.p[0] + t.p[1] + t.p[2]) / 3.0;
+        let mut v = vec![c];
+        for f in [0.5, 0.9] {
+            v.extend(t.p.iter().map(|&p| c + (p - c) * f));
+        }
+        v
+    }
+
+    /// Whether the pictures of `a` and `b` differ by more than 1/255 at one of `t`'s sample
+    /// points (the eyedropper's query in both).
+    fn changes_somewhere(a: &Canvas, b: &Canvas, t: &RenderTri) -> bool {
+        sample_points(t).into_iter().any(|p| {
+            let (x, y) = (a.color_at(p).unwrap(), b.color_at(p).unwrap());
+            x.max_diff_255(y) > 1.0
+        })
+    }
+
+    /// A canvas with soft and hard paint on it, painted with simplification on (the default).
+    fn painted() -> Canvas {
+        let mut c = Canvas::blank(200.0, 200.0, Rgba::WHITE).unwrap();
+        assert!(c.simplifies());
+        let soft = Stroke::soft(60.0, 0.2, Rgba::new(0.2, 0.5, 0.9, 1.0))
+            .through([(20.0, 150.0), (180.0, 40.0)]);
+        c = c.paint(&soft).unwrap();
+        for (i, y) in [40.0, 90.0, 140.0].into_iter().enumerate() {
+            let colour = Rgba::new(0.9, 0.3 * i as f32, 0.1, 1.0);
+            c = c
+                .paint(&Stroke::hard(4.0, colour).through([(30.0, y), (170.0, y + 10.0)]))
+                .unwrap();
+        }
+        c
+    }
+
+    #[test]
+    fn changed_triangles_skip_the_background_simplification_only_remeshed() {
+        let a = painted();
+        let path = [(40.0, 60.0), (100.0, 120.0), (160.0, 70.0)];
+        let b = a
+            .paint(&Stroke::hard(5.0, Rgba::new(0.1, 0.8, 0.2, 1.0)).through(path))
+            .unwrap();
+        // The mesh was redone where the picture did not change: triangles of `b` that `a`
+        // lacks exactly, with the same colours at every sample point.
+        let in_a: std::collections::HashSet<[u64; 12]> =
+            a.triangulation().triangles().iter().map(key).collect();
+        let remeshed = b
+            .triangulation()
+            .triangles()
+            .iter()
+            .filter(|t| !in_a.contains(&key(t)) && !changes_somewhere(&a, &b, t))
+            .count();
+        assert!(remeshed > 0, "the stroke re-meshed nothing it left alone");
+
+        let changed = changed_triangles(&a, &b);
+        for t in &changed {
+            assert!(changes_somewhere(&a, &b, t), "{t:?} is marked, unchanged");
+        }
+        // The stroke itself is marked all along its centre line.
+        for w in path.windows(2) {
+            let (p, q) = (DVec2::from(w[0]), DVec2::from(w[1]));
+            for i in 0..=20 {
+                let x = p.lerp(q, f64::from(i) / 20.0);
+                assert!(changed.iter().any(|t| contains(t, x)), "{x} is not marked");
+            }
+        }
+        assert!(changed_triangles(&b, &b).is_empty());
+    }
+
+    #[test]
+    fn a_triangle_across_a_change_is_marked_only_where_the_picture_changed() {
+        // `b` lacks a thin line that `a` has: `b`'s large triangles of paper cross it.
+        let b = Canvas::blank(100.0, 100.0, Rgba::WHITE).unwrap();
+        let a = b
+            .paint(&Stroke::hard(1.5, Rgba::BLACK).through([(20.0, 50.0), (80.0, 52.0)]))
+            .unwrap();
+        let changed = changed_triangles(&a, &b);
+        for t in &changed {
+            assert!(changes_somewhere(&a, &b, t), "{t:?} is marked, unchanged");
+            assert!(t.c.iter().all(|&c| c == Rgba::WHITE), "b's colours: {t:?}");
+        }
+        for x in [20.0, 35.0, 50.0, 65.0, 80.0] {
+            let p = DVec2::new(x, 50.0 + 2.0 * (x - 20.0) / 60.0);
+            assert!(changed.iter().any(|t| contains(t, p)), "{p} is not marked");
+        }
+        for p in [
+            DVec2::new(50.0, 20.0),
+            DVec2::new(80.0, 80.0),
+            DVec2::new(5.0, 50.0),
+        ] {
+            assert!(!changed.iter().any(|t| contains(t, p)), "{p} is marked");
+        }
+        let area: f64 = changed
+            .iter()
+            .map(|t| (t.p[1] - t.p[0]).perp_dot(t.p[2] - t.p[0]).abs() / 2.0)
+            .sum();
+        assert!(
+            area < 400.0,
+            "marked {area} square units for a line of about 180"
+        );
+        // The other way round, the line's own triangles are marked whole.
+        let back = changed_triangles(&b, &a);
+        assert!(
+            back.iter()
+                .all(|t| a.triangulation().triangles().contains(t))
+        );
+        assert!(back.iter().any(|t| t.c.iter().all(|&c| c == Rgba::BLACK)));
+    }
+
+    #[test]
+    fn a_canvas_of_another_size_is_changed_where_the_other_does_not_reach() {
+        let a = Canvas::blank(50.0, 100.0, Rgba::WHITE).unwrap();
+        let b = Canvas::blank(100.0, 100.0, Rgba::WHITE).unwrap();
+        let changed = changed_triangles(&a, &b);
+        assert!(changed.iter().any(|t| contains(t, DVec2::new(90.0, 50.0))));
     }
 
     fn line(y: f64, color: Rgba) -> Stroke {
