@@ -4,8 +4,9 @@
 //! * **Onion skin**: the two CPU-rendered pictures mixed per pixel, `(1 - t) a + t b`.
 //! * **Difference**: per pixel, unchanged pixels as a faded grey of `a`, changed ones in magenta
 //!   whose strength is the largest channel difference, so a small change still shows.
-//! * **Changed triangles**: [`crate::diff::changed_triangles`], the triangles of `b` that are
-//!   not in `a`, which the view tints over a greyed-out picture.
+//! * **Changed triangles**: [`crate::diff::changed_triangles`], the triangles of `b` (or the
+//!   pieces of them) whose colours differ from `a`'s, which the view tints over a greyed-out
+//!   picture; mesh that was only redone around a stroke is not marked.
 
 use std::path::PathBuf;
 use std::sync::mpsc::{self, Receiver};

@@ -345,7 +345,7 @@ impl Frame<'_> {
         let c = changed.counts;
         self.label(
             format!(
-                "{} of {} not in #{a_id}{partial}; points +{} -{}, edges +{} -{}",
+                "{} of {} changed from #{a_id}{partial}; points +{} -{}, edges +{} -{}",
                 plural(tris.len(), "triangle"),
                 self.b_name,
                 c.points_added,
