@@ -110,11 +110,18 @@ fn set_color(h: &mut Harness<'_, TripaintApp>, c: Rgba) {
 }
 
 /// Checks the window against its snapshot image in tests/snapshots/ (written with
-/// UPDATE_SNAPSHOTS=1); the status bar, whose timings vary, is masked.
+/// UPDATE_SNAPSHOTS=1), status bar included: what in it varies from run to run is pinned
+/// first (the last commit's time, and a passing message, which goes away after a few seconds
+/// and so would be there or not by how fast the machine is).
 fn snapshot(h: &mut Harness<'_, TripaintApp>, name: &str) {
+    let editor = &mut h.state_mut().editor;
+    if editor.last_commit.is_some() {
+        editor.last_commit = Some(Duration::from_millis(12));
+    }
+    if editor.status.as_ref().is_some_and(|s| !s.error) {
+        editor.status = None;
+    }
     h.step();
-    let status = h.state().status_rect.expect("the status bar was laid out");
-    h.mask(status);
     h.snapshot(name);
 }
 

@@ -65,8 +65,6 @@ pub struct TripaintApp {
     preview: canvas::PreviewTexture,
     /// Where the canvas area was last frame (egui points), for tests that aim at it.
     pub canvas_frame: Option<CanvasFrame>,
-    /// Where the status bar was last frame (its timings change from run to run: tests mask it).
-    pub status_rect: Option<egui::Rect>,
     /// The wgpu adapter eframe renders with, for benchmark reports.
     adapter: Option<String>,
 }
@@ -100,7 +98,6 @@ impl TripaintApp {
             report: Arc::new(Mutex::new(PrepareReport::default())),
             preview: canvas::PreviewTexture::default(),
             canvas_frame: None,
-            status_rect: None,
             adapter,
         }
     }
@@ -441,9 +438,8 @@ impl eframe::App for TripaintApp {
         self.window_events(&ctx);
         egui::Panel::top("menu").show(ui, |ui| self.menu(ui));
         let frame = self.canvas_frame;
-        let status = egui::Panel::bottom("status")
+        egui::Panel::bottom("status")
             .show(ui, |ui| panels::status_bar(ui, &mut self.editor, frame));
-        self.status_rect = Some(status.response.rect);
         egui::Panel::left("tools")
             .resizable(false)
             .default_size(170.0)
