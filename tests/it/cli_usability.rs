@@ -32,32 +32,87 @@ const SUBCOMMANDS: [&str; 7] = [
     "paint", "render", "export", "diff", "stats", "check", "history",
 ];
 
+/// The entries of the `Arguments:` and `Options:` lists of a help text, each as its name (with
+/// its value) and its description. Wrapping does not matter: clap indents an entry by two
+/// spaces (six for a long option without a short one) and puts its description after a gap of
+/// two or more, and a description that goes on (wrapped to the terminal, as clap's `wrap_help`
+/// feature does, which another crate of the workspace may turn on) or that stands on the next
+/// line is indented further, to its column.
+fn help_entries(help: &str) -> Vec<(String, String)> {
+    let mut entries: Vec<(String, String)> = Vec::new();
+    let mut in_list = false;
+    for line in help.lines() {
+        if line == "Arguments:" || line == "Options:" {
+            in_list = true;
+        } else if line.trim().is_empty() || !line.starts_with("  ") {
+            in_list = false;
+        } else if in_list {
+            let text = line.trim();
+            if line.len() - line.trim_start().len() > 6 {
+                if let Some((_, description)) = entries.last_mut() {
+                    description.push_str(if description.is_empty() { "" } else { " " });
+                    description.push_str(text);
+                }
+            } else {
+                let (name, description) = text.split_once("  ").unwrap_or((text, ""));
+                entries.push((name.trim().to_string(), description.trim().to_string()));
+            }
+        }
+    }
+    entries
+}
+
+#[test]
+fn help_entries_are_read_however_clap_wraps_them() {
+    let narrow = [
+        "Usage: tripaint x [OPTIONS] <FILE>",
+        "",
+        "Arguments:",
+        "  <FILE>  The painting",
+        "",
+        "Options:",
+        "  -o, --out <OUT>    Where it goes: a long description that",
+        "                     wraps onto a second line",
+        "      --a-very-long-option-name <WITH_A_LONG_VALUE>",
+        "          Its description on the next line",
+        "  -h, --help  Print help",
+    ]
+    .join("\n");
+    let entries = help_entries(&narrow);
+    let names: Vec<&str> = entries.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "<FILE>",
+            "-o, --out <OUT>",
+            "--a-very-long-option-name <WITH_A_LONG_VALUE>",
+            "-h, --help"
+        ]
+    );
+    assert_eq!(
+        entries[1].1,
+        "Where it goes: a long description that wraps onto a second line"
+    );
+    assert_eq!(entries[2].1, "Its description on the next line");
+    assert!(
+        help_entries("Options:\n  --bare\n")
+            .iter()
+            .all(|(_, d)| d.is_empty())
+    );
+}
+
 #[test]
 fn every_argument_has_a_description_and_every_subcommand_an_example() {
     for sub in SUBCOMMANDS {
-        // Short help: one entry per line, its description after a gap of two or more spaces.
         let help = ok(&[&sub, &"-h"]);
-        let mut in_list = false;
-        let mut entries = 0;
-        for line in help.lines() {
-            if line == "Arguments:" || line == "Options:" {
-                in_list = true;
-                continue;
-            }
-            if line.is_empty() {
-                in_list = false;
-                continue;
-            }
-            if in_list && line.starts_with("  ") {
-                entries += 1;
-                let entry = line.trim_start();
-                let described = entry
-                    .split_once("  ")
-                    .is_some_and(|(_, d)| !d.trim().is_empty());
-                assert!(described, "`tripaint {sub} -h`: no description: {line}");
-            }
+        let entries = help_entries(&help);
+        for (name, description) in &entries {
+            assert!(
+                !description.is_empty(),
+                "`tripaint {sub} -h`: no description for {name}:\n{help}"
+            );
         }
-        assert!(entries >= 3, "{sub}: {help}");
+        assert!(entries.len() >= 3, "{sub}: {help}");
         let long = ok(&[&sub, &"--help"]);
         assert!(long.contains("Example"), "{sub} --help has no example");
         assert!(long.contains(&format!("tripaint {sub} ")), "{sub}: {long}");
