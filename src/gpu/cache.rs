@@ -3,6 +3,7 @@
 //! recent use once their bytes pass the budget.
 
 use std::collections::HashMap;
+use std::time::Instant;
 
 use wgpu::util::DeviceExt;
 
@@ -59,13 +60,17 @@ impl ChunkCache {
         let frame = self.frame;
         let id = chunk.id();
         if !self.map.contains_key(&id) {
+            let start = Instant::now();
             let mesh = chunk_mesh(chunk)?;
+            stats.times.upload_mesh += start.elapsed();
+            let start = Instant::now();
             let data: &[u8] = bytemuck::cast_slice(&mesh.vertices);
             let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("tripaint chunk"),
                 contents: data,
                 usage: wgpu::BufferUsages::VERTEX,
             });
+            stats.times.upload_buffer += start.elapsed();
             let bytes = data.len() as u64;
             stats.chunks_uploaded += 1;
             stats.bytes_uploaded += bytes;

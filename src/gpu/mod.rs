@@ -37,6 +37,8 @@ mod cache;
 pub(crate) mod geometry;
 mod offscreen;
 
+use std::time::{Duration, Instant};
+
 use crate::canvas::{CHUNK_LEVEL, Canvas};
 use crate::color::Rgba;
 use crate::stroke::View;
@@ -112,6 +114,23 @@ pub struct FrameStats {
     pub resident_bytes: u64,
     /// Wireframe boundary edges and points drawn.
     pub overlay_instances: usize,
+    /// Where the CPU time of the prepare went.
+    pub times: PrepareTimes,
+}
+
+/// The CPU time of one [`MeshRenderer::prepare`], by part (for the benchmarks).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PrepareTimes {
+    /// Walking the snapshot's chunks and sorting their clusters, uploads included.
+    pub cull: Duration,
+    /// Of that, building the vertices of the chunks uploaded (`geometry::chunk_mesh`)...
+    pub upload_mesh: Duration,
+    /// ... and creating their buffers with the vertices in them.
+    pub upload_buffer: Duration,
+    /// Evicting chunks past the budget.
+    pub evict: Duration,
+    /// Writing the frame's cluster, direct and overlay data to the GPU.
+    pub write: Duration,
 }
 
 /// A GPU buffer that grows (never shrinks) to hold each frame's data.
@@ -268,6 +287,7 @@ impl MeshRenderer {
         let mut chunk_data: Vec<[f32; 4]> = Vec::new();
         let mut direct: Vec<DirectVertex> = Vec::new();
         self.draws.clear();
+        let start = Instant::now();
         self.cull_chunks(
             device,
             canvas,
@@ -276,6 +296,7 @@ impl MeshRenderer {
             &mut direct,
             &mut stats,
         );
+        stats.times.cull = start.elapsed();
         geometry::push_outside(canvas.size(), opts.outside, target, &mut direct);
         stats.triangles_direct = direct.len() / 3;
         let mut overlay: Vec<OverlayInstance> = Vec::new();
@@ -283,7 +304,10 @@ impl MeshRenderer {
             geometry::overlay_instances(canvas, target, &mut overlay);
         }
         stats.overlay_instances = overlay.len();
+        let start = Instant::now();
         self.cache.evict(&mut stats);
+        stats.times.evict = start.elapsed();
+        let start = Instant::now();
 
         let half = target.half.as_vec2();
         queue.write_buffer(
@@ -309,6 +333,7 @@ impl MeshRenderer {
         self.direct_vertices = direct.len() as u32;
         self.overlay_instances = overlay.len() as u32;
         self.wireframe = opts.wireframe;
+        stats.times.write = start.elapsed();
         stats
     }
 

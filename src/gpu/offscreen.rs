@@ -253,6 +253,12 @@ fn add_stats(total: &mut FrameStats, s: &FrameStats) {
     total.resident_chunks = s.resident_chunks;
     total.resident_bytes = s.resident_bytes;
     total.overlay_instances += s.overlay_instances;
+    let (t, u) = (&mut total.times, &s.times);
+    t.cull += u.cull;
+    t.upload_mesh += u.upload_mesh;
+    t.upload_buffer += u.upload_buffer;
+    t.evict += u.evict;
+    t.write += u.write;
 }
 
 /// IEEE half -> f32.

@@ -69,6 +69,41 @@ fn paint(strokes: usize, max_rss_kb: u64) -> (History, bool) {
     (history, false)
 }
 
+/// The prepare's parts over every frame (p50, p95), and their means over the slowest 5% of
+/// prepares, with the chunks and bytes those uploaded: where a slow prepare's time goes.
+fn prepare_parts(t: &Timings) -> Value {
+    let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+    let part = |f: &dyn Fn(&tripaint::gpu::PrepareTimes) -> f64| {
+        stats(t.parts.iter().map(|p| f(&p.0)).collect())
+    };
+    let mut order: Vec<usize> = (0..t.prepare.len()).collect();
+    order.sort_by(|&i, &j| t.prepare[j].total_cmp(&t.prepare[i]));
+    let slow = &order[..order.len().div_ceil(20)];
+    let mean =
+        |f: &dyn Fn(usize) -> f64| slow.iter().map(|&i| f(i)).sum::<f64>() / slow.len() as f64;
+    json!({
+        "all_frames": {
+            "cull_with_uploads": part(&|p| ms(p.cull)),
+            "upload_mesh": part(&|p| ms(p.upload_mesh)),
+            "upload_buffer": part(&|p| ms(p.upload_buffer)),
+            "evict": part(&|p| ms(p.evict)),
+            "write": part(&|p| ms(p.write)),
+        },
+        "slowest_5pct_mean": {
+            "frames": slow.len(),
+            "prepare_ms": mean(&|i| t.prepare[i]),
+            "cull_with_uploads_ms": mean(&|i| ms(t.parts[i].0.cull)),
+            "upload_mesh_ms": mean(&|i| ms(t.parts[i].0.upload_mesh)),
+            "upload_buffer_ms": mean(&|i| ms(t.parts[i].0.upload_buffer)),
+            "evict_ms": mean(&|i| ms(t.parts[i].0.evict)),
+            "write_ms": mean(&|i| ms(t.parts[i].0.write)),
+            "chunks_uploaded": mean(&|i| t.parts[i].1 as f64),
+            "bytes_uploaded": mean(&|i| t.parts[i].2 as f64),
+        },
+        "all_frames_mean_chunks_uploaded": t.parts.iter().map(|p| p.1 as f64).sum::<f64>() / t.parts.len().max(1) as f64,
+    })
+}
+
 fn stats(mut ms: Vec<f64>) -> Value {
     ms.sort_by(f64::total_cmp);
     let at = |q: f64| ms[((ms.len() - 1) as f64 * q).round() as usize];
@@ -99,6 +134,8 @@ struct Timings {
     tessellate: Vec<f64>,
     prepare: Vec<f64>,
     cpu: Vec<f64>,
+    /// Per frame, the prepare's parts and what it uploaded.
+    parts: Vec<(tripaint::gpu::PrepareTimes, usize, u64)>,
 }
 
 /// One frame with the pointer moved to `p`, timed into `t`. Returns the snapshot it shows.
@@ -114,7 +151,11 @@ fn frame_at(h: &mut Harness<'_, TripaintApp>, p: Pos2, t: &mut Timings) -> Snaps
         .ctx
         .tessellate(h.output().shapes.clone(), h.ctx.pixels_per_point());
     let tessellate = start.elapsed().as_secs_f64() * 1e3;
-    let prepare = h.state().last_prepare().cpu.as_secs_f64() * 1e3;
+    let report = h.state().last_prepare();
+    let prepare = report.cpu.as_secs_f64() * 1e3;
+    let st = report.stats.unwrap_or_default();
+    t.parts
+        .push((st.times, st.chunks_uploaded, st.bytes_uploaded));
     t.frame.push(frame);
     t.ui.push(ui);
     t.tessellate.push(tessellate);
@@ -218,6 +259,7 @@ fn main() {
 
     let mut t = Timings::default();
     let swept = sweep(&mut h, snapshots as SnapshotId - 1, &mut t);
+    let parts = prepare_parts(&t);
     let (forward, back) = (swept.forward.len(), swept.back.len());
     let out = json!({
         "adapter": adapter,
@@ -234,6 +276,7 @@ fn main() {
         "ui": stats(t.ui),
         "tessellate": stats(t.tessellate),
         "prepare": stats(t.prepare),
+        "prepare_parts": parts,
     });
     println!("{}", serde_json::to_string_pretty(&out).expect("JSON"));
     let _ = std::fs::remove_dir_all(&dir);
