@@ -503,12 +503,16 @@ impl Mesh {
         // A new triangle on the region's ring takes the id of the old one that had the same
         // ring edge, where that one is spare: the triangle outside then still names its
         // neighbour right and is not written (each write copies a tree leaf that the history
-        // keeps). The rest take fresh ones (below).
+        // keeps). The canvas border counts as ring, so that a collapse's fan (every one of its
+        // triangles has an edge of the star's link) takes only ids its star had: the next id
+        // then moves on by no more than the triangles a snapshot adds and two for each point
+        // simplification removes, which a delta is checked against. The rest take fresh ones
+        // (below).
         let mut ring_owner: FastMap<(PointId, PointId), TriId> = FastMap::default();
         for &id in by_corners.values() {
             let t = &old[&id];
             for k in 0..3 {
-                if t.neighbour(k).is_some_and(|o| !old.contains_key(&o)) {
+                if t.neighbour(k).is_none_or(|o| !old.contains_key(&o)) {
                     ring_owner.insert(t.edge(k), id);
                 }
             }

@@ -1022,6 +1022,19 @@ mod tests {
         eprintln!("worst view: {worst}");
     }
 
+    /// A collapse next to the canvas border takes for its fan only ids its star had (the
+    /// border counts as the region's ring in `Mesh::replace`), so the next triangle id moves on
+    /// by no more than the delta's check allows and the snapshot's delta applies (this stroke,
+    /// seed 4's first of `random_paintings…`, once handed fresh ids to fan triangles on the
+    /// border and made a delta that its own file could not load).
+    #[test]
+    fn a_collapse_at_the_canvas_border_keeps_the_delta_loadable() {
+        use crate::testing::{StrokeGen, Zooms};
+        let stroke = StrokeGen::new(4, 1000.0).long(Zooms::One);
+        let painted = paint_checked(&blank(true), &stroke, "seed 4 stroke 0");
+        assert!(painted.stats().triangles > 100, "{:?}", painted.stats());
+    }
+
     /// Detail painted at zoom 10^9 and then washed over at zoom 1 stays where it was at 10^9:
     /// seen through its own view, the simplified canvas matches the unsimplified one.
     #[test]
