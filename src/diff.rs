@@ -448,10 +448,10 @@ const CHANGE: f64 = 1.0 / 255.0;
 /// once: snapshots of one history share their unchanged triangles exactly. The rest of `b`
 /// and the rest of `a` then cover the same part of the canvas, so each remaining triangle of
 /// `b` is cut by the remaining triangles of `a` it overlaps. On each piece both colour fields
-/// are linear (in premultiplied space), so they differ by more than [`CHANGE`] somewhere on
-/// the piece exactly when they do at one of its corners: the comparison is exact, with no
-/// sampling to miss a thin line. A triangle of `b` that differs on every piece (or reaches
-/// past `a`'s canvas) is returned whole; one that differs on some pieces only, for example a
+/// are linear (in premultiplied space), so they differ by more than 1/255 in a channel
+/// somewhere on the piece exactly when they do at one of its corners: the comparison is exact,
+/// with no sampling to miss a thin line. A triangle of `b` that differs on every piece (or
+/// reaches past `a`'s canvas) is returned whole; one that differs on some pieces only, for example a
 /// large triangle of paper in `b` across which `a` has a stroke, is returned as those pieces;
 /// one that differs nowhere, such as background that simplification re-meshed around a stroke,
 /// is left out.
