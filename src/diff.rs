@@ -451,10 +451,10 @@ const CHANGE: f64 = 1.0 / 255.0;
 /// are linear (in premultiplied space), so they differ by more than 1/255 in a channel
 /// somewhere on the piece exactly when they do at one of its corners: the comparison is exact,
 /// with no sampling to miss a thin line. A triangle of `b` that differs on every piece (or
-/// reaches past `a`'s canvas) is returned whole; one that differs on some pieces only, for example a
-/// large triangle of paper in `b` across which `a` has a stroke, is returned as those pieces;
-/// one that differs nowhere, such as background that simplification re-meshed around a stroke,
-/// is left out.
+/// reaches past `a`'s canvas) is returned whole; one that differs on some pieces only, for
+/// example a large triangle of paper in `b` across which `a` has a stroke, is returned as
+/// those pieces; one that differs nowhere, such as background that simplification re-meshed
+/// around a stroke, is left out.
 pub fn changed_triangles(a: &Canvas, b: &Canvas) -> Vec<RenderTri> {
     let (ta, tb) = (a.triangulation().triangles(), b.triangulation().triangles());
     let in_a: std::collections::HashSet<[u64; 12]> = ta.iter().map(key).collect();
