@@ -477,10 +477,11 @@ impl Mesh {
     /// and under it wherever no new boundary passes): such a triangle keeps its old id, and when
     /// its colours and neighbours did not change either, it is not written at all. Each write
     /// into these persistent maps copies a path of tree nodes, so skipping the unchanged ones is
-    /// most of the cost of a large stroke. A new triangle on the region's ring takes the id of
-    /// the old one across from the same outside neighbour; the others take fresh ids in the
-    /// Z-order of their centroids, and the old ids left over are removed. The triangles just outside the region
-    /// are rewritten only where their neighbour across the region's ring got another id.
+    /// most of the cost of a large stroke. A new triangle on the region's ring (or the canvas
+    /// border) takes the id of the old one that had the same outer edge; the others take fresh
+    /// ids in the Z-order of their centroids, and the old ids left over are removed. The
+    /// triangles just outside the region are rewritten only where their neighbour across the
+    /// region's ring got another id.
     pub(crate) fn replace(
         &mut self,
         old: &FastMap<TriId, Tri>,
