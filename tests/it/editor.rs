@@ -15,6 +15,8 @@ use tripaint::app::{AppOptions, Recovery, TripaintApp};
 use tripaint::color::Rgba;
 use tripaint::history::History;
 
+use crate::common::Scratch;
+
 const SIZE: [f32; 2] = [1000.0, 700.0];
 
 fn app(options: AppOptions) -> Harness<'static, TripaintApp> {
@@ -25,13 +27,6 @@ fn app(options: AppOptions) -> Harness<'static, TripaintApp> {
     // The first frames lay the panels out and fit the camera.
     h.run_steps(3);
     h
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("tripaint-editor-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 /// Steps the app until `done` holds (the worker runs in real time), or fails after a while.
@@ -261,7 +256,7 @@ fn undo_then_paint_branches_and_nothing_is_lost() {
 
 #[test]
 fn save_then_open_restores_the_same_history() {
-    let dir = temp_dir("save");
+    let dir = Scratch::new("editor-save");
     let file = dir.join("painting.tri");
     let mut h = app(AppOptions::default());
     set_color(&mut h, RED);
@@ -307,12 +302,11 @@ fn save_then_open_restores_the_same_history() {
         a.editor.history().len() == 4
     });
     same_history(&painted, dropped.state().editor.history());
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn autosave_recovery_restores_the_history_after_a_crash() {
-    let dir = temp_dir("recovery");
+    let dir = Scratch::new("editor-recovery");
     let recovery = Recovery::new(dir.join("recovery.tri"));
     let options = AppOptions {
         open: None,
@@ -340,7 +334,6 @@ fn autosave_recovery_restores_the_history_after_a_crash() {
         pixel(&mut next, DVec2::new(600.0, 450.0)),
         BLUE.to_rgba8()
     ));
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -408,7 +401,7 @@ fn zoom_stops_at_the_engine_limit_with_a_message() {
 
 #[test]
 fn a_saved_file_carries_a_preview_that_opening_shows_before_the_history() {
-    let dir = temp_dir("preview");
+    let dir = Scratch::new("editor-preview");
     let file = dir.join("painting.tri");
     let mut h = app(AppOptions::default());
     set_color(&mut h, RED);
@@ -476,12 +469,11 @@ fn a_saved_file_carries_a_preview_that_opening_shows_before_the_history() {
     set_color(&mut next, BLUE);
     paint_line(&mut next, 600.0);
     assert_eq!(next.state().editor.history().len(), 3);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn comparing_with_a_file_that_shares_the_history_marks_only_what_differs() {
-    let dir = temp_dir("compare-file");
+    let dir = Scratch::new("editor-compare-file");
     let other = dir.join("version-a.tri");
     let mut h = app(AppOptions::default());
     set_color(&mut h, RED);
@@ -554,7 +546,6 @@ fn comparing_with_a_file_that_shares_the_history_marks_only_what_differs() {
     );
     let status = &h.state().editor.status.as_ref().unwrap().text;
     assert!(status.contains("another painting"), "{status}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A pen's force arrives as touch events before the pointer moves; each sample takes the force
@@ -616,7 +607,7 @@ fn the_history_panel_counts_in_words() {
 /// unless told not to ("smart aim"), which skipped most snapshots of a long history.
 #[test]
 fn dragging_the_timeline_shows_every_snapshot() {
-    let dir = temp_dir("timeline");
+    let dir = Scratch::new("editor-timeline");
     let file = dir.join("long.tri");
     let blank = tripaint::canvas::Canvas::blank(1200.0, 800.0, Rgba::WHITE).unwrap();
     let mut history = History::new(blank);
@@ -675,5 +666,4 @@ fn dragging_the_timeline_shows_every_snapshot() {
     step_until(&mut h, "the step back", |a| {
         a.editor.history().current_id() == strokes as u64 - 1
     });
-    let _ = std::fs::remove_dir_all(&dir);
 }
