@@ -20,6 +20,7 @@ use serde::Serialize;
 
 use crate::canvas::{Canvas, CheckError, ColorArcs, Edge, PointId, RenderTri};
 use crate::color::Rgba;
+use crate::export::frame;
 use crate::history::{History, SnapshotId};
 
 /// Everything that differs between two snapshots, with the values of `b`.
@@ -531,15 +532,13 @@ fn differs(x: [f64; 4], y: [f64; 4]) -> bool {
     x.iter().zip(&y).any(|(a, b)| (a - b).abs() > CHANGE)
 }
 
-/// A triangle's colour as the linear function of position it is in premultiplied space.
+/// A triangle of one snapshot with its colour as the linear function of position it is in
+/// premultiplied space.
 struct Field {
     p: [DVec2; 3],
-    /// Premultiplied colour at `p[0]` and its changes towards `p[1]` and `p[2]`.
-    c0: [f64; 4],
-    d1: [f64; 4],
-    d2: [f64; 4],
-    /// Twice the signed area (positive counter-clockwise).
-    det: f64,
+    colour: frame::Field,
+    /// Whether the corners run counter-clockwise.
+    ccw: bool,
     area: f64,
     bounds: [DVec2; 2],
 }
@@ -547,17 +546,12 @@ struct Field {
 impl Field {
     /// `None` for a triangle without area, which shows nothing.
     fn new(t: &RenderTri) -> Option<Field> {
+        let colour = frame::Field::of_triangle(t.p, t.c.map(|c| c.premultiplied().map(f64::from)))?;
         let det = (t.p[1] - t.p[0]).perp_dot(t.p[2] - t.p[0]);
-        if det == 0.0 || !det.is_finite() {
-            return None;
-        }
-        let q = t.c.map(|c| c.premultiplied().map(f64::from));
         Some(Field {
             p: t.p,
-            c0: q[0],
-            d1: std::array::from_fn(|i| q[1][i] - q[0][i]),
-            d2: std::array::from_fn(|i| q[2][i] - q[0][i]),
-            det,
+            colour,
+            ccw: det > 0.0,
             area: det.abs() / 2.0,
             bounds: [
                 t.p[0].min(t.p[1]).min(t.p[2]),
@@ -568,32 +562,23 @@ impl Field {
 
     /// The premultiplied colour at `x` (extended linearly past the triangle).
     fn at(&self, x: DVec2) -> [f64; 4] {
-        let r = x - self.p[0];
-        let u = r.perp_dot(self.p[2] - self.p[0]) / self.det;
-        let v = (self.p[1] - self.p[0]).perp_dot(r) / self.det;
-        std::array::from_fn(|i| self.c0[i] + u * self.d1[i] + v * self.d2[i])
+        self.colour.at(x)
     }
 }
 
-/// The part of triangle `t` inside triangle `s` (Sutherland-Hodgman), in `t`'s orientation.
+/// The part of triangle `t` inside triangle `s`: `t` clipped by the half-plane inside each of
+/// `s`'s edges.
 fn clip(t: &[DVec2; 3], s: &Field) -> Vec<DVec2> {
     let mut poly: Vec<DVec2> = t.to_vec();
-    let sign = s.det.signum();
     for k in 0..3 {
         let (e0, e1) = (s.p[k], s.p[(k + 1) % 3]);
-        let side = |p: DVec2| sign * (e1 - e0).perp_dot(p - e0);
-        let mut next = Vec::with_capacity(poly.len() + 1);
-        for (i, &p) in poly.iter().enumerate() {
-            let q = poly[(i + 1) % poly.len()];
-            let (sp, sq) = (side(p), side(q));
-            if sp >= 0.0 {
-                next.push(p);
-            }
-            if (sp > 0.0 && sq < 0.0) || (sp < 0.0 && sq > 0.0) {
-                next.push(p + (q - p) * (sp / (sp - sq)));
-            }
-        }
-        poly = next;
+        // Inside lies to the left of a counter-clockwise edge: `n . x <= n . e0`.
+        let n = if s.ccw {
+            -(e1 - e0).perp()
+        } else {
+            (e1 - e0).perp()
+        };
+        poly = frame::clip(&poly, n, n.dot(e0));
         if poly.len() < 3 {
             return Vec::new();
         }
