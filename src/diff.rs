@@ -425,19 +425,6 @@ pub fn graft(ha: &History, hb: &History, mut progress: impl FnMut(usize, usize))
     Grafted { history, shared }
 }
 
-/// A triangle's exact corners and colours, as bits.
-fn key(t: &RenderTri) -> [u64; 12] {
-    let mut k = [0u64; 12];
-    for i in 0..3 {
-        k[2 * i] = t.p[i].x.to_bits();
-        k[2 * i + 1] = t.p[i].y.to_bits();
-        let c = t.c[i].0;
-        k[6 + 2 * i] = ((c[0].to_bits() as u64) << 32) | c[1].to_bits() as u64;
-        k[7 + 2 * i] = ((c[2].to_bits() as u64) << 32) | c[3].to_bits() as u64;
-    }
-    k
-}
-
 /// How far apart two colours must be to count as a change: more than 1/255 in a premultiplied
 /// channel. Simplification moves the picture by less than half of that.
 const CHANGE: f64 = 1.0 / 255.0;
@@ -445,34 +432,32 @@ const CHANGE: f64 = 1.0 / 255.0;
 /// Where the picture of `b` differs from that of `a`, as triangles with `b`'s colours: what a
 /// stroke changed, not a bounding box, and not the mesh that was merely redone around it.
 ///
-/// A triangle of `b` that `a` has too (corners and colours compared exactly) is left out at
-/// once: snapshots of one history share their unchanged triangles exactly. The rest of `b`
-/// and the rest of `a` then cover the same part of the canvas, so each remaining triangle of
-/// `b` is cut by the remaining triangles of `a` it overlaps. On each piece both colour fields
+/// The triangles of `b` that `a` holds too, under the same id with the same corners and
+/// colours, are left out at once, from the triangle trie's structural diff: snapshots of one
+/// history share their unchanged triangles, so this costs what differs, not the canvas. The rest
+/// of `b` and the rest of `a` then cover the same part of the canvas, so each remaining triangle
+/// of `b` is cut by the remaining triangles of `a` it overlaps. On each piece both colour fields
 /// are linear (in premultiplied space), so they differ by more than 1/255 in a channel
 /// somewhere on the piece exactly when they do at one of its corners: the comparison is exact,
 /// with no sampling to miss a thin line. A triangle of `b` that differs on every piece (or
 /// reaches past `a`'s canvas) is returned whole; one that differs on some pieces only, for
 /// example a large triangle of paper in `b` across which `a` has a stroke, is returned as
 /// those pieces; one that differs nowhere, such as background that simplification re-meshed
-/// around a stroke, is left out.
+/// around a stroke (under new ids), is left out.
 pub fn changed_triangles(a: &Canvas, b: &Canvas) -> Vec<RenderTri> {
-    let (ta, tb) = (a.triangulation().triangles(), b.triangulation().triangles());
-    let in_a: std::collections::HashSet<[u64; 12]> = ta.iter().map(key).collect();
-    let rewritten: Vec<&RenderTri> = tb.iter().filter(|t| !in_a.contains(&key(t))).collect();
+    let (mut replaced, mut rewritten) = (Vec::new(), Vec::new());
+    a.triangulation().each_changed(
+        &b.triangulation(),
+        |t| replaced.extend(Field::new(&t)),
+        |t| rewritten.push(t),
+    );
     if rewritten.is_empty() {
         return Vec::new();
     }
-    let in_b: std::collections::HashSet<[u64; 12]> = tb.iter().map(key).collect();
-    let replaced: Vec<Field> = ta
-        .iter()
-        .filter(|t| !in_b.contains(&key(t)))
-        .filter_map(Field::new)
-        .collect();
     let tree = BoxTree::new(&replaced);
     let mut out = Vec::new();
     let mut near = Vec::new();
-    for t in rewritten {
+    for t in &rewritten {
         let Some(f) = Field::new(t) else { continue };
         near.clear();
         tree.overlapping(&f.bounds, &mut near);
@@ -669,6 +654,19 @@ impl BoxTree {
 mod tests {
     use super::*;
     use crate::stroke::{Brush, BrushKind, Sample, Stroke, View};
+
+    /// A triangle's exact corners and colours, as bits.
+    fn key(t: &RenderTri) -> [u64; 12] {
+        let mut k = [0u64; 12];
+        for i in 0..3 {
+            k[2 * i] = t.p[i].x.to_bits();
+            k[2 * i + 1] = t.p[i].y.to_bits();
+            let c = t.c[i].0;
+            k[6 + 2 * i] = ((c[0].to_bits() as u64) << 32) | c[1].to_bits() as u64;
+            k[7 + 2 * i] = ((c[2].to_bits() as u64) << 32) | c[3].to_bits() as u64;
+        }
+        k
+    }
 
     #[test]
     fn changed_triangles_are_only_where_the_stroke_went() {

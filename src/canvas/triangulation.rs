@@ -17,7 +17,7 @@
 //! mostly the triangles of one stroke, near each other on the canvas.
 
 use super::Dense;
-use super::dense::{Subtree, SubtreeRef};
+use super::dense::{DiffItem, Subtree, SubtreeRef};
 use glam::DVec2;
 use spade::handles::FixedDirectedEdgeHandle;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation as _};
@@ -75,6 +75,35 @@ impl<'a> Triangulation<'a> {
         self.mesh
             .tris
             .each_subtree(level, |tree| f(ChunkRef { tree }));
+    }
+
+    /// The triangles that differ between `self` and `other`, from the triangle trie's structural
+    /// diff: subtrees the two snapshots share are skipped, so two snapshots of one history cost
+    /// what differs between them. `removed` gets each triangle of `self` that `other` does not
+    /// hold under the same id with the same corners and colours, `added` each such triangle of
+    /// `other`; a triangle whose only change is a neighbour link is neither.
+    pub fn each_changed(
+        &self,
+        other: &Triangulation<'_>,
+        mut removed: impl FnMut(RenderTri),
+        mut added: impl FnMut(RenderTri),
+    ) {
+        let render = |t: &Tri| RenderTri {
+            p: t.positions,
+            c: t.colours,
+        };
+        self.mesh
+            .tris
+            .diff_each(&other.mesh.tris, |item| match item {
+                DiffItem::Remove(_, t) => removed(render(t)),
+                DiffItem::Add(_, t) => added(render(t)),
+                DiffItem::Update { old, new, .. } => {
+                    if (old.positions, old.colours) != (new.positions, new.colours) {
+                        removed(render(old));
+                        added(render(new));
+                    }
+                }
+            });
     }
 
     /// Point-id triples of every triangle, counter-clockwise in (x, y), with their colours.

@@ -510,7 +510,7 @@ fn comparing_with_a_file_that_shares_the_history_marks_only_what_differs() {
         (Source::OtherFile, 2, CompareMode::Highlight)
     );
     h.step();
-    h.step();
+    step_until(&mut h, "the changed triangles", |a| !a.is_finding_changes());
     // The file's snapshot lacks the blue line: the triangles the blue stroke rewrote are
     // tinted (the paper it crossed; the engine may also re-triangulate the next red line,
     // whose picture stays the same); the red line far from it and the paper above it, which

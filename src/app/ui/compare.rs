@@ -35,7 +35,21 @@ type Pair = (u64, SnapshotId, u64, SnapshotId);
 #[derive(Default)]
 pub struct CompareCache {
     images: Option<(ImageKey, TextureHandle, usize)>,
-    changed: Option<(Pair, Arc<Changed>)>,
+    changed: Option<(Pair, Highlight)>,
+}
+
+impl CompareCache {
+    /// Whether the changed triangles of a pair are still being found.
+    pub fn is_computing(&self) -> bool {
+        matches!(self.changed, Some((_, Highlight::Computing(_))))
+    }
+}
+
+/// The changed triangles of a pair. They are found on a thread of their own: between two
+/// snapshots far apart in a large history they take seconds, and the window must not wait.
+enum Highlight {
+    Computing(std::sync::mpsc::Receiver<Changed>),
+    Ready(Arc<Changed>),
 }
 
 /// What the highlight shows of a pair: the changed triangles and the structural diff's counts.
@@ -320,15 +334,44 @@ impl Frame<'_> {
         let (_, a_id, _, _) = self.pair;
         self.draw(Slot::Main, &self.b, self.area);
         if cache.changed.as_ref().is_none_or(|(k, _)| *k != self.pair) {
-            let changed = Changed {
-                triangles: changed_triangles(&self.a, &self.b),
-                counts: diff(&self.a, &self.b).counts(),
-            };
-            cache.changed = Some((self.pair, Arc::new(changed)));
+            let (a, b) = (self.a.clone(), self.b.clone());
+            let (tx, rx) = std::sync::mpsc::channel();
+            let ctx = self.ui.ctx().clone();
+            std::thread::spawn(move || {
+                let changed = Changed {
+                    triangles: changed_triangles(&a, &b),
+                    counts: diff(&a, &b).counts(),
+                };
+                // The view may have moved on to another pair: then nobody listens.
+                let _ = tx.send(changed);
+                ctx.request_repaint();
+            });
+            cache.changed = Some((self.pair, Highlight::Computing(rx)));
         }
-        let Some(changed) = cache.changed.as_ref().map(|(_, c)| c.clone()) else {
+        let Some((_, state)) = &mut cache.changed else {
             return;
         };
+        if let Highlight::Computing(rx) = state {
+            match rx.try_recv() {
+                Ok(changed) => *state = Highlight::Ready(Arc::new(changed)),
+                Err(std::sync::mpsc::TryRecvError::Empty) => {
+                    self.label(
+                        format!("Finding what changed from #{a_id}..."),
+                        self.area.min,
+                    );
+                    return;
+                }
+                // The thread panicked: say so rather than wait for ever.
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                    self.label("Could not find the changed triangles".into(), self.area.min);
+                    return;
+                }
+            }
+        }
+        let Highlight::Ready(changed) = state else {
+            return;
+        };
+        let changed = changed.clone();
         let painter = self.ui.painter_at(self.area);
         painter.rect_filled(
             self.area,

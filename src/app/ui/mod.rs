@@ -112,6 +112,12 @@ impl TripaintApp {
         self.adapter.clone()
     }
 
+    /// Whether the compare view is still finding a pair's changed triangles (on a thread of
+    /// its own).
+    pub fn is_finding_changes(&self) -> bool {
+        self.compare_cache.is_computing()
+    }
+
     // ----- file actions -----
 
     /// Runs `then`, first asking about unsaved changes.
