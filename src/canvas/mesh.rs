@@ -682,39 +682,54 @@ impl Mesh {
     /// triangle; `None` if the adjacency does not close up as it must in a valid mesh (never
     /// loops, never panics).
     pub(crate) fn star(&self, v: PointId, out: &mut Vec<TriId>) -> Option<()> {
+        self.turn_around(v, |id, _| out.push(id))
+    }
+
+    /// [`Mesh::star`] with the triangles themselves, read once each.
+    pub(crate) fn star_tris(&self, v: PointId, out: &mut Vec<(TriId, Tri)>) -> Option<()> {
+        self.turn_around(v, |id, t| out.push((id, *t)))
+    }
+
+    /// Visits the triangles around `v` counter-clockwise from its entry triangle, and where
+    /// that walk meets the hull, clockwise from the entry triangle as well.
+    fn turn_around(&self, v: PointId, mut visit: impl FnMut(TriId, &Tri)) -> Option<()> {
         let start = *self.vertex_tri.get(&v)?;
-        let limit = out.len() + self.tris.len() + 1;
+        let limit = self.tris.len() + 1;
         let corner = |t: TriId| {
             let tri = self.tris.get(&t)?;
             Some((tri, tri.corners.iter().position(|&i| i == v)?))
         };
+        let mut visited = 0;
         // Counter-clockwise: across the edge (previous corner -> v).
-        let mut t = start;
+        let (mut tri, mut k) = corner(start)?;
+        visit(start, tri);
         loop {
-            let (tri, k) = corner(t)?;
-            out.push(t);
             match tri.neighbour((k + 2) % 3) {
                 Some(n) if n == start => return Some(()),
-                Some(n) => t = n,
+                Some(n) => {
+                    (tri, k) = corner(n)?;
+                    visit(n, tri);
+                }
                 None => break,
             }
-            if out.len() > limit {
+            visited += 1;
+            if visited > limit {
                 return None;
             }
         }
         // Hit the hull: go clockwise from the start as well.
-        let mut t = start;
+        (tri, k) = corner(start)?;
         loop {
-            let (tri, k) = corner(t)?;
             match tri.neighbour(k) {
                 Some(n) if n == start => return Some(()),
                 Some(n) => {
-                    out.push(n);
-                    t = n;
+                    (tri, k) = corner(n)?;
+                    visit(n, tri);
                 }
                 None => return Some(()),
             }
-            if out.len() > limit {
+            visited += 1;
+            if visited > limit {
                 return None;
             }
         }

@@ -140,11 +140,13 @@ pub(crate) fn chunk_mesh(chunk: ChunkRef<'_>) -> Option<ChunkMesh> {
         let q = ((c - bounds.min) / span).clamp(DVec2::ZERO, DVec2::ONE) * 65535.0;
         interleave(q.x as u16) | (interleave(q.y as u16) << 1)
     };
-    let mut order: Vec<usize> = (0..tris.len()).collect();
-    order.sort_by_key(|&i| key(&tris[i]));
+    // Keyed once each: a comparison sort would compute a key per comparison.
+    let mut keyed: Vec<(u32, usize)> = tris.iter().enumerate().map(|(i, t)| (key(t), i)).collect();
+    keyed.sort_unstable();
+    let order: Vec<usize> = keyed.into_iter().map(|(_, i)| i).collect();
     let mut vertices = Vec::with_capacity(3 * tris.len());
-    let mut clusters = Vec::new();
-    let mut slots = Vec::new();
+    let mut clusters = Vec::with_capacity(order.len().div_ceil(CLUSTER_TRIANGLES));
+    let mut slots = Vec::with_capacity(clusters.capacity());
     for group in order.chunks(CLUSTER_TRIANGLES) {
         let corners = group.iter().flat_map(|&i| tris[i].p);
         let b = Bounds::of(corners).expect("a cluster has triangles");

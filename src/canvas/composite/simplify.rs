@@ -382,11 +382,9 @@ impl Simplifier {
 
     /// The triangles around `v`, by id.
     fn star(&self, v: PointId) -> Option<Vec<(TriId, Tri)>> {
-        let mut ids = Vec::new();
-        self.canvas.mesh.star(v, &mut ids)?;
-        ids.iter()
-            .map(|&id| self.canvas.mesh.tris.get(&id).map(|t| (id, *t)))
-            .collect()
+        let mut star = Vec::new();
+        self.canvas.mesh.star_tris(v, &mut star)?;
+        Some(star)
     }
 
     /// Step 1: the faded boundaries at the seeds stop being boundaries. Whether any did.
