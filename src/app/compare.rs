@@ -1,7 +1,8 @@
 //! Comparing two snapshots: the pictures the compare view shows, computed apart from widgets.
 //!
 //! * **Side by side**: both snapshots through the same camera (drawn by the GPU renderer).
-//! * **Onion skin**: the two CPU-rendered pictures mixed per pixel, `(1 - t) a + t b`.
+//! * **Onion skin**: the two CPU-rendered pictures, the second drawn over the first at opacity
+//!   `t`, which mixes them per pixel as `(1 - t) a + t b`.
 //! * **Difference**: per pixel, unchanged pixels as a faded grey of `a`, changed ones in magenta
 //!   whose strength is the largest channel difference, so a small change still shows.
 //! * **Changed triangles**: [`crate::diff::changed_triangles`], the triangles of `b` (or the
@@ -187,24 +188,6 @@ impl OtherFile {
     }
 }
 
-/// `(1 - t) a + t b` per channel; the images must have one size.
-pub fn onion(a: &Image, b: &Image, t: f32) -> Image {
-    let t = t.clamp(0.0, 1.0);
-    let pixels = a
-        .pixels
-        .iter()
-        .zip(&b.pixels)
-        .map(|(p, q)| {
-            std::array::from_fn(|i| (p[i] as f32 * (1.0 - t) + q[i] as f32 * t).round() as u8)
-        })
-        .collect();
-    Image {
-        width: a.width,
-        height: a.height,
-        pixels,
-    }
-}
-
 /// Faded grey where `a` and `b` agree, magenta as strong as the largest channel difference
 /// where they do not. Also returns how many pixels differ.
 pub fn difference(a: &Image, b: &Image) -> (Image, usize) {
@@ -253,9 +236,5 @@ mod tests {
         assert_eq!(d.pixels[1], [96, 0, 96, 255]);
         assert_eq!(d.pixels[3], [255, 0, 255, 255]);
         assert_eq!(d.pixels[2][0], d.pixels[2][1]);
-        let o = onion(&a, &b, 0.5);
-        assert_eq!(o.pixels[3], [128, 128, 128, 255]);
-        assert_eq!(onion(&a, &b, 0.0), a);
-        assert_eq!(onion(&a, &b, 1.0), b);
     }
 }

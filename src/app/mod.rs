@@ -13,11 +13,13 @@
 //! * [`worker`]: the thread that owns the document, so the UI thread never commits a stroke.
 //! * [`state`]: the editor's state apart from widgets ([`state::Editor`]), testable headless.
 //! * [`tree`]: layout of the undo tree.
+//! * [`background`]: results the window asks for every frame, computed off its thread.
 //! * [`compare`]: the pictures of the compare view (onion skin, difference, changed triangles).
 //! * [`ui`]: the window ([`ui::TripaintApp`]) and its widgets.
 //!
 //! The model modules never import this one.
 
+pub mod background;
 pub mod compare;
 pub mod state;
 pub mod tools;

@@ -548,6 +548,72 @@ fn comparing_with_a_file_that_shares_the_history_marks_only_what_differs() {
     assert!(status.contains("another painting"), "{status}");
 }
 
+/// The onion skin and the difference come from CPU renders made off the UI thread; the onion
+/// slider mixes them as they are drawn, without rendering again.
+#[test]
+fn onion_skin_and_difference_show_the_two_snapshots() {
+    let mut h = app(AppOptions::default());
+    set_color(&mut h, RED);
+    paint_line(&mut h, 300.0);
+    set_color(&mut h, BLUE);
+    paint_line(&mut h, 550.0);
+    h.state_mut().editor.compare = Some(tripaint::app::compare::Compare {
+        source: Source::ThisHistory,
+        other: 1,
+        mode: CompareMode::Onion,
+        onion: 0.5,
+    });
+    h.step();
+    step_until(&mut h, "the renders", |a| !a.is_finding_changes());
+    let (blue_line, red_line) = (DVec2::new(600.0, 550.0), DVec2::new(600.0, 300.0));
+    // Half the blue line over the paper snapshot 1 has there.
+    let mixed = pixel(&mut h, blue_line);
+    let half: [u8; 4] = std::array::from_fn(|i| BLUE.to_rgba8()[i].midpoint(255));
+    assert!(close(mixed, half), "onion {mixed:?}, not {half:?}");
+    assert!(close(pixel(&mut h, red_line), RED.to_rgba8()));
+
+    let set = |h: &mut Harness<'_, TripaintApp>, mode, onion| {
+        let c = h.state_mut().editor.compare.as_mut().unwrap();
+        (c.mode, c.onion) = (mode, onion);
+        h.step();
+        assert!(
+            !h.state().is_finding_changes(),
+            "rendered again for {mode:?}"
+        );
+    };
+    set(&mut h, CompareMode::Onion, 1.0);
+    assert!(
+        close(pixel(&mut h, blue_line), [255; 4]),
+        "snapshot 1 alone"
+    );
+    set(&mut h, CompareMode::Onion, 0.0);
+    assert!(close(pixel(&mut h, blue_line), BLUE.to_rgba8()));
+    // Magenta where they differ, the faded grey of the shown snapshot where they agree.
+    set(&mut h, CompareMode::Difference, 0.0);
+    let changed = pixel(&mut h, blue_line);
+    assert!(
+        changed[1] == 0 && changed[0] > 200 && changed[0] == changed[2],
+        "{changed:?}"
+    );
+    let [r, g, b, _] = RED.to_rgba8().map(u32::from);
+    let red_grey = (128 + (r + g + b) / 3 / 2) as u8;
+    assert!(
+        close(pixel(&mut h, red_line), [red_grey, red_grey, red_grey, 255]),
+        "{:?}",
+        pixel(&mut h, red_line)
+    );
+
+    // Another view renders again; meanwhile the last renders are drawn where they belong.
+    h.state_mut().editor.camera.as_mut().unwrap().zoom *= 2.0;
+    h.step();
+    assert!(h.state().is_finding_changes());
+    let stale = pixel(&mut h, blue_line);
+    assert!(stale[1] == 0 && stale[0] > 200, "{stale:?}");
+    step_until(&mut h, "the renders", |a| !a.is_finding_changes());
+    let changed = pixel(&mut h, blue_line);
+    assert!(changed[1] == 0 && changed[0] > 200, "{changed:?}");
+}
+
 /// A pen's force arrives as touch events before the pointer moves; each sample takes the force
 /// reported last, and a mouse (no force) paints at full pressure.
 #[test]

@@ -1,7 +1,7 @@
 //! The compare view (see [`crate::app::compare`]): the shown snapshot against another, side by
 //! side through the GPU renderer, or as an onion skin, a per-pixel difference (both from CPU
-//! renders of the two snapshots, cached until the view or the pair changes), or the changed
-//! triangles tinted over a greyed-out picture. Pan and zoom work as on the canvas; painting is
+//! renders of the two snapshots, made on a thread and kept until the view or the pair
+//! changes), or the changed triangles tinted over a greyed-out picture. Pan and zoom work as on the canvas; painting is
 //! off while comparing.
 
 use std::sync::{Arc, Mutex};
@@ -12,7 +12,8 @@ use glam::DVec2;
 use super::canvas::{OUTSIDE, color32, navigate};
 use super::paint_callback::{CanvasCallback, PrepareReport, Slot};
 use super::plural;
-use crate::app::compare::{Compare, CompareMode, Source, difference, onion};
+use crate::app::background::{Latest, Wanted};
+use crate::app::compare::{Compare, CompareMode, Source, difference};
 use crate::app::state::Editor;
 use crate::app::view::Viewport;
 use crate::canvas::{Canvas, RenderTri};
@@ -31,25 +32,22 @@ const TINT: [f32; 3] = [1.0, 0.45, 0.0];
 /// a snapshot of that.
 type Pair = (u64, SnapshotId, u64, SnapshotId);
 
-/// What the compare view keeps between frames.
+/// What the compare view keeps between frames. Both of its results are computed off the UI
+/// thread ([`Latest`]): CPU renders of a large painting, or the changed triangles between
+/// snapshots far apart, take from a tenth of a second to seconds, and the window must not wait.
 #[derive(Default)]
 pub struct CompareCache {
-    images: Option<(ImageKey, TextureHandle, usize)>,
-    changed: Option<(Pair, Highlight)>,
+    pictures: Latest<(Pair, View), Pictures>,
+    /// The textures of the pictures last shown, and the result they were made from.
+    textures: Option<(Arc<Pictures>, Textures)>,
+    changed: Latest<Pair, Changed>,
 }
 
 impl CompareCache {
-    /// Whether the changed triangles of a pair are still being found.
+    /// Whether pictures or changed triangles are still being computed.
     pub fn is_computing(&self) -> bool {
-        matches!(self.changed, Some((_, Highlight::Computing(_))))
+        self.pictures.is_running() || self.changed.is_running()
     }
-}
-
-/// The changed triangles of a pair. They are found on a thread of their own: between two
-/// snapshots far apart in a large history they take seconds, and the window must not wait.
-enum Highlight {
-    Computing(std::sync::mpsc::Receiver<Changed>),
-    Ready(Arc<Changed>),
 }
 
 /// What the highlight shows of a pair: the changed triangles and the structural diff's counts.
@@ -58,12 +56,21 @@ struct Changed {
     counts: DiffCounts,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct ImageKey {
+/// The CPU renders of a pair through a view, for the onion skin and the difference.
+struct Pictures {
     pair: Pair,
     view: View,
-    mode: CompareMode,
-    onion: f32,
+    a: Image,
+    b: Image,
+    difference: Image,
+    /// How many pixels differ.
+    changed: usize,
+}
+
+struct Textures {
+    a: TextureHandle,
+    b: TextureHandle,
+    difference: TextureHandle,
 }
 
 /// The controls, in the history panel.
@@ -292,86 +299,124 @@ impl Frame<'_> {
         );
     }
 
-    /// Onion skin or difference: CPU renders of both snapshots, kept while nothing changes.
+    /// Onion skin or difference, from CPU renders of both snapshots. The onion's mix is the
+    /// second picture drawn over the first at the slider's opacity, so moving the slider
+    /// renders nothing. Until the renders for this view are there, the last ones are drawn
+    /// where their view puts them (a pan or zoom goes on smoothly), or the shown snapshot.
     fn pictures(&self, compare: Compare, cache: &mut CompareCache) {
-        let (_, a_id, _, _) = self.pair;
-        let key = ImageKey {
-            pair: self.pair,
-            view: self.view,
-            mode: compare.mode,
-            onion: compare.onion,
-        };
-        if cache.images.as_ref().is_none_or(|(k, _, _)| *k != key) {
-            let (image, changed) = picture(&self.a, &self.b, &self.view, compare);
-            let texture = self.ui.ctx().load_texture(
-                "tripaint-compare",
-                egui::ColorImage::from_rgba_unmultiplied(
-                    [image.width as usize, image.height as usize],
-                    image.pixels.as_flattened(),
-                ),
-                TextureOptions::NEAREST,
-            );
-            cache.images = Some((key, texture, changed));
-        }
-        if let Some((_, texture, changed)) = &cache.images {
-            self.ui.painter().image(
-                texture.id(),
-                self.area,
-                Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
-                Color32::WHITE,
-            );
-            if compare.mode == CompareMode::Difference {
-                self.label(
-                    format!("#{a_id} against {}: {changed} pixels differ", self.b_name),
-                    self.area.min,
-                );
+        let (a, b, view, pair) = (self.a.clone(), self.b.clone(), self.view, self.pair);
+        let ctx = self.ui.ctx().clone();
+        let wanted = cache.pictures.request(
+            &(pair, view),
+            move || render_pictures(&a, &b, view, pair),
+            move || ctx.request_repaint(),
+        );
+        let (pictures, current) = match wanted {
+            Wanted::Ready(p) => (p.clone(), true),
+            Wanted::Pending(Some(p)) if p.pair == self.pair => (p.clone(), false),
+            Wanted::Pending(_) => {
+                self.draw(Slot::Main, &self.a, self.area);
+                self.label("Rendering both snapshots...".into(), self.area.min);
+                return;
             }
+            Wanted::Failed => {
+                self.label("Could not render the snapshots".into(), self.area.min);
+                return;
+            }
+        };
+        let Some(rect) = self.rect_of(&pictures.view) else {
+            self.draw(Slot::Main, &self.a, self.area);
+            return;
+        };
+        let textures = self.textures(cache, &pictures);
+        let painter = self.ui.painter_at(self.area);
+        let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
+        if compare.mode == CompareMode::Onion {
+            painter.image(textures.a.id(), rect, uv, Color32::WHITE);
+            let t = (compare.onion.clamp(0.0, 1.0) * 255.0).round() as u8;
+            painter.image(textures.b.id(), rect, uv, Color32::from_white_alpha(t));
+        } else {
+            painter.image(textures.difference.id(), rect, uv, Color32::WHITE);
+            let (_, a_id, _, _) = self.pair;
+            self.label(
+                format!(
+                    "#{a_id} against {}: {} differ",
+                    self.b_name,
+                    plural(pictures.changed, "pixel")
+                ),
+                self.area.min,
+            );
         }
+        if !current {
+            self.label("Rendering...".into(), self.area.min + egui::vec2(0.0, 20.0));
+        }
+    }
+
+    /// Where the picture rendered through `view` lies in this frame's view, in points; `None`
+    /// when too far out to draw.
+    fn rect_of(&self, view: &View) -> Option<Rect> {
+        let corner = |s: DVec2| {
+            let p = self.view.to_screen(view.to_canvas(s)) / self.ppp;
+            (p.abs().max_element() < 1e6)
+                .then(|| self.area.min + egui::vec2(p.x as f32, p.y as f32))
+        };
+        let size = DVec2::new(view.width as f64, view.height as f64);
+        Some(Rect::from_min_max(corner(DVec2::ZERO)?, corner(size)?))
+    }
+
+    /// The textures of `pictures`, uploaded the first time they are shown.
+    fn textures<'c>(&self, cache: &'c mut CompareCache, pictures: &Arc<Pictures>) -> &'c Textures {
+        let fresh = cache
+            .textures
+            .as_ref()
+            .is_none_or(|(p, _)| !Arc::ptr_eq(p, pictures));
+        if fresh {
+            let load = |name: &str, image: &Image| {
+                self.ui.ctx().load_texture(
+                    name,
+                    egui::ColorImage::from_rgba_unmultiplied(
+                        [image.width as usize, image.height as usize],
+                        image.pixels.as_flattened(),
+                    ),
+                    TextureOptions::NEAREST,
+                )
+            };
+            let textures = Textures {
+                a: load("tripaint-compare-a", &pictures.a),
+                b: load("tripaint-compare-b", &pictures.b),
+                difference: load("tripaint-compare-difference", &pictures.difference),
+            };
+            cache.textures = Some((pictures.clone(), textures));
+        }
+        &cache.textures.as_ref().expect("just set").1
     }
 
     /// The other snapshot greyed out, with its triangles that the shown one lacks tinted.
     fn changed(&self, cache: &mut CompareCache) {
         let (_, a_id, _, _) = self.pair;
         self.draw(Slot::Main, &self.b, self.area);
-        if cache.changed.as_ref().is_none_or(|(k, _)| *k != self.pair) {
-            let (a, b) = (self.a.clone(), self.b.clone());
-            let (tx, rx) = std::sync::mpsc::channel();
-            let ctx = self.ui.ctx().clone();
-            std::thread::spawn(move || {
-                let changed = Changed {
-                    triangles: changed_triangles(&a, &b),
-                    counts: diff(&a, &b).counts(),
-                };
-                // The view may have moved on to another pair: then nobody listens.
-                let _ = tx.send(changed);
-                ctx.request_repaint();
-            });
-            cache.changed = Some((self.pair, Highlight::Computing(rx)));
-        }
-        let Some((_, state)) = &mut cache.changed else {
-            return;
-        };
-        if let Highlight::Computing(rx) = state {
-            match rx.try_recv() {
-                Ok(changed) => *state = Highlight::Ready(Arc::new(changed)),
-                Err(std::sync::mpsc::TryRecvError::Empty) => {
-                    self.label(
-                        format!("Finding what changed from #{a_id}..."),
-                        self.area.min,
-                    );
-                    return;
-                }
-                // The thread panicked: say so rather than wait for ever.
-                Err(std::sync::mpsc::TryRecvError::Disconnected) => {
-                    self.label("Could not find the changed triangles".into(), self.area.min);
-                    return;
-                }
+        let (a, b) = (self.a.clone(), self.b.clone());
+        let ctx = self.ui.ctx().clone();
+        let wanted = cache.changed.request(
+            &self.pair,
+            move || Changed {
+                triangles: changed_triangles(&a, &b),
+                counts: diff(&a, &b).counts(),
+            },
+            move || ctx.request_repaint(),
+        );
+        let changed = match wanted {
+            Wanted::Ready(changed) => changed.clone(),
+            Wanted::Pending(_) => {
+                let text = format!("Finding what changed from #{a_id}...");
+                self.label(text, self.area.min);
+                return;
             }
-        }
-        let Highlight::Ready(changed) = state else {
-            return;
+            Wanted::Failed => {
+                self.label("Could not find the changed triangles".into(), self.area.min);
+                return;
+            }
         };
-        let changed = changed.clone();
         let painter = self.ui.painter_at(self.area);
         painter.rect_filled(
             self.area,
@@ -401,25 +446,30 @@ impl Frame<'_> {
     }
 }
 
-/// The two snapshots rendered on the CPU and combined as the mode says.
-fn picture(a: &Canvas, b: &Canvas, view: &View, compare: Compare) -> (Image, usize) {
+/// The two snapshots rendered on the CPU through `view`, and their difference.
+fn render_pictures(a: &Canvas, b: &Canvas, view: View, pair: Pair) -> Pictures {
     let opts = RenderOptions {
         samples_per_axis: 2,
         wireframe: None,
         outside: OUTSIDE,
     };
     let (ia, ib) = std::thread::scope(|s| {
-        let ja = s.spawn(|| render(a.triangulation().triangles(), view, &opts));
-        let ib = render(b.triangulation().triangles(), view, &opts);
+        let ja = s.spawn(|| render(a.triangulation().triangles(), &view, &opts));
+        let ib = render(b.triangulation().triangles(), &view, &opts);
         (
             ja.join()
                 .unwrap_or_else(|_| Image::new(view.width, view.height)),
             ib,
         )
     });
-    match compare.mode {
-        CompareMode::Onion => (onion(&ia, &ib, compare.onion), 0),
-        _ => difference(&ia, &ib),
+    let (difference, changed) = difference(&ia, &ib);
+    Pictures {
+        pair,
+        view,
+        a: ia,
+        b: ib,
+        difference,
+        changed,
     }
 }
 

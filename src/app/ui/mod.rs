@@ -112,8 +112,8 @@ impl TripaintApp {
         self.adapter.clone()
     }
 
-    /// Whether the compare view is still finding a pair's changed triangles (on a thread of
-    /// its own).
+    /// Whether the compare view is still computing, off the UI thread, a pair's changed
+    /// triangles or its pictures (onion skin, difference).
     pub fn is_finding_changes(&self) -> bool {
         self.compare_cache.is_computing()
     }
