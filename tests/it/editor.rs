@@ -571,6 +571,7 @@ fn onion_skin_and_difference_show_the_two_snapshots() {
     let half: [u8; 4] = std::array::from_fn(|i| BLUE.to_rgba8()[i].midpoint(255));
     assert!(close(mixed, half), "onion {mixed:?}, not {half:?}");
     assert!(close(pixel(&mut h, red_line), RED.to_rgba8()));
+    snapshot(&mut h, "editor_compare_onion");
 
     let set = |h: &mut Harness<'_, TripaintApp>, mode, onion| {
         let c = h.state_mut().editor.compare.as_mut().unwrap();
