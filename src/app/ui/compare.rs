@@ -314,19 +314,14 @@ impl Frame<'_> {
         let (pictures, current) = match wanted {
             Wanted::Ready(p) => (p.clone(), true),
             Wanted::Pending(Some(p)) if p.pair == self.pair => (p.clone(), false),
-            Wanted::Pending(_) => {
-                self.draw(Slot::Main, &self.a, self.area);
-                self.label("Rendering both snapshots...".into(), self.area.min);
-                return;
-            }
+            Wanted::Pending(_) => return self.rendering(),
             Wanted::Failed => {
                 self.label("Could not render the snapshots".into(), self.area.min);
                 return;
             }
         };
         let Some(rect) = self.rect_of(&pictures.view) else {
-            self.draw(Slot::Main, &self.a, self.area);
-            return;
+            return self.rendering();
         };
         let textures = self.textures(cache, &pictures);
         let painter = self.ui.painter_at(self.area);
@@ -350,6 +345,13 @@ impl Frame<'_> {
         if !current {
             self.label("Rendering...".into(), self.area.min + egui::vec2(0.0, 20.0));
         }
+    }
+
+    /// While no picture of this pair can be drawn: the shown snapshot, and a word that the
+    /// pictures are on their way.
+    fn rendering(&self) {
+        self.draw(Slot::Main, &self.a, self.area);
+        self.label("Rendering both snapshots...".into(), self.area.min);
     }
 
     /// Where the picture rendered through `view` lies in this frame's view, in points; `None`
