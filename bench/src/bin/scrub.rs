@@ -20,14 +20,21 @@
 //!   rasterizes on the CPU) and the read-back of the picture included.
 //!
 //! The CPU part is ui + tessellate + prepare: what a frame costs before the GPU draws. Prints
-//! JSON with p50/p95/max of each. Painting the history stops early past `MAX_RSS_GB`
+//! JSON with p50/p95/max of each.
+//!
+//! Then it paints 20 strokes across 80% of the view with the pointer, on the last snapshot,
+//! and times each from mouse-up to the end of the first frame that shows it
+//! (`mouse_up_to_screen`): the commit, as the worker timed it, and what the release's frame,
+//! the hops between threads and the showing frame add (`beyond_commit`), beside the frame
+//! time of those frames, and how many frames each stroke took from the release's frame to the
+//! one that showed it (the frames are stepped back to back, as while a pointer moves). Painting the history stops early past `MAX_RSS_GB`
 //! (default 4) of resident memory, and the JSON says so.
 
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use egui::{Event, Pos2};
+use egui::{Event, Modifiers, PointerButton, Pos2};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use serde_json::{Value, json};
@@ -223,6 +230,69 @@ fn sweep(h: &mut Harness<'_, TripaintApp>, last: SnapshotId, t: &mut Timings) ->
     out
 }
 
+/// Paints `strokes` strokes across most of the view's width with the pointer, on the open
+/// history, and times each from mouse-up to the end of the first frame that shows its
+/// snapshot. Of that, the commit is the worker's own timing of it (what the status bar shows);
+/// the rest is the release's frame, the hops to the worker and back and the frame that shows
+/// the snapshot, to compare with the frame time.
+fn mouse_up_to_screen(h: &mut Harness<'_, TripaintApp>, strokes: usize) -> Value {
+    const MOVES: usize = 16;
+    let rect = h
+        .state()
+        .canvas_frame
+        .as_ref()
+        .expect("the canvas was laid out")
+        .rect;
+    let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+    let (mut commit, mut beyond, mut frames) = (Vec::new(), Vec::new(), Vec::new());
+    // How many frames each stroke took from the release's to the one that showed it.
+    let mut frames_until_shown = std::collections::BTreeMap::<usize, usize>::new();
+    for i in 0..strokes {
+        let y = rect.min.y + rect.height() * (0.2 + 0.6 * i as f32 / strokes.max(1) as f32);
+        let at = |f: f32| Pos2::new(rect.min.x + rect.width() * f, y);
+        let button = |pos: Pos2, pressed: bool| Event::PointerButton {
+            pos,
+            button: PointerButton::Primary,
+            pressed,
+            modifiers: Modifiers::NONE,
+        };
+        let before = h.state().editor.history().len();
+        h.event(Event::PointerMoved(at(0.1)));
+        h.step();
+        h.event(button(at(0.1), true));
+        h.step();
+        for k in 1..=MOVES {
+            h.event(Event::PointerMoved(at(0.1 + 0.8 * k as f32 / MOVES as f32)));
+            h.step();
+        }
+        h.event(button(at(0.9), false));
+        let released = Instant::now();
+        let mut stepped = 0;
+        while h.state().editor.history().len() == before {
+            stepped += 1;
+            assert!(
+                released.elapsed().as_secs() < 300,
+                "the stroke was not committed"
+            );
+            let start = Instant::now();
+            h.step();
+            h.render().expect("the window renders");
+            frames.push(ms(start.elapsed()));
+        }
+        let took = h.state().editor.last_commit.expect("the commit's time");
+        commit.push(ms(took));
+        beyond.push(ms(released.elapsed()) - ms(took));
+        *frames_until_shown.entry(stepped).or_default() += 1;
+    }
+    json!({
+        "strokes": strokes,
+        "commit": stats(commit),
+        "beyond_commit": stats(beyond),
+        "frame": stats(frames),
+        "frames_until_shown": frames_until_shown,
+    })
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let strokes: usize = args.first().and_then(|s| s.parse().ok()).unwrap_or(1000);
@@ -261,6 +331,7 @@ fn main() {
     let swept = sweep(&mut h, snapshots as SnapshotId - 1, &mut t);
     let parts = prepare_parts(&t);
     let (forward, back) = (swept.forward.len(), swept.back.len());
+    let painted = mouse_up_to_screen(&mut h, 20);
     let out = json!({
         "adapter": adapter,
         "window": WINDOW,
@@ -277,6 +348,7 @@ fn main() {
         "tessellate": stats(t.tessellate),
         "prepare": stats(t.prepare),
         "prepare_parts": parts,
+        "mouse_up_to_screen": painted,
     });
     println!("{}", serde_json::to_string_pretty(&out).expect("JSON"));
     let _ = std::fs::remove_dir_all(&dir);
