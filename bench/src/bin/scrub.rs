@@ -27,8 +27,10 @@
 //! (`mouse_up_to_screen`): the commit, as the worker timed it, and what the release's frame,
 //! the hops between threads and the showing frame add (`beyond_commit`), beside the frame
 //! time of those frames, and how many frames each stroke took from the release's frame to the
-//! one that showed it (the frames are stepped back to back, as while a pointer moves). Painting the history stops early past `MAX_RSS_GB`
-//! (default 4) of resident memory, and the JSON says so.
+//! one that showed it (the frames are stepped back to back, as while a pointer moves).
+//!
+//! Painting the history stops early past `MAX_RSS_GB` (default 4) of resident memory, and the
+//! JSON says so.
 
 use std::collections::BTreeSet;
 use std::path::PathBuf;

@@ -1,8 +1,8 @@
 //! The compare view (see [`crate::app::compare`]): the shown snapshot against another, side by
 //! side through the GPU renderer, or as an onion skin, a per-pixel difference (both from CPU
 //! renders of the two snapshots, made on a thread and kept until the view or the pair
-//! changes), or the changed triangles tinted over a greyed-out picture. Pan and zoom work as on the canvas; painting is
-//! off while comparing.
+//! changes), or the changed triangles tinted over a greyed-out picture. Pan and zoom work as
+//! on the canvas; painting is off while comparing.
 
 use std::sync::{Arc, Mutex};
 
