@@ -95,13 +95,27 @@ impl<K: Clone + PartialEq, T: Send + 'static> Latest<K, T> {
         let spawned = std::thread::Builder::new()
             .name("tripaint-background".into())
             .spawn(move || {
+                // Wakes the window even when the job panics, so that it shows the failure;
+                // declared first, so dropped last: after `tx`, whose drop tells of a panic.
+                let _wake = OnDrop(Some(wake));
+                let tx = tx;
                 let _ = tx.send(job());
-                wake();
             });
         self.failed = None;
         match spawned {
             Ok(_) => self.running = Some((key, rx)),
             Err(_) => self.failed = Some(key),
+        }
+    }
+}
+
+/// Runs its function when dropped, unwinding included.
+struct OnDrop<F: FnOnce()>(Option<F>);
+
+impl<F: FnOnce()> Drop for OnDrop<F> {
+    fn drop(&mut self) {
+        if let Some(f) = self.0.take() {
+            f();
         }
     }
 }
@@ -192,5 +206,17 @@ mod tests {
         let _ = l.request(&1, || 5, move || tx.send(()).unwrap());
         rx.recv_timeout(Duration::from_secs(10)).expect("woken");
         assert_eq!(ready(l.request(&1, || unreachable!(), || {})), Some(5));
+    }
+
+    #[test]
+    fn wake_runs_when_the_job_panics() {
+        let mut l = Latest::<u32, u32>::default();
+        let (tx, rx) = mpsc::channel();
+        let _ = l.request(&1, || panic!("the job fails"), move || tx.send(()).unwrap());
+        rx.recv_timeout(Duration::from_secs(10)).expect("woken");
+        assert!(matches!(
+            l.request(&1, || unreachable!(), || {}),
+            Wanted::Failed
+        ));
     }
 }
