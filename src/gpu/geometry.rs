@@ -141,14 +141,14 @@ pub(crate) fn chunk_mesh(chunk: ChunkRef<'_>) -> Option<ChunkMesh> {
         interleave(q.x as u16) | (interleave(q.y as u16) << 1)
     };
     // Keyed once each: a comparison sort would compute a key per comparison.
-    let mut keyed: Vec<(u32, usize)> = tris.iter().enumerate().map(|(i, t)| (key(t), i)).collect();
-    keyed.sort_unstable();
-    let order: Vec<usize> = keyed.into_iter().map(|(_, i)| i).collect();
+    let mut order: Vec<(u32, usize)> = tris.iter().enumerate().map(|(i, t)| (key(t), i)).collect();
+    order.sort_unstable();
     let mut vertices = Vec::with_capacity(3 * tris.len());
     let mut clusters = Vec::with_capacity(order.len().div_ceil(CLUSTER_TRIANGLES));
     let mut slots = Vec::with_capacity(clusters.capacity());
-    for group in order.chunks(CLUSTER_TRIANGLES) {
-        let corners = group.iter().flat_map(|&i| tris[i].p);
+    for keyed in order.chunks(CLUSTER_TRIANGLES) {
+        let group = || keyed.iter().map(|&(_, i)| i);
+        let corners = group().flat_map(|i| tris[i].p);
         let b = Bounds::of(corners).expect("a cluster has triangles");
         let origin = (b.min + b.max) * 0.5;
         clusters.push(Cluster {
@@ -156,8 +156,8 @@ pub(crate) fn chunk_mesh(chunk: ChunkRef<'_>) -> Option<ChunkMesh> {
             bounds: b,
             extent: (b.max - origin).max_element(),
         });
-        slots.push(group.iter().map(|&i| slot_of[i]).collect());
-        for &i in group {
+        slots.push(group().map(|i| slot_of[i]).collect());
+        for i in group() {
             let t = &tris[i];
             for c in 0..3 {
                 let d = t.p[c] - origin;

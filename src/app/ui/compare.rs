@@ -455,12 +455,13 @@ fn render_pictures(a: &Canvas, b: &Canvas, view: View, pair: Pair) -> Pictures {
         wireframe: None,
         outside: OUTSIDE,
     };
+    // A render that panics fails the whole job, which the view then reports (`Wanted::Failed`),
+    // rather than comparing against a blank picture.
     let (ia, ib) = std::thread::scope(|s| {
         let ja = s.spawn(|| render(a.triangulation().triangles(), &view, &opts));
         let ib = render(b.triangulation().triangles(), &view, &opts);
         (
-            ja.join()
-                .unwrap_or_else(|_| Image::new(view.width, view.height)),
+            ja.join().unwrap_or_else(|e| std::panic::resume_unwind(e)),
             ib,
         )
     });
